@@ -1,0 +1,66 @@
+cmake_minimum_required(VERSION 3.22)
+project(seam_server VERSION 0.1.0 LANGUAGES CXX)
+
+# SEAM Server: a gRPC inference server for flow-matching VLA policies (π0.5) with
+# cross-chunk guidance. Every dependency comes from Debian 12's packages.
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(SEAM_WERROR "Treat compiler warnings as errors" ON)
+option(SEAM_BUILD_TESTS "Build the unit and integration tests" ON)
+set(SEAM_SANITIZE "" CACHE STRING "Sanitizers to build with: '', 'address,undefined' or 'thread'")
+set(SEAM_PYTHON "/usr/bin/python3" CACHE FILEPATH
+    "Python interpreter with torch (Debian's python3-torch), used to export test bundles")
+
+find_package(Torch REQUIRED)
+find_package(Protobuf REQUIRED)
+find_package(gRPC CONFIG REQUIRED)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(spdlog REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(OpenSSL REQUIRED COMPONENTS Crypto)
+find_package(Threads REQUIRED)
+
+# Project code gets the strict warning set; third-party headers are included as system
+# headers (see seam_add_library) so their warnings do not count against us.
+set(SEAM_WARNING_FLAGS -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor
+    -Wold-style-cast -Wcast-align -Wunused -Woverloaded-virtual -Wnull-dereference)
+if(SEAM_WERROR)
+  list(APPEND SEAM_WARNING_FLAGS -Werror)
+endif()
+
+if(SEAM_SANITIZE)
+  add_compile_options(-fsanitize=${SEAM_SANITIZE} -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${SEAM_SANITIZE})
+endif()
+
+# Torch's imported target does not mark its include dirs as SYSTEM on every CMake;
+# force it so -Wshadow etc. inside LibTorch headers stay quiet.
+get_target_property(_torch_includes torch INTERFACE_INCLUDE_DIRECTORIES)
+if(_torch_includes)
+  set_target_properties(torch PROPERTIES INTERFACE_SYSTEM_INCLUDE_DIRECTORIES "${_torch_includes}")
+endif()
+
+function(seam_target_defaults target)
+  target_compile_options(${target} PRIVATE ${SEAM_WARNING_FLAGS})
+  target_include_directories(${target} PUBLIC ${PROJECT_SOURCE_DIR})
+endfunction()
+
+if(SEAM_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+endif()
+
+add_subdirectory(server)
+add_subdirectory(client)
+if(SEAM_BUILD_TESTS)
+  add_subdirectory(tests)
+endif()
