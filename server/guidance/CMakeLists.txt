@@ -1,0 +1,12 @@
+# Guidance strategies. Pure C++ on float spans: no LibTorch here, so each strategy is
+# exact, cheap (no per-op dispatch) and testable against hand-computed numbers.
+add_library(seam_guidance vls_guidance.cc)
+seam_target_defaults(seam_guidance)
+target_link_libraries(seam_guidance PUBLIC seam_common)
+
+if(SEAM_BUILD_TESTS)
+  add_executable(seam_guidance_test vls_guidance_test.cc)
+  seam_target_defaults(seam_guidance_test)
+  target_link_libraries(seam_guidance_test PRIVATE seam_guidance GTest::gtest_main)
+  gtest_discover_tests(seam_guidance_test)
+endif()

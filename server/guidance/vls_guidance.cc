@@ -1,0 +1,93 @@
+#include "server/guidance/vls_guidance.h"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+namespace seam {
+
+Result<std::unique_ptr<VlsGuidance>> VlsGuidance::Create(const VlsOptions& options,
+                                                         const ChunkGeometry& geometry,
+                                                         std::vector<float> tail,
+                                                         int tail_rows) {
+  const int horizon = geometry.horizon;
+  const int real_dims = geometry.real_action_dim;
+  if (horizon <= 0 || real_dims <= 0 || real_dims > geometry.action_dim) {
+    return InvalidArgumentError("chunk geometry is invalid: horizon " + std::to_string(horizon) +
+                                ", action_dim " + std::to_string(geometry.action_dim) +
+                                ", real_action_dim " + std::to_string(real_dims));
+  }
+  if (!std::isfinite(options.lambda) || options.lambda < 0.0 || options.lambda > kMaxLambda) {
+    return InvalidArgumentError("guidance.lambda must be in [0, 0.5], got " +
+                                std::to_string(options.lambda));
+  }
+  if (options.window < 1 || options.window > horizon) {
+    return InvalidArgumentError("guidance.window (M) must be in [1, " + std::to_string(horizon) +
+                                "], got " + std::to_string(options.window));
+  }
+  if (tail_rows < 1 || tail_rows > horizon) {
+    return InvalidArgumentError("tail must have between 1 and " + std::to_string(horizon) +
+                                " rows, got " + std::to_string(tail_rows));
+  }
+  if (tail.size() != static_cast<size_t>(tail_rows) * static_cast<size_t>(real_dims)) {
+    return InvalidArgumentError("tail holds " + std::to_string(tail.size()) + " values; expected " +
+                                std::to_string(tail_rows) + " rows x " +
+                                std::to_string(real_dims) + " real dims");
+  }
+  for (size_t i = 0; i < tail.size(); ++i) {
+    if (!std::isfinite(tail[i])) {
+      return InvalidArgumentError("tail[" + std::to_string(i / real_dims) + "][" +
+                                  std::to_string(i % real_dims) + "] is not finite");
+    }
+  }
+
+  std::vector<int> dims = options.dims;
+  if (dims.empty()) {
+    dims.resize(real_dims);
+    for (int d = 0; d < real_dims; ++d) dims[d] = d;
+  }
+  std::sort(dims.begin(), dims.end());
+  for (size_t i = 0; i < dims.size(); ++i) {
+    if (dims[i] < 0 || dims[i] >= real_dims) {
+      return InvalidArgumentError("guidance.dims entry " + std::to_string(dims[i]) +
+                                  " is outside the real action dims [0, " +
+                                  std::to_string(real_dims) + ")");
+    }
+    if (i > 0 && dims[i] == dims[i - 1]) {
+      return InvalidArgumentError("guidance.dims lists dim " + std::to_string(dims[i]) + " twice");
+    }
+  }
+
+  // Extend(a_tail, H): keep the tail, then repeat its last row up to H rows.
+  std::vector<float> prior(static_cast<size_t>(horizon) * real_dims);
+  for (int h = 0; h < horizon; ++h) {
+    const int source = std::min(h, tail_rows - 1);
+    std::copy_n(tail.begin() + static_cast<ptrdiff_t>(source) * real_dims, real_dims,
+                prior.begin() + static_cast<ptrdiff_t>(h) * real_dims);
+  }
+  const int window = std::min(options.window, tail_rows);
+  return std::unique_ptr<VlsGuidance>(
+      new VlsGuidance(options.lambda, window, std::move(dims), std::move(prior), geometry));
+}
+
+void VlsGuidance::AfterEulerStep(const StepContext& ctx, const RowStep& row) const {
+  if (lambda_ == 0.0) return;  // exactly the baseline
+  const int action_dim = row.action_dim;
+  const int real_dims = geometry_.real_action_dim;
+  const double progress = 1.0 - ctx.t_next;  // s = 1 − t_{i+1}
+  const float s = static_cast<float>(progress);
+  const float step = static_cast<float>(lambda_ * progress);  // λ·s
+  float* candidate = row.candidate;
+  for (int h = 0; h < window_; ++h) {
+    float* out = candidate + static_cast<ptrdiff_t>(h) * action_dim;
+    const float* prior = prior_.data() + static_cast<ptrdiff_t>(h) * real_dims;
+    for (const int d : dims_) {
+      const float x = out[d];
+      const float target = s * prior[d];
+      const float gradient = -2.0f * (x - target);
+      out[d] = x + step * gradient;
+    }
+  }
+}
+
+}  // namespace seam
