@@ -1,0 +1,23 @@
+"""seam_export: builds SEAM Server model bundles (see ../BUNDLE_FORMAT.md).
+
+Contract
+- Importing the package imports nothing heavy (no torch), so CLI entry points
+  (``python -m seam_export.export``, ``python -m seam_export.parity_fixture``) can set
+  thread environment variables before torch loads.
+- Modules, one job each:
+    config            model sizes, the config registry, analytic parameter / FLOP counts
+    attention         RoPE, masked multi-query attention (shared by prefix LM and expert)
+    siglip            SigLIP-style vision tower
+    gemma             Gemma blocks: prefix LM and adaRMS action expert
+    pi05              the pi0.5 parameter tree (openpi key layout) and deterministic init
+    prefix            PrefixModule: observation -> per-layer K/V cache (prefix.pt)
+    expert            ExpertModule (+ fault-injection variants): velocity field (expert.pt)
+    manifest          manifest.json construction and checksums
+    cli_env           CLI process setup (thread env, byte-reproducible TorchScript output)
+    export            CLI writing a bundle
+    noise             per-row noise, identical in Python and LibTorch
+    reference_sampler Euler sampler + VLS guidance, the oracle for C++ parity
+    parity_fixture    CLI writing parity.json / parity_tensors.pt for the C++ tests
+"""
+
+FORMAT_VERSION = 1

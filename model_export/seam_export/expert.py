@@ -1,0 +1,94 @@
+"""ExpertModule: the expert.pt program, (x_t, t, K/V cache) -> velocity; plus fault variants.
+
+Contract (BUNDLE_FORMAT.md, "expert.pt")
+- ``forward(x_t [B, H, D] f32, t [B] f32, K, V [num_layers, B, P, head_dim] f32,
+  prefix_mask [B, P] bool) -> v [B, H, D] f32``, v = eps − x0 under
+  x_t = (1 − t)·x0 + t·eps.
+- Computation: tokens = action_in_proj(x_t); cond = swish(time_mlp_out(swish(time_mlp_in(
+  sinusoidal(t))))); suffix positions = (number of valid prefix tokens) + 0..H−1; the expert
+  stack attends to valid prefix tokens and all action tokens; v = action_out_proj(final
+  adaRMS norm).
+- Never writes to K or V (only reads / views them); differentiable w.r.t. x_t (parameters are
+  frozen by the exporter, so autograd tracks only the inputs); row b of v depends only on row b
+  of the inputs.
+- Int attributes: ``num_layers``, ``head_dim``, ``prefix_len``, ``horizon``, ``action_dim``.
+- Inputs of the wrong rank / size raise a RuntimeError naming the tensor.
+- Fault variants for the runtime's tests (same attributes, parameters and signature):
+  ``RaisingExpertModule`` always raises RuntimeError("injected fault");
+  ``BadShapeExpertModule`` returns the velocity's first H−1 rows, [B, H−1, D].
+"""
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from .pi05 import Pi05Policy
+
+FAULTS = ("none", "raise", "bad-shape")
+
+
+class ExpertModule(nn.Module):
+    def __init__(self, policy: Pi05Policy):
+        super().__init__()
+        if not policy.has("expert"):
+            raise ValueError("ExpertModule needs a policy built with the 'expert' part")
+        cfg = policy.cfg
+        self.action_in_proj = policy.action_in_proj
+        self.action_out_proj = policy.action_out_proj
+        self.time_mlp_in = policy.time_mlp_in
+        self.time_mlp_out = policy.time_mlp_out
+        self.time_embedding = policy.time_embedding
+        self.gemma_expert = policy.paligemma_with_expert.gemma_expert.model
+        self.num_layers = cfg.num_layers
+        self.head_dim = cfg.head_dim
+        self.prefix_len = cfg.prefix_len
+        self.horizon = cfg.horizon
+        self.action_dim = cfg.action_dim
+
+    def _check(self, x_t: Tensor, t: Tensor, K: Tensor, V: Tensor, prefix_mask: Tensor) -> None:
+        if x_t.dim() != 3 or x_t.shape[1] != self.horizon or x_t.shape[2] != self.action_dim:
+            raise RuntimeError("x_t must be [B, horizon, action_dim]")
+        b = x_t.shape[0]
+        if t.dim() != 1 or t.shape[0] != b:
+            raise RuntimeError("t must be [B]")
+        if K.dim() != 4 or K.shape[0] != self.num_layers or K.shape[1] != b or K.shape[3] != self.head_dim:
+            raise RuntimeError("K must be [num_layers, B, P, head_dim]")
+        if V.shape != K.shape:
+            raise RuntimeError("V must have K's shape [num_layers, B, P, head_dim]")
+        if prefix_mask.dim() != 2 or prefix_mask.shape[0] != b or prefix_mask.shape[1] != K.shape[2]:
+            raise RuntimeError("prefix_mask must be [B, P]")
+
+    def velocity(self, x_t: Tensor, t: Tensor, K: Tensor, V: Tensor, prefix_mask: Tensor) -> Tensor:
+        self._check(x_t, t, K, V, prefix_mask)
+        h = x_t.shape[1]
+        mask = prefix_mask.to(torch.bool)
+        tokens = self.action_in_proj(x_t)
+        cond = F.silu(self.time_mlp_out(F.silu(self.time_mlp_in(self.time_embedding(t)))))
+        num_valid = mask.to(torch.int64).sum(dim=1)
+        positions = num_valid[:, None] + torch.arange(h, dtype=torch.int64, device=x_t.device)[None, :]
+        hidden = self.gemma_expert(tokens, cond, positions, K, V, mask)
+        return self.action_out_proj(hidden)
+
+    def forward(self, x_t: Tensor, t: Tensor, K: Tensor, V: Tensor, prefix_mask: Tensor) -> Tensor:
+        return self.velocity(x_t, t, K, V, prefix_mask)
+
+
+class RaisingExpertModule(ExpertModule):
+    def forward(self, x_t: Tensor, t: Tensor, K: Tensor, V: Tensor, prefix_mask: Tensor) -> Tensor:
+        raise RuntimeError("injected fault")
+
+
+class BadShapeExpertModule(ExpertModule):
+    def forward(self, x_t: Tensor, t: Tensor, K: Tensor, V: Tensor, prefix_mask: Tensor) -> Tensor:
+        v = self.velocity(x_t, t, K, V, prefix_mask)
+        return v[:, : self.horizon - 1, :]
+
+
+def make_expert_module(policy: Pi05Policy, fault: str = "none") -> ExpertModule:
+    if fault == "none":
+        return ExpertModule(policy)
+    if fault == "raise":
+        return RaisingExpertModule(policy)
+    if fault == "bad-shape":
+        return BadShapeExpertModule(policy)
+    raise ValueError(f"fault must be one of {FAULTS}, got {fault!r}")

@@ -1,0 +1,152 @@
+"""CLI: write a model bundle (manifest.json, prefix.pt, expert.pt) for the C++ runtime.
+
+Usage (from model_export/):
+    /usr/bin/python3 -m seam_export.export --config {tiny,pi05-small,pi05} --seed INT --out DIR
+        [--parts all|expert] [--fault none|raise|bad-shape]
+
+Contract
+- Deterministic: the same (config, seed, parts, fault) gives identical tensors, and from the
+  CLI identical bytes (see cli_env.py); the expert's weights do not depend on ``--parts``.
+- prefix.pt / expert.pt are ``torch.jit.script`` of the eval-mode PrefixModule / ExpertModule
+  saved with ``torch.jit.save`` (no freezing, no optimize_for_inference); parameters are saved
+  with requires_grad = False.
+- ``--parts expert`` writes no prefix.pt (a stale one in DIR is removed), ``files.prefix`` is
+  null and ``param_count.prefix`` is 0; the full pi05 prefix LM is never allocated.
+- ``--fault raise``: expert.pt's forward raises RuntimeError("injected fault");
+  ``--fault bad-shape``: expert.pt returns [B, H−1, D]. Both still carry valid manifests and
+  checksums; the manifest ``name`` gets a ``-fault-<mode>`` suffix.
+- An existing manifest.json in DIR is removed first; the new one is written last (atomically),
+  after every file it names has been hashed.
+- Progress stages with wall times go to stdout. Exit status 0 on success, 2 on bad arguments.
+"""
+
+import os
+
+if __name__ == "__main__":
+    from .cli_env import prepare_process
+
+    prepare_process()
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from typing import Any, Callable, Dict, Optional, Sequence  # noqa: E402
+
+import torch  # noqa: E402
+
+from .config import CONFIGS, get_config  # noqa: E402
+from .expert import FAULTS, make_expert_module  # noqa: E402
+from .manifest import MANIFEST_NAME, build_manifest, file_entry, write_manifest  # noqa: E402
+from .pi05 import build_policy, split_counts  # noqa: E402
+from .prefix import PrefixModule  # noqa: E402
+
+PREFIX_FILE = "prefix.pt"
+EXPERT_FILE = "expert.pt"
+PARTS_CHOICES = {"all": ("prefix", "expert"), "expert": ("expert",)}
+
+
+class _Stages:
+    """Prints numbered stages with their wall time."""
+
+    def __init__(self, log: Callable[[str], None]):
+        self.log = log
+        self.start = time.perf_counter()
+        self.times: Dict[str, float] = {}
+
+    def run(self, label: str, fn: Callable[[], Any]) -> Any:
+        self.log(f"[export] {label} ...")
+        t0 = time.perf_counter()
+        result = fn()
+        dt = time.perf_counter() - t0
+        self.times[label] = dt
+        self.log(f"[export] {label}: {dt:.2f}s")
+        return result
+
+    def total(self) -> float:
+        return time.perf_counter() - self.start
+
+
+def _script_and_save(module: torch.nn.Module, path: str) -> None:
+    scripted = torch.jit.script(module.eval())
+    torch.jit.save(scripted, path)
+
+
+def export_bundle(
+    config: str,
+    seed: int,
+    out: str,
+    parts: str = "all",
+    fault: str = "none",
+    log: Optional[Callable[[str], None]] = None,
+) -> Dict[str, Any]:
+    """Write a bundle into ``out`` and return its manifest (plus nothing else)."""
+    if parts not in PARTS_CHOICES:
+        raise ValueError(f"parts must be one of {sorted(PARTS_CHOICES)}, got {parts!r}")
+    if fault not in FAULTS:
+        raise ValueError(f"fault must be one of {FAULTS}, got {fault!r}")
+    cfg = get_config(config)
+    log = log or (lambda msg: print(msg, flush=True))
+    stages = _Stages(log)
+    os.makedirs(out, exist_ok=True)
+    stale_manifest = os.path.join(out, MANIFEST_NAME)
+    if os.path.exists(stale_manifest):
+        os.remove(stale_manifest)  # never leave a manifest naming half-written files
+    part_names = PARTS_CHOICES[parts]
+
+    policy = stages.run(
+        f"build {cfg.name} parts={','.join(part_names)} seed={seed}",
+        lambda: build_policy(cfg, seed, part_names),
+    )
+    prefix_count, expert_count = split_counts(policy)
+    log(f"[export] parameters: prefix={prefix_count:,} expert={expert_count:,}")
+
+    files: Dict[str, Optional[Dict[str, str]]] = {"prefix": None}
+    prefix_path = os.path.join(out, PREFIX_FILE)
+    if "prefix" in part_names:
+        stages.run(f"script+save {PREFIX_FILE}", lambda: _script_and_save(PrefixModule(policy), prefix_path))
+        files["prefix"] = stages.run(f"sha256 {PREFIX_FILE}", lambda: file_entry(out, PREFIX_FILE))
+    elif os.path.exists(prefix_path):
+        os.remove(prefix_path)
+        log(f"[export] removed stale {prefix_path}")
+
+    expert_path = os.path.join(out, EXPERT_FILE)
+    stages.run(
+        f"script+save {EXPERT_FILE} (fault={fault})",
+        lambda: _script_and_save(make_expert_module(policy, fault), expert_path),
+    )
+    files["expert"] = stages.run(f"sha256 {EXPERT_FILE}", lambda: file_entry(out, EXPERT_FILE))
+
+    name = cfg.display_name if fault == "none" else f"{cfg.display_name}-fault-{fault}"
+    manifest = build_manifest(
+        cfg, seed, {"prefix": prefix_count, "expert": expert_count}, files, name=name
+    )
+    write_manifest(out, manifest)
+    sizes = {
+        part: os.path.getsize(os.path.join(out, entry["path"]))
+        for part, entry in files.items()
+        if entry is not None
+    }
+    size_text = " ".join(f"{k}={v / 2**20:.1f}MiB" for k, v in sizes.items())
+    log(f"[export] wrote {out} ({size_text}) in {stages.total():.2f}s")
+    return manifest
+
+
+def _parse(argv: Optional[Sequence[str]]) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="python -m seam_export.export", description=__doc__.splitlines()[0])
+    parser.add_argument("--config", required=True, choices=sorted(CONFIGS))
+    parser.add_argument("--seed", required=True, type=int)
+    parser.add_argument("--out", required=True, help="bundle directory (created if missing)")
+    parser.add_argument("--parts", default="all", choices=sorted(PARTS_CHOICES))
+    parser.add_argument("--fault", default="none", choices=list(FAULTS))
+    return parser.parse_args(argv)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    args = _parse(argv)
+    torch.set_num_threads(1)
+    export_bundle(args.config, args.seed, args.out, parts=args.parts, fault=args.fault)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,153 @@
+"""manifest.json construction, checksums, and a reader-side check.
+
+Contract (BUNDLE_FORMAT.md, "manifest.json")
+- ``build_manifest(cfg, seed, param_count, files, name=None)`` returns a dict holding every
+  field of format version 1. ``files`` is {"prefix": entry or None, "expert": entry} with
+  entry = {"path": relative file name, "sha256": lowercase hex}. Normalization stats are the
+  identity-ish quantiles q01 = −1, q99 = +1 (random init has no data statistics).
+- ``file_entry(bundle_dir, filename)`` hashes a written file.
+- ``write_manifest(bundle_dir, manifest)`` writes ``manifest.json`` (JSON, indent 2)
+  atomically via a temporary file + rename; ``load_manifest(bundle_dir)`` reads it back.
+- ``validate_manifest(manifest, bundle_dir)`` raises ValueError naming the first missing or
+  bad field, or a checksum mismatch; used by the tests and the parity fixture.
+"""
+
+import hashlib
+import json
+import os
+from typing import Any, Dict, Optional
+
+from . import FORMAT_VERSION
+from .config import ModelConfig
+
+MANIFEST_NAME = "manifest.json"
+REQUIRED_FIELDS = (
+    "format_version",
+    "name",
+    "config",
+    "seed",
+    "dtype",
+    "param_count",
+    "horizon",
+    "action_dim",
+    "real_action_dim",
+    "default_num_steps",
+    "default_execute_steps",
+    "dim_groups",
+    "cameras",
+    "image_size",
+    "max_tokens",
+    "state_dim",
+    "state_input",
+    "num_layers",
+    "num_kv_heads",
+    "head_dim",
+    "prefix_len",
+    "files",
+    "normalization",
+)
+
+
+def sha256_file(path: str, chunk: int = 1 << 22) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        while True:
+            block = f.read(chunk)
+            if not block:
+                break
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def file_entry(bundle_dir: str, filename: str) -> Dict[str, str]:
+    return {"path": filename, "sha256": sha256_file(os.path.join(bundle_dir, filename))}
+
+
+def _identity_quantiles(n: int) -> Dict[str, Any]:
+    return {"q01": [-1.0] * n, "q99": [1.0] * n}
+
+
+def build_manifest(
+    cfg: ModelConfig,
+    seed: int,
+    param_count: Dict[str, int],
+    files: Dict[str, Optional[Dict[str, str]]],
+    name: Optional[str] = None,
+) -> Dict[str, Any]:
+    return {
+        "format_version": FORMAT_VERSION,
+        "name": name or cfg.display_name,
+        "config": cfg.name,
+        "seed": int(seed),
+        "dtype": "float32",
+        "param_count": {"prefix": int(param_count["prefix"]), "expert": int(param_count["expert"])},
+        "horizon": cfg.horizon,
+        "action_dim": cfg.action_dim,
+        "real_action_dim": cfg.real_action_dim,
+        "default_num_steps": cfg.default_num_steps,
+        "default_execute_steps": cfg.default_execute_steps,
+        "dim_groups": {k: list(v) for k, v in cfg.dim_groups.items()},
+        "cameras": list(cfg.cameras),
+        "image_size": cfg.vision.image_size,
+        "max_tokens": cfg.max_tokens,
+        "state_dim": cfg.state_dim,
+        "state_input": cfg.state_input,
+        "num_layers": cfg.num_layers,
+        "num_kv_heads": cfg.lm.num_kv_heads,
+        "head_dim": cfg.head_dim,
+        "prefix_len": cfg.prefix_len,
+        "files": {"prefix": files.get("prefix"), "expert": files["expert"]},
+        "normalization": {
+            "mode": "quantile",
+            "state": _identity_quantiles(cfg.state_dim),
+            "actions": _identity_quantiles(cfg.real_action_dim),
+        },
+    }
+
+
+def write_manifest(bundle_dir: str, manifest: Dict[str, Any]) -> str:
+    path = os.path.join(bundle_dir, MANIFEST_NAME)
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(manifest, f, indent=2)
+        f.write("\n")
+    os.replace(tmp, path)
+    return path
+
+
+def load_manifest(bundle_dir: str) -> Dict[str, Any]:
+    with open(os.path.join(bundle_dir, MANIFEST_NAME)) as f:
+        return json.load(f)
+
+
+def validate_manifest(manifest: Dict[str, Any], bundle_dir: Optional[str] = None) -> None:
+    for field in REQUIRED_FIELDS:
+        if field not in manifest:
+            raise ValueError(f"manifest: missing field {field!r}")
+    if manifest["format_version"] != FORMAT_VERSION:
+        raise ValueError(f"manifest: format_version {manifest['format_version']!r} != {FORMAT_VERSION}")
+    if manifest["dtype"] != "float32":
+        raise ValueError("manifest: dtype must be float32")
+    if not 1 <= manifest["real_action_dim"] <= manifest["action_dim"]:
+        raise ValueError("manifest: need 1 <= real_action_dim <= action_dim")
+    norm = manifest["normalization"]
+    if norm.get("mode") != "quantile":
+        raise ValueError("manifest: normalization.mode must be 'quantile'")
+    for key, n in (("state", manifest["state_dim"]), ("actions", manifest["real_action_dim"])):
+        for q in ("q01", "q99"):
+            if len(norm[key][q]) != n:
+                raise ValueError(f"manifest: normalization.{key}.{q} must have {n} entries")
+    files = manifest["files"]
+    if "prefix" not in files or "expert" not in files or files["expert"] is None:
+        raise ValueError("manifest: files needs 'prefix' (entry or null) and 'expert'")
+    if bundle_dir is None:
+        return
+    for part in ("prefix", "expert"):
+        entry = files[part]
+        if entry is None:
+            continue
+        path = os.path.join(bundle_dir, entry["path"])
+        if not os.path.isfile(path):
+            raise ValueError(f"manifest: files.{part}.path {entry['path']!r} does not exist")
+        if sha256_file(path) != entry["sha256"]:
+            raise ValueError(f"manifest: files.{part}.sha256 does not match {entry['path']!r}")
