@@ -1,0 +1,29 @@
+# The runtime: bundle loading, the prefix pass and the Euler loop. The only library
+# besides guidance that sees LibTorch; no gRPC here.
+add_library(seam_manifest bundle_manifest.cc file_checksum.cc)
+seam_target_defaults(seam_manifest)
+target_link_libraries(seam_manifest PUBLIC seam_common seam_guidance
+                      PRIVATE nlohmann_json::nlohmann_json OpenSSL::Crypto)
+
+add_library(seam_runtime
+  euler_sampler.cc
+  model_bundle.cc
+  row_noise.cc
+  thread_config.cc
+  torch_error.cc
+  torchscript_modules.cc)
+seam_target_defaults(seam_runtime)
+target_link_libraries(seam_runtime PUBLIC seam_manifest seam_guidance seam_common torch
+                      PRIVATE spdlog::spdlog ${CMAKE_DL_LIBS})
+
+if(SEAM_BUILD_TESTS)
+  add_executable(seam_runtime_test
+    bundle_manifest_test.cc
+    euler_sampler_test.cc
+    row_noise_test.cc
+    torch_error_test.cc)
+  seam_target_defaults(seam_runtime_test)
+  target_link_libraries(seam_runtime_test PRIVATE seam_runtime seam_test_support
+                        nlohmann_json::nlohmann_json GTest::gtest_main)
+  gtest_discover_tests(seam_runtime_test DISCOVERY_TIMEOUT 60)
+endif()

@@ -1,0 +1,290 @@
+#include "server/runtime/bundle_manifest.h"
+
+#include <fstream>
+#include <limits>
+#include <set>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+
+namespace seam {
+namespace {
+
+using nlohmann::json;
+
+// Reads typed fields out of one JSON object and remembers the first error, so the
+// parser reads as a list of fields instead of a ladder of early returns.
+class FieldReader {
+ public:
+  FieldReader(const json& object, std::string path) : object_(object), path_(std::move(path)) {}
+
+  const Status& status() const { return status_; }
+
+  int Int(const char* key, int min, int max) {
+    const json* v = Find(key);
+    if (!v) return 0;
+    if (!v->is_number_integer() || v->get<int64_t>() < min || v->get<int64_t>() > max) {
+      Fail(key, "must be an integer in [" + std::to_string(min) + ", " + std::to_string(max) +
+                    "], got " + v->dump());
+      return 0;
+    }
+    return v->get<int>();
+  }
+
+  int64_t Int64(const char* key) {
+    const json* v = Find(key);
+    if (!v) return 0;
+    if (!v->is_number_integer()) {
+      Fail(key, "must be an integer, got " + v->dump());
+      return 0;
+    }
+    return v->get<int64_t>();
+  }
+
+  std::string String(const char* key, const std::set<std::string>& allowed = {}) {
+    const json* v = Find(key);
+    if (!v) return {};
+    if (!v->is_string() || v->get<std::string>().empty()) {
+      Fail(key, "must be a non-empty string, got " + v->dump());
+      return {};
+    }
+    std::string s = v->get<std::string>();
+    if (!allowed.empty() && allowed.count(s) == 0) {
+      std::string list;
+      for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + a;
+      Fail(key, "must be one of {" + list + "}, got \"" + s + "\"");
+      return {};
+    }
+    return s;
+  }
+
+  std::vector<std::string> Strings(const char* key) {
+    std::vector<std::string> out;
+    const json* v = Find(key);
+    if (!v) return out;
+    if (!v->is_array() || v->empty()) {
+      Fail(key, "must be a non-empty array of strings");
+      return out;
+    }
+    for (const auto& e : *v) {
+      if (!e.is_string() || e.get<std::string>().empty()) {
+        Fail(key, "must contain only non-empty strings, got " + e.dump());
+        return {};
+      }
+      out.push_back(e.get<std::string>());
+    }
+    return out;
+  }
+
+  std::vector<float> Floats(const char* key, size_t expected_size) {
+    std::vector<float> out;
+    const json* v = Find(key);
+    if (!v) return out;
+    if (!v->is_array() || v->size() != expected_size) {
+      Fail(key, "must be an array of " + std::to_string(expected_size) + " numbers");
+      return out;
+    }
+    for (const auto& e : *v) {
+      if (!e.is_number()) {
+        Fail(key, "must contain only numbers, got " + e.dump());
+        return {};
+      }
+      out.push_back(e.get<float>());
+    }
+    return out;
+  }
+
+  // A nested object; `optional` allows JSON null, reported as nullptr.
+  const json* Object(const char* key, bool optional = false) {
+    const json* v = Find(key);
+    if (!v) return nullptr;
+    if (optional && v->is_null()) return nullptr;
+    if (!v->is_object()) {
+      Fail(key, "must be an object");
+      return nullptr;
+    }
+    return v;
+  }
+
+  std::string FieldPath(const char* key) const { return path_.empty() ? key : path_ + "." + key; }
+
+  // Takes over a nested reader's error as this reader's first error.
+  void Adopt(const Status& nested) {
+    if (status_.ok() && !nested.ok()) status_ = nested;
+  }
+
+  void Fail(const char* key, const std::string& what) {
+    if (status_.ok()) {
+      status_ = InvalidArgumentError("manifest field '" + FieldPath(key) + "' " + what);
+    }
+  }
+
+ private:
+  const json* Find(const char* key) {
+    auto it = object_.find(key);
+    if (it == object_.end()) {
+      Fail(key, "is missing");
+      return nullptr;
+    }
+    return &*it;
+  }
+
+  const json& object_;
+  std::string path_;
+  Status status_;
+};
+
+constexpr int kMaxDim = 1 << 16;
+
+ModuleFile ReadModuleFile(FieldReader& parent, const json& object, const char* key) {
+  FieldReader reader(object, parent.FieldPath(key));
+  ModuleFile file;
+  file.path = reader.String("path");
+  file.sha256 = reader.String("sha256");
+  if (reader.status().ok() && file.sha256.size() != 64) {
+    reader.Fail("sha256", "must be 64 hex digits");
+  }
+  parent.Adopt(reader.status());
+  return file;
+}
+
+QuantileStats ReadStats(FieldReader& parent, const json& object, const char* key, size_t dims) {
+  FieldReader reader(object, parent.FieldPath(key));
+  QuantileStats stats;
+  stats.q01 = reader.Floats("q01", dims);
+  stats.q99 = reader.Floats("q99", dims);
+  for (size_t i = 0; reader.status().ok() && i < stats.q01.size(); ++i) {
+    if (!(stats.q99[i] >= stats.q01[i])) {
+      reader.Fail("q99", "must be >= q01 in every dim (dim " + std::to_string(i) + ")");
+    }
+  }
+  parent.Adopt(reader.status());
+  return stats;
+}
+
+Status CheckActionDims(const BundleManifest& m) {
+  if (m.real_action_dim > m.action_dim) {
+    return InvalidArgumentError("manifest field 'real_action_dim' (" +
+                                std::to_string(m.real_action_dim) +
+                                ") exceeds 'action_dim' (" + std::to_string(m.action_dim) + ")");
+  }
+  if (m.default_execute_steps > m.horizon) {
+    return InvalidArgumentError("manifest field 'default_execute_steps' exceeds 'horizon'");
+  }
+  return Status::Ok();
+}
+
+Status CheckDimGroups(const BundleManifest& m) {
+  for (const auto& [group, dims] : m.dim_groups) {
+    for (int d : dims) {
+      if (d < 0 || d >= m.real_action_dim) {
+        return InvalidArgumentError("manifest field 'dim_groups." + group + "' lists dim " +
+                                    std::to_string(d) + ", outside the real action dims [0, " +
+                                    std::to_string(m.real_action_dim) + ")");
+      }
+    }
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+Result<BundleManifest> ParseBundleManifest(const std::string& json_text) {
+  json root;
+  try {
+    root = json::parse(json_text);
+  } catch (const json::exception& e) {
+    return InvalidArgumentError(std::string("manifest.json is not valid JSON: ") + e.what());
+  }
+  if (!root.is_object()) return InvalidArgumentError("manifest.json must hold a JSON object");
+
+  // The version decides how everything else is read, so it is checked on its own first.
+  auto version = root.find("format_version");
+  if (version == root.end()) return InvalidArgumentError("manifest field 'format_version' is missing");
+  if (!version->is_number_integer() || version->get<int64_t>() != kSupportedManifestVersion) {
+    return InvalidArgumentError("manifest field 'format_version' is " + version->dump() +
+                                "; this server reads version " +
+                                std::to_string(kSupportedManifestVersion));
+  }
+
+  BundleManifest m;
+  FieldReader r(root, "");
+  m.format_version = kSupportedManifestVersion;
+  m.name = r.String("name");
+  m.config = r.String("config");
+  m.seed = r.Int64("seed");
+  m.dtype = r.String("dtype", {"float32"});
+  if (const json* counts = r.Object("param_count")) {
+    FieldReader c(*counts, "param_count");
+    m.prefix_params = c.Int64("prefix");
+    m.expert_params = c.Int64("expert");
+    if (!c.status().ok()) return c.status();
+  }
+  m.horizon = r.Int("horizon", 1, 4096);
+  m.action_dim = r.Int("action_dim", 1, kMaxDim);
+  m.real_action_dim = r.Int("real_action_dim", 1, kMaxDim);
+  m.default_num_steps = r.Int("default_num_steps", 1, 1000);
+  m.default_execute_steps = r.Int("default_execute_steps", 1, 4096);
+  if (const json* groups = r.Object("dim_groups")) {
+    for (const auto& [group, dims] : groups->items()) {
+      if (!dims.is_array()) {
+        return InvalidArgumentError("manifest field 'dim_groups." + group + "' must be an array");
+      }
+      std::vector<int>& out = m.dim_groups[group];
+      for (const auto& d : dims) {
+        if (!d.is_number_integer()) {
+          return InvalidArgumentError("manifest field 'dim_groups." + group +
+                                      "' must hold integers, got " + d.dump());
+        }
+        out.push_back(d.get<int>());
+      }
+    }
+  }
+  m.cameras = r.Strings("cameras");
+  m.image_size = r.Int("image_size", 1, kMaxDim);
+  m.max_tokens = r.Int("max_tokens", 1, kMaxDim);
+  m.state_dim = r.Int("state_dim", 0, kMaxDim);
+  m.state_input = r.String("state_input", {"discrete_in_prompt", "none"});
+  m.num_layers = r.Int("num_layers", 1, 1024);
+  m.num_kv_heads = r.Int("num_kv_heads", 1, 1);
+  m.head_dim = r.Int("head_dim", 1, kMaxDim);
+  m.prefix_len = r.Int("prefix_len", 1, 1 << 20);
+  if (const json* files = r.Object("files")) {
+    FieldReader f(*files, "files");
+    if (const json* prefix = f.Object("prefix", /*optional=*/true)) {
+      m.prefix_file = ReadModuleFile(f, *prefix, "prefix");
+    }
+    if (const json* expert = f.Object("expert")) m.expert_file = ReadModuleFile(f, *expert, "expert");
+    if (!f.status().ok()) return f.status();
+  }
+  if (!r.status().ok()) return r.status();
+  SEAM_RETURN_IF_ERROR(CheckActionDims(m));  // the stats' sizes below depend on the dims
+
+  if (const json* norm = r.Object("normalization")) {
+    FieldReader n(*norm, "normalization");
+    m.normalization_mode = n.String("mode", {"quantile"});
+    if (const json* state = n.Object("state")) {
+      m.state_stats = ReadStats(n, *state, "state", static_cast<size_t>(m.state_dim));
+    }
+    if (const json* actions = n.Object("actions")) {
+      m.action_stats = ReadStats(n, *actions, "actions", static_cast<size_t>(m.real_action_dim));
+    }
+    if (!n.status().ok()) return n.status();
+  }
+  if (!r.status().ok()) return r.status();
+  SEAM_RETURN_IF_ERROR(CheckDimGroups(m));
+  return m;
+}
+
+Result<BundleManifest> ReadBundleManifest(const std::string& bundle_dir) {
+  const std::string path = bundle_dir + "/manifest.json";
+  std::ifstream in(path);
+  if (!in) return NotFoundError("no manifest.json in bundle directory '" + bundle_dir + "'");
+  std::stringstream text;
+  text << in.rdbuf();
+  Result<BundleManifest> parsed = ParseBundleManifest(text.str());
+  if (!parsed.ok()) return parsed.status().WithContext(path);
+  return parsed;
+}
+
+}  // namespace seam

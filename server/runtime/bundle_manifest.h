@@ -1,0 +1,80 @@
+// BundleManifest: the parsed, validated manifest.json of a model bundle (format 1).
+//
+// Contract
+// - model_export/BUNDLE_FORMAT.md is the specification; this is its C++ mirror.
+// - ParseBundleManifest checks every field's presence, type and range, and the
+//   cross-field rules (real dims within the padded width, dim groups within the real
+//   dims, normalization stats of the right length). Every error message names the
+//   field, e.g. "manifest field 'horizon' must be an integer in [1, 4096], got "ten"".
+// - No LibTorch here: the service and tools can read a manifest without loading models.
+// Thread-safety: plain value type.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "server/common/status.h"
+#include "server/guidance/vls_guidance.h"
+
+namespace seam {
+
+inline constexpr int kSupportedManifestVersion = 1;
+
+struct ModuleFile {
+  std::string path;    // relative to the bundle directory
+  std::string sha256;  // lower-case hex
+};
+
+// Quantile normalization stats, one entry per dim: x_norm = (x − q01)/(q99 − q01 + 1e-6)·2 − 1.
+struct QuantileStats {
+  std::vector<float> q01;
+  std::vector<float> q99;
+};
+
+struct BundleManifest {
+  int format_version = 0;
+  std::string name;
+  std::string config;
+  int64_t seed = 0;
+  std::string dtype;
+  int64_t prefix_params = 0;
+  int64_t expert_params = 0;
+
+  int horizon = 0;               // H
+  int action_dim = 0;            // D, padded
+  int real_action_dim = 0;       // the robot's dims
+  int default_num_steps = 0;     // N
+  int default_execute_steps = 0; // K
+  std::map<std::string, std::vector<int>> dim_groups;
+
+  std::vector<std::string> cameras;
+  int image_size = 0;
+  int max_tokens = 0;
+  int state_dim = 0;
+  std::string state_input;  // "discrete_in_prompt" or "none"
+
+  int num_layers = 0;
+  int num_kv_heads = 0;
+  int head_dim = 0;
+  int prefix_len = 0;  // P
+
+  std::optional<ModuleFile> prefix_file;  // absent in expert-only bundles
+  ModuleFile expert_file;
+
+  std::string normalization_mode;  // "quantile"
+  QuantileStats state_stats;
+  QuantileStats action_stats;
+
+  ChunkGeometry geometry() const { return {horizon, action_dim, real_action_dim}; }
+};
+
+// `json_text` is the content of manifest.json.
+Result<BundleManifest> ParseBundleManifest(const std::string& json_text);
+
+// Reads and parses `<bundle_dir>/manifest.json`.
+Result<BundleManifest> ReadBundleManifest(const std::string& bundle_dir);
+
+}  // namespace seam

@@ -1,0 +1,122 @@
+#include "server/runtime/bundle_manifest.h"
+
+#include <functional>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+namespace seam {
+namespace {
+
+using nlohmann::json;
+
+json ValidManifest() {
+  const std::string sha(64, 'a');
+  return json{
+      {"format_version", 1},
+      {"name", "pi05-tiny"},
+      {"config", "tiny"},
+      {"seed", 0},
+      {"dtype", "float32"},
+      {"param_count", {{"prefix", 1000}, {"expert", 500}}},
+      {"horizon", 50},
+      {"action_dim", 32},
+      {"real_action_dim", 7},
+      {"default_num_steps", 10},
+      {"default_execute_steps", 10},
+      {"dim_groups", {{"position", {0, 1, 2}}, {"gripper", {6}}}},
+      {"cameras", {"base_0_rgb", "left_wrist_0_rgb", "right_wrist_0_rgb"}},
+      {"image_size", 56},
+      {"max_tokens", 16},
+      {"state_dim", 8},
+      {"state_input", "discrete_in_prompt"},
+      {"num_layers", 2},
+      {"num_kv_heads", 1},
+      {"head_dim", 16},
+      {"prefix_len", 64},
+      {"files", {{"prefix", {{"path", "prefix.pt"}, {"sha256", sha}}},
+                 {"expert", {{"path", "expert.pt"}, {"sha256", sha}}}}},
+      {"normalization",
+       {{"mode", "quantile"},
+        {"state", {{"q01", std::vector<float>(8, -1.f)}, {"q99", std::vector<float>(8, 1.f)}}},
+        {"actions", {{"q01", std::vector<float>(7, -1.f)}, {"q99", std::vector<float>(7, 1.f)}}}}},
+  };
+}
+
+TEST(BundleManifestTest, ParsesAValidManifest) {
+  auto m = ParseBundleManifest(ValidManifest().dump());
+  ASSERT_TRUE(m.ok()) << m.status().ToString();
+  EXPECT_EQ(m->horizon, 50);
+  EXPECT_EQ(m->real_action_dim, 7);
+  EXPECT_EQ(m->cameras.size(), 3u);
+  EXPECT_EQ(m->dim_groups.at("position"), (std::vector<int>{0, 1, 2}));
+  ASSERT_TRUE(m->prefix_file.has_value());
+  EXPECT_EQ(m->expert_file.path, "expert.pt");
+  EXPECT_EQ(m->action_stats.q99.size(), 7u);
+  EXPECT_EQ(m->geometry().action_dim, 32);
+}
+
+TEST(BundleManifestTest, ExpertOnlyBundleHasNoPrefixFile) {
+  json j = ValidManifest();
+  j["files"]["prefix"] = nullptr;
+  auto m = ParseBundleManifest(j.dump());
+  ASSERT_TRUE(m.ok()) << m.status().ToString();
+  EXPECT_FALSE(m->prefix_file.has_value());
+}
+
+struct BrokenCase {
+  const char* name;
+  std::function<void(json&)> edit;
+  const char* expected;  // substring of the error
+};
+
+class BundleManifestRejectsTest : public ::testing::TestWithParam<BrokenCase> {};
+
+TEST_P(BundleManifestRejectsTest, NamesTheField) {
+  json j = ValidManifest();
+  GetParam().edit(j);
+  auto m = ParseBundleManifest(j.dump());
+  ASSERT_FALSE(m.ok());
+  EXPECT_EQ(m.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(m.status().message().find(GetParam().expected), std::string::npos) << m.status().message();
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Fields, BundleManifestRejectsTest,
+    ::testing::Values(
+        BrokenCase{"UnknownVersion", [](json& j) { j["format_version"] = 7; }, "'format_version' is 7"},
+        BrokenCase{"MissingVersion", [](json& j) { j.erase("format_version"); }, "'format_version' is missing"},
+        BrokenCase{"MissingHorizon", [](json& j) { j.erase("horizon"); }, "'horizon' is missing"},
+        BrokenCase{"HorizonNotInt", [](json& j) { j["horizon"] = "ten"; }, "'horizon' must be an integer"},
+        BrokenCase{"ZeroActionDim", [](json& j) { j["action_dim"] = 0; }, "'action_dim'"},
+        BrokenCase{"RealDimsTooWide", [](json& j) { j["real_action_dim"] = 40; }, "'real_action_dim' (40) exceeds"},
+        BrokenCase{"WrongDtype", [](json& j) { j["dtype"] = "float16"; }, "'dtype' must be one of"},
+        BrokenCase{"BadStateInput", [](json& j) { j["state_input"] = "token"; }, "'state_input'"},
+        BrokenCase{"TwoKvHeads", [](json& j) { j["num_kv_heads"] = 2; }, "'num_kv_heads'"},
+        BrokenCase{"NoCameras", [](json& j) { j["cameras"] = json::array(); }, "'cameras'"},
+        BrokenCase{"MissingExpertFile", [](json& j) { j["files"].erase("expert"); }, "'files.expert' is missing"},
+        BrokenCase{"ShortChecksum", [](json& j) { j["files"]["expert"]["sha256"] = "abc"; }, "'files.expert.sha256'"},
+        BrokenCase{"DimGroupOutOfRange", [](json& j) { j["dim_groups"]["gripper"] = {9}; }, "'dim_groups.gripper'"},
+        BrokenCase{"ActionStatsWrongLength", [](json& j) { j["normalization"]["actions"]["q01"] = {1, 2}; },
+                   "'normalization.actions.q01'"},
+        BrokenCase{"QuantilesInverted", [](json& j) { j["normalization"]["state"]["q99"][3] = -5; },
+                   "'normalization.state.q99'"},
+        BrokenCase{"UnknownNormalization", [](json& j) { j["normalization"]["mode"] = "zscore"; },
+                   "'normalization.mode'"},
+        BrokenCase{"ExecutePastHorizon", [](json& j) { j["default_execute_steps"] = 60; }, "'default_execute_steps'"}),
+    [](const auto& p) { return std::string(p.param.name); });
+
+TEST(BundleManifestTest, RejectsInvalidJson) {
+  auto m = ParseBundleManifest("{ not json");
+  ASSERT_FALSE(m.ok());
+  EXPECT_NE(m.status().message().find("not valid JSON"), std::string::npos);
+}
+
+TEST(BundleManifestTest, MissingDirectoryIsNotFound) {
+  auto m = ReadBundleManifest("/nonexistent/bundle");
+  EXPECT_EQ(m.status().code(), StatusCode::kNotFound);
+  EXPECT_NE(m.status().message().find("/nonexistent/bundle"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace seam

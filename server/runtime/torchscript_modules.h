@@ -1,0 +1,88 @@
+// TorchScript implementations of the runtime's model interfaces: prefix.pt and expert.pt.
+//
+// Contract
+// - Load() reads a TorchScript file onto a device, in eval mode. A file that is missing,
+//   corrupt or not TorchScript gives NOT_FOUND / DATA_LOSS naming the file.
+// - IntAttribute() reads the int attributes the exporter stamps on each module
+//   (num_layers, head_dim, ...), so the bundle loader can check them against the manifest.
+// - Every forward call is wrapped by GuardTorch: a module that throws returns INTERNAL
+//   with the module's own message, and its output is checked for type, dtype and shape.
+// Thread-safety: after Load, Velocity / Encode are safe to call concurrently (TorchScript
+// modules support concurrent inference; no member is written after Load).
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include <torch/script.h>
+
+#include "server/runtime/action_expert.h"
+#include "server/runtime/prefix_encoder.h"
+
+namespace seam {
+
+// Shared loading and attribute access for one TorchScript file.
+class TorchScriptModule {
+ public:
+  static Result<TorchScriptModule> Load(const std::string& path, c10::Device device);
+
+  // INVALID_ARGUMENT naming the file if the attribute is absent or not an int.
+  Result<int64_t> IntAttribute(const std::string& name) const;
+
+  const std::string& path() const { return path_; }
+  const std::string& file_name() const { return file_name_; }
+  c10::Device device() const { return device_; }
+  Result<c10::IValue> Forward(std::vector<c10::IValue> inputs) const;
+
+ private:
+  TorchScriptModule(torch::jit::Module module, std::string path, c10::Device device);
+
+  // forward() is logically const; TorchScript's API is not const-qualified.
+  mutable torch::jit::Module module_;
+  std::string path_;
+  std::string file_name_;
+  c10::Device device_;
+};
+
+class TorchScriptActionExpert final : public ActionExpert {
+ public:
+  TorchScriptActionExpert(TorchScriptModule module, ExpertShape shape)
+      : module_(std::move(module)), shape_(shape) {}
+
+  ExpertShape shape() const override { return shape_; }
+  c10::Device device() const override { return module_.device(); }
+  Result<at::Tensor> Velocity(const at::Tensor& x_t, const at::Tensor& t,
+                              const PrefixCache& prefix) const override;
+
+  const TorchScriptModule& module() const { return module_; }
+
+ private:
+  TorchScriptModule module_;
+  ExpertShape shape_;
+};
+
+struct PrefixShape {
+  int num_layers = 0;
+  int prefix_len = 0;
+  int head_dim = 0;
+};
+
+class TorchScriptPrefixEncoder final : public PrefixEncoder {
+ public:
+  TorchScriptPrefixEncoder(TorchScriptModule module, PrefixShape shape)
+      : module_(std::move(module)), shape_(shape) {}
+
+  c10::Device device() const override { return module_.device(); }
+  Result<PrefixCache> Encode(const ObservationBatch& observation) const override;
+
+  const TorchScriptModule& module() const { return module_; }
+
+ private:
+  TorchScriptModule module_;
+  PrefixShape shape_;
+};
+
+// "[1, 50, 32]" for messages.
+std::string ShapeString(const at::Tensor& tensor);
+
+}  // namespace seam

@@ -1,0 +1,24 @@
+# Test support shared by unit tests (beside their sources) and the integration tests here.
+add_library(seam_test_support INTERFACE)
+target_include_directories(seam_test_support INTERFACE ${PROJECT_SOURCE_DIR})
+target_link_libraries(seam_test_support INTERFACE seam_runtime torch)
+
+# The tiny bundle, its fault-injected variants and the Python parity fixture are exported
+# by model_export at test time (a CTest fixture), never committed.
+set(SEAM_TEST_DATA_DIR ${CMAKE_BINARY_DIR}/test_data)
+add_test(NAME export_test_bundles
+         COMMAND ${PROJECT_SOURCE_DIR}/scripts/make_test_bundles.sh ${SEAM_TEST_DATA_DIR})
+set_tests_properties(export_test_bundles PROPERTIES
+                     FIXTURES_SETUP test_bundles TIMEOUT 600
+                     ENVIRONMENT "SEAM_PYTHON=${SEAM_PYTHON}")
+
+add_executable(seam_integration_test
+  integration/bundle_loading_test.cc
+  integration/parity_test.cc)
+seam_target_defaults(seam_integration_test)
+target_link_libraries(seam_integration_test PRIVATE seam_runtime seam_test_support
+                      nlohmann_json::nlohmann_json GTest::gtest_main)
+target_compile_definitions(seam_integration_test PRIVATE
+                           SEAM_TEST_DATA_DIR="${SEAM_TEST_DATA_DIR}")
+gtest_discover_tests(seam_integration_test DISCOVERY_TIMEOUT 60
+                     PROPERTIES FIXTURES_REQUIRED test_bundles TIMEOUT 300)

@@ -1,0 +1,130 @@
+// Loading real exported bundles, and refusing corrupt or mismatched ones with a clear
+// message instead of a crash.
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <torch/torch.h>
+
+#include "server/runtime/file_checksum.h"
+#include "server/runtime/model_bundle.h"
+#include "tests/integration/test_data.h"
+
+namespace seam {
+namespace {
+
+using testing::ScratchBundle;
+using testing::TestDataPath;
+
+// Rewrites manifest.json through `edit` (checksums of the modules stay valid).
+template <typename Edit>
+void EditManifest(const ScratchBundle& bundle, Edit edit) {
+  nlohmann::json j = nlohmann::json::parse(bundle.Read("manifest.json"));
+  edit(j);
+  bundle.Write("manifest.json", j.dump(2));
+}
+
+// Replaces a module file and updates its checksum, so the load reaches the module itself.
+void ReplaceModule(const ScratchBundle& bundle, const std::string& file, const std::string& bytes) {
+  bundle.Write(file, bytes);
+  auto sha = Sha256OfFile(bundle.file(file));
+  ASSERT_TRUE(sha.ok());
+  EditManifest(bundle, [&](nlohmann::json& j) {
+    for (auto& [part, entry] : j["files"].items()) {
+      if (!entry.is_null() && entry["path"] == file) entry["sha256"] = *sha;
+    }
+  });
+}
+
+Status LoadStatus(const std::string& dir, BundleLoadOptions options = {}) {
+  auto loaded = ModelBundle::Load(dir, options);
+  return loaded.ok() ? Status::Ok() : loaded.status();
+}
+
+void ExpectError(const Status& status, StatusCode code, const std::string& fragment) {
+  EXPECT_EQ(status.code(), code) << status.ToString();
+  EXPECT_NE(status.message().find(fragment), std::string::npos) << status.ToString();
+}
+
+TEST(BundleLoadingTest, LoadsTinyBundleAndEncodesAnObservation) {
+  auto bundle = ModelBundle::Load(TestDataPath("tiny"));
+  ASSERT_TRUE(bundle.ok()) << bundle.status().ToString();
+  const BundleManifest& m = (*bundle)->manifest();
+  EXPECT_EQ(m.config, "tiny");
+  ASSERT_NE((*bundle)->prefix_encoder(), nullptr);
+  auto cache = (*bundle)->prefix_encoder()->Encode((*bundle)->ZeroObservation(2));
+  ASSERT_TRUE(cache.ok()) << cache.status().ToString();
+  EXPECT_EQ(cache->keys.sizes(), (std::vector<int64_t>{m.num_layers, 2, m.prefix_len, m.head_dim}));
+}
+
+TEST(BundleLoadingTest, MissingDirectoryOrManifestIsNotFound) {
+  ExpectError(LoadStatus("/nonexistent/seam_bundle"), StatusCode::kNotFound, "manifest.json");
+}
+
+TEST(BundleLoadingTest, MissingModuleFileIsNotFound) {
+  ScratchBundle bundle("tiny", "missing_expert");
+  std::filesystem::remove(bundle.file("expert.pt"));
+  ExpectError(LoadStatus(bundle.path()), StatusCode::kNotFound, "expert.pt");
+}
+
+TEST(BundleLoadingTest, FlippedByteFailsTheChecksum) {
+  ScratchBundle bundle("tiny", "flipped");
+  std::string bytes = bundle.Read("expert.pt");
+  bytes[bytes.size() / 2] ^= 0x5A;
+  bundle.Write("expert.pt", bytes);
+  ExpectError(LoadStatus(bundle.path()), StatusCode::kDataLoss, "files.expert.sha256");
+}
+
+TEST(BundleLoadingTest, GarbageModuleWithValidChecksumIsDataLoss) {
+  ScratchBundle bundle("tiny", "garbage");
+  ReplaceModule(bundle, "expert.pt", "this is not a TorchScript archive");
+  ExpectError(LoadStatus(bundle.path()), StatusCode::kDataLoss, "cannot load TorchScript module");
+}
+
+TEST(BundleLoadingTest, ManifestDisagreeingWithModuleNamesTheField) {
+  ScratchBundle bundle("tiny", "horizon");
+  EditManifest(bundle, [](nlohmann::json& j) { j["horizon"] = 40; });
+  ExpectError(LoadStatus(bundle.path()), StatusCode::kInvalidArgument,
+              "manifest field 'horizon' is 40 but expert.pt says horizon = 50");
+}
+
+TEST(BundleLoadingTest, PrefixLengthMismatchIsRefused) {
+  ScratchBundle bundle("tiny", "prefix_len");
+  EditManifest(bundle, [](nlohmann::json& j) { j["prefix_len"] = j["prefix_len"].get<int>() + 1; });
+  ExpectError(LoadStatus(bundle.path()), StatusCode::kInvalidArgument, "manifest field 'prefix_len'");
+}
+
+TEST(BundleLoadingTest, UnknownManifestVersionIsRefused) {
+  ScratchBundle bundle("tiny", "version");
+  EditManifest(bundle, [](nlohmann::json& j) { j["format_version"] = 2; });
+  ExpectError(LoadStatus(bundle.path()), StatusCode::kInvalidArgument, "'format_version' is 2");
+}
+
+TEST(BundleLoadingTest, ModuleThatThrowsGivesItsMessage) {
+  ExpectError(LoadStatus(TestDataPath("tiny_fault_raise")), StatusCode::kInternal, "injected fault");
+}
+
+TEST(BundleLoadingTest, ModuleWithWrongOutputShapeIsRefused) {
+  ExpectError(LoadStatus(TestDataPath("tiny_fault_shape")), StatusCode::kInternal,
+              "returned velocity of shape [1, 49, 32]");
+}
+
+TEST(BundleLoadingTest, ExpertOnlyBundleNeedsOptIn) {
+  ExpectError(LoadStatus(TestDataPath("tiny_expert_only")), StatusCode::kFailedPrecondition, "files.prefix");
+  BundleLoadOptions options;
+  options.require_prefix = false;
+  auto bundle = ModelBundle::Load(TestDataPath("tiny_expert_only"), options);
+  ASSERT_TRUE(bundle.ok()) << bundle.status().ToString();
+  EXPECT_EQ((*bundle)->prefix_encoder(), nullptr);
+}
+
+TEST(BundleLoadingTest, UnavailableDeviceIsRefused) {
+  BundleLoadOptions options;
+  options.device = "tpu";
+  ExpectError(LoadStatus(TestDataPath("tiny"), options), StatusCode::kInvalidArgument, "device 'tpu'");
+  if (!torch::cuda::is_available()) {
+    options.device = "cuda";
+    ExpectError(LoadStatus(TestDataPath("tiny"), options), StatusCode::kFailedPrecondition, "no CUDA");
+  }
+}
+
+}  // namespace
+}  // namespace seam
