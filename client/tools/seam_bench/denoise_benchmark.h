@@ -1,0 +1,73 @@
+// The cached-prefix denoising-loop benchmark, with the seed paper's timing columns.
+//
+// Contract
+// - Times one N-step chunk per method on the same expert and the same K/V cache, methods
+//   interleaved round by round (the order rotates every round) so drift and thermal
+//   effects hit every method alike. Warm-up rounds are discarded; figures are medians.
+// - Columns (per method): Chunk = median ms per N-step chunk; Step = Chunk / N;
+//   Extra = (Chunk − Chunk_baseline) / N; D-Cost = Chunk / Chunk_baseline. Because Extra
+//   is a difference of two noisy medians, the in-loop guidance cost is also measured
+//   directly (guidance_us_per_step, clocked around the guidance calls only).
+// - A "raw expert" row times N bare expert calls, to show what the C++ host loop adds:
+//   host_loop_overhead_pct = Chunk_baseline / Chunk_raw − 1.
+// - "baseline" is always measured (it is every ratio's denominator).
+// - SEAM's tail comes from a baseline chunk sampled before timing (rows K..H, real dims),
+//   so guidance works on realistic values; its guidance objects are built inside the
+//   timed region, as a request would.
+// Thread-safety: runs on the calling thread; the expert must not be shared with a
+// concurrent user while it runs (that would corrupt the timings, not the results).
+#pragma once
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "server/common/status.h"
+#include "server/guidance/vls_guidance.h"
+#include "server/runtime/action_expert.h"
+
+namespace seam {
+
+struct DenoiseBenchmarkOptions {
+  std::vector<std::string> methods = {"baseline", "seam"};
+  int num_steps = 10;      // N
+  int batch = 1;           // rows per chunk query
+  int warmup = 2;          // discarded rounds
+  int repeats = 10;        // measured rounds
+  int execute_steps = 10;  // K: the tail is rows K..H of the previous chunk
+  VlsOptions vls;          // λ, M, dims for "seam"
+  uint64_t seed = 0;
+};
+
+struct MethodTiming {
+  std::string name;
+  double ms_per_chunk = 0;          // median
+  double ms_per_step = 0;
+  double extra_ms_per_step = 0;
+  double d_cost = 0;
+  double guidance_us_per_step = 0;  // median, measured inside the loop
+  double expert_ms_per_chunk = 0;   // median sum of expert calls inside the loop
+  std::vector<double> chunk_ms;     // every measured round, in order
+};
+
+struct DenoiseBenchmarkReport {
+  std::vector<MethodTiming> methods;  // in the order requested, baseline first
+  double raw_expert_ms_per_chunk = 0;
+  double host_loop_overhead_pct = 0;
+  DenoiseBenchmarkOptions options;
+};
+
+// The method names this build can benchmark.
+const std::vector<std::string>& SupportedDenoiseMethods();
+
+using ProgressCallback = std::function<void(int done, int total, const std::string& note)>;
+
+Result<DenoiseBenchmarkReport> RunDenoiseBenchmark(const ActionExpert& expert,
+                                                   const PrefixCache& prefix,
+                                                   const ChunkGeometry& geometry,
+                                                   const DenoiseBenchmarkOptions& options,
+                                                   const ProgressCallback& progress = nullptr);
+
+double Median(std::vector<double> values);
+
+}  // namespace seam

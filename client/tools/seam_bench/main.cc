@@ -1,0 +1,189 @@
+// seam-bench: SEAM Server's benchmarks.
+//   seam-bench denoise --model DIR --methods baseline,seam --json FILE
+// times the cached-prefix denoising loop with the seed paper's columns (Extra, Step,
+// Chunk, D-Cost). `scripts/bench_report.py` turns the JSON into Markdown and a plot.
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+#include <spdlog/spdlog.h>
+
+#include "client/tools/common/machine_info.h"
+#include "client/tools/common/progress.h"
+#include "client/tools/seam_bench/denoise_benchmark.h"
+#include "server/runtime/model_bundle.h"
+#include "server/runtime/thread_config.h"
+
+namespace seam {
+namespace {
+
+struct DenoiseFlags {
+  std::string model;
+  std::string methods = "baseline,seam";
+  std::string json_path;
+  std::string device = "cpu";
+  std::string dims = "all";
+  int steps = 0;  // 0 = manifest default
+  int execute_steps = 0;
+  bool skip_prefix = false;
+  bool no_verify = false;
+  ThreadSettings threads;
+  DenoiseBenchmarkOptions bench;
+};
+
+std::vector<std::string> SplitCommas(const std::string& text) {
+  std::vector<std::string> out;
+  std::stringstream in(text);
+  std::string item;
+  while (std::getline(in, item, ',')) {
+    if (!item.empty()) out.push_back(item);
+  }
+  return out;
+}
+
+// "all", a dim group from the manifest ("position"), or explicit indices "0,1,2".
+Result<std::vector<int>> ResolveDims(const std::string& spec, const BundleManifest& m) {
+  if (spec == "all") return std::vector<int>{};
+  auto group = m.dim_groups.find(spec);
+  if (group != m.dim_groups.end()) return group->second;
+  std::vector<int> dims;
+  for (const auto& part : SplitCommas(spec)) {
+    try {
+      dims.push_back(std::stoi(part));
+    } catch (...) {
+      return InvalidArgumentError("--dims '" + spec + "' is neither 'all', a dim group of the manifest, nor a list of indices");
+    }
+  }
+  return dims;
+}
+
+nlohmann::json ReportJson(const DenoiseBenchmarkReport& report, const ModelBundle& bundle,
+                          const DenoiseFlags& flags, const AppliedThreadSettings& threads) {
+  const BundleManifest& m = bundle.manifest();
+  const MachineInfo machine = ReadMachineInfo();
+  nlohmann::json methods = nlohmann::json::object();
+  for (const auto& t : report.methods) {
+    methods[t.name] = {
+        {"extra_ms_per_step", t.extra_ms_per_step}, {"ms_per_step", t.ms_per_step},
+        {"ms_per_chunk", t.ms_per_chunk},           {"d_cost", t.d_cost},
+        {"guidance_us_per_step", t.guidance_us_per_step},
+        {"expert_ms_per_chunk", t.expert_ms_per_chunk}, {"chunk_ms_samples", t.chunk_ms},
+    };
+  }
+  const auto& o = report.options;
+  return {
+      {"benchmark", "denoise"},
+      {"model", {{"dir", bundle.directory()}, {"name", m.name}, {"config", m.config},
+                 {"expert_params", m.expert_params}, {"horizon", m.horizon}, {"action_dim", m.action_dim},
+                 {"prefix_len", m.prefix_len}, {"num_layers", m.num_layers}}},
+      {"machine", {{"cpu", machine.cpu_model}, {"hardware_threads", machine.hardware_threads},
+                   {"device", flags.device}, {"threads", threads.ToString()}}},
+      {"num_steps", o.num_steps}, {"batch", o.batch}, {"warmup", o.warmup}, {"repeats", o.repeats},
+      {"execute_steps", o.execute_steps},
+      {"guidance", {{"lambda", o.vls.lambda}, {"window", o.vls.window}, {"dims", flags.dims}}},
+      {"prefix", flags.skip_prefix || !bundle.prefix_encoder() ? "synthetic K/V cache" : "prefix.pt on a zero observation"},
+      {"raw_expert_ms_per_chunk", report.raw_expert_ms_per_chunk},
+      {"host_loop_overhead_pct", report.host_loop_overhead_pct},
+      {"methods", methods},
+  };
+}
+
+void PrintTable(const DenoiseBenchmarkReport& report) {
+  std::printf("\n%-10s %12s %10s %11s %8s %14s\n", "method", "Extra ms/st", "Step ms", "Chunk ms",
+              "D-Cost", "guidance us/st");
+  for (const auto& t : report.methods) {
+    std::printf("%-10s %12.4f %10.3f %11.2f %7.4fx %14.2f\n", t.name.c_str(), t.extra_ms_per_step,
+                t.ms_per_step, t.ms_per_chunk, t.d_cost, t.guidance_us_per_step);
+  }
+  std::printf("raw expert calls: %.2f ms per chunk; host loop overhead %.2f%%\n",
+              report.raw_expert_ms_per_chunk, report.host_loop_overhead_pct);
+}
+
+int RunDenoise(DenoiseFlags& flags) {
+  const AppliedThreadSettings threads = ApplyThreadSettings(flags.threads);
+  spdlog::info("threads: {}", threads.ToString());
+  BundleLoadOptions load;
+  load.device = flags.device;
+  load.verify_checksums = !flags.no_verify;
+  load.require_prefix = false;
+  auto bundle = ModelBundle::Load(flags.model, load);
+  if (!bundle.ok()) {
+    spdlog::error("{}", bundle.status().ToString());
+    return 2;
+  }
+  const BundleManifest& m = (*bundle)->manifest();
+  auto dims = ResolveDims(flags.dims, m);
+  if (!dims.ok()) {
+    spdlog::error("{}", dims.status().ToString());
+    return 2;
+  }
+  DenoiseBenchmarkOptions& o = flags.bench;
+  o.methods = SplitCommas(flags.methods);
+  o.vls.dims = *dims;
+  o.num_steps = flags.steps > 0 ? flags.steps : m.default_num_steps;
+  o.execute_steps = flags.execute_steps > 0 ? flags.execute_steps : m.default_execute_steps;
+
+  PrefixCache cache = (*bundle)->SyntheticPrefixCache(o.batch, o.seed);
+  if ((*bundle)->prefix_encoder() && !flags.skip_prefix) {
+    auto encoded = (*bundle)->prefix_encoder()->Encode((*bundle)->ZeroObservation(o.batch));
+    if (!encoded.ok()) {
+      spdlog::error("{}", encoded.status().ToString());
+      return 1;
+    }
+    cache = *encoded;
+  }
+  spdlog::info("model {} ({}), N={}, batch={}, {} warm-up + {} measured rounds", m.name, m.config,
+               o.num_steps, o.batch, o.warmup, o.repeats);
+  ProgressLine progress("denoise", o.warmup + o.repeats);
+  auto report = RunDenoiseBenchmark((*bundle)->expert(), cache, m.geometry(), o,
+                                    [&](int done, int, const std::string& note) { progress.Update(done, note); });
+  progress.Finish();
+  if (!report.ok()) {
+    spdlog::error("{}", report.status().ToString());
+    return 1;
+  }
+  PrintTable(*report);
+  if (!flags.json_path.empty()) {
+    std::ofstream out(flags.json_path);
+    out << ReportJson(*report, **bundle, flags, threads).dump(2) << "\n";
+    if (!out) {
+      spdlog::error("cannot write {}", flags.json_path);
+      return 1;
+    }
+    spdlog::info("wrote {}", flags.json_path);
+  }
+  return 0;
+}
+
+}  // namespace
+}  // namespace seam
+
+int main(int argc, char** argv) {
+  CLI::App app{"seam-bench: SEAM Server benchmarks"};
+  app.require_subcommand(1);
+  seam::DenoiseFlags flags;
+  CLI::App* denoise = app.add_subcommand(
+      "denoise", "Time the cached-prefix denoising loop of each method side by side (the paper's columns)");
+  denoise->add_option("--model", flags.model, "Model bundle directory")->required()->check(CLI::ExistingDirectory);
+  denoise->add_option("--methods", flags.methods, "Comma-separated methods: baseline, seam")->capture_default_str();
+  denoise->add_option("--json", flags.json_path, "Write the figures as JSON to this file");
+  denoise->add_option("--device", flags.device, "cpu, cuda or cuda:N")->capture_default_str();
+  denoise->add_option("--steps", flags.steps, "Euler steps N (default: the manifest's)");
+  denoise->add_option("--execute-steps", flags.execute_steps, "K, actions executed per chunk (default: the manifest's)");
+  denoise->add_option("--batch", flags.bench.batch, "Rows per chunk query")->capture_default_str();
+  denoise->add_option("--warmup", flags.bench.warmup, "Discarded warm-up rounds")->capture_default_str();
+  denoise->add_option("--repeats", flags.bench.repeats, "Measured rounds (medians are reported)")->capture_default_str();
+  denoise->add_option("--lambda", flags.bench.vls.lambda, "SEAM lambda")->capture_default_str();
+  denoise->add_option("--window", flags.bench.vls.window, "SEAM window M")->capture_default_str();
+  denoise->add_option("--dims", flags.dims, "Guided dims: all, a manifest dim group, or indices 0,1,2")->capture_default_str();
+  denoise->add_option("--seed", flags.bench.seed, "Noise seed")->capture_default_str();
+  denoise->add_flag("--skip-prefix", flags.skip_prefix, "Use a synthetic K/V cache even if prefix.pt exists");
+  denoise->add_flag("--no-verify", flags.no_verify, "Skip the bundle's SHA-256 checks (faster start for huge bundles)");
+  denoise->add_option("--intra-op-threads", flags.threads.intra_op_threads, "LibTorch intra-op threads")->capture_default_str();
+  denoise->add_option("--blas-threads", flags.threads.blas_threads, "OpenBLAS threads (0 = all cores)")->capture_default_str();
+  CLI11_PARSE(app, argc, argv);
+  if (denoise->parsed()) return seam::RunDenoise(flags);
+  return 0;
+}
