@@ -78,14 +78,26 @@ void VlsGuidance::AfterEulerStep(const StepContext& ctx, const RowStep& row) con
   const float s = static_cast<float>(progress);
   const float step = static_cast<float>(lambda_ * progress);  // λ·s
   float* candidate = row.candidate;
+  // Guided dims are almost always one contiguous run (all real dims, or a group such as
+  // the position dims); that case gets a branch-free loop the compiler vectorizes.
+  const bool contiguous = dims_.back() - dims_.front() + 1 == static_cast<int>(dims_.size());
+  const int first = dims_.front();
+  const int count = static_cast<int>(dims_.size());
   for (int h = 0; h < window_; ++h) {
     float* out = candidate + static_cast<ptrdiff_t>(h) * action_dim;
     const float* prior = prior_.data() + static_cast<ptrdiff_t>(h) * real_dims;
+    if (contiguous) {
+      float* __restrict o = out + first;
+      const float* __restrict p = prior + first;
+      for (int j = 0; j < count; ++j) {
+        const float x = o[j];
+        o[j] = x + step * (-2.0f * (x - s * p[j]));
+      }
+      continue;
+    }
     for (const int d : dims_) {
       const float x = out[d];
-      const float target = s * prior[d];
-      const float gradient = -2.0f * (x - target);
-      out[d] = x + step * gradient;
+      out[d] = x + step * (-2.0f * (x - s * prior[d]));
     }
   }
 }

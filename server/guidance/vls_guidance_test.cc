@@ -1,5 +1,6 @@
 #include "server/guidance/vls_guidance.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <vector>
@@ -92,6 +93,38 @@ TEST(VlsGuidanceTest, OnlyGuidedWindowAndDimsChangeAndTheRestIsBitIdentical) {
     }
   }
 }
+
+// Both code paths: a contiguous run of dims and a scattered set.
+class VlsGuidanceDimSetTest : public ::testing::TestWithParam<std::vector<int>> {};
+
+TEST_P(VlsGuidanceDimSetTest, GuidesExactlyTheListedDims) {
+  const ChunkGeometry g{3, 6, 5};
+  const std::vector<int> dims = GetParam();
+  std::vector<float> tail(2 * 5);
+  for (size_t i = 0; i < tail.size(); ++i) tail[i] = 0.25f * static_cast<float>(i);
+  auto vls = MakeVls(0.3, 3, dims, tail, 2, g);
+  std::vector<float> x(3 * 6);
+  for (size_t i = 0; i < x.size(); ++i) x[i] = 1.0f - 0.1f * static_cast<float>(i);
+  const std::vector<float> before = x;
+  vls->AfterEulerStep({5, 10, 0.5, 0.4}, Row(x, g));
+  const float s = 0.6f;
+  for (int h = 0; h < 3; ++h) {
+    for (int d = 0; d < 6; ++d) {
+      const size_t i = static_cast<size_t>(h * 6 + d);
+      const bool guided = h < 2 && std::find(dims.begin(), dims.end(), d) != dims.end();
+      if (guided) {
+        const float prior = tail[static_cast<size_t>(h * 5 + d)];
+        EXPECT_NEAR(x[i], before[i] + 0.3f * s * (-2.0f * (before[i] - s * prior)), 1e-6) << h << "," << d;
+      } else {
+        EXPECT_EQ(std::memcmp(&x[i], &before[i], sizeof(float)), 0) << h << "," << d;
+      }
+    }
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(DimSets, VlsGuidanceDimSetTest,
+                         ::testing::Values(std::vector<int>{0, 1, 2, 3, 4}, std::vector<int>{1, 2},
+                                           std::vector<int>{0, 2, 3}, std::vector<int>{4, 0}));
 
 TEST(VlsGuidanceTest, LambdaZeroLeavesCandidateBitIdentical) {
   auto vls = MakeVls(0.0, 4, {}, {9, 9}, 1);

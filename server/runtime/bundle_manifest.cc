@@ -276,6 +276,34 @@ Result<BundleManifest> ParseBundleManifest(const std::string& json_text) {
   return m;
 }
 
+Result<std::vector<int>> ResolveGuidedDims(const BundleManifest& manifest, const std::string& spec) {
+  if (spec == "all") return std::vector<int>{};
+  auto group = manifest.dim_groups.find(spec);
+  if (group != manifest.dim_groups.end()) return group->second;
+  std::vector<int> dims;
+  std::stringstream in(spec);
+  std::string part;
+  while (std::getline(in, part, ',')) {
+    size_t used = 0;
+    int value = -1;
+    try {
+      value = std::stoi(part, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used == 0 || used != part.size() || value < 0 || value >= manifest.real_action_dim) {
+      std::string groups;
+      for (const auto& [name, unused] : manifest.dim_groups) groups += ", " + name;
+      return InvalidArgumentError("guided dims '" + spec + "' must be 'all'" + groups +
+                                  ", or indices in [0, " + std::to_string(manifest.real_action_dim) +
+                                  ") separated by commas");
+    }
+    dims.push_back(value);
+  }
+  if (dims.empty()) return InvalidArgumentError("guided dims spec is empty");
+  return dims;
+}
+
 Result<BundleManifest> ReadBundleManifest(const std::string& bundle_dir) {
   const std::string path = bundle_dir + "/manifest.json";
   std::ifstream in(path);

@@ -71,6 +71,11 @@ struct BundleManifest {
   ChunkGeometry geometry() const { return {horizon, action_dim, real_action_dim}; }
 };
 
+// The guided dims a request names: "all" (every real dim, returned as an empty list, which
+// VlsOptions reads as "all"), a manifest dim group ("position"), or explicit indices
+// "0,1,2". INVALID_ARGUMENT naming the spec and the known groups otherwise.
+Result<std::vector<int>> ResolveGuidedDims(const BundleManifest& manifest, const std::string& spec);
+
 // `json_text` is the content of manifest.json.
 Result<BundleManifest> ParseBundleManifest(const std::string& json_text);
 

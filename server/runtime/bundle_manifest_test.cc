@@ -106,6 +106,20 @@ INSTANTIATE_TEST_SUITE_P(
         BrokenCase{"ExecutePastHorizon", [](json& j) { j["default_execute_steps"] = 60; }, "'default_execute_steps'"}),
     [](const auto& p) { return std::string(p.param.name); });
 
+TEST(BundleManifestTest, ResolvesGuidedDimsByGroupIndicesOrAll) {
+  auto m = ParseBundleManifest(ValidManifest().dump());
+  ASSERT_TRUE(m.ok());
+  EXPECT_EQ(*ResolveGuidedDims(*m, "all"), std::vector<int>{});
+  EXPECT_EQ(*ResolveGuidedDims(*m, "position"), (std::vector<int>{0, 1, 2}));
+  EXPECT_EQ(*ResolveGuidedDims(*m, "0,4,6"), (std::vector<int>{0, 4, 6}));
+  for (const char* bad : {"elbow", "7", "1,x", "-1", "", "2.5"}) {
+    auto r = ResolveGuidedDims(*m, bad);
+    ASSERT_FALSE(r.ok()) << bad;
+    EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
+  }
+  EXPECT_NE(ResolveGuidedDims(*m, "elbow").status().message().find("gripper, position"), std::string::npos);
+}
+
 TEST(BundleManifestTest, RejectsInvalidJson) {
   auto m = ParseBundleManifest("{ not json");
   ASSERT_FALSE(m.ok());

@@ -108,6 +108,8 @@ Result<DenoiseBenchmarkReport> RunDenoiseBenchmark(const ActionExpert& expert,
   rotation.push_back(kRawExpert);
   struct Samples {
     std::vector<double> chunk_ms, guidance_us_per_step, expert_ms;
+    std::vector<double> guidance_cost_ratio;  // loop / (loop − guidance), per round
+    std::vector<double> host_overhead_pct;    // (loop − expert − guidance) / expert, per round
   };
   std::vector<Samples> samples(rotation.size());
   const int rounds = options.warmup + options.repeats;
@@ -142,6 +144,13 @@ Result<DenoiseBenchmarkReport> RunDenoiseBenchmark(const ActionExpert& expert,
         samples[index].chunk_ms.push_back(chunk_ms);
         samples[index].guidance_us_per_step.push_back(static_cast<double>(stats.guidance_us) / options.num_steps);
         samples[index].expert_ms.push_back(static_cast<double>(stats.expert_us) / 1000.0);
+        if (method != kRawExpert && stats.expert_us > 0) {
+          const double loop = static_cast<double>(stats.loop_us);
+          const double guidance_us = static_cast<double>(stats.guidance_us);
+          const double expert_us = static_cast<double>(stats.expert_us);
+          samples[index].guidance_cost_ratio.push_back(loop / std::max(1.0, loop - guidance_us));
+          samples[index].host_overhead_pct.push_back(100.0 * (loop - expert_us - guidance_us) / expert_us);
+        }
       }
     }
     if (progress) {
@@ -151,24 +160,38 @@ Result<DenoiseBenchmarkReport> RunDenoiseBenchmark(const ActionExpert& expert,
     }
   }
 
+  // Paired statistics: each round measures every method back to back, so the ratio and
+  // difference within a round cancel the machine's slow drift; medians drop outliers.
+  const std::vector<double>& baseline_rounds = samples[0].chunk_ms;
+  auto paired = [&](const std::vector<double>& per_round, bool ratio) {
+    std::vector<double> values;
+    for (size_t r = 0; r < per_round.size(); ++r) {
+      values.push_back(ratio ? per_round[r] / baseline_rounds[r] : per_round[r] - baseline_rounds[r]);
+    }
+    return Median(values);
+  };
   DenoiseBenchmarkReport report;
   report.options = options;
-  const double baseline_chunk = Median(samples[0].chunk_ms);
   for (size_t i = 0; i < methods.size(); ++i) {
     MethodTiming t;
     t.name = methods[i];
     t.chunk_ms = samples[i].chunk_ms;
     t.ms_per_chunk = Median(samples[i].chunk_ms);
     t.ms_per_step = t.ms_per_chunk / options.num_steps;
-    t.extra_ms_per_step = (t.ms_per_chunk - baseline_chunk) / options.num_steps;
-    t.d_cost = baseline_chunk > 0 ? t.ms_per_chunk / baseline_chunk : 0.0;
+    t.extra_ms_per_step = i == 0 ? 0.0 : paired(samples[i].chunk_ms, false) / options.num_steps;
+    t.d_cost = i == 0 ? 1.0 : paired(samples[i].chunk_ms, true);
     t.guidance_us_per_step = Median(samples[i].guidance_us_per_step);
     t.expert_ms_per_chunk = Median(samples[i].expert_ms);
+    t.d_cost_in_loop = Median(samples[i].guidance_cost_ratio);
+    t.host_overhead_pct = Median(samples[i].host_overhead_pct);
     report.methods.push_back(std::move(t));
   }
   report.raw_expert_ms_per_chunk = Median(samples.back().chunk_ms);
-  report.host_loop_overhead_pct =
-      report.raw_expert_ms_per_chunk > 0 ? 100.0 * (baseline_chunk / report.raw_expert_ms_per_chunk - 1.0) : 0.0;
+  std::vector<double> overhead;
+  for (size_t r = 0; r < baseline_rounds.size(); ++r) {
+    overhead.push_back(100.0 * (baseline_rounds[r] / samples.back().chunk_ms[r] - 1.0));
+  }
+  report.host_loop_overhead_pct = Median(overhead);
   return report;
 }
 

@@ -5,11 +5,18 @@
 //   interleaved round by round (the order rotates every round) so drift and thermal
 //   effects hit every method alike. Warm-up rounds are discarded; figures are medians.
 // - Columns (per method): Chunk = median ms per N-step chunk; Step = Chunk / N;
-//   Extra = (Chunk − Chunk_baseline) / N; D-Cost = Chunk / Chunk_baseline. Because Extra
-//   is a difference of two noisy medians, the in-loop guidance cost is also measured
-//   directly (guidance_us_per_step, clocked around the guidance calls only).
+//   Extra = median over rounds of (chunk − baseline chunk of the same round) / N;
+//   D-Cost = median over rounds of chunk / baseline chunk of the same round. Pairing
+//   within a round cancels the slow drift of a shared machine, which would otherwise
+//   swamp a sub-percent difference. Because Extra is still a difference of two noisy
+//   timings, the in-loop guidance cost is also measured directly (guidance_us_per_step,
+//   clocked around the guidance calls only).
+// - Clocks inside the loop give two figures that the shared machine's noise cannot hide:
+//   d_cost_in_loop = loop time / (loop time − guidance time), the method's own cost on top
+//   of the same loop, and host_overhead_pct = (loop − expert calls − guidance) / expert
+//   calls, what the C++ loop adds around the TorchScript calls.
 // - A "raw expert" row times N bare expert calls, to show what the C++ host loop adds:
-//   host_loop_overhead_pct = Chunk_baseline / Chunk_raw − 1.
+//   host_loop_overhead_pct = median over rounds of (baseline chunk / raw chunk − 1).
 // - "baseline" is always measured (it is every ratio's denominator).
 // - SEAM's tail comes from a baseline chunk sampled before timing (rows K..H, real dims),
 //   so guidance works on realistic values; its guidance objects are built inside the
@@ -47,6 +54,8 @@ struct MethodTiming {
   double d_cost = 0;
   double guidance_us_per_step = 0;  // median, measured inside the loop
   double expert_ms_per_chunk = 0;   // median sum of expert calls inside the loop
+  double d_cost_in_loop = 1.0;      // median loop / (loop − guidance)
+  double host_overhead_pct = 0;     // median (loop − expert − guidance) / expert, in %
   std::vector<double> chunk_ms;     // every measured round, in order
 };
 

@@ -43,22 +43,6 @@ std::vector<std::string> SplitCommas(const std::string& text) {
   return out;
 }
 
-// "all", a dim group from the manifest ("position"), or explicit indices "0,1,2".
-Result<std::vector<int>> ResolveDims(const std::string& spec, const BundleManifest& m) {
-  if (spec == "all") return std::vector<int>{};
-  auto group = m.dim_groups.find(spec);
-  if (group != m.dim_groups.end()) return group->second;
-  std::vector<int> dims;
-  for (const auto& part : SplitCommas(spec)) {
-    try {
-      dims.push_back(std::stoi(part));
-    } catch (...) {
-      return InvalidArgumentError("--dims '" + spec + "' is neither 'all', a dim group of the manifest, nor a list of indices");
-    }
-  }
-  return dims;
-}
-
 nlohmann::json ReportJson(const DenoiseBenchmarkReport& report, const ModelBundle& bundle,
                           const DenoiseFlags& flags, const AppliedThreadSettings& threads) {
   const BundleManifest& m = bundle.manifest();
@@ -69,7 +53,8 @@ nlohmann::json ReportJson(const DenoiseBenchmarkReport& report, const ModelBundl
         {"extra_ms_per_step", t.extra_ms_per_step}, {"ms_per_step", t.ms_per_step},
         {"ms_per_chunk", t.ms_per_chunk},           {"d_cost", t.d_cost},
         {"guidance_us_per_step", t.guidance_us_per_step},
-        {"expert_ms_per_chunk", t.expert_ms_per_chunk}, {"chunk_ms_samples", t.chunk_ms},
+        {"expert_ms_per_chunk", t.expert_ms_per_chunk}, {"d_cost_in_loop", t.d_cost_in_loop},
+        {"host_overhead_pct", t.host_overhead_pct}, {"chunk_ms_samples", t.chunk_ms},
     };
   }
   const auto& o = report.options;
@@ -91,11 +76,12 @@ nlohmann::json ReportJson(const DenoiseBenchmarkReport& report, const ModelBundl
 }
 
 void PrintTable(const DenoiseBenchmarkReport& report) {
-  std::printf("\n%-10s %12s %10s %11s %8s %14s\n", "method", "Extra ms/st", "Step ms", "Chunk ms",
-              "D-Cost", "guidance us/st");
+  std::printf("\n%-10s %12s %10s %11s %8s %14s %13s %10s\n", "method", "Extra ms/st", "Step ms",
+              "Chunk ms", "D-Cost", "guidance us/st", "in-loop cost", "host loop");
   for (const auto& t : report.methods) {
-    std::printf("%-10s %12.4f %10.3f %11.2f %7.4fx %14.2f\n", t.name.c_str(), t.extra_ms_per_step,
-                t.ms_per_step, t.ms_per_chunk, t.d_cost, t.guidance_us_per_step);
+    std::printf("%-10s %12.4f %10.3f %11.2f %7.4fx %14.2f %12.5fx %9.3f%%\n", t.name.c_str(),
+                t.extra_ms_per_step, t.ms_per_step, t.ms_per_chunk, t.d_cost, t.guidance_us_per_step,
+                t.d_cost_in_loop, t.host_overhead_pct);
   }
   std::printf("raw expert calls: %.2f ms per chunk; host loop overhead %.2f%%\n",
               report.raw_expert_ms_per_chunk, report.host_loop_overhead_pct);
@@ -114,7 +100,7 @@ int RunDenoise(DenoiseFlags& flags) {
     return 2;
   }
   const BundleManifest& m = (*bundle)->manifest();
-  auto dims = ResolveDims(flags.dims, m);
+  auto dims = ResolveGuidedDims(m, flags.dims);
   if (!dims.ok()) {
     spdlog::error("{}", dims.status().ToString());
     return 2;

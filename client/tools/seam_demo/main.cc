@@ -30,6 +30,7 @@ struct DemoFlags {
   int episodes = 6;
   int chunks = 6;
   uint64_t seed = 0;
+  std::string dims = "all";
   VlsOptions vls;
   ThreadSettings threads;
 };
@@ -62,9 +63,17 @@ int Run(const DemoFlags& flags) {
     return 2;
   }
   const BundleManifest& m = (*bundle)->manifest();
+  auto dims = ResolveGuidedDims(m, flags.dims);
+  if (!dims.ok()) {
+    spdlog::error("{}", dims.status().ToString());
+    return 2;
+  }
+  VlsOptions vls = flags.vls;
+  vls.dims = *dims;
   const int horizon = m.horizon, k = m.default_execute_steps, real = m.real_action_dim;
-  spdlog::info("model {} ({}): H={} D={} real dims={} N={} K={}; SEAM lambda={} M={}", m.name, m.config,
-               horizon, m.action_dim, real, m.default_num_steps, k, flags.vls.lambda, flags.vls.window);
+  spdlog::info("model {} ({}): H={} D={} real dims={} N={} K={}; SEAM lambda={} M={} dims={}", m.name,
+               m.config, horizon, m.action_dim, real, m.default_num_steps, k, flags.vls.lambda, flags.vls.window,
+               flags.dims);
   EulerSampler sampler(&(*bundle)->expert());
   MethodRun runs[] = {{"baseline", false, SmoothnessAccumulator(k)}, {"seam", true, SmoothnessAccumulator(k)}};
   double prefix_ms = 0;
@@ -85,7 +94,7 @@ int Run(const DemoFlags& flags) {
         std::unique_ptr<VlsGuidance> guidance;
         if (run.guided && previous.defined()) {
           at::Tensor tail = previous.slice(0, k, horizon).slice(1, 0, real).contiguous();
-          auto created = VlsGuidance::Create(flags.vls, m.geometry(),
+          auto created = VlsGuidance::Create(vls, m.geometry(),
                                              std::vector<float>(tail.data_ptr<float>(), tail.data_ptr<float>() + tail.numel()),
                                              horizon - k);
           if (!created.ok()) {
@@ -146,6 +155,7 @@ int main(int argc, char** argv) {
   app.add_option("--seed", flags.seed, "Base seed")->capture_default_str();
   app.add_option("--lambda", flags.vls.lambda, "SEAM lambda")->capture_default_str();
   app.add_option("--window", flags.vls.window, "SEAM window M")->capture_default_str();
+  app.add_option("--dims", flags.dims, "Guided dims: all, a manifest dim group, or indices 0,1,2")->capture_default_str();
   app.add_option("--intra-op-threads", flags.threads.intra_op_threads, "LibTorch intra-op threads")->capture_default_str();
   app.add_option("--blas-threads", flags.threads.blas_threads, "OpenBLAS threads (0 = all cores)")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
