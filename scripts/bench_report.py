@@ -23,17 +23,19 @@ def denoise_markdown(results):
             f"{r['machine']['device']}, {r['machine']['threads']}"
         )
         lines.append("")
-        lines.append("| method | Extra ms/step | Step ms | Chunk ms | D-Cost | guidance µs/step |")
-        lines.append("| --- | ---: | ---: | ---: | ---: | ---: |")
+        lines.append("| method | Extra ms/step | Step ms | Chunk ms | D-Cost | guidance µs/step "
+                     "| in-loop cost | host loop |")
+        lines.append("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
         for name, t in r["methods"].items():
             lines.append(
                 f"| {name} | {t['extra_ms_per_step']:.4f} | {t['ms_per_step']:.3f} | "
-                f"{t['ms_per_chunk']:.2f} | {t['d_cost']:.4f}× | {t['guidance_us_per_step']:.2f} |"
+                f"{t['ms_per_chunk']:.2f} | {t['d_cost']:.4f}× | {t['guidance_us_per_step']:.2f} | "
+                f"{t.get('d_cost_in_loop', 1.0):.5f}× | {t.get('host_overhead_pct', 0.0):.3f} % |"
             )
         lines.append("")
         lines.append(
             f"Raw expert calls: {r['raw_expert_ms_per_chunk']:.2f} ms per chunk; "
-            f"the C++ host loop adds {r['host_loop_overhead_pct']:.2f} %."
+            f"the sampler's chunk is {r['host_loop_overhead_pct']:+.2f} % of that (median of paired rounds)."
         )
         lines.append("")
     return "\n".join(lines)
@@ -45,19 +47,24 @@ def denoise_plot(results, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(results), figsize=(4.5 * len(results), 3.6), squeeze=False)
+    fig, axes = plt.subplots(1, len(results), figsize=(4.8 * len(results), 3.8), squeeze=False)
     for ax, r in zip(axes[0], results):
         names = list(r["methods"])
-        chunk = [r["methods"][n]["ms_per_chunk"] for n in names]
-        bars = ax.bar(names, chunk, color=["#888888"] + ["#2a7ab9"] * (len(names) - 1))
-        for bar, n in zip(bars, names):
-            d = r["methods"][n]["d_cost"]
-            ax.annotate(f"{d:.3f}×", (bar.get_x() + bar.get_width() / 2, bar.get_height()),
-                        ha="center", va="bottom", fontsize=9)
-        ax.set_title(f"{r['model']['name']} ({r['machine']['device']})", fontsize=10)
-        ax.set_ylabel("ms per N-step chunk (median)")
-        ax.set_ylim(0, max(chunk) * 1.18)
-    fig.suptitle("Cached-prefix denoising loop: cost per chunk, D-Cost labelled", fontsize=11)
+        samples = [r["methods"][n]["chunk_ms_samples"] for n in names]
+        box = ax.boxplot(samples, labels=names, patch_artist=True, widths=0.5)
+        for patch, color in zip(box["boxes"], ["#bbbbbb"] + ["#7fb2dd"] * (len(names) - 1)):
+            patch.set_facecolor(color)
+        top = max(max(x) for x in samples)
+        for i, n in enumerate(names, start=1):
+            t = r["methods"][n]
+            ax.annotate(f"D-Cost {t['d_cost']:.3f}×\nin-loop {t.get('d_cost_in_loop', 1.0):.5f}×",
+                        (i, top), xytext=(0, 6), textcoords="offset points", ha="center",
+                        va="bottom", fontsize=8)
+        ax.set_title(f"{r['model']['name']} ({r['machine']['device']}, {len(samples[0])} rounds)", fontsize=10)
+        ax.set_ylabel("ms per N-step chunk")
+        lo = min(min(x) for x in samples)
+        ax.set_ylim(lo * 0.97, top * 1.08)
+    fig.suptitle("Cached-prefix denoising loop: chunk time per round (paired D-Cost and in-loop cost)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
 
