@@ -35,7 +35,7 @@ def denoise_markdown(results):
         lines.append("")
         lines.append(
             f"Raw expert calls: {r['raw_expert_ms_per_chunk']:.2f} ms per chunk; "
-            f"the sampler's chunk is {r['host_loop_overhead_pct']:+.2f} % of that (median of paired rounds)."
+            f"the sampler's chunk differs from that by {r['host_loop_overhead_pct']:+.2f} % (median of paired rounds, within noise)."
         )
         lines.append("")
     return "\n".join(lines)

@@ -160,6 +160,9 @@ VlsOptions Opts(double lambda, int window, std::vector<int> dims) {
   return options;
 }
 
+// Short names in test listings instead of a byte dump of the struct.
+void PrintTo(const BadOptionsCase& c, std::ostream* os) { *os << c.name; }
+
 class VlsGuidanceRejectsTest : public ::testing::TestWithParam<BadOptionsCase> {};
 
 TEST_P(VlsGuidanceRejectsTest, NamesTheField) {

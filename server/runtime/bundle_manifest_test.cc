@@ -70,6 +70,9 @@ struct BrokenCase {
   const char* expected;  // substring of the error
 };
 
+// Short names in test listings instead of a byte dump of the struct.
+void PrintTo(const BrokenCase& c, std::ostream* os) { *os << c.name; }
+
 class BundleManifestRejectsTest : public ::testing::TestWithParam<BrokenCase> {};
 
 TEST_P(BundleManifestRejectsTest, NamesTheField) {
