@@ -145,7 +145,7 @@ def _tiny() -> ModelConfig:
         vision=VisionConfig(width=32, depth=1, mlp_dim=64, num_heads=2, patch_size=14, image_size=56),
         lm=GemmaConfig(width=64, depth=2, mlp_dim=128, num_heads=2, head_dim=16, vocab_size=512),
         expert=GemmaConfig(width=32, depth=2, mlp_dim=64, num_heads=2, head_dim=16),
-        max_tokens=16,
+        max_tokens=128,  # room for the π0.5 prompt with 8 discretized state values, byte-tokenized
     )
 
 

@@ -97,6 +97,9 @@ def build_manifest(
         "head_dim": cfg.head_dim,
         "prefix_len": cfg.prefix_len,
         "files": {"prefix": files.get("prefix"), "expert": files["expert"]},
+        # Random-init and toy bundles use the byte tokenizer (id = 3 + UTF-8 byte, BOS 1,
+        # pad 0); imported checkpoints name their SentencePiece model here.
+        "tokenizer": {"type": "byte"},
         "normalization": {
             "mode": "quantile",
             "state": _identity_quantiles(cfg.state_dim),

@@ -21,10 +21,10 @@ def test_tiny_sizes(tiny_cfg):
     assert (c.expert.width, c.expert.depth, c.expert.mlp_dim, c.expert.num_heads, c.expert.head_dim) == (
         32, 2, 64, 2, 16)
     assert c.cameras == ("base_0_rgb", "left_wrist_0_rgb", "right_wrist_0_rgb")
-    assert (c.max_tokens, c.horizon, c.action_dim, c.real_action_dim, c.state_dim) == (16, 50, 32, 7, 8)
+    assert (c.max_tokens, c.horizon, c.action_dim, c.real_action_dim, c.state_dim) == (128, 50, 32, 7, 8)
     assert (c.default_num_steps, c.default_execute_steps) == (10, 10)
     assert c.dim_groups == {"position": [0, 1, 2], "rotation": [3, 4, 5], "gripper": [6]}
-    assert c.prefix_len == 3 * 16 + 16
+    assert c.prefix_len == 3 * 16 + 128
     assert count_params(c)["total"] < 1_000_000
 
 

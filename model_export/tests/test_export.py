@@ -36,9 +36,9 @@ def test_manifest_fields_and_values(tiny_bundle, tiny_cfg):
     assert (m["horizon"], m["action_dim"], m["real_action_dim"]) == (50, 32, 7)
     assert (m["default_num_steps"], m["default_execute_steps"]) == (10, 10)
     assert m["cameras"] == ["base_0_rgb", "left_wrist_0_rgb", "right_wrist_0_rgb"]
-    assert (m["image_size"], m["max_tokens"], m["state_dim"]) == (56, 16, 8)
+    assert (m["image_size"], m["max_tokens"], m["state_dim"]) == (56, 128, 8)
     assert m["state_input"] in ("discrete_in_prompt", "none")
-    assert (m["num_layers"], m["num_kv_heads"], m["head_dim"], m["prefix_len"]) == (2, 1, 16, 64)
+    assert (m["num_layers"], m["num_kv_heads"], m["head_dim"], m["prefix_len"]) == (2, 1, 16, 176)
     assert m["dim_groups"] == {"position": [0, 1, 2], "rotation": [3, 4, 5], "gripper": [6]}
     norm = m["normalization"]
     assert norm["mode"] == "quantile"

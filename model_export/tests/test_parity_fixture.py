@@ -41,9 +41,9 @@ def test_parity_tensors_layout(fixture_dir):
     buffers = dict(store.named_buffers())
     expected = {
         "images": ((3, 3, 3, 56, 56), torch.float32), "image_mask": ((3, 3), torch.bool),
-        "tokens": ((3, 16), torch.int64), "token_mask": ((3, 16), torch.bool),
-        "K": ((2, 3, 64, 16), torch.float32), "V": ((2, 3, 64, 16), torch.float32),
-        "prefix_mask": ((3, 64), torch.bool), "noise": ((3, 50, 32), torch.float32),
+        "tokens": ((3, 128), torch.int64), "token_mask": ((3, 128), torch.bool),
+        "K": ((2, 3, 176, 16), torch.float32), "V": ((2, 3, 176, 16), torch.float32),
+        "prefix_mask": ((3, 176), torch.bool), "noise": ((3, 50, 32), torch.float32),
         "tail": ((3, 40, 7), torch.float32),
     }
     expected.update({f"case{i}_chunk": ((3, 50, 32), torch.float32) for i in range(6)})
@@ -77,5 +77,5 @@ def test_parity_chunks_reproduce(fixture_dir, tiny_bundle):
 def test_fixture_for_expert_only_bundle(bundle_factory, tmp_path):
     spec = build_fixture(bundle_factory(parts="expert"), str(tmp_path))
     store = torch.jit.load(os.path.join(str(tmp_path), TENSORS_NAME))
-    assert len(spec["cases"]) == 6 and store.K.shape == (2, 3, 64, 16)
+    assert len(spec["cases"]) == 6 and store.K.shape == (2, 3, 176, 16)
     assert torch.equal(store.prefix_mask[:, :48].reshape(3, 3, 16).all(-1), store.image_mask)

@@ -257,6 +257,13 @@ Result<BundleManifest> ParseBundleManifest(const std::string& json_text) {
     if (const json* expert = f.Object("expert")) m.expert_file = ReadModuleFile(f, *expert, "expert");
     if (!f.status().ok()) return f.status();
   }
+  if (auto tokenizer = root.find("tokenizer"); tokenizer != root.end() && !tokenizer->is_null()) {
+    if (!tokenizer->is_object()) return InvalidArgumentError("manifest field 'tokenizer' must be an object");
+    FieldReader t(*tokenizer, "tokenizer");
+    m.tokenizer_type = t.String("type", {"byte", "sentencepiece"});
+    if (m.tokenizer_type == "sentencepiece") m.tokenizer_path = t.String("path");
+    if (!t.status().ok()) return t.status();
+  }
   if (!r.status().ok()) return r.status();
   SEAM_RETURN_IF_ERROR(CheckActionDims(m));  // the stats' sizes below depend on the dims
 

@@ -64,6 +64,10 @@ struct BundleManifest {
   std::optional<ModuleFile> prefix_file;  // absent in expert-only bundles
   ModuleFile expert_file;
 
+  // Optional `tokenizer` object; absent means the byte tokenizer of the toy bundles.
+  std::string tokenizer_type = "byte";  // "byte" or "sentencepiece"
+  std::string tokenizer_path;           // relative to the bundle; sentencepiece only
+
   std::string normalization_mode;  // "quantile"
   QuantileStats state_stats;
   QuantileStats action_stats;

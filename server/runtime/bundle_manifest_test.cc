@@ -56,6 +56,21 @@ TEST(BundleManifestTest, ParsesAValidManifest) {
   EXPECT_EQ(m->geometry().action_dim, 32);
 }
 
+TEST(BundleManifestTest, TokenizerDefaultsToBytesAndReadsSentencePiece) {
+  auto plain = ParseBundleManifest(ValidManifest().dump());
+  ASSERT_TRUE(plain.ok());
+  EXPECT_EQ(plain->tokenizer_type, "byte");
+  json j = ValidManifest();
+  j["tokenizer"] = {{"type", "sentencepiece"}, {"path", "tokenizer.model"}};
+  auto sp = ParseBundleManifest(j.dump());
+  ASSERT_TRUE(sp.ok()) << sp.status().ToString();
+  EXPECT_EQ(sp->tokenizer_path, "tokenizer.model");
+  j["tokenizer"] = {{"type", "sentencepiece"}};
+  EXPECT_NE(ParseBundleManifest(j.dump()).status().message().find("'tokenizer.path' is missing"), std::string::npos);
+  j["tokenizer"] = {{"type", "wordpiece"}};
+  EXPECT_NE(ParseBundleManifest(j.dump()).status().message().find("'tokenizer.type'"), std::string::npos);
+}
+
 TEST(BundleManifestTest, ExpertOnlyBundleHasNoPrefixFile) {
   json j = ValidManifest();
   j["files"]["prefix"] = nullptr;
