@@ -1,0 +1,33 @@
+# Generated protobuf + gRPC code for seam.v1, as its own library (seam_proto). The service
+# and the client link it; nothing else sees generated types.
+find_program(SEAM_GRPC_CPP_PLUGIN grpc_cpp_plugin REQUIRED)
+set(_proto ${CMAKE_CURRENT_SOURCE_DIR}/seam/v1/policy.proto)
+set(_out ${CMAKE_CURRENT_BINARY_DIR}/generated)
+set(_generated
+    ${_out}/seam/v1/policy.pb.cc ${_out}/seam/v1/policy.pb.h
+    ${_out}/seam/v1/policy.grpc.pb.cc ${_out}/seam/v1/policy.grpc.pb.h)
+add_custom_command(
+  OUTPUT ${_generated}
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${_out}
+  COMMAND protobuf::protoc
+          --proto_path=${CMAKE_CURRENT_SOURCE_DIR}
+          --cpp_out=${_out} --grpc_out=${_out}
+          --plugin=protoc-gen-grpc=${SEAM_GRPC_CPP_PLUGIN}
+          ${_proto}
+  DEPENDS ${_proto}
+  COMMENT "Generating seam.v1 protobuf and gRPC code")
+add_library(seam_proto ${_generated})
+# Generated code is not held to the project's warning flags.
+target_include_directories(seam_proto SYSTEM PUBLIC ${_out})
+target_link_libraries(seam_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
+
+# seam::Status <-> grpc::Status, shared by the service and the client library.
+add_library(seam_grpc_status grpc_status.cc)
+seam_target_defaults(seam_grpc_status)
+target_link_libraries(seam_grpc_status PUBLIC seam_common gRPC::grpc++)
+if(SEAM_BUILD_TESTS)
+  add_executable(seam_grpc_status_test grpc_status_test.cc)
+  seam_target_defaults(seam_grpc_status_test)
+  target_link_libraries(seam_grpc_status_test PRIVATE seam_grpc_status GTest::gtest_main)
+  gtest_discover_tests(seam_grpc_status_test)
+endif()
