@@ -8,8 +8,10 @@ packages=(
   libtorch-dev python3-torch libopenblas0-pthread
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
   libspdlog-dev libeigen3-dev libcli11-dev nlohmann-json3-dev libssl-dev libsentencepiece-dev
+  libturbojpeg0-dev libpng-dev
+  libcpp-httplib-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  python3-numpy python3-pytest python3-matplotlib
+  python3-numpy python3-pytest python3-matplotlib python3-grpcio
 )
 
 missing=()

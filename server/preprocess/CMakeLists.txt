@@ -1,0 +1,70 @@
+# Observation preprocessing: image decode, resize-with-pad, state normalization, prompt
+# tokenization. Pure C++ on Debian's codec and tokenizer libraries: no LibTorch and no gRPC,
+# so the service can turn a request into model inputs without touching the runtime.
+find_package(PkgConfig REQUIRED)
+# Prefixes are ours alone so another directory's pkg_check_modules cannot collide with them.
+pkg_check_modules(SEAM_PP_TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpeg)
+pkg_check_modules(SEAM_PP_PNG REQUIRED IMPORTED_TARGET libpng)
+pkg_check_modules(SEAM_PP_SENTENCEPIECE REQUIRED IMPORTED_TARGET sentencepiece)
+
+add_library(seam_preprocess
+  image_decoder.cc
+  image_resize.cc
+  observation_preprocessor.cc
+  prompt_builder.cc
+  quantile_normalizer.cc
+  tokenizer.cc)
+seam_target_defaults(seam_preprocess)
+# seam_manifest is torch-free; only BundleManifest (PreprocessorConfig::FromManifest) is used.
+target_link_libraries(seam_preprocess
+  PUBLIC seam_common seam_manifest
+  PRIVATE PkgConfig::SEAM_PP_TURBOJPEG PkgConfig::SEAM_PP_PNG)
+
+# SentencePieceTokenizer lives apart, and the gRPC server must not link it: Debian 12's
+# libsentencepiece0 embeds protobuf 3.14 with exported google::protobuf symbols, and a process
+# that also loads the system libprotobuf 3.21 (gRPC's) aborts at start-up with protobuf's
+# version check, or crashes, before any tokenizer code runs (checked with a two-line program
+# linking both). Tests and gRPC-free tools may link it.
+add_library(seam_sentencepiece sentencepiece_tokenizer.cc)
+seam_target_defaults(seam_sentencepiece)
+target_link_libraries(seam_sentencepiece
+  PUBLIC seam_preprocess
+  PRIVATE PkgConfig::SEAM_PP_SENTENCEPIECE)
+
+# Encoders for tests and the benchmark: real JPEG/PNG bytes made with the same libraries.
+add_library(seam_preprocess_test_images STATIC test_images.cc)
+seam_target_defaults(seam_preprocess_test_images)
+target_link_libraries(seam_preprocess_test_images
+  PUBLIC seam_common
+  PRIVATE PkgConfig::SEAM_PP_TURBOJPEG PkgConfig::SEAM_PP_PNG)
+
+if(SEAM_BUILD_TESTS)
+  add_executable(seam_preprocess_test
+    image_decoder_test.cc
+    image_resize_test.cc
+    observation_preprocessor_test.cc
+    prompt_builder_test.cc
+    quantile_normalizer_test.cc
+    tokenizer_test.cc)
+  seam_target_defaults(seam_preprocess_test)
+  target_link_libraries(seam_preprocess_test PRIVATE seam_preprocess seam_preprocess_test_images
+                        GTest::gtest_main)
+  gtest_discover_tests(seam_preprocess_test DISCOVERY_TIMEOUT 60)
+
+  # The SentencePiece test trains a tiny model in-process (libsentencepiece_train, part of
+  # libsentencepiece-dev), so it needs no model file and no Python. Its own executable keeps
+  # libsentencepiece out of every other test process.
+  add_executable(seam_sentencepiece_test sentencepiece_tokenizer_test.cc)
+  seam_target_defaults(seam_sentencepiece_test)
+  target_link_libraries(seam_sentencepiece_test PRIVATE seam_sentencepiece
+                        PkgConfig::SEAM_PP_SENTENCEPIECE GTest::gtest_main)
+  gtest_discover_tests(seam_sentencepiece_test DISCOVERY_TIMEOUT 60)
+endif()
+
+find_package(benchmark QUIET)
+if(benchmark_FOUND)
+  add_executable(preprocess_benchmark preprocess_benchmark.cc)
+  seam_target_defaults(preprocess_benchmark)
+  target_link_libraries(preprocess_benchmark PRIVATE seam_preprocess seam_preprocess_test_images
+                        benchmark::benchmark)
+endif()

@@ -1,0 +1,88 @@
+// PromptBuilder: the task prompt (and, for π0.5, the discretized state) -> padded tokens.
+//
+// Contract (openpi's PaligemmaTokenizer.tokenize, π0.5 format)
+// - cleaned = prompt.strip() (Python's: Unicode whitespace at both ends), then every "_" and
+//   every "\n" replaced by " ". The prompt must be valid UTF-8.
+// - StateInput::kDiscreteInPrompt: each normalized state value s becomes a bin
+//     b = digitize(s, linspace(−1, 1, 257)[:−1]) − 1, clipped to [0, 255]
+//   where numpy's digitize returns i with bins[i−1] ≤ s < bins[i]. So b = floor((s+1)·128)
+//   for s in [−1, 1); s ≥ 1 − 1/128 (1.0 and above included) gives 255 without clipping;
+//   s < −1 gives −1 in numpy, clipped here to 0. Text:
+//     "Task: {cleaned}, State: {b0} {b1} ... {bn-1};\nAction: "
+//   (state_dim 0 gives "State: ;"), tokens = Encode(text, add_bos=true).
+// - StateInput::kNone: tokens = Encode(cleaned, add_bos=true) ++ Encode("\n", add_bos=false);
+//   the state is ignored.
+// - Padding: tokens are padded with tokenizer.pad_id() to max_tokens; mask[i] = 1 for the
+//   real tokens, 0 for padding. A prompt needing more than max_tokens is INVALID_ARGUMENT
+//   naming observation.prompt and both lengths; it is never truncated (openpi truncates
+//   with a warning, which silently drops the end of the state or the "Action: " cue).
+// Thread-safety: immutable after Create; Build/Tokenize are safe to call concurrently if
+// the tokenizer's Encode is (every Tokenizer here is).
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+#include "server/common/status.h"
+#include "server/preprocess/tokenizer.h"
+
+namespace seam {
+
+enum class StateInput { kDiscreteInPrompt, kNone };
+
+// "discrete_in_prompt" or "none", the manifest's spellings.
+Result<StateInput> ParseStateInput(std::string_view name);
+
+// The cleaned prompt; INVALID_ARGUMENT naming observation.prompt for invalid UTF-8.
+Result<std::string> CleanPrompt(std::string_view prompt);
+
+// One normalized state value's bin in [0, 255] (see the contract). `s` must be finite.
+int DiscretizeStateValue(float s);
+
+// "Task: {cleaned}, State: {bins};\nAction: " for already-normalized state values.
+std::string DiscreteStatePromptText(std::string_view cleaned, const float* normalized_state,
+                                    size_t state_size);
+
+struct PromptTokens {
+  std::vector<int64_t> tokens;  // [max_tokens]
+  std::vector<uint8_t> mask;    // [max_tokens], 1 = real token
+  int num_tokens = 0;           // real tokens, the rest is padding
+};
+
+class PromptBuilder {
+ public:
+  static constexpr std::string_view kPromptField = "observation.prompt";
+
+  // INVALID_ARGUMENT for a null tokenizer or max_tokens < 1.
+  static Result<PromptBuilder> Create(std::shared_ptr<const Tokenizer> tokenizer,
+                                      StateInput state_input, int max_tokens);
+
+  // The unpadded token sequence; any length.
+  Result<std::vector<int64_t>> Tokenize(std::string_view prompt, const float* normalized_state,
+                                        size_t state_size) const;
+
+  // Padded into tokens[0, max_tokens) and mask[0, max_tokens); returns the real length.
+  Result<int> BuildInto(std::string_view prompt, const float* normalized_state, size_t state_size,
+                        int64_t* tokens, uint8_t* mask) const;
+
+  Result<PromptTokens> Build(std::string_view prompt,
+                             const std::vector<float>& normalized_state) const;
+
+  StateInput state_input() const { return state_input_; }
+  int max_tokens() const { return max_tokens_; }
+
+ private:
+  PromptBuilder(std::shared_ptr<const Tokenizer> tokenizer, StateInput state_input, int max_tokens)
+      : tokenizer_(std::move(tokenizer)), state_input_(state_input), max_tokens_(max_tokens) {}
+
+  std::shared_ptr<const Tokenizer> tokenizer_;
+  StateInput state_input_;
+  int max_tokens_;
+};
+
+}  // namespace seam
