@@ -1,0 +1,205 @@
+#include "server/metrics/server_metrics.h"
+
+#include <utility>
+
+#ifndef SEAM_SERVER_VERSION
+#define SEAM_SERVER_VERSION "unknown"
+#endif
+
+namespace seam {
+namespace {
+
+constexpr size_t kMaxMethodLength = 64;
+
+bool IsMethodToken(std::string_view method) {
+  if (method.empty() || method.size() > kMaxMethodLength) return false;
+  for (const char c : method) {
+    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+                    c == '_' || c == '.' || c == '-';
+    if (!ok) return false;
+  }
+  return true;
+}
+
+// gRPC's canonical names; anything else would be an unbounded label value.
+std::string_view BoundedCodeName(std::string_view code_name) {
+  for (int code = 0; code <= static_cast<int>(StatusCode::kUnauthenticated); ++code) {
+    const std::string_view name = StatusCodeName(static_cast<StatusCode>(code));
+    if (name == code_name) return name;
+  }
+  return StatusCodeName(StatusCode::kUnknown);
+}
+
+void ObserveMicros(Histogram* histogram, int64_t micros) {
+  if (micros < 0) return;  // kNotRun, or nonsense that must not skew the buckets
+  // Dividing (not multiplying by 1e-6) gives the double nearest the exact quotient, so
+  // e.g. 250 µs lands exactly on the 0.00025 bound's side Prometheus expects.
+  histogram->Observe(static_cast<double>(micros) / 1e6);
+}
+
+}  // namespace
+
+std::vector<double> LatencyBucketsSeconds() {
+  return {0.0001, 0.0002, 0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05,
+          0.1,    0.2,    0.5,    1.0,   2.0,   5.0,   10.0, 20.0, 30.0};
+}
+
+Result<std::unique_ptr<ServerMetrics>> ServerMetrics::Create(ServerMetricsOptions options) {
+  if (options.max_methods < 1) {
+    return InvalidArgumentError("server metrics: max_methods must be at least 1, got " +
+                                std::to_string(options.max_methods));
+  }
+  std::unique_ptr<ServerMetrics> m(new ServerMetrics(options.max_methods));
+  MetricsRegistry& r = m->registry_;
+  const std::vector<std::string> by_method = {"method"};
+  const std::vector<double>& buckets = options.latency_buckets;
+
+  SEAM_ASSIGN_OR_RETURN(m->requests_,
+                        r.AddCounter("seam_requests_total",
+                                     "Finished requests by gRPC status code and requested "
+                                     "method.",
+                                     {"code", "method"}));
+  SEAM_ASSIGN_OR_RETURN(
+      m->queue_seconds_,
+      r.AddHistogram("seam_queue_seconds", "Time a request waited in the worker queue.", by_method,
+                     buckets));
+  SEAM_ASSIGN_OR_RETURN(
+      m->preprocess_seconds_,
+      r.AddHistogram("seam_preprocess_seconds", "Time spent preprocessing the observation.",
+                     by_method, buckets));
+  SEAM_ASSIGN_OR_RETURN(
+      m->prefix_seconds_,
+      r.AddHistogram("seam_prefix_seconds", "Time of the vision-language prefix pass.", by_method,
+                     buckets));
+  SEAM_ASSIGN_OR_RETURN(
+      m->denoise_seconds_,
+      r.AddHistogram("seam_denoise_seconds", "Time of the action expert's denoising loop.",
+                     by_method, buckets));
+  SEAM_ASSIGN_OR_RETURN(m->request_seconds_,
+                        r.AddHistogram("seam_request_seconds", "Whole request time on the server.",
+                                       by_method, buckets));
+
+  GaugeFamily* family = nullptr;
+  SEAM_ASSIGN_OR_RETURN(family, r.AddGauge("seam_active_sessions", "Open robot sessions."));
+  m->active_sessions_ = &family->WithLabels({});
+  SEAM_ASSIGN_OR_RETURN(family,
+                        r.AddGauge("seam_queue_depth", "Requests waiting in the worker queue."));
+  m->queue_depth_ = &family->WithLabels({});
+  SEAM_ASSIGN_OR_RETURN(
+      family, r.AddGauge("seam_inflight_requests", "Requests received and not yet answered."));
+  m->inflight_ = &family->WithLabels({});
+  SEAM_ASSIGN_OR_RETURN(m->build_info_,
+                        r.AddGauge("seam_build_info",
+                                   "Always 1; the labels name the server version and the "
+                                   "loaded model.",
+                                   {"version", "model"}));
+
+  SEAM_ASSIGN_OR_RETURN(m->smoothness_, SmoothnessTelemetry::Create(&r, options.smoothness));
+
+  m->SetBuildInfo(options.version.empty() ? std::string_view(SEAM_SERVER_VERSION)
+                                          : std::string_view(options.version),
+                  options.model);
+  return m;
+}
+
+const ServerMetrics::MethodSeries& ServerMetrics::SeriesForLabel(const std::string& label,
+                                                                 bool counts_toward_cap) {
+  {
+    std::shared_lock<std::shared_mutex> lock(methods_mu_);
+    const auto it = methods_.find(label);
+    if (it != methods_.end()) return it->second;
+  }
+  std::unique_lock<std::shared_mutex> lock(methods_mu_);
+  const auto it = methods_.find(label);
+  if (it != methods_.end()) return it->second;
+  std::string bounded = label;
+  if (counts_toward_cap) {
+    if (capped_methods_ >= max_methods_) {
+      bounded = "other";
+      const auto other = methods_.find(bounded);
+      if (other != methods_.end()) return other->second;
+    } else {
+      ++capped_methods_;
+    }
+  }
+  // Labels reaching here are tokens, so WithLabels cannot fail.
+  MethodSeries series;
+  series.label = bounded;
+  series.queue = &queue_seconds_->WithLabels({bounded});
+  series.preprocess = &preprocess_seconds_->WithLabels({bounded});
+  series.prefix = &prefix_seconds_->WithLabels({bounded});
+  series.denoise = &denoise_seconds_->WithLabels({bounded});
+  series.request = &request_seconds_->WithLabels({bounded});
+  return methods_.emplace(bounded, std::move(series)).first->second;
+}
+
+const ServerMetrics::MethodSeries& ServerMetrics::SeriesFor(std::string_view method) {
+  if (method.empty()) return SeriesForLabel("unknown", /*counts_toward_cap=*/false);
+  if (!IsMethodToken(method)) return SeriesForLabel("invalid", /*counts_toward_cap=*/false);
+  return SeriesForLabel(std::string(method), /*counts_toward_cap=*/true);
+}
+
+void ServerMetrics::RecordRequest(std::string_view code_name, std::string_view method,
+                                  const RequestTimings& timings) {
+  const MethodSeries& series = SeriesFor(method);
+  requests_->WithLabels({BoundedCodeName(code_name), series.label}).Increment();
+  ObserveMicros(series.queue, timings.queue_us);
+  ObserveMicros(series.preprocess, timings.preprocess_us);
+  ObserveMicros(series.prefix, timings.prefix_us);
+  ObserveMicros(series.denoise, timings.denoise_us);
+  ObserveMicros(series.request, timings.total_us);
+}
+
+void ServerMetrics::RecordRequest(StatusCode code, std::string_view method,
+                                  const RequestTimings& timings) {
+  RecordRequest(StatusCodeName(code), method, timings);
+}
+
+void ServerMetrics::SetActiveSessions(int sessions) {
+  active_sessions_->Set(static_cast<double>(sessions));
+}
+
+void ServerMetrics::SetQueueDepth(int depth) { queue_depth_->Set(static_cast<double>(depth)); }
+
+ServerMetrics::InflightRequest::InflightRequest(Gauge* gauge) : gauge_(gauge) {
+  if (gauge_ != nullptr) gauge_->Increment();
+}
+
+ServerMetrics::InflightRequest::InflightRequest(InflightRequest&& other) noexcept
+    : gauge_(std::exchange(other.gauge_, nullptr)) {}
+
+ServerMetrics::InflightRequest& ServerMetrics::InflightRequest::operator=(
+    InflightRequest&& other) noexcept {
+  if (this != &other) {
+    Finish();
+    gauge_ = std::exchange(other.gauge_, nullptr);
+  }
+  return *this;
+}
+
+ServerMetrics::InflightRequest::~InflightRequest() { Finish(); }
+
+void ServerMetrics::InflightRequest::Finish() {
+  if (gauge_ != nullptr) gauge_->Decrement();
+  gauge_ = nullptr;
+}
+
+ServerMetrics::InflightRequest ServerMetrics::TrackInflight() { return InflightRequest(inflight_); }
+
+void ServerMetrics::SetBuildInfo(std::string_view version, std::string_view model) {
+  std::lock_guard<std::mutex> lock(build_mu_);
+  std::string new_version = version.empty() ? build_version_ : std::string(version);
+  // Drop the old series first so a scrape never shows two build_info lines at 1.
+  build_info_->Remove({build_version_, build_model_});
+  build_version_ = std::move(new_version);
+  build_model_ = std::string(model);
+  Result<Gauge*> gauge = build_info_->TryWithLabels({build_version_, build_model_});
+  if (gauge.ok()) gauge.value()->Set(1.0);
+}
+
+Result<JoinSample> ServerMetrics::RecordJoin(std::string_view method, const float* previous_last,
+                                             const float* new_head, int dim) {
+  return smoothness_->RecordJoin(SeriesFor(method).label, previous_last, new_head, dim);
+}
+
+}  // namespace seam
