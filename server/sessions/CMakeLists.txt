@@ -1,0 +1,10 @@
+add_library(seam_sessions session_store.cc)
+seam_target_defaults(seam_sessions)
+target_link_libraries(seam_sessions PUBLIC seam_common)
+
+if(SEAM_BUILD_TESTS)
+  add_executable(seam_sessions_test session_store_test.cc)
+  seam_target_defaults(seam_sessions_test)
+  target_link_libraries(seam_sessions_test PRIVATE seam_sessions GTest::gtest_main)
+  gtest_discover_tests(seam_sessions_test)
+endif()
