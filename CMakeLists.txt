@@ -59,6 +59,7 @@ if(SEAM_BUILD_TESTS)
   include(GoogleTest)
 endif()
 
+add_subdirectory(proto)
 add_subdirectory(server)
 add_subdirectory(client)
 if(SEAM_BUILD_TESTS)

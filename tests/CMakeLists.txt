@@ -22,3 +22,21 @@ target_compile_definitions(seam_integration_test PRIVATE
                            SEAM_TEST_DATA_DIR="${SEAM_TEST_DATA_DIR}")
 gtest_discover_tests(seam_integration_test DISCOVERY_TIMEOUT 60
                      PROPERTIES FIXTURES_REQUIRED test_bundles TIMEOUT 300)
+
+add_executable(seam_service_test integration/service_test.cc)
+seam_target_defaults(seam_service_test)
+target_link_libraries(seam_service_test PRIVATE seam_service seam_test_support GTest::gtest_main)
+target_compile_definitions(seam_service_test PRIVATE
+                           SEAM_TEST_DATA_DIR="${SEAM_TEST_DATA_DIR}"
+                           SEAM_SERVER_BINARY="$<TARGET_FILE:seam-server>")
+add_dependencies(seam_service_test seam-server)
+gtest_discover_tests(seam_service_test DISCOVERY_TIMEOUT 60
+                     PROPERTIES FIXTURES_REQUIRED test_bundles TIMEOUT 300)
+
+# The Python example client against the real server binary.
+add_test(NAME python_client_e2e
+         COMMAND ${SEAM_PYTHON} -m pytest -q -p no:cacheprovider
+                 ${CMAKE_CURRENT_SOURCE_DIR}/integration/test_python_client_e2e.py)
+set_tests_properties(python_client_e2e PROPERTIES
+                     FIXTURES_REQUIRED test_bundles TIMEOUT 300
+                     ENVIRONMENT "SEAM_SERVER_BINARY=$<TARGET_FILE:seam-server>;SEAM_TEST_DATA_DIR=${SEAM_TEST_DATA_DIR}")

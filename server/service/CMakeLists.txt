@@ -1,0 +1,15 @@
+# The gRPC front end: validation, the policy service, the server assembly, seam-server.
+# The only library that sees gRPC; it hands plain C++ requests to the engine.
+add_library(seam_service
+  policy_service.cc
+  request_validator.cc
+  seam_server.cc
+  torch_policy_engine.cc)
+seam_target_defaults(seam_service)
+target_link_libraries(seam_service PUBLIC
+  seam_proto seam_grpc_status seam_runtime seam_guidance seam_preprocess seam_scheduler seam_sessions
+  seam_server_metrics gRPC::grpc++ gRPC::grpc++_reflection spdlog::spdlog)
+
+add_executable(seam-server main.cc)
+seam_target_defaults(seam-server)
+target_link_libraries(seam-server PRIVATE seam_service CLI11::CLI11 spdlog::spdlog)

@@ -1,0 +1,117 @@
+// seam-server: serves a model bundle over gRPC (seam.v1.PolicyService).
+//   seam-server --model DIR [--listen 0.0.0.0:50051] [--metrics 0.0.0.0:9464] [--config FILE]
+// Every flag can also come from a TOML/INI config file (--config). SIGTERM or SIGINT
+// drains gracefully and exits 0; startup failures exit 1 with the reason.
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+
+#include <pthread.h>
+
+#include <CLI/CLI.hpp>
+#include <spdlog/pattern_formatter.h>
+#include <spdlog/spdlog.h>
+
+#include "server/service/seam_server.h"
+
+namespace seam {
+namespace {
+
+// %* in a pattern: the log message as a JSON string body (quotes, backslashes and
+// control characters escaped), so --log-format json emits one valid object per line.
+class JsonEscapedMessage final : public spdlog::custom_flag_formatter {
+ public:
+  void format(const spdlog::details::log_msg& msg, const std::tm&, spdlog::memory_buf_t& dest) override {
+    for (char c : std::string_view(msg.payload.data(), msg.payload.size())) {
+      switch (c) {
+        case '"': dest.append(std::string_view("\\\"")); break;
+        case '\\': dest.append(std::string_view("\\\\")); break;
+        case '\n': dest.append(std::string_view("\\n")); break;
+        case '\t': dest.append(std::string_view("\\t")); break;
+        default:
+          if (static_cast<unsigned char>(c) < 0x20) {
+            char code[8];
+            std::snprintf(code, sizeof(code), "\\u%04x", c);
+            dest.append(std::string_view(code));
+          } else {
+            dest.push_back(c);
+          }
+      }
+    }
+  }
+  std::unique_ptr<custom_flag_formatter> clone() const override { return std::make_unique<JsonEscapedMessage>(); }
+};
+
+void ConfigureLogging(const std::string& format, const std::string& level) {
+  if (format == "json") {
+    auto formatter = std::make_unique<spdlog::pattern_formatter>();
+    formatter->add_flag<JsonEscapedMessage>('*').set_pattern(
+        R"({"time":"%Y-%m-%dT%H:%M:%S.%f%z","level":"%l","thread":%t,"msg":"%*"})");
+    spdlog::set_formatter(std::move(formatter));
+  }
+  spdlog::set_level(spdlog::level::from_str(level));
+}
+
+int Run(int argc, char** argv) {
+  CLI::App app{"seam-server: serves a π0.5 model bundle over gRPC, with SEAM chunk joining"};
+  ServerOptions o;
+  std::string log_format = "text", log_level = "info", default_method = "seam", port_file;
+  int drain_ms = 10000, max_message_mb = 16;
+  app.set_config("--config", "", "TOML or INI file with any of these flags (flag = value)");
+  app.add_option("--model", o.model_dir, "Model bundle directory")->required();
+  app.add_option("--listen", o.listen, "gRPC address HOST:PORT (port 0 picks a free port)")->capture_default_str();
+  app.add_option("--metrics", o.metrics_listen, "Prometheus /metrics address HOST:PORT; empty disables")->capture_default_str();
+  app.add_option("--device", o.device, "cpu, cuda or cuda:N")->capture_default_str();
+  app.add_option("--workers", o.workers, "Model worker threads")->capture_default_str()->check(CLI::Range(1, 64));
+  app.add_option("--queue", o.queue_capacity, "Requests waiting for a worker before RESOURCE_EXHAUSTED")
+      ->capture_default_str()->check(CLI::Range(1, 100000));
+  app.add_option("--max-message-mb", max_message_mb, "Largest request or reply, MiB")->capture_default_str()->check(CLI::Range(1, 1024));
+  app.add_option("--max-sessions", o.max_sessions, "Session table size")->capture_default_str();
+  app.add_option("--session-idle-seconds", o.session_idle_seconds, "Evict sessions idle this long")->capture_default_str();
+  app.add_option("--threads", o.threads.intra_op_threads, "LibTorch intra-op threads (see README, Thread settings)")->capture_default_str();
+  app.add_option("--blas-threads", o.threads.blas_threads, "OpenBLAS threads, 0 = one per core")->capture_default_str();
+  app.add_option("--default-method", default_method, "Guidance when a request leaves it unset: seam or baseline")
+      ->capture_default_str()->check(CLI::IsMember({"seam", "baseline"}));
+  app.add_option("--lambda", o.defaults.lambda, "Default SEAM lambda")->capture_default_str()->check(CLI::Range(0.0, 0.5));
+  app.add_option("--window", o.defaults.window, "Default SEAM window M")->capture_default_str();
+  app.add_option("--dims", o.defaults.dims, "Default guided dims: all, a dim group, or 0,1,2")->capture_default_str();
+  app.add_option("--max-steps", o.defaults.max_num_steps, "Largest num_steps a request may ask for")->capture_default_str();
+  app.add_option("--drain-ms", drain_ms, "On SIGTERM, how long in-flight requests may take")->capture_default_str();
+  app.add_flag("--no-verify", [&o](int64_t) { o.verify_checksums = false; }, "Skip the bundle's SHA-256 checks");
+  app.add_option("--log-format", log_format, "text or json")->capture_default_str()->check(CLI::IsMember({"text", "json"}));
+  app.add_option("--log-level", log_level, "trace, debug, info, warn, error")->capture_default_str();
+  app.add_option("--port-file", port_file, "Write the bound gRPC port here once serving (for scripts and tests)");
+  CLI11_PARSE(app, argc, argv);
+  o.max_message_bytes = max_message_mb << 20;
+  o.defaults.method = default_method == "seam" ? GuidanceKind::kSeam : GuidanceKind::kNone;
+  ConfigureLogging(log_format, log_level);
+
+  // Signals are taken synchronously by this thread only; every thread started below
+  // inherits the mask, so none of them is interrupted.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  spdlog::info("threads: {}", ApplyThreadSettings(o.threads).ToString());
+  Result<std::unique_ptr<SeamServer>> server = SeamServer::Start(o);
+  if (!server.ok()) {
+    spdlog::error("startup failed: {}", server.status().ToString());
+    return 1;
+  }
+  if (!port_file.empty()) {
+    std::ofstream(port_file) << (*server)->port() << "\n";
+  }
+  int received = 0;
+  sigwait(&signals, &received);
+  spdlog::info("received {}; draining", received == SIGTERM ? "SIGTERM" : "SIGINT");
+  (*server)->Drain(std::chrono::milliseconds(drain_ms));
+  return 0;
+}
+
+}  // namespace
+}  // namespace seam
+
+int main(int argc, char** argv) { return seam::Run(argc, argv); }

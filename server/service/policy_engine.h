@@ -1,0 +1,69 @@
+// PolicyEngine: runs one validated request through the model: preprocess, prefix pass,
+// guided Euler loop, unnormalize. The service's workers call it; the gRPC layer never
+// touches tensors.
+//
+// Contract
+// - Run() is called by one worker thread at a time per engine instance (the model's
+//   threads are the scarce resource; parallelism comes from batching and replicas).
+// - `keep_going` is polled before the prefix pass, between the prefix pass and the loop,
+//   and after the loop; a non-OK status (deadline passed, client cancelled) stops the
+//   work and is returned as is. No result is produced late.
+// - `prior` is the previous chunk's unexecuted tail in the model's normalized space
+//   (from the request's tail or the session); absent means SEAM has nothing to join and
+//   is skipped, and the outcome says why.
+// - Errors: INVALID_ARGUMENT for observation content that only decoding reveals (bad
+//   JPEG, prompt over the token budget), INTERNAL for model failures; never throws.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "server/common/status.h"
+#include "server/runtime/bundle_manifest.h"
+#include "server/service/inference_request.h"
+
+namespace seam {
+
+struct TailPrior {
+  std::vector<float> normalized;  // [rows, real_action_dim]
+  int rows = 0;
+};
+
+struct GuidanceOutcome {
+  GuidanceKind requested = GuidanceKind::kNone;
+  GuidanceKind applied = GuidanceKind::kNone;
+  std::string skipped_reason;
+  double lambda = 0.0;
+  int window = 0;          // effective M
+  std::vector<int> dims;   // guided real dims
+};
+
+struct EngineTimings {
+  int64_t preprocess_us = 0;
+  int64_t prefix_us = 0;
+  int64_t denoise_us = 0;
+  int64_t guidance_us = 0;
+};
+
+struct EngineResult {
+  std::vector<float> actions;     // robot units, [horizon, real_action_dim]
+  std::vector<float> normalized;  // the same chunk in normalized units, for sessions
+  uint64_t seed = 0;
+  int num_steps = 0;
+  GuidanceOutcome guidance;
+  EngineTimings timings;
+};
+
+class PolicyEngine {
+ public:
+  virtual ~PolicyEngine() = default;
+  virtual const BundleManifest& manifest() const = 0;
+  virtual Result<EngineResult> Run(const InferenceRequest& request, const std::optional<TailPrior>& prior,
+                                   const std::function<Status()>& keep_going) = 0;
+};
+
+}  // namespace seam

@@ -1,0 +1,279 @@
+#include "server/service/policy_service.h"
+
+#include <cstring>
+
+#include <spdlog/spdlog.h>
+
+#include "server/preprocess/quantile_normalizer.h"
+#include "proto/grpc_status.h"
+
+namespace seam {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+int64_t MicrosBetween(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration_cast<std::chrono::microseconds>(b - a).count();
+}
+
+seam::v1::GuidanceMethod ToProto(GuidanceKind kind) {
+  return kind == GuidanceKind::kSeam ? seam::v1::GUIDANCE_METHOD_SEAM : seam::v1::GUIDANCE_METHOD_NONE;
+}
+
+// Replies at once from a handler thread.
+grpc::ServerUnaryReactor* FinishNow(grpc::CallbackServerContext* context, const Status& status) {
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  reactor->Finish(ToGrpcStatus(status));
+  return reactor;
+}
+
+Status CheckStillWanted(grpc::CallbackServerContext* context) {
+  if (context->IsCancelled()) return CancelledError("the client cancelled the call");
+  if (std::chrono::system_clock::now() > context->deadline()) {
+    return DeadlineExceededError("the deadline passed before the chunk was ready");
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+PolicyService::PolicyService(PolicyServiceOptions options, SessionStore* sessions, ServerMetrics* metrics)
+    : options_(std::move(options)), sessions_(sessions), metrics_(metrics), queue_(options_.queue_capacity) {}
+
+PolicyService::~PolicyService() { StopWorkers(); }
+
+Status PolicyService::SetEngine(std::unique_ptr<PolicyEngine> engine) {
+  const BundleManifest& m = engine->manifest();
+  SEAM_ASSIGN_OR_RETURN(QuantileNormalizer normalizer,
+                        QuantileNormalizer::Create(m.action_stats.q01, m.action_stats.q99));
+  action_normalizer_.emplace(std::move(normalizer));
+  engine_ = std::move(engine);
+  for (int i = 0; i < std::max(1, options_.workers); ++i) workers_.emplace_back([this] { WorkerLoop(); });
+  ready_.store(true, std::memory_order_release);
+  return Status::Ok();
+}
+
+void PolicyService::BeginDrain() { draining_.store(true); }
+
+void PolicyService::StopWorkers() {
+  queue_.Close();
+  for (auto& w : workers_) {
+    if (w.joinable()) w.join();
+  }
+  workers_.clear();
+}
+
+grpc::ServerUnaryReactor* PolicyService::GetMetadata(grpc::CallbackServerContext* context,
+                                                     const seam::v1::GetMetadataRequest*,
+                                                     seam::v1::ModelMetadata* response) {
+  if (!ready()) return FinishNow(context, UnavailableError("the model is still loading"));
+  const BundleManifest& m = engine_->manifest();
+  response->set_model_name(m.name);
+  response->set_model_config(m.config);
+  response->set_model_version(m.expert_file.sha256.substr(0, 16));
+  response->set_horizon(m.horizon);
+  response->set_action_dim(m.action_dim);
+  response->set_real_action_dim(m.real_action_dim);
+  response->set_default_num_steps(m.default_num_steps);
+  response->set_default_execute_steps(m.default_execute_steps);
+  for (const auto& c : m.cameras) response->add_cameras(c);
+  response->set_image_size(m.image_size);
+  response->set_state_dim(m.state_dim);
+  response->set_max_tokens(m.max_tokens);
+  for (const auto& [name, dims] : m.dim_groups) {
+    auto& group = (*response->mutable_dim_groups())[name];
+    for (int d : dims) group.add_dims(d);
+  }
+  const ServiceDefaults& d = options_.defaults;
+  for (GuidanceKind kind : {GuidanceKind::kNone, GuidanceKind::kSeam}) {
+    auto* g = response->add_guidance_methods();
+    g->set_method(ToProto(kind));
+    g->set_name(GuidanceKindName(kind));
+    if (kind == GuidanceKind::kSeam) {
+      g->set_lambda(d.lambda);
+      g->set_window(d.window);
+      g->set_dims(d.dims);
+      g->set_schedule("linear");
+    }
+  }
+  response->set_default_guidance(ToProto(d.method));
+  response->set_server_version(options_.server_version);
+  return FinishNow(context, Status::Ok());
+}
+
+Status PolicyService::ResolvePrior(InferTask& task) {
+  const InferenceRequest& r = task.request;
+  if (!r.tail.empty()) {
+    TailPrior prior;
+    prior.rows = r.tail_rows;
+    prior.normalized = r.tail;
+    SEAM_RETURN_IF_ERROR(action_normalizer_->Normalize(prior.normalized, "previous_tail"));
+    task.prior = std::move(prior);
+    return Status::Ok();
+  }
+  if (!r.session) {
+    task.prior_skip_reason = "no previous tail or session (first chunk of an episode)";
+    return Status::Ok();
+  }
+  Result<SessionLease> lease = sessions_->Acquire(r.session->session_id);
+  if (!lease.ok()) return lease.status();
+  task.lease.emplace(std::move(lease).value());
+  const std::optional<SessionChunk>& last = task.lease->last_chunk();
+  const uint64_t expected_id = last ? last->chunk_id : 0;
+  if (r.session->chunk_id != expected_id) {
+    return FailedPreconditionError("session.chunk_id " + std::to_string(r.session->chunk_id) +
+                                   " is stale; the session's last chunk is " + std::to_string(expected_id));
+  }
+  if (!last) {
+    task.prior_skip_reason = "the session has no previous chunk yet";
+    return Status::Ok();
+  }
+  const int executed = r.session->executed_actions;
+  if (executed >= 1 && !last->robot_actions.empty()) {
+    const auto row = last->robot_actions.begin() + static_cast<ptrdiff_t>(executed - 1) * last->dims;
+    task.last_executed.assign(row, row + last->dims);
+  }
+  if (executed >= last->horizon) {
+    task.prior_skip_reason = "the previous chunk was fully executed: no tail to join";
+    return Status::Ok();
+  }
+  TailPrior prior;
+  prior.rows = last->horizon - executed;
+  prior.normalized.assign(last->actions.begin() + static_cast<ptrdiff_t>(executed) * last->dims, last->actions.end());
+  task.prior = std::move(prior);
+  return Status::Ok();
+}
+
+grpc::ServerUnaryReactor* PolicyService::Infer(grpc::CallbackServerContext* context,
+                                               const seam::v1::InferRequest* request,
+                                               seam::v1::InferResponse* response) {
+  const auto arrival = Clock::now();
+  auto reject = [&](const Status& status, const char* method) {
+    if (metrics_) metrics_->RecordRequest(status.code(), method, RequestTimings{});
+    return FinishNow(context, status);
+  };
+  if (!ready()) return reject(UnavailableError("the model is still loading; retry shortly"), "unknown");
+  if (draining_.load()) return reject(UnavailableError("the server is draining for shutdown; retry on another replica"), "unknown");
+
+  Result<InferenceRequest> validated = ValidateInferRequest(*request, engine_->manifest(), options_.defaults);
+  if (!validated.ok()) return reject(validated.status(), "unknown");
+  auto task = std::make_unique<InferTask>();
+  task->context = context;
+  task->response = response;
+  task->request = std::move(validated).value();
+  task->arrival = arrival;
+  const char* method = GuidanceKindName(task->request.guidance.method);
+  if (Status prior = ResolvePrior(*task); !prior.ok()) return reject(prior, method);
+
+  task->reactor = context->DefaultReactor();
+  grpc::ServerUnaryReactor* reactor = task->reactor;
+  if (Status pushed = queue_.TryPush(task); !pushed.ok()) {
+    task->lease.reset();
+    if (metrics_) metrics_->RecordRequest(pushed.code(), method, RequestTimings{});
+    reactor->Finish(ToGrpcStatus(pushed));
+  }
+  if (metrics_) metrics_->SetQueueDepth(static_cast<int>(queue_.size()));
+  return reactor;
+}
+
+void PolicyService::WorkerLoop() {
+  for (auto batch = queue_.PopBatch(1); !batch.empty(); batch = queue_.PopBatch(1)) {
+    if (metrics_) metrics_->SetQueueDepth(static_cast<int>(queue_.size()));
+    for (auto& task : batch) Process(*task);
+  }
+}
+
+void PolicyService::Process(InferTask& task) {
+  const int64_t queue_us = MicrosBetween(task.arrival, Clock::now());
+  Status wanted = CheckStillWanted(task.context);
+  if (!wanted.ok()) {
+    FinishInfer(task, wanted, EngineTimings{}, queue_us);
+    return;
+  }
+  Result<EngineResult> result =
+      engine_->Run(task.request, task.prior, [&task] { return CheckStillWanted(task.context); });
+  if (!result.ok()) {
+    FinishInfer(task, result.status(), EngineTimings{}, queue_us);
+    return;
+  }
+  const BundleManifest& m = engine_->manifest();
+  EngineResult& r = *result;
+  const uint64_t chunk_id = next_chunk_id_.fetch_add(1);
+  seam::v1::InferResponse* out = task.response;
+  auto* actions = out->mutable_actions();
+  actions->set_dtype(seam::v1::DATA_TYPE_FLOAT32);
+  actions->add_shape(m.horizon);
+  actions->add_shape(m.real_action_dim);
+  actions->mutable_data()->assign(reinterpret_cast<const char*>(r.actions.data()), r.actions.size() * sizeof(float));
+  out->set_chunk_id(chunk_id);
+  out->set_seed(r.seed);
+  out->set_num_steps(r.num_steps);
+  out->set_request_id(task.request.request_id);
+  auto* g = out->mutable_guidance();
+  g->set_requested(ToProto(r.guidance.requested));
+  g->set_applied(ToProto(r.guidance.applied));
+  g->set_skipped_reason(r.guidance.skipped_reason.empty() && r.guidance.applied != r.guidance.requested
+                            ? task.prior_skip_reason
+                            : r.guidance.skipped_reason);
+  g->set_lambda(r.guidance.lambda);
+  g->set_window(r.guidance.window);
+  for (int d : r.guidance.dims) g->add_dims(d);
+  if (task.lease) {
+    if (metrics_ && !task.last_executed.empty()) {
+      // The robot switches from the previous chunk's last executed action to this chunk's
+      // first two: the paper's boundary jerk and discontinuity, live, per method.
+      (void)metrics_->RecordJoin(GuidanceKindName(r.guidance.applied), task.last_executed.data(),
+                                 r.actions.data(), m.real_action_dim);
+    }
+    task.lease->Commit(SessionChunk{chunk_id, m.horizon, m.real_action_dim, std::move(r.normalized), r.actions});
+  }
+  FinishInfer(task, Status::Ok(), r.timings, queue_us);
+}
+
+void PolicyService::FinishInfer(InferTask& task, const Status& status, const EngineTimings& timings, int64_t queue_us) {
+  task.lease.reset();  // before the reply: the robot's next request must find the session free
+  const int64_t total_us = MicrosBetween(task.arrival, Clock::now());
+  if (status.ok()) {
+    auto* t = task.response->mutable_timing();
+    t->set_queue_us(queue_us);
+    t->set_preprocess_us(timings.preprocess_us);
+    t->set_prefix_us(timings.prefix_us);
+    t->set_denoise_us(timings.denoise_us);
+    t->set_guidance_us(timings.guidance_us);
+    t->set_total_us(total_us);
+  } else if (status.code() == StatusCode::kInternal) {
+    spdlog::error("request '{}' failed: {}", task.request.request_id, status.ToString());
+  }
+  if (metrics_) {
+    RequestTimings rt;
+    rt.queue_us = queue_us;
+    rt.preprocess_us = timings.preprocess_us;
+    rt.prefix_us = timings.prefix_us;
+    rt.denoise_us = timings.denoise_us;
+    rt.total_us = total_us;
+    metrics_->RecordRequest(status.code(), GuidanceKindName(task.request.guidance.method), rt);
+  }
+  task.reactor->Finish(ToGrpcStatus(status));
+}
+
+grpc::ServerUnaryReactor* PolicyService::StartSession(grpc::CallbackServerContext* context,
+                                                      const seam::v1::StartSessionRequest* request,
+                                                      seam::v1::StartSessionResponse* response) {
+  if (!ready() || draining_.load()) return FinishNow(context, UnavailableError("the server is not serving"));
+  Result<std::string> id = sessions_->Start(request->session_id());
+  if (!id.ok()) return FinishNow(context, id.status());
+  response->set_session_id(*id);
+  response->set_idle_timeout_ms(sessions_->idle_timeout().count());
+  if (metrics_) metrics_->SetActiveSessions(static_cast<int>(sessions_->size()));
+  return FinishNow(context, Status::Ok());
+}
+
+grpc::ServerUnaryReactor* PolicyService::EndSession(grpc::CallbackServerContext* context,
+                                                    const seam::v1::EndSessionRequest* request,
+                                                    seam::v1::EndSessionResponse*) {
+  Status ended = sessions_->End(request->session_id());
+  if (metrics_) metrics_->SetActiveSessions(static_cast<int>(sessions_->size()));
+  return FinishNow(context, ended);
+}
+
+}  // namespace seam

@@ -1,0 +1,103 @@
+// PolicyService: the seam.v1.PolicyService implementation on gRPC's callback API.
+//
+// Contract
+// - Handlers never block on the model. Infer validates the request, resolves the
+//   session (ABORTED / NOT_FOUND / FAILED_PRECONDITION at once), and hands a task to a
+//   bounded WorkQueue; a full queue answers RESOURCE_EXHAUSTED immediately. Worker
+//   threads run the engine and finish the call.
+// - Until SetEngine (model loaded and warmed up), and again after BeginDrain, Infer
+//   answers UNAVAILABLE so clients retry elsewhere; GetMetadata and sessions answer
+//   UNAVAILABLE before the model is loaded.
+// - The deadline and cancellation are checked before the work starts and around the
+//   prefix pass and the loop; a call whose deadline passed is answered DEADLINE_EXCEEDED
+//   and never with a late result.
+// - A session lease is released before the reply is sent, so a robot's next request
+//   can never see its own previous one as still in flight.
+// Thread-safety: gRPC calls the handlers from many threads; all state is synchronized.
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <memory>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <grpcpp/grpcpp.h>
+
+#include "seam/v1/policy.grpc.pb.h"
+#include "server/metrics/server_metrics.h"
+#include "server/preprocess/quantile_normalizer.h"
+#include "server/scheduler/work_queue.h"
+#include "server/service/policy_engine.h"
+#include "server/service/request_validator.h"
+#include "server/sessions/session_store.h"
+
+namespace seam {
+
+struct PolicyServiceOptions {
+  size_t queue_capacity = 64;
+  int workers = 1;
+  ServiceDefaults defaults;
+  std::string server_version = "0.1.0";
+};
+
+class PolicyService final : public seam::v1::PolicyService::CallbackService {
+ public:
+  // `sessions` and `metrics` are not owned and must outlive the service; metrics may be null.
+  PolicyService(PolicyServiceOptions options, SessionStore* sessions, ServerMetrics* metrics);
+  ~PolicyService() override;
+
+  // Installs the loaded engine and starts the workers. Call once.
+  Status SetEngine(std::unique_ptr<PolicyEngine> engine);
+  // New Infer calls get UNAVAILABLE; queued ones still finish.
+  void BeginDrain();
+  // Closes the queue and joins the workers after they finish what is queued.
+  void StopWorkers();
+  bool ready() const { return ready_.load(std::memory_order_acquire); }
+
+  grpc::ServerUnaryReactor* GetMetadata(grpc::CallbackServerContext* context,
+                                        const seam::v1::GetMetadataRequest* request,
+                                        seam::v1::ModelMetadata* response) override;
+  grpc::ServerUnaryReactor* Infer(grpc::CallbackServerContext* context, const seam::v1::InferRequest* request,
+                                  seam::v1::InferResponse* response) override;
+  grpc::ServerUnaryReactor* StartSession(grpc::CallbackServerContext* context,
+                                         const seam::v1::StartSessionRequest* request,
+                                         seam::v1::StartSessionResponse* response) override;
+  grpc::ServerUnaryReactor* EndSession(grpc::CallbackServerContext* context,
+                                       const seam::v1::EndSessionRequest* request,
+                                       seam::v1::EndSessionResponse* response) override;
+
+ private:
+  using Clock = std::chrono::steady_clock;
+  struct InferTask {
+    grpc::CallbackServerContext* context = nullptr;
+    grpc::ServerUnaryReactor* reactor = nullptr;
+    seam::v1::InferResponse* response = nullptr;
+    InferenceRequest request;
+    std::optional<SessionLease> lease;
+    std::optional<TailPrior> prior;
+    std::string prior_skip_reason;
+    std::vector<float> last_executed;  // robot units: the session's last executed action, for join telemetry
+    Clock::time_point arrival;
+  };
+
+  Status ResolvePrior(InferTask& task);
+  void WorkerLoop();
+  void Process(InferTask& task);
+  void FinishInfer(InferTask& task, const Status& status, const EngineTimings& timings, int64_t queue_us);
+
+  PolicyServiceOptions options_;
+  SessionStore* sessions_;
+  ServerMetrics* metrics_;
+  std::unique_ptr<PolicyEngine> engine_;  // written once, before ready_ is set
+  std::optional<QuantileNormalizer> action_normalizer_;  // likewise
+  std::atomic<bool> ready_{false};
+  std::atomic<bool> draining_{false};
+  std::atomic<uint64_t> next_chunk_id_{1};
+  WorkQueue<InferTask> queue_;
+  std::vector<std::thread> workers_;
+};
+
+}  // namespace seam

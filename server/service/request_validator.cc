@@ -1,0 +1,234 @@
+#include "server/service/request_validator.h"
+
+#include <cmath>
+#include <cstring>
+#include <set>
+
+namespace seam {
+namespace {
+
+constexpr int kMaxImageSide = 4096;
+constexpr size_t kMaxEncodedImageBytes = 32u << 20;
+constexpr size_t kMaxPromptBytes = 8192;
+
+std::string ShapeText(const seam::v1::Tensor& t) {
+  std::string s = "[";
+  for (int i = 0; i < t.shape_size(); ++i) s += (i ? ", " : "") + std::to_string(t.shape(i));
+  return s + "]";
+}
+
+size_t DtypeSize(seam::v1::DataType dtype) {
+  switch (dtype) {
+    case seam::v1::DATA_TYPE_UINT8: return 1;
+    case seam::v1::DATA_TYPE_FLOAT32: return 4;
+    case seam::v1::DATA_TYPE_FLOAT64: return 8;
+    case seam::v1::DATA_TYPE_INT64: return 8;
+    default: return 0;
+  }
+}
+
+// Checks dtype, rank, that each dim is positive and that the byte length matches.
+Status CheckTensor(const seam::v1::Tensor& t, const std::string& field, int rank,
+                   std::initializer_list<seam::v1::DataType> dtypes, const std::string& expected) {
+  bool dtype_ok = false;
+  for (auto d : dtypes) dtype_ok = dtype_ok || t.dtype() == d;
+  if (!dtype_ok) {
+    return InvalidArgumentError(field + ": dtype " + seam::v1::DataType_Name(t.dtype()) +
+                                " is not accepted; expected " + expected);
+  }
+  if (t.shape_size() != rank) {
+    return InvalidArgumentError(field + ": shape " + ShapeText(t) + " has rank " +
+                                std::to_string(t.shape_size()) + "; expected " + expected);
+  }
+  size_t elements = 1;
+  for (int i = 0; i < rank; ++i) {
+    if (t.shape(i) <= 0 || t.shape(i) > (1 << 24)) {
+      return InvalidArgumentError(field + ": shape " + ShapeText(t) + " has an empty or huge dimension");
+    }
+    elements *= static_cast<size_t>(t.shape(i));
+  }
+  const size_t expected_bytes = elements * DtypeSize(t.dtype());
+  if (t.data().size() != expected_bytes) {
+    return InvalidArgumentError(field + ": holds " + std::to_string(t.data().size()) +
+                                " bytes but shape " + ShapeText(t) + " of " +
+                                seam::v1::DataType_Name(t.dtype()) + " needs " +
+                                std::to_string(expected_bytes));
+  }
+  return Status::Ok();
+}
+
+// float32 or float64 data as doubles, refusing NaN and Inf (and naming the index).
+Result<std::vector<double>> FiniteValues(const seam::v1::Tensor& t, const std::string& field) {
+  const size_t n = t.data().size() / DtypeSize(t.dtype());
+  std::vector<double> out(n);
+  const char* data = t.data().data();
+  for (size_t i = 0; i < n; ++i) {
+    if (t.dtype() == seam::v1::DATA_TYPE_FLOAT32) {
+      float v;
+      std::memcpy(&v, data + 4 * i, 4);
+      out[i] = v;
+    } else {
+      std::memcpy(&out[i], data + 8 * i, 8);
+    }
+    if (!std::isfinite(out[i])) {
+      return InvalidArgumentError(field + ": element " + std::to_string(i) + " is not finite");
+    }
+  }
+  return out;
+}
+
+Status ValidateImages(const seam::v1::Observation& obs, const BundleManifest& m, RawObservation& out) {
+  std::set<std::string> seen;
+  for (int i = 0; i < obs.images_size(); ++i) {
+    const auto& image = obs.images(i);
+    const std::string field = "observation.images[" + std::to_string(i) + "]";
+    if (std::find(m.cameras.begin(), m.cameras.end(), image.camera()) == m.cameras.end()) {
+      std::string names;
+      for (const auto& c : m.cameras) names += (names.empty() ? "" : ", ") + c;
+      return InvalidArgumentError(field + ".camera '" + image.camera() + "' is not one of the model's cameras: " + names);
+    }
+    if (!seen.insert(image.camera()).second) {
+      return InvalidArgumentError(field + ".camera '" + image.camera() + "' is sent twice");
+    }
+    RawImage raw;
+    raw.camera = image.camera();
+    if (image.has_pixels()) {
+      const auto& px = image.pixels();
+      SEAM_RETURN_IF_ERROR(CheckTensor(px, field + ".pixels", 3, {seam::v1::DATA_TYPE_UINT8}, "uint8 [height, width, 3]"));
+      if (px.shape(2) != 3) {
+        return InvalidArgumentError(field + ".pixels: " + std::to_string(px.shape(2)) +
+                                    " channels; expected 3 (RGB) in shape [height, width, 3]");
+      }
+      if (px.shape(0) > kMaxImageSide || px.shape(1) > kMaxImageSide) {
+        return InvalidArgumentError(field + ".pixels: " + ShapeText(px) + " exceeds 4096 pixels per side");
+      }
+      raw.pixels = reinterpret_cast<const uint8_t*>(px.data().data());
+      raw.pixels_size = px.data().size();
+      raw.height = px.shape(0);
+      raw.width = px.shape(1);
+      raw.channels = px.shape(2);
+    } else if (image.has_encoded()) {
+      if (image.encoded().empty()) return InvalidArgumentError(field + ".encoded is empty; expected a JPEG or PNG file");
+      if (image.encoded().size() > kMaxEncodedImageBytes) {
+        return InvalidArgumentError(field + ".encoded is larger than 32 MiB");
+      }
+      raw.encoded = reinterpret_cast<const uint8_t*>(image.encoded().data());
+      raw.encoded_size = image.encoded().size();
+    } else {
+      return InvalidArgumentError(field + " has neither pixels nor encoded content");
+    }
+    out.images.push_back(raw);
+  }
+  return Status::Ok();
+}
+
+Status ValidateGuidance(const seam::v1::GuidanceParams& g, const BundleManifest& m,
+                        const ServiceDefaults& defaults, GuidanceRequest& out) {
+  switch (g.method()) {
+    case seam::v1::GUIDANCE_METHOD_UNSPECIFIED: out.method = defaults.method; break;
+    case seam::v1::GUIDANCE_METHOD_NONE: out.method = GuidanceKind::kNone; break;
+    case seam::v1::GUIDANCE_METHOD_SEAM: out.method = GuidanceKind::kSeam; break;
+    default:
+      return InvalidArgumentError("guidance.method " + std::to_string(g.method()) +
+                                  " is unknown; this server offers NONE and SEAM");
+  }
+  out.lambda = g.has_lambda() ? g.lambda() : defaults.lambda;
+  if (!std::isfinite(out.lambda) || out.lambda < 0.0 || out.lambda > 0.5) {
+    return InvalidArgumentError("guidance.lambda must be in [0, 0.5], got " + std::to_string(out.lambda));
+  }
+  out.window = g.has_window() ? g.window() : defaults.window;
+  if (out.window < 1 || out.window > m.horizon) {
+    return InvalidArgumentError("guidance.window must be in [1, " + std::to_string(m.horizon) + "], got " +
+                                std::to_string(out.window));
+  }
+  out.dims_spec = g.dims().empty() ? defaults.dims : g.dims();
+  Result<std::vector<int>> dims = ResolveGuidedDims(m, out.dims_spec);
+  if (!dims.ok()) return dims.status().WithContext("guidance.dims");
+  out.dims = std::move(dims).value();
+  if (!g.schedule().empty() && g.schedule() != "linear") {
+    return InvalidArgumentError("guidance.schedule '" + g.schedule() + "' is unknown; SEAM uses 'linear' (λ·(1 − t))");
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+const char* GuidanceKindName(GuidanceKind kind) {
+  switch (kind) {
+    case GuidanceKind::kNone: return "baseline";
+    case GuidanceKind::kSeam: return "seam";
+  }
+  return "unknown";
+}
+
+Result<InferenceRequest> ValidateInferRequest(const seam::v1::InferRequest& request,
+                                              const BundleManifest& m, const ServiceDefaults& defaults) {
+  InferenceRequest out;
+  out.request_id = request.request_id().substr(0, 128);
+  if (!request.has_observation()) return InvalidArgumentError("observation is missing");
+  const auto& obs = request.observation();
+  SEAM_RETURN_IF_ERROR(ValidateImages(obs, m, out.observation));
+
+  if (m.state_dim > 0) {
+    if (!obs.has_state()) {
+      return InvalidArgumentError("observation.state is missing; expected float32 [" + std::to_string(m.state_dim) + "]");
+    }
+    const std::string expected = "float32 or float64 [" + std::to_string(m.state_dim) + "]";
+    SEAM_RETURN_IF_ERROR(CheckTensor(obs.state(), "observation.state", 1,
+                                     {seam::v1::DATA_TYPE_FLOAT32, seam::v1::DATA_TYPE_FLOAT64}, expected));
+    if (obs.state().shape(0) != m.state_dim) {
+      return InvalidArgumentError("observation.state: shape " + ShapeText(obs.state()) + "; expected " + expected);
+    }
+    SEAM_ASSIGN_OR_RETURN(out.observation.state, FiniteValues(obs.state(), "observation.state"));
+  }
+  if (obs.prompt().size() > kMaxPromptBytes) {
+    return InvalidArgumentError("observation.prompt is " + std::to_string(obs.prompt().size()) +
+                                " bytes; at most 8192 are accepted");
+  }
+  out.observation.prompt = obs.prompt();
+
+  if (request.has_previous_tail()) {
+    const auto& tail = request.previous_tail();
+    const std::string expected = "float32 [L, " + std::to_string(m.real_action_dim) + "] with 1 <= L <= " +
+                                 std::to_string(m.horizon) + ", robot units";
+    SEAM_RETURN_IF_ERROR(CheckTensor(tail, "previous_tail", 2, {seam::v1::DATA_TYPE_FLOAT32}, expected));
+    if (tail.shape(0) > m.horizon || tail.shape(1) != m.real_action_dim) {
+      return InvalidArgumentError("previous_tail: shape " + ShapeText(tail) + " does not match " + expected);
+    }
+    SEAM_ASSIGN_OR_RETURN(std::vector<double> values, FiniteValues(tail, "previous_tail"));
+    out.tail.assign(values.begin(), values.end());
+    out.tail_rows = static_cast<int>(tail.shape(0));
+  } else if (request.has_session()) {
+    const auto& s = request.session();
+    if (s.session_id().empty()) return InvalidArgumentError("session.session_id is empty");
+    if (s.executed_actions() < 0 || s.executed_actions() > m.horizon) {
+      return InvalidArgumentError("session.executed_actions must be in [0, " + std::to_string(m.horizon) +
+                                  "], got " + std::to_string(s.executed_actions()));
+    }
+    out.session = SessionRef{s.session_id(), s.chunk_id(), s.executed_actions()};
+  }
+
+  SEAM_RETURN_IF_ERROR(ValidateGuidance(request.guidance(), m, defaults, out.guidance));
+
+  if (request.has_initial_noise()) {
+    const auto& noise = request.initial_noise();
+    const std::string expected = "float32 [" + std::to_string(m.horizon) + ", " + std::to_string(m.action_dim) + "]";
+    SEAM_RETURN_IF_ERROR(CheckTensor(noise, "initial_noise", 2, {seam::v1::DATA_TYPE_FLOAT32}, expected));
+    if (noise.shape(0) != m.horizon || noise.shape(1) != m.action_dim) {
+      return InvalidArgumentError("initial_noise: shape " + ShapeText(noise) + "; expected " + expected);
+    }
+    SEAM_ASSIGN_OR_RETURN(std::vector<double> values, FiniteValues(noise, "initial_noise"));
+    out.initial_noise.assign(values.begin(), values.end());
+  } else if (request.noise_case() == seam::v1::InferRequest::kSeed) {
+    out.seed = request.seed();
+  }
+
+  out.num_steps = request.has_num_steps() ? request.num_steps() : m.default_num_steps;
+  if (out.num_steps < 1 || out.num_steps > defaults.max_num_steps) {
+    return InvalidArgumentError("num_steps must be in [1, " + std::to_string(defaults.max_num_steps) + "], got " +
+                                std::to_string(out.num_steps));
+  }
+  return out;
+}
+
+}  // namespace seam

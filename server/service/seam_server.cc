@@ -1,0 +1,129 @@
+#include "server/service/seam_server.h"
+
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+#include <spdlog/spdlog.h>
+
+#include "server/metrics/metrics_http_server.h"
+#include "server/metrics/server_metrics.h"
+#include "server/runtime/model_bundle.h"
+#include "server/service/policy_service.h"
+#include "server/service/torch_policy_engine.h"
+
+namespace seam {
+namespace {
+
+constexpr const char* kServiceName = "seam.v1.PolicyService";
+
+// "host:port" -> (host, port) for the metrics listener.
+Result<std::pair<std::string, int>> SplitHostPort(const std::string& address) {
+  const size_t colon = address.rfind(':');
+  if (colon == std::string::npos) return InvalidArgumentError("--metrics '" + address + "' is not HOST:PORT");
+  try {
+    return std::make_pair(address.substr(0, colon), std::stoi(address.substr(colon + 1)));
+  } catch (...) {
+    return InvalidArgumentError("--metrics '" + address + "' has no valid port");
+  }
+}
+
+}  // namespace
+
+struct SeamServer::Impl {
+  ServerOptions options;
+  std::unique_ptr<ServerMetrics> metrics;
+  std::unique_ptr<SessionStore> sessions;
+  std::unique_ptr<PolicyService> service;
+  std::unique_ptr<grpc::Server> server;
+  std::unique_ptr<MetricsHttpServer> http;
+  std::atomic<bool> serving{false};
+  int port = 0;
+  bool drained = false;
+
+  void SetHealth(bool up) {
+    serving.store(up);
+    if (!server) return;
+    grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
+    if (!health) return;
+    health->SetServingStatus(up);
+    health->SetServingStatus(kServiceName, up);
+  }
+};
+
+SeamServer::SeamServer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+
+SeamServer::~SeamServer() { Drain(std::chrono::milliseconds(0)); }
+
+int SeamServer::port() const { return impl_->port; }
+int SeamServer::metrics_port() const { return impl_->http ? impl_->http->port() : 0; }
+
+Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& options) {
+  auto impl = std::make_unique<Impl>();
+  impl->options = options;
+  SEAM_ASSIGN_OR_RETURN(impl->metrics, ServerMetrics::Create());
+  SessionStore::Options session_options;
+  session_options.max_sessions = options.max_sessions;
+  session_options.idle_timeout = std::chrono::seconds(options.session_idle_seconds);
+  impl->sessions = std::make_unique<SessionStore>(session_options);
+  PolicyServiceOptions service_options;
+  service_options.queue_capacity = options.queue_capacity;
+  service_options.workers = options.workers;
+  service_options.defaults = options.defaults;
+  impl->service = std::make_unique<PolicyService>(service_options, impl->sessions.get(), impl->metrics.get());
+
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort(options.listen, grpc::InsecureServerCredentials(), &impl->port);
+  builder.SetMaxReceiveMessageSize(options.max_message_bytes);
+  builder.SetMaxSendMessageSize(options.max_message_bytes);
+  builder.RegisterService(impl->service.get());
+  impl->server = builder.BuildAndStart();
+  if (!impl->server || impl->port == 0) {
+    return UnavailableError("cannot listen on " + options.listen + " (address in use, or not a valid HOST:PORT)");
+  }
+  impl->SetHealth(false);
+  spdlog::info("gRPC listening on {} (port {}); NOT_SERVING until the model is warm", options.listen, impl->port);
+
+  if (!options.metrics_listen.empty()) {
+    SEAM_ASSIGN_OR_RETURN(auto host_port, SplitHostPort(options.metrics_listen));
+    Impl* raw = impl.get();
+    impl->http = std::make_unique<MetricsHttpServer>(
+        [raw] { return raw->metrics->RenderPrometheusText(); },
+        [raw] {
+          return raw->serving.load() ? HealthResponse{200, "SERVING\n"} : HealthResponse{503, "NOT_SERVING\n"};
+        });
+    Result<int> bound = impl->http->Start(host_port.first, host_port.second);
+    if (!bound.ok()) return bound.status().WithContext("--metrics");
+    spdlog::info("metrics on http://{}:{}/metrics", host_port.first, *bound);
+  }
+
+  const auto load_start = std::chrono::steady_clock::now();
+  BundleLoadOptions load;
+  load.device = options.device;
+  load.verify_checksums = options.verify_checksums;
+  Result<std::unique_ptr<ModelBundle>> bundle = ModelBundle::Load(options.model_dir, load);
+  if (!bundle.ok()) return bundle.status();
+  const std::string model_name = (*bundle)->manifest().name;
+  SEAM_ASSIGN_OR_RETURN(std::unique_ptr<TorchPolicyEngine> engine, TorchPolicyEngine::Create(std::move(bundle).value()));
+  SEAM_RETURN_IF_ERROR(impl->service->SetEngine(std::move(engine)));
+  impl->metrics->SetBuildInfo("", model_name);
+  impl->SetHealth(true);
+  spdlog::info("model {} loaded and warm in {:.1f} s; SERVING", model_name,
+               std::chrono::duration<double>(std::chrono::steady_clock::now() - load_start).count());
+  return std::unique_ptr<SeamServer>(new SeamServer(std::move(impl)));
+}
+
+void SeamServer::Drain(std::chrono::milliseconds timeout) {
+  if (!impl_ || impl_->drained) return;
+  impl_->drained = true;
+  impl_->SetHealth(false);
+  impl_->service->BeginDrain();
+  spdlog::info("draining: finishing in-flight requests (up to {} ms)", timeout.count());
+  impl_->server->Shutdown(std::chrono::system_clock::now() + timeout);
+  impl_->service->StopWorkers();
+  if (impl_->http) impl_->http->Stop();
+  spdlog::info("drained");
+}
+
+}  // namespace seam

@@ -1,0 +1,55 @@
+// SeamServer: one seam-server process: the gRPC server (PolicyService, grpc.health.v1,
+// reflection), the model, the workers, the session table and the /metrics endpoint.
+//
+// Contract
+// - Start() binds the gRPC and metrics ports first (a port in use fails here, with the
+//   address named), reports NOT_SERVING on health while it loads and warms up the
+//   bundle, then SERVING. A missing or corrupt bundle fails Start with the loader's
+//   message; the caller exits non-zero.
+// - Drain(timeout): health NOT_SERVING, new Infer calls UNAVAILABLE, in-flight and queued
+//   calls finish (those still running at the deadline are cancelled), workers stop.
+//   Idempotent. The destructor drains with a zero timeout.
+// Thread-safety: Start/Drain/Wait from one controlling thread; port() from any.
+#pragma once
+
+#include <chrono>
+#include <memory>
+#include <string>
+
+#include "server/common/status.h"
+#include "server/runtime/thread_config.h"
+#include "server/service/request_validator.h"
+
+namespace seam {
+
+struct ServerOptions {
+  std::string model_dir;
+  std::string listen = "0.0.0.0:50051";
+  std::string metrics_listen = "0.0.0.0:9464";  // empty disables /metrics
+  std::string device = "cpu";
+  int workers = 1;
+  size_t queue_capacity = 64;
+  int max_message_bytes = 16 << 20;
+  size_t max_sessions = 4096;
+  int session_idle_seconds = 600;
+  bool verify_checksums = true;
+  ThreadSettings threads;
+  ServiceDefaults defaults;
+};
+
+class SeamServer {
+ public:
+  static Result<std::unique_ptr<SeamServer>> Start(const ServerOptions& options);
+  ~SeamServer();
+
+  void Drain(std::chrono::milliseconds timeout);
+  int port() const;          // the bound gRPC port
+  int metrics_port() const;  // 0 when disabled
+
+ private:
+  struct Impl;
+  explicit SeamServer(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace seam

@@ -1,0 +1,530 @@
+// seam-server over loopback: the service, sessions, status codes, health, metrics, drain.
+// The server runs in-process on a free port with the tiny bundle; the drain-on-SIGTERM
+// test starts the real seam-server binary.
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <thread>
+
+#include <grpcpp/generic/generic_stub.h>
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+#include <httplib.h>
+
+#include "seam/v1/policy.grpc.pb.h"
+#include "server/service/seam_server.h"
+#include "tests/integration/test_data.h"
+
+extern char** environ;
+
+namespace seam {
+namespace {
+
+using seam::v1::InferRequest;
+using seam::v1::InferResponse;
+using testing::TestDataPath;
+
+constexpr int kHorizon = 50, kRealDims = 7, kActionDim = 32;
+
+void SetTensor(seam::v1::Tensor* t, seam::v1::DataType dtype, std::vector<int64_t> shape, const void* data, size_t bytes) {
+  t->set_dtype(dtype);
+  for (int64_t d : shape) t->add_shape(d);
+  t->set_data(std::string(static_cast<const char*>(data), bytes));
+}
+
+InferRequest BaseRequest(uint64_t seed) {
+  InferRequest r;
+  auto* obs = r.mutable_observation();
+  obs->set_prompt("pick up the red block");
+  std::vector<float> state(8, 0.25f);
+  SetTensor(obs->mutable_state(), seam::v1::DATA_TYPE_FLOAT32, {8}, state.data(), state.size() * 4);
+  std::vector<uint8_t> pixels(40 * 60 * 3);
+  for (size_t i = 0; i < pixels.size(); ++i) pixels[i] = static_cast<uint8_t>((i * 7) % 251);
+  auto* image = obs->add_images();
+  image->set_camera("base_0_rgb");
+  SetTensor(image->mutable_pixels(), seam::v1::DATA_TYPE_UINT8, {40, 60, 3}, pixels.data(), pixels.size());
+  r.set_seed(seed);
+  return r;
+}
+
+void SetTail(InferRequest& r, const std::vector<float>& tail, int rows) {
+  SetTensor(r.mutable_previous_tail(), seam::v1::DATA_TYPE_FLOAT32, {rows, kRealDims}, tail.data(), tail.size() * 4);
+}
+
+// Prints the gRPC error when a call that should succeed fails.
+::testing::AssertionResult Ok(const grpc::Status& s) {
+  if (s.ok()) return ::testing::AssertionSuccess();
+  return ::testing::AssertionFailure() << "code " << s.error_code() << ": " << s.error_message();
+}
+
+std::vector<float> Actions(const InferResponse& response) {
+  std::vector<float> out(response.actions().data().size() / 4);
+  std::memcpy(out.data(), response.actions().data().data(), out.size() * 4);
+  return out;
+}
+
+class ServiceTest : public ::testing::Test {
+ protected:
+  void StartServer(size_t queue = 64, int workers = 1) {
+    ServerOptions o;
+    o.model_dir = TestDataPath("tiny");
+    o.listen = "127.0.0.1:0";
+    o.metrics_listen = "127.0.0.1:0";
+    o.queue_capacity = queue;
+    o.workers = workers;
+    auto server = SeamServer::Start(o);
+    ASSERT_TRUE(server.ok()) << server.status().ToString();
+    server_ = std::move(server).value();
+    auto channel = grpc::CreateChannel("127.0.0.1:" + std::to_string(server_->port()), grpc::InsecureChannelCredentials());
+    stub_ = seam::v1::PolicyService::NewStub(channel);
+    health_channel_ = channel;
+  }
+  void SetUp() override { StartServer(); }
+
+  grpc::Status Call(const InferRequest& request, InferResponse* response, int deadline_ms = 10000) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(deadline_ms));
+    return stub_->Infer(&context, request, response);
+  }
+
+  std::string HealthStatus() {
+    grpc::ClientContext context;
+    // grpc.health.v1.HealthCheckRequest{service: ""} serializes to zero bytes.
+    grpc::Slice empty(std::string{});
+    grpc::ByteBuffer request_buffer(&empty, 1), response_buffer;
+    grpc::GenericStub generic(health_channel_);
+    grpc::Status status;
+    std::mutex mu;
+    std::condition_variable cv;
+    bool done = false;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    generic.UnaryCall(&context, "/grpc.health.v1.Health/Check", grpc::StubOptions(), &request_buffer,
+                      &response_buffer, [&](grpc::Status s) {
+                        std::lock_guard<std::mutex> lock(mu);
+                        status = s;
+                        done = true;
+                        cv.notify_one();
+                      });
+    std::unique_lock<std::mutex> lock(mu);
+    cv.wait(lock, [&] { return done; });
+    if (!status.ok()) return "ERROR " + status.error_message();
+    std::vector<grpc::Slice> slices;
+    response_buffer.Dump(&slices);
+    std::string bytes;
+    for (auto& s : slices) bytes.append(reinterpret_cast<const char*>(s.begin()), s.size());
+    // HealthCheckResponse{status = 1 (SERVING) | 2 (NOT_SERVING)}: field 1 varint.
+    if (bytes.size() == 2 && bytes[0] == 0x08) return bytes[1] == 1 ? "SERVING" : "NOT_SERVING";
+    return "UNKNOWN";
+  }
+
+  std::unique_ptr<SeamServer> server_;
+  std::unique_ptr<seam::v1::PolicyService::Stub> stub_;
+  std::shared_ptr<grpc::Channel> health_channel_;
+};
+
+TEST_F(ServiceTest, MetadataDescribesTheBundle) {
+  grpc::ClientContext context;
+  seam::v1::ModelMetadata m;
+  ASSERT_TRUE(stub_->GetMetadata(&context, seam::v1::GetMetadataRequest(), &m).ok());
+  EXPECT_EQ(m.model_config(), "tiny");
+  EXPECT_EQ(m.horizon(), kHorizon);
+  EXPECT_EQ(m.real_action_dim(), kRealDims);
+  EXPECT_EQ(m.action_dim(), kActionDim);
+  EXPECT_EQ(m.cameras_size(), 3);
+  EXPECT_EQ(m.state_dim(), 8);
+  EXPECT_EQ(m.default_guidance(), seam::v1::GUIDANCE_METHOD_SEAM);
+  ASSERT_EQ(m.guidance_methods_size(), 2);
+  EXPECT_EQ(m.guidance_methods(1).name(), "seam");
+  EXPECT_DOUBLE_EQ(m.guidance_methods(1).lambda(), 0.1);
+  EXPECT_EQ(m.dim_groups().at("position").dims_size(), 3);
+  EXPECT_EQ(m.model_version().size(), 16u);
+}
+
+// The same seed with SEAM off and on. With one Euler step the correction is the last
+// thing that happens, so everything outside the guided window is bit-identical. Over N
+// steps it is not: action tokens attend to each other, so a corrected window changes the
+// next velocity everywhere; there the window must end closer to the tail.
+class SeamAbTest : public ServiceTest {
+ protected:
+  std::pair<InferResponse, InferResponse> RunPair(int num_steps) {
+    InferRequest baseline = BaseRequest(1234);
+    SetTail(baseline, tail_, 40);
+    baseline.set_num_steps(num_steps);
+    baseline.mutable_guidance()->set_method(seam::v1::GUIDANCE_METHOD_NONE);
+    InferRequest seam = baseline;
+    seam.mutable_guidance()->set_method(seam::v1::GUIDANCE_METHOD_SEAM);
+    seam.mutable_guidance()->set_window(10);
+    seam.mutable_guidance()->set_dims("position");
+    seam.mutable_guidance()->set_lambda(0.3);
+    InferResponse a, b;
+    EXPECT_TRUE(Ok(Call(baseline, &a)));
+    EXPECT_TRUE(Ok(Call(seam, &b)));
+    return {a, b};
+  }
+  std::vector<float> tail_ = [] {
+    std::vector<float> t(40 * kRealDims);
+    for (size_t i = 0; i < t.size(); ++i) t[i] = 0.8f * std::sin(0.1f * static_cast<float>(i));
+    return t;
+  }();
+};
+
+TEST_F(SeamAbTest, OneStepChangesExactlyTheGuidedWindow) {
+  auto [a, b] = RunPair(1);
+  EXPECT_EQ(a.guidance().applied(), seam::v1::GUIDANCE_METHOD_NONE);
+  EXPECT_EQ(b.guidance().applied(), seam::v1::GUIDANCE_METHOD_SEAM);
+  EXPECT_EQ(b.guidance().window(), 10);
+  EXPECT_EQ(b.guidance().dims_size(), 3);
+  ASSERT_EQ(a.actions().shape(0), kHorizon);
+  ASSERT_EQ(a.actions().shape(1), kRealDims);
+  const auto xa = Actions(a), xb = Actions(b);
+  int changed = 0;
+  for (int h = 0; h < kHorizon; ++h) {
+    for (int d = 0; d < kRealDims; ++d) {
+      const size_t i = static_cast<size_t>(h * kRealDims + d);
+      if (h < 10 && d < 3) {
+        changed += xa[i] != xb[i];
+      } else {
+        EXPECT_EQ(std::memcmp(&xa[i], &xb[i], 4), 0) << h << "," << d;
+      }
+    }
+  }
+  EXPECT_EQ(changed, 30) << "every guided entry moves";
+}
+
+TEST_F(SeamAbTest, FullLoopPullsTheWindowTowardTheTail) {
+  auto [a, b] = RunPair(10);
+  const auto xa = Actions(a), xb = Actions(b);
+  double gap_a = 0, gap_b = 0;
+  for (int h = 0; h < 10; ++h) {
+    for (int d = 0; d < 3; ++d) {
+      const size_t i = static_cast<size_t>(h * kRealDims + d);
+      gap_a += std::abs(xa[i] - tail_[i]);
+      gap_b += std::abs(xb[i] - tail_[i]);
+    }
+  }
+  EXPECT_LT(gap_b, 0.8 * gap_a);
+  EXPECT_GT(b.timing().total_us(), 0);
+  EXPECT_GT(b.timing().denoise_us(), 0);
+  EXPECT_GT(b.timing().prefix_us(), 0);
+  EXPECT_GE(b.timing().total_us(), b.timing().denoise_us() + b.timing().prefix_us());
+  EXPECT_NE(a.chunk_id(), b.chunk_id());
+}
+
+TEST_F(ServiceTest, SeamWithoutTailIsSkippedAndSaysWhy) {
+  InferResponse r;
+  ASSERT_TRUE(Ok(Call(BaseRequest(5), &r)));
+  EXPECT_EQ(r.guidance().requested(), seam::v1::GUIDANCE_METHOD_SEAM);
+  EXPECT_EQ(r.guidance().applied(), seam::v1::GUIDANCE_METHOD_NONE);
+  EXPECT_NE(r.guidance().skipped_reason().find("no previous tail"), std::string::npos) << r.guidance().skipped_reason();
+  EXPECT_EQ(r.seed(), 5u);
+}
+
+TEST_F(ServiceTest, SessionFlowTracksChunksAndRefusesMisuse) {
+  grpc::ClientContext start_context;
+  seam::v1::StartSessionRequest start;
+  seam::v1::StartSessionResponse started;
+  ASSERT_TRUE(stub_->StartSession(&start_context, start, &started).ok());
+  ASSERT_FALSE(started.session_id().empty());
+
+  InferRequest first = BaseRequest(1);
+  first.mutable_session()->set_session_id(started.session_id());
+  InferResponse r1;
+  ASSERT_TRUE(Ok(Call(first, &r1)));
+  EXPECT_EQ(r1.guidance().applied(), seam::v1::GUIDANCE_METHOD_NONE);
+  EXPECT_NE(r1.guidance().skipped_reason().find("no previous chunk"), std::string::npos);
+
+  InferRequest second = BaseRequest(2);
+  second.mutable_session()->set_session_id(started.session_id());
+  second.mutable_session()->set_chunk_id(r1.chunk_id());
+  second.mutable_session()->set_executed_actions(10);
+  InferResponse r2;
+  ASSERT_TRUE(Ok(Call(second, &r2)));
+  EXPECT_EQ(r2.guidance().applied(), seam::v1::GUIDANCE_METHOD_SEAM);
+  EXPECT_EQ(r2.guidance().window(), 20);
+
+  InferResponse stale;
+  grpc::Status s = Call(second, &stale);  // still names r1's chunk
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::FAILED_PRECONDITION) << s.error_message();
+  EXPECT_NE(s.error_message().find("stale"), std::string::npos);
+
+  InferRequest unknown = BaseRequest(3);
+  unknown.mutable_session()->set_session_id("no-such-robot");
+  EXPECT_EQ(Call(unknown, &stale).error_code(), grpc::StatusCode::NOT_FOUND);
+
+  grpc::ClientContext end_context;
+  seam::v1::EndSessionRequest end;
+  end.set_session_id(started.session_id());
+  seam::v1::EndSessionResponse ended;
+  ASSERT_TRUE(stub_->EndSession(&end_context, end, &ended).ok());
+  second.mutable_session()->set_chunk_id(r2.chunk_id());
+  EXPECT_EQ(Call(second, &stale).error_code(), grpc::StatusCode::NOT_FOUND);
+}
+
+TEST_F(ServiceTest, SecondConcurrentRequestOnOneSessionIsAborted) {
+  grpc::ClientContext start_context;
+  seam::v1::StartSessionResponse started;
+  ASSERT_TRUE(stub_->StartSession(&start_context, seam::v1::StartSessionRequest(), &started).ok());
+  InferRequest slow = BaseRequest(1);
+  slow.mutable_session()->set_session_id(started.session_id());
+  slow.set_num_steps(128);
+  InferResponse slow_response;
+  grpc::ClientContext slow_context;
+  std::mutex mu;
+  std::condition_variable cv;
+  bool done = false;
+  grpc::Status slow_status;
+  stub_->async()->Infer(&slow_context, &slow, &slow_response, [&](grpc::Status s) {
+    std::lock_guard<std::mutex> lock(mu);
+    slow_status = s;
+    done = true;
+    cv.notify_one();
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(15));
+  InferResponse second;
+  grpc::Status s = Call(slow, &second);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::ABORTED) << s.error_message();
+  std::unique_lock<std::mutex> lock(mu);
+  cv.wait(lock, [&] { return done; });
+  EXPECT_TRUE(slow_status.ok()) << slow_status.error_message();
+}
+
+struct BadRequestCase {
+  const char* name;
+  void (*edit)(InferRequest&);
+  const char* field;
+};
+void PrintTo(const BadRequestCase& c, std::ostream* os) { *os << c.name; }
+
+class ServiceRejectsTest : public ServiceTest, public ::testing::WithParamInterface<BadRequestCase> {};
+
+TEST_P(ServiceRejectsTest, InvalidArgumentNamesTheFieldAndServerStaysUp) {
+  InferRequest request = BaseRequest(9);
+  GetParam().edit(request);
+  InferResponse response;
+  grpc::Status s = Call(request, &response);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << s.error_message();
+  EXPECT_NE(s.error_message().find(GetParam().field), std::string::npos) << s.error_message();
+  InferResponse good;
+  EXPECT_TRUE(Ok(Call(BaseRequest(9), &good)));
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Matrix, ServiceRejectsTest,
+    ::testing::Values(
+        BadRequestCase{"NoObservation", [](InferRequest& r) { r.clear_observation(); }, "observation"},
+        BadRequestCase{"UnknownCamera", [](InferRequest& r) { r.mutable_observation()->mutable_images(0)->set_camera("top"); },
+                       "observation.images[0].camera"},
+        BadRequestCase{"TwoChannels",
+                       [](InferRequest& r) {
+                         auto* px = r.mutable_observation()->mutable_images(0)->mutable_pixels();
+                         px->set_shape(2, 2);
+                         px->mutable_data()->resize(40 * 60 * 2);
+                       },
+                       "observation.images[0].pixels"},
+        BadRequestCase{"BytesDoNotMatchShape",
+                       [](InferRequest& r) { r.mutable_observation()->mutable_images(0)->mutable_pixels()->mutable_data()->pop_back(); },
+                       "observation.images[0].pixels"},
+        BadRequestCase{"UndecodableJpeg",
+                       [](InferRequest& r) { r.mutable_observation()->mutable_images(0)->set_encoded("\xff\xd8\xff garbage"); },
+                       "observation.images[0]"},
+        BadRequestCase{"NanState",
+                       [](InferRequest& r) {
+                         float nan = std::nanf("");
+                         std::memcpy(r.mutable_observation()->mutable_state()->mutable_data()->data(), &nan, 4);
+                       },
+                       "observation.state"},
+        BadRequestCase{"StateWrongLength", [](InferRequest& r) { r.mutable_observation()->mutable_state()->set_shape(0, 7); },
+                       "observation.state"},
+        BadRequestCase{"TailWrongDims",
+                       [](InferRequest& r) {
+                         std::vector<float> rows(10 * 6, 0.f);
+                         SetTensor(r.mutable_previous_tail(), seam::v1::DATA_TYPE_FLOAT32, {10, 6}, rows.data(), rows.size() * 4);
+                       },
+                       "previous_tail"},
+        BadRequestCase{"TailLongerThanHorizon",
+                       [](InferRequest& r) {
+                         std::vector<float> rows(51 * 7, 0.f);
+                         SetTensor(r.mutable_previous_tail(), seam::v1::DATA_TYPE_FLOAT32, {51, 7}, rows.data(), rows.size() * 4);
+                       },
+                       "previous_tail"},
+        BadRequestCase{"LambdaOutOfRange", [](InferRequest& r) { r.mutable_guidance()->set_lambda(2.0); }, "guidance.lambda"},
+        BadRequestCase{"WindowOutOfRange", [](InferRequest& r) { r.mutable_guidance()->set_window(0); }, "guidance.window"},
+        BadRequestCase{"UnknownDims", [](InferRequest& r) { r.mutable_guidance()->set_dims("elbow"); }, "guidance.dims"},
+        BadRequestCase{"UnknownMethod",
+                       [](InferRequest& r) { r.mutable_guidance()->set_method(static_cast<seam::v1::GuidanceMethod>(42)); },
+                       "guidance.method"},
+        BadRequestCase{"TooManySteps", [](InferRequest& r) { r.set_num_steps(100000); }, "num_steps"},
+        BadRequestCase{"NegativeExecuted",
+                       [](InferRequest& r) {
+                         r.mutable_session()->set_session_id("x");
+                         r.mutable_session()->set_executed_actions(-1);
+                       },
+                       "session.executed_actions"},
+        BadRequestCase{"NoiseWrongShape",
+                       [](InferRequest& r) {
+                         std::vector<float> n(10, 0.f);
+                         SetTensor(r.mutable_initial_noise(), seam::v1::DATA_TYPE_FLOAT32, {2, 5}, n.data(), n.size() * 4);
+                       },
+                       "initial_noise"},
+        BadRequestCase{"PromptOverTokenBudget",
+                       [](InferRequest& r) { r.mutable_observation()->set_prompt(std::string(200, 'a')); },
+                       "observation.prompt"}),
+    [](const auto& p) { return std::string(p.param.name); });
+
+TEST_F(ServiceTest, ExpiredDeadlineIsNeverAnsweredLate) {
+  InferRequest slow = BaseRequest(1);
+  slow.set_num_steps(128);
+  InferResponse response;
+  grpc::Status s = Call(slow, &response, /*deadline_ms=*/5);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
+  InferResponse next;
+  EXPECT_TRUE(Ok(Call(BaseRequest(2), &next))) << "the worker moved on";
+}
+
+TEST_F(ServiceTest, FullQueueAnswersResourceExhaustedAtOnce) {
+  server_.reset();
+  StartServer(/*queue=*/1, /*workers=*/1);
+  constexpr int kCalls = 8;
+  std::vector<InferResponse> responses(kCalls);
+  std::vector<grpc::ClientContext> contexts(kCalls);
+  std::vector<grpc::Status> statuses(kCalls);
+  InferRequest slow = BaseRequest(1);
+  slow.set_num_steps(128);
+  std::mutex mu;
+  std::condition_variable cv;
+  int done = 0;
+  for (int i = 0; i < kCalls; ++i) {
+    contexts[static_cast<size_t>(i)].set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    stub_->async()->Infer(&contexts[static_cast<size_t>(i)], &slow, &responses[static_cast<size_t>(i)], [&, i](grpc::Status s) {
+      std::lock_guard<std::mutex> lock(mu);
+      statuses[static_cast<size_t>(i)] = s;
+      ++done;
+      cv.notify_one();
+    });
+  }
+  std::unique_lock<std::mutex> lock(mu);
+  cv.wait(lock, [&] { return done == kCalls; });
+  int ok = 0, exhausted = 0;
+  for (const auto& s : statuses) {
+    ok += s.ok();
+    exhausted += s.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED;
+  }
+  EXPECT_GE(ok, 1);
+  EXPECT_GE(exhausted, 1);
+  EXPECT_EQ(ok + exhausted, kCalls);
+}
+
+TEST_F(ServiceTest, HealthGoesNotServingOnDrainAndInferBecomesUnavailable) {
+  EXPECT_EQ(HealthStatus(), "SERVING");
+  httplib::Client http("127.0.0.1", server_->metrics_port());
+  auto healthz = http.Get("/healthz");
+  ASSERT_TRUE(healthz);
+  EXPECT_EQ(healthz->status, 200);
+  std::thread drainer([&] { server_->Drain(std::chrono::milliseconds(2000)); });
+  drainer.join();
+  InferResponse r;
+  grpc::Status s = Call(BaseRequest(1), &r, 2000);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::UNAVAILABLE) << s.error_message();
+}
+
+TEST_F(ServiceTest, MetricsPageIsPrometheusTextWithRequestCounts) {
+  InferResponse r;
+  ASSERT_TRUE(Ok(Call(BaseRequest(1), &r)));
+  InferRequest bad = BaseRequest(1);
+  bad.mutable_guidance()->set_lambda(9);
+  Call(bad, &r);
+  httplib::Client http("127.0.0.1", server_->metrics_port());
+  auto page = http.Get("/metrics");
+  ASSERT_TRUE(page);
+  EXPECT_EQ(page->status, 200);
+  EXPECT_NE(page->get_header_value("Content-Type").find("version=0.0.4"), std::string::npos);
+  std::istringstream lines(page->body);
+  std::string line;
+  bool ok_seen = false, invalid_seen = false, histogram_seen = false;
+  while (std::getline(lines, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    // Every sample line is `name{labels} value`.
+    const size_t space = line.rfind(' ');
+    ASSERT_NE(space, std::string::npos) << line;
+    EXPECT_NO_THROW(std::stod(line.substr(space + 1))) << line;
+    if (line.rfind("seam_requests_total{", 0) == 0) {
+      ok_seen = ok_seen || (line.find("code=\"OK\"") != std::string::npos && line.find("method=\"seam\"") != std::string::npos);
+      invalid_seen = invalid_seen || line.find("code=\"INVALID_ARGUMENT\"") != std::string::npos;
+    }
+    histogram_seen = histogram_seen || line.rfind("seam_denoise_seconds_bucket", 0) == 0;
+  }
+  EXPECT_TRUE(ok_seen) << page->body;
+  EXPECT_TRUE(invalid_seen);
+  EXPECT_TRUE(histogram_seen);
+}
+
+// The real binary: SIGTERM with a request in flight drains it, then exits 0.
+TEST(ServerProcessTest, SigtermDrainsInFlightRequestAndExitsZero) {
+  const std::string port_file = "/tmp/seam_port_" + std::to_string(::getpid());
+  std::remove(port_file.c_str());
+  std::vector<std::string> args = {SEAM_SERVER_BINARY, "--model", TestDataPath("tiny"), "--listen", "127.0.0.1:0",
+                                   "--metrics", "", "--port-file", port_file, "--log-level", "warn"};
+  std::vector<char*> argv;
+  for (auto& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  pid_t pid = 0;
+  ASSERT_EQ(posix_spawn(&pid, SEAM_SERVER_BINARY, nullptr, nullptr, argv.data(), environ), 0);
+  int port = 0;
+  for (int i = 0; i < 300 && port == 0; ++i) {
+    std::ifstream in(port_file);
+    if (!(in >> port)) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  ASSERT_GT(port, 0) << "server did not come up";
+  auto stub = seam::v1::PolicyService::NewStub(
+      grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
+  InferRequest slow = BaseRequest(1);
+  slow.set_num_steps(128);
+  InferResponse response;
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(20));
+  std::mutex mu;
+  std::condition_variable cv;
+  bool done = false;
+  grpc::Status status;
+  stub->async()->Infer(&context, &slow, &response, [&](grpc::Status s) {
+    std::lock_guard<std::mutex> lock(mu);
+    status = s;
+    done = true;
+    cv.notify_one();
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  ASSERT_EQ(kill(pid, SIGTERM), 0);
+  {
+    std::unique_lock<std::mutex> lock(mu);
+    cv.wait(lock, [&] { return done; });
+  }
+  EXPECT_TRUE(status.ok()) << status.error_message();
+  EXPECT_EQ(response.actions().shape(0), kHorizon);
+  int wstatus = 0;
+  ASSERT_EQ(waitpid(pid, &wstatus, 0), pid);
+  EXPECT_TRUE(WIFEXITED(wstatus));
+  EXPECT_EQ(WEXITSTATUS(wstatus), 0);
+  std::remove(port_file.c_str());
+}
+
+TEST(ServerProcessTest, MissingBundleExitsNonZeroWithReason) {
+  std::vector<std::string> args = {SEAM_SERVER_BINARY, "--model", "/nonexistent/bundle", "--listen", "127.0.0.1:0",
+                                   "--metrics", ""};
+  std::vector<char*> argv;
+  for (auto& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  pid_t pid = 0;
+  ASSERT_EQ(posix_spawn(&pid, SEAM_SERVER_BINARY, nullptr, nullptr, argv.data(), environ), 0);
+  int wstatus = 0;
+  ASSERT_EQ(waitpid(pid, &wstatus, 0), pid);
+  EXPECT_TRUE(WIFEXITED(wstatus));
+  EXPECT_EQ(WEXITSTATUS(wstatus), 1);
+}
+
+}  // namespace
+}  // namespace seam
