@@ -24,3 +24,23 @@ if(SEAM_BUILD_TESTS)
                         seam_test_support GTest::gtest_main)
   gtest_discover_tests(seam_denoise_benchmark_test)
 endif()
+
+# seam-cli: the networked tool on the client library (metadata, health, one Infer call).
+add_library(seam_cli_support seam_cli/cli_json.cc)
+seam_target_defaults(seam_cli_support)
+target_link_libraries(seam_cli_support PUBLIC seam_client seam_proto nlohmann_json::nlohmann_json)
+
+add_executable(seam-cli seam_cli/main.cc)
+seam_target_defaults(seam-cli)
+target_link_libraries(seam-cli PRIVATE seam_cli_support seam_client CLI11::CLI11)
+
+if(SEAM_BUILD_TESTS)
+  add_executable(seam_cli_test seam_cli/cli_json_test.cc seam_cli/cli_end_to_end_test.cc)
+  seam_target_defaults(seam_cli_test)
+  target_link_libraries(seam_cli_test PRIVATE seam_cli_support seam_client_testing
+                        GTest::gtest_main)
+  # The end-to-end tests run the seam-cli binary against an in-process fake server.
+  add_dependencies(seam_cli_test seam-cli)
+  target_compile_definitions(seam_cli_test PRIVATE SEAM_CLI_PATH="$<TARGET_FILE:seam-cli>")
+  gtest_discover_tests(seam_cli_test PROPERTIES TIMEOUT 120)
+endif()

@@ -1,0 +1,143 @@
+// PolicyClient: a seam.v1.PolicyService client with deadlines, retries on UNAVAILABLE,
+// round-robin over replicas and client-side health checking.
+//
+// Contract
+// - Every call carries a deadline: the call's own, or options.default_deadline. The
+//   deadline covers the whole call, retries and backoff included.
+// - A call that fails with UNAVAILABLE is retried up to retry.max_retries times with
+//   exponential backoff and jitter (retry_policy.h), as long as the next attempt can start
+//   before the deadline. No other code is retried. Errors come back as seam::Status with
+//   gRPC's code and message unchanged (grpc_status.h); after retries the message says how
+//   many attempts were made.
+// - Replicas: see channel_config.h. Several targets form one channel balanced by gRPC's
+//   round_robin policy; with health checking on, replicas whose grpc.health.v1 status is
+//   not SERVING get no calls. When no replica is SERVING, calls fail UNAVAILABLE (and are
+//   retried as above); `wait_for_ready` makes them wait for one instead, up to the
+//   deadline.
+// - Message size: send and receive limits are max_message_bytes (default 16 MiB; gRPC's
+//   own receive default of 4 MiB is too small for several raw camera images).
+// - CheckHealth asks each configured target directly, on a separate channel without
+//   client-side health checking, so it can see NOT_SERVING rather than only "no replica".
+// Thread-safety: all methods are safe to call concurrently from any thread.
+// Blocking: GetMetadata, Infer, StartSession, EndSession, CheckHealth and CheckTargets block
+// until done or the deadline. InferAsync returns at once; `done` runs exactly once, on a
+// gRPC thread (keep it short and do not block in it). In-flight async calls keep what they
+// need alive, so the client may be destroyed before they complete.
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <random>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <grpcpp/channel.h>
+
+#include "client/client_lib/retry_policy.h"
+#include "seam/v1/policy.grpc.pb.h"
+#include "seam/v1/policy.pb.h"
+#include "server/common/status.h"
+
+namespace seam {
+
+struct PolicyClientOptions {
+  // "host:port" each; one may instead be any gRPC target URI (see channel_config.h).
+  std::vector<std::string> targets;
+  std::chrono::milliseconds default_deadline{10000};
+  RetryOptions retry;
+  int max_message_bytes = 16 * 1024 * 1024;
+  // Client-side health checking through grpc.health.v1 Watch (the server's default health
+  // service). Off only for servers without a health service.
+  bool health_checking = true;
+  std::string health_service_name;  // "" = the server as a whole
+  // Wait for a SERVING replica (up to the deadline) instead of failing fast with
+  // UNAVAILABLE while none is.
+  bool wait_for_ready = false;
+};
+
+enum class HealthState { kUnknown, kServing, kNotServing, kServiceUnknown };
+
+// "SERVING", "NOT_SERVING", "UNKNOWN", "SERVICE_UNKNOWN", as grpc.health.v1 spells them.
+std::string_view HealthStateName(HealthState state);
+
+struct TargetHealth {
+  std::string target;
+  Status rpc_status;  // OK when the health RPC itself succeeded
+  HealthState state = HealthState::kUnknown;
+};
+
+class PolicyClient {
+ public:
+  using InferCallback = std::function<void(Result<seam::v1::InferResponse>)>;
+
+  // INVALID_ARGUMENT for bad options (no targets, a malformed target among several, a
+  // non-positive deadline or message size, bad retry options). Does not connect: gRPC
+  // connects lazily, on the first call.
+  static Result<std::unique_ptr<PolicyClient>> Create(const PolicyClientOptions& options);
+
+  ~PolicyClient();
+  PolicyClient(const PolicyClient&) = delete;
+  PolicyClient& operator=(const PolicyClient&) = delete;
+
+  Result<seam::v1::ModelMetadata> GetMetadata(
+      std::optional<std::chrono::milliseconds> deadline = {});
+
+  Result<seam::v1::InferResponse> Infer(const seam::v1::InferRequest& request,
+                                        std::optional<std::chrono::milliseconds> deadline = {});
+
+  // Infer through gRPC's callback API; retries run on gRPC alarms, never blocking a thread.
+  void InferAsync(seam::v1::InferRequest request, InferCallback done,
+                  std::optional<std::chrono::milliseconds> deadline = {});
+
+  // `session_id` empty: the server draws one.
+  Result<seam::v1::StartSessionResponse> StartSession(
+      const std::string& session_id = "",
+      std::optional<std::chrono::milliseconds> deadline = {});
+  Status EndSession(const std::string& session_id,
+                    std::optional<std::chrono::milliseconds> deadline = {});
+
+  // True when at least one target reports SERVING; false when every target that answered
+  // reports otherwise; the first RPC error when no target answered.
+  Result<bool> CheckHealth(std::optional<std::chrono::milliseconds> deadline = {});
+  // Each configured target's health, asked in order.
+  std::vector<TargetHealth> CheckTargets(std::optional<std::chrono::milliseconds> deadline = {});
+
+  const PolicyClientOptions& options() const { return options_; }
+  // The gRPC target the balanced channel was built from (e.g. "ipv4:a:1,b:2").
+  const std::string& channel_target() const { return channel_target_; }
+  const std::shared_ptr<grpc::Channel>& channel() const { return channel_; }
+
+ private:
+  struct AsyncInferCall;
+
+  PolicyClient(PolicyClientOptions options, std::string channel_target,
+               std::vector<std::string> probe_targets, std::shared_ptr<grpc::Channel> channel);
+
+  std::chrono::system_clock::time_point DeadlineFrom(
+      std::optional<std::chrono::milliseconds> deadline) const;
+  uint64_t NextJitterSeed();
+  std::shared_ptr<grpc::Channel> ProbeChannel(size_t index);
+
+  // Runs `attempt` (one RPC on a fresh context) with the retry policy, up to `deadline`.
+  template <typename Response, typename Attempt>
+  Result<Response> CallWithRetries(const char* method,
+                                   std::chrono::system_clock::time_point deadline,
+                                   Attempt attempt);
+
+  const PolicyClientOptions options_;
+  const std::string channel_target_;
+  const std::vector<std::string> probe_targets_;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::shared_ptr<seam::v1::PolicyService::Stub> stub_;
+
+  std::mutex mutex_;
+  std::mt19937_64 jitter_rng_;                                // guarded by mutex_
+  std::vector<std::shared_ptr<grpc::Channel>> probe_channels_;  // guarded by mutex_, lazy
+};
+
+}  // namespace seam

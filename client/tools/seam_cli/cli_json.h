@@ -1,0 +1,58 @@
+// seam-cli's JSON formats: observation and tail files in, responses and metadata out.
+//
+// Contract
+// - Observation file (robot units; every key but "prompt" optional; unknown keys are an
+//   error so typos do not pass silently):
+//     {"prompt": "pick up the cube",
+//      "state": [0.1, -0.2, ...],                         float32 [state_dim]
+//      "images": [
+//        {"camera": "base_0_rgb", "file": "img.png"},     a PNG or JPEG, sent as `encoded`
+//        {"camera": "left_wrist_0_rgb", "width": 224, "height": 224,
+//         "rgb_base64": "..."}]}                          raw RGB bytes, sent as `pixels`
+//   Relative "file" paths are taken from the observation file's directory.
+// - Tail file: a 2-D array [[...], ...] of L rows, or an object with such an "actions"
+//   array (what `seam-cli infer` prints), of which the first `skip_rows` rows (the ones
+//   the robot executed) are dropped. Sent as float32 [L − skip_rows, dims].
+// - Errors are INVALID_ARGUMENT naming the path inside the JSON ("images[1].width") or
+//   the file; NOT_FOUND for a file that cannot be read.
+// Thread-safety: pure functions (file reads aside). Nothing blocks beyond file reads.
+#pragma once
+
+#include <string>
+#include <string_view>
+
+#include <nlohmann/json.hpp>
+
+#include "seam/v1/policy.pb.h"
+#include "server/common/status.h"
+
+namespace seam {
+
+// Standard-alphabet base64 (RFC 4648), padding optional, whitespace ignored.
+Result<std::string> Base64Decode(std::string_view text, std::string_view field);
+std::string Base64Encode(std::string_view bytes);
+
+// The whole file; NOT_FOUND naming it when it cannot be opened.
+Result<std::string> ReadFileBytes(const std::string& path);
+// The file parsed as JSON; INVALID_ARGUMENT with the parser's position on bad JSON.
+Result<nlohmann::json> ReadJsonFile(const std::string& path);
+
+// `base_dir` resolves relative image paths ("" = the working directory).
+Result<seam::v1::Observation> ObservationFromJson(const nlohmann::json& json,
+                                                  const std::string& base_dir);
+
+Result<seam::v1::Tensor> TailFromJson(const nlohmann::json& json, int skip_rows);
+
+// "baseline", "seam" or "default" (unspecified), and back; INVALID_ARGUMENT otherwise.
+std::string_view GuidanceMethodName(seam::v1::GuidanceMethod method);
+Result<seam::v1::GuidanceMethod> ParseGuidanceMethod(std::string_view name);
+
+// The response with actions as a [H][D] array; `client_round_trip_us` is what the caller
+// measured around the call.
+Result<nlohmann::json> ResponseToJson(const seam::v1::InferResponse& response,
+                                      int64_t client_round_trip_us);
+
+// The metadata as protobuf's canonical JSON (proto field names, defaults included).
+Result<nlohmann::json> MetadataToJson(const seam::v1::ModelMetadata& metadata);
+
+}  // namespace seam
