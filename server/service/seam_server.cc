@@ -75,6 +75,9 @@ Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& optio
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   builder.AddListeningPort(options.listen, grpc::InsecureServerCredentials(), &impl->port);
+  // gRPC sets SO_REUSEPORT by default, which would let a second server bind a port that is
+  // in use and silently split the traffic; a port conflict must be a startup error.
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.SetMaxReceiveMessageSize(options.max_message_bytes);
   builder.SetMaxSendMessageSize(options.max_message_bytes);
   builder.RegisterService(impl->service.get());
@@ -105,6 +108,14 @@ Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& optio
   Result<std::unique_ptr<ModelBundle>> bundle = ModelBundle::Load(options.model_dir, load);
   if (!bundle.ok()) return bundle.status();
   const std::string model_name = (*bundle)->manifest().name;
+  // Defaults that the bundle cannot honour are a configuration error, found now rather
+  // than on every request that leaves the field unset.
+  if (Result<std::vector<int>> dims = ResolveGuidedDims((*bundle)->manifest(), options.defaults.dims); !dims.ok()) {
+    return dims.status().WithContext("--dims");
+  }
+  if (options.defaults.window < 1 || options.defaults.window > (*bundle)->manifest().horizon) {
+    return InvalidArgumentError("--window must be in [1, " + std::to_string((*bundle)->manifest().horizon) + "]");
+  }
   SEAM_ASSIGN_OR_RETURN(std::unique_ptr<TorchPolicyEngine> engine, TorchPolicyEngine::Create(std::move(bundle).value()));
   SEAM_RETURN_IF_ERROR(impl->service->SetEngine(std::move(engine)));
   impl->metrics->SetBuildInfo("", model_name);

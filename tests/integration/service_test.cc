@@ -463,6 +463,17 @@ TEST_F(ServiceTest, MetricsPageIsPrometheusTextWithRequestCounts) {
   EXPECT_TRUE(histogram_seen);
 }
 
+TEST_F(ServiceTest, PortInUseIsAStartupError) {
+  ServerOptions o;
+  o.model_dir = TestDataPath("tiny");
+  o.listen = "127.0.0.1:" + std::to_string(server_->port());
+  o.metrics_listen = "";
+  auto second = SeamServer::Start(o);
+  ASSERT_FALSE(second.ok());
+  EXPECT_EQ(second.status().code(), StatusCode::kUnavailable);
+  EXPECT_NE(second.status().message().find("cannot listen on " + o.listen), std::string::npos);
+}
+
 // The real binary: SIGTERM with a request in flight drains it, then exits 0.
 TEST(ServerProcessTest, SigtermDrainsInFlightRequestAndExitsZero) {
   const std::string port_file = "/tmp/seam_port_" + std::to_string(::getpid());
