@@ -7,9 +7,13 @@ add_library(seam_denoise_benchmark seam_bench/denoise_benchmark.cc)
 seam_target_defaults(seam_denoise_benchmark)
 target_link_libraries(seam_denoise_benchmark PUBLIC seam_runtime seam_guidance seam_tool_support)
 
+add_library(seam_service_benchmark seam_bench/service_overhead.cc)
+seam_target_defaults(seam_service_benchmark)
+target_link_libraries(seam_service_benchmark PUBLIC seam_service seam_client seam_denoise_benchmark seam_tool_support)
+
 add_executable(seam-bench seam_bench/main.cc)
 seam_target_defaults(seam-bench)
-target_link_libraries(seam-bench PRIVATE seam_denoise_benchmark CLI11::CLI11
+target_link_libraries(seam-bench PRIVATE seam_denoise_benchmark seam_service_benchmark CLI11::CLI11
                       nlohmann_json::nlohmann_json spdlog::spdlog)
 
 add_executable(seam-demo seam_demo/main.cc)

@@ -13,6 +13,7 @@
 #include "client/tools/common/machine_info.h"
 #include "client/tools/common/progress.h"
 #include "client/tools/seam_bench/denoise_benchmark.h"
+#include "client/tools/seam_bench/service_overhead.h"
 #include "server/runtime/model_bundle.h"
 #include "server/runtime/thread_config.h"
 
@@ -143,6 +144,42 @@ int RunDenoise(DenoiseFlags& flags) {
   return 0;
 }
 
+int RunService(const ServiceOverheadOptions& options, const std::string& json_path, const ThreadSettings& threads) {
+  const AppliedThreadSettings applied = ApplyThreadSettings(threads);
+  auto report = RunServiceOverheadBenchmark(options);
+  if (!report.ok()) {
+    spdlog::error("{}", report.status().ToString());
+    return 1;
+  }
+  const ServiceOverheadReport& r = *report;
+  std::printf("\nin-process engine   %9.2f ms   (preprocess + prefix + loop, no gRPC)\n", r.in_process_ms);
+  std::printf("server total        %9.2f ms   %.4fx in-process (queue %.3f, preprocess %.3f, prefix %.2f, denoise %.2f)\n",
+              r.server_total_ms, r.server_vs_in_process, r.server_queue_ms, r.server_preprocess_ms,
+              r.server_prefix_ms, r.server_denoise_ms);
+  std::printf("client round trip   %9.2f ms   wire (serialization + loopback) %.3f ms, request %d bytes\n",
+              r.round_trip_ms, r.wire_ms, r.request_bytes);
+  std::printf("service overhead    %9.3f ms   (server total - prefix - denoise: queue, validation, preprocess, reply)\n",
+              r.service_overhead_ms);
+  if (!json_path.empty()) {
+    const MachineInfo machine = ReadMachineInfo();
+    nlohmann::json j = {
+        {"benchmark", "service"}, {"model_dir", options.model_dir}, {"method", options.method},
+        {"machine", {{"cpu", machine.cpu_model}, {"hardware_threads", machine.hardware_threads},
+                     {"threads", applied.ToString()}}},
+        {"warmup", options.warmup}, {"repeats", options.repeats}, {"request_bytes", r.request_bytes},
+        {"in_process_ms", r.in_process_ms}, {"server_total_ms", r.server_total_ms},
+        {"round_trip_ms", r.round_trip_ms}, {"server_vs_in_process", r.server_vs_in_process},
+        {"service_overhead_ms", r.service_overhead_ms}, {"wire_ms", r.wire_ms},
+        {"server_breakdown_ms", {{"queue", r.server_queue_ms}, {"preprocess", r.server_preprocess_ms},
+                                 {"prefix", r.server_prefix_ms}, {"denoise", r.server_denoise_ms}}},
+        {"in_process_samples_ms", r.in_process_samples}, {"server_samples_ms", r.server_samples},
+    };
+    std::ofstream(json_path) << j.dump(2) << "\n";
+    spdlog::info("wrote {}", json_path);
+  }
+  return 0;
+}
+
 }  // namespace
 }  // namespace seam
 
@@ -169,7 +206,19 @@ int main(int argc, char** argv) {
   denoise->add_flag("--no-verify", flags.no_verify, "Skip the bundle's SHA-256 checks (faster start for huge bundles)");
   denoise->add_option("--intra-op-threads", flags.threads.intra_op_threads, "LibTorch intra-op threads")->capture_default_str();
   denoise->add_option("--blas-threads", flags.threads.blas_threads, "OpenBLAS threads (0 = all cores)")->capture_default_str();
+  seam::ServiceOverheadOptions service_options;
+  std::string service_json;
+  seam::ThreadSettings service_threads;
+  CLI::App* service = app.add_subcommand(
+      "service", "Server-side total vs the in-process engine for the same request (three 224x224 images)");
+  service->add_option("--model", service_options.model_dir, "Model bundle directory")->required()->check(CLI::ExistingDirectory);
+  service->add_option("--method", service_options.method, "seam or baseline")->capture_default_str()
+      ->check(CLI::IsMember({"seam", "baseline"}));
+  service->add_option("--warmup", service_options.warmup, "Discarded warm-up rounds")->capture_default_str();
+  service->add_option("--repeats", service_options.repeats, "Measured rounds")->capture_default_str();
+  service->add_option("--json", service_json, "Write the figures as JSON to this file");
   CLI11_PARSE(app, argc, argv);
   if (denoise->parsed()) return seam::RunDenoise(flags);
+  if (service->parsed()) return seam::RunService(service_options, service_json, service_threads);
   return 0;
 }
