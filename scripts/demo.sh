@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
 # The README's demo command: installs what is missing, builds everything, exports the
-# default model bundle if it is not there yet, and samples chunks in-process, printing
-# the baseline against SEAM (smoothness at chunk boundaries and denoising cost).
+# default model bundle if it is not there yet, then
+#   1. samples chains of chunks in-process and prints the baseline against SEAM
+#      (smoothness at chunk boundaries, denoising cost), and
+#   2. starts seam-server on the bundle and calls it with the Python example client,
+#      baseline and SEAM per request, printing the server's timing breakdown.
 #   scripts/demo.sh [--config tiny|pi05-small] [seam-demo flags...]
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -16,5 +19,19 @@ if [ ! -f "$bundle/manifest.json" ]; then
   echo "== exporting the $config bundle to $bundle"
   (cd "$root/model_export" && /usr/bin/python3 -m seam_export.export --config "$config" --seed 0 --out "$bundle")
 fi
-echo "== seam-demo on $bundle"
+
+echo "== 1/2 in-process: seam-demo on $bundle"
 "$build/client/tools/seam-demo" --model "$bundle" "$@"
+
+echo "== 2/2 over gRPC: seam-server + the Python example client"
+port_file="$(mktemp)"
+"$build/server/service/seam-server" --model "$bundle" --listen 127.0.0.1:0 --metrics 127.0.0.1:0 \
+  --port-file "$port_file" --log-level warn &
+server=$!
+trap 'kill -TERM $server 2>/dev/null; wait $server 2>/dev/null; rm -f "$port_file"' EXIT
+for _ in $(seq 1 600); do
+  [ -s "$port_file" ] && break
+  kill -0 $server 2>/dev/null || { echo "seam-server failed to start"; exit 1; }
+  sleep 0.1
+done
+/usr/bin/python3 "$root/client/python/seam_client.py" --target "127.0.0.1:$(cat "$port_file")" --requests 3
