@@ -4,12 +4,7 @@ add_library(seam_guidance vls_guidance.cc)
 seam_target_defaults(seam_guidance)
 target_link_libraries(seam_guidance PUBLIC seam_common)
 
-if(SEAM_BUILD_TESTS)
-  add_executable(seam_guidance_test vls_guidance_test.cc)
-  seam_target_defaults(seam_guidance_test)
-  target_link_libraries(seam_guidance_test PRIVATE seam_guidance GTest::gtest_main)
-  gtest_discover_tests(seam_guidance_test)
-endif()
+seam_add_gtest(seam_guidance_test SOURCES vls_guidance_test.cc LIBS seam_guidance)
 
 find_package(benchmark QUIET)
 if(benchmark_FOUND)

@@ -4,6 +4,7 @@
 #include <cstring>
 
 #include "client/client_lib/policy_client.h"
+#include "client/client_lib/tensor_codec.h"
 #include "client/tools/common/progress.h"
 #include "client/tools/seam_bench/denoise_benchmark.h"
 #include "server/runtime/model_bundle.h"
@@ -16,31 +17,23 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-void SetTensor(seam::v1::Tensor* t, seam::v1::DataType dtype, std::vector<int64_t> shape, const void* data,
-               size_t bytes) {
-  t->set_dtype(dtype);
-  for (int64_t d : shape) t->add_shape(d);
-  t->set_data(std::string(static_cast<const char*>(data), bytes));
-}
-
-seam::v1::InferRequest MakeRequest(const BundleManifest& m, const std::string& method) {
+Result<seam::v1::InferRequest> MakeRequest(const BundleManifest& m, const std::string& method) {
   seam::v1::InferRequest r;
   auto* obs = r.mutable_observation();
   obs->set_prompt("pick up the red block and place it in the bowl");
   std::vector<float> state(static_cast<size_t>(m.state_dim), 0.1f);
-  SetTensor(obs->mutable_state(), seam::v1::DATA_TYPE_FLOAT32, {m.state_dim}, state.data(), state.size() * 4);
+  SEAM_ASSIGN_OR_RETURN(*obs->mutable_state(), MakeFloatTensor(state, {m.state_dim}, "observation.state"));
   std::vector<uint8_t> pixels(224 * 224 * 3);
   for (size_t i = 0; i < pixels.size(); ++i) pixels[i] = static_cast<uint8_t>((i * 31) % 253);
   for (const auto& camera : m.cameras) {
     auto* image = obs->add_images();
     image->set_camera(camera);
-    SetTensor(image->mutable_pixels(), seam::v1::DATA_TYPE_UINT8, {224, 224, 3}, pixels.data(), pixels.size());
+    SEAM_ASSIGN_OR_RETURN(*image->mutable_pixels(), MakeImageTensor(pixels, 224, 224, "observation.images"));
   }
   const int rows = m.horizon - m.default_execute_steps;
   std::vector<float> tail(static_cast<size_t>(rows * m.real_action_dim));
   for (size_t i = 0; i < tail.size(); ++i) tail[i] = 0.01f * static_cast<float>(i % 50);
-  SetTensor(r.mutable_previous_tail(), seam::v1::DATA_TYPE_FLOAT32, {rows, m.real_action_dim}, tail.data(),
-            tail.size() * 4);
+  SEAM_ASSIGN_OR_RETURN(*r.mutable_previous_tail(), MakeFloatTensor(tail, {rows, m.real_action_dim}, "previous_tail"));
   r.mutable_guidance()->set_method(method == "baseline" ? seam::v1::GUIDANCE_METHOD_NONE
                                                         : seam::v1::GUIDANCE_METHOD_SEAM);
   r.set_seed(7);
@@ -65,7 +58,7 @@ Result<ServiceOverheadReport> RunServiceOverheadBenchmark(const ServiceOverheadO
   client_options.default_deadline = std::chrono::minutes(5);
   SEAM_ASSIGN_OR_RETURN(std::unique_ptr<PolicyClient> client, PolicyClient::Create(client_options));
 
-  const seam::v1::InferRequest request = MakeRequest(manifest, options.method);
+  SEAM_ASSIGN_OR_RETURN(const seam::v1::InferRequest request, MakeRequest(manifest, options.method));
   SEAM_ASSIGN_OR_RETURN(InferenceRequest typed, ValidateInferRequest(request, manifest, ServiceDefaults{}));
   std::optional<TailPrior> prior;
   {
