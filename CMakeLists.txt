@@ -48,9 +48,13 @@ if(_torch_includes)
   set_target_properties(torch PROPERTIES INTERFACE_SYSTEM_INCLUDE_DIRECTORIES "${_torch_includes}")
 endif()
 
+include(GNUInstallDirs)
 function(seam_target_defaults target)
   target_compile_options(${target} PRIVATE ${SEAM_WARNING_FLAGS})
-  target_include_directories(${target} PUBLIC ${PROJECT_SOURCE_DIR})
+  # Sources include by repository path ("server/common/status.h"); installed headers keep
+  # that layout under include/seam (see client/client_lib's package config).
+  target_include_directories(${target} PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>
+                             $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/seam>)
 endfunction()
 
 if(SEAM_BUILD_TESTS)

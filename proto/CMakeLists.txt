@@ -18,7 +18,8 @@ add_custom_command(
   COMMENT "Generating seam.v1 protobuf and gRPC code")
 add_library(seam_proto ${_generated})
 # Generated code is not held to the project's warning flags.
-target_include_directories(seam_proto SYSTEM PUBLIC ${_out})
+target_include_directories(seam_proto SYSTEM PUBLIC $<BUILD_INTERFACE:${_out}>
+                           $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/seam>)
 target_link_libraries(seam_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
 
 # seam::Status <-> grpc::Status, shared by the service and the client library.

@@ -40,3 +40,8 @@ add_test(NAME python_client_e2e
 set_tests_properties(python_client_e2e PROPERTIES
                      FIXTURES_REQUIRED test_bundles TIMEOUT 300
                      ENVIRONMENT "SEAM_SERVER_BINARY=$<TARGET_FILE:seam-server>;SEAM_TEST_DATA_DIR=${SEAM_TEST_DATA_DIR}")
+
+# The client library as an installed CMake package, used by a separate project.
+add_test(NAME client_package_config
+         COMMAND ${PROJECT_SOURCE_DIR}/tests/package/check_client_package.sh ${CMAKE_BINARY_DIR})
+set_tests_properties(client_package_config PROPERTIES TIMEOUT 600)

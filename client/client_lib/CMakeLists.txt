@@ -22,7 +22,7 @@ add_custom_command(
   DEPENDS ${_health_proto}
   COMMENT "Generating grpc.health.v1 protobuf and gRPC code")
 add_library(seam_health_proto ${_health_generated})
-target_include_directories(seam_health_proto SYSTEM PUBLIC ${_health_out})
+target_include_directories(seam_health_proto SYSTEM PUBLIC $<BUILD_INTERFACE:${_health_out}>)
 target_link_libraries(seam_health_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
 
 add_library(seam_client
@@ -52,3 +52,30 @@ if(SEAM_BUILD_TESTS)
                         GTest::gtest_main)
   gtest_discover_tests(seam_client_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
 endif()
+
+# Installed as a CMake package, so a robot stack links the client with
+#   find_package(seam_client REQUIRED)  ...  target_link_libraries(app seam::seam_client)
+# (tests/package builds such a consumer against a staged install).
+include(CMakePackageConfigHelpers)
+install(TARGETS seam_client seam_proto seam_grpc_status seam_common seam_health_proto
+        EXPORT seam_clientTargets
+        ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(FILES channel_config.h chunk_executor.h policy_client.h retry_policy.h tensor_codec.h
+        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/seam/client/client_lib)
+install(FILES ${PROJECT_SOURCE_DIR}/server/common/status.h
+        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/seam/server/common)
+install(FILES ${PROJECT_SOURCE_DIR}/proto/grpc_status.h
+        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/seam/proto)
+install(FILES ${PROJECT_BINARY_DIR}/proto/generated/seam/v1/policy.pb.h
+              ${PROJECT_BINARY_DIR}/proto/generated/seam/v1/policy.grpc.pb.h
+        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/seam/seam/v1)
+install(EXPORT seam_clientTargets NAMESPACE seam::
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/seam_client)
+configure_package_config_file(seam_clientConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/seam_clientConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/seam_client)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/seam_clientConfigVersion.cmake
+  VERSION ${PROJECT_VERSION} COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/seam_clientConfig.cmake
+              ${CMAKE_CURRENT_BINARY_DIR}/seam_clientConfigVersion.cmake
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/seam_client)
