@@ -1,7 +1,8 @@
 # Tools built on the libraries. The in-process ones (denoise benchmark, local demo) link
 # the runtime directly; the networked ones arrive with the client library.
-add_library(seam_tool_support common/progress.cc common/machine_info.cc)
+add_library(seam_tool_support common/progress.cc common/machine_info.cc common/tool_model.cc)
 seam_target_defaults(seam_tool_support)
+target_link_libraries(seam_tool_support PUBLIC seam_runtime)
 
 add_library(seam_denoise_benchmark seam_bench/denoise_benchmark.cc)
 seam_target_defaults(seam_denoise_benchmark)

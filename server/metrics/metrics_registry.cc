@@ -475,12 +475,20 @@ Status MetricsRegistry::Register(std::unique_ptr<MetricFamilyBase> family,
   return Status::Ok();
 }
 
+namespace {
+
+// The one message for a bad family name, shared by every Add*.
+Status CheckMetricName(std::string_view name) {
+  if (IsValidMetricName(name)) return Status::Ok();
+  return InvalidArgumentError("metric name '" + std::string(name) +
+                              "' is not a valid Prometheus name ([a-zA-Z_:][a-zA-Z0-9_:]*)");
+}
+
+}  // namespace
+
 Result<CounterFamily*> MetricsRegistry::AddCounter(std::string_view name, std::string_view help,
                                                    std::vector<std::string> label_names) {
-  if (!IsValidMetricName(name)) {
-    return InvalidArgumentError("metric name '" + std::string(name) +
-                                "' is not a valid Prometheus name ([a-zA-Z_:][a-zA-Z0-9_:]*)");
-  }
+  SEAM_RETURN_IF_ERROR(CheckMetricName(name));
   SEAM_RETURN_IF_ERROR(ValidateLabelNames(name, label_names, /*is_histogram=*/false));
   const bool no_labels = label_names.empty();
   std::unique_ptr<CounterFamily> family(
@@ -494,10 +502,7 @@ Result<CounterFamily*> MetricsRegistry::AddCounter(std::string_view name, std::s
 
 Result<GaugeFamily*> MetricsRegistry::AddGauge(std::string_view name, std::string_view help,
                                                std::vector<std::string> label_names) {
-  if (!IsValidMetricName(name)) {
-    return InvalidArgumentError("metric name '" + std::string(name) +
-                                "' is not a valid Prometheus name ([a-zA-Z_:][a-zA-Z0-9_:]*)");
-  }
+  SEAM_RETURN_IF_ERROR(CheckMetricName(name));
   SEAM_RETURN_IF_ERROR(ValidateLabelNames(name, label_names, /*is_histogram=*/false));
   const bool no_labels = label_names.empty();
   std::unique_ptr<GaugeFamily> family(new GaugeFamily(std::string(name), std::string(help),
@@ -512,10 +517,7 @@ Result<GaugeFamily*> MetricsRegistry::AddGauge(std::string_view name, std::strin
 Result<HistogramFamily*> MetricsRegistry::AddHistogram(std::string_view name, std::string_view help,
                                                        std::vector<std::string> label_names,
                                                        std::vector<double> upper_bounds) {
-  if (!IsValidMetricName(name)) {
-    return InvalidArgumentError("metric name '" + std::string(name) +
-                                "' is not a valid Prometheus name ([a-zA-Z_:][a-zA-Z0-9_:]*)");
-  }
+  SEAM_RETURN_IF_ERROR(CheckMetricName(name));
   SEAM_RETURN_IF_ERROR(ValidateLabelNames(name, label_names, /*is_histogram=*/true));
   for (size_t i = 0; i < upper_bounds.size(); ++i) {
     if (!std::isfinite(upper_bounds[i])) {

@@ -78,6 +78,9 @@ Result<at::Tensor> EulerSampler::Sample(const PrefixCache& prefix, const at::Ten
 
   const auto loop_start = Clock::now();
   SamplerStats local;
+  // Summed at clock resolution and converted once: truncating each sub-microsecond
+  // guidance call to whole microseconds would report VLS as free.
+  Clock::duration expert_time{}, guidance_time{};
   at::Tensor result;
   Status loop_status;  // an expert error inside the loop; exceptions are caught by GuardTorch
   Status status = GuardTorch("denoising loop", [&] {
@@ -100,7 +103,7 @@ Result<at::Tensor> EulerSampler::Sample(const PrefixCache& prefix, const at::Ten
                             1.0 - static_cast<double>(i + 1) / num_steps};
       const auto expert_start = Clock::now();
       Result<at::Tensor> velocity = expert_->Velocity(x, times[static_cast<size_t>(i)], prefix);
-      local.expert_us += MicrosSince(expert_start);
+      expert_time += Clock::now() - expert_start;
       if (!velocity.ok()) {
         loop_status = velocity.status().WithContext("step " + std::to_string(i));
         return;
@@ -117,7 +120,7 @@ Result<at::Tensor> EulerSampler::Sample(const PrefixCache& prefix, const at::Ten
           ApplyGuidance(guidance, ctx, host_x, host_v, host_c);
           candidate.copy_(host_c);
         }
-        local.guidance_us += MicrosSince(guidance_start);
+        guidance_time += Clock::now() - guidance_start;
       }
       x = std::move(candidate);
       ++local.steps;
@@ -126,6 +129,8 @@ Result<at::Tensor> EulerSampler::Sample(const PrefixCache& prefix, const at::Ten
   });
   if (status.ok() && !loop_status.ok()) status = loop_status;
   local.loop_us = MicrosSince(loop_start);
+  local.expert_us = std::chrono::duration_cast<std::chrono::microseconds>(expert_time).count();
+  local.guidance_us = std::chrono::duration_cast<std::chrono::microseconds>(guidance_time).count();
   if (stats) *stats = local;
   if (!status.ok()) return status;
   return result;

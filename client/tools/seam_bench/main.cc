@@ -12,6 +12,7 @@
 
 #include "client/tools/common/machine_info.h"
 #include "client/tools/common/progress.h"
+#include "client/tools/common/tool_model.h"
 #include "client/tools/seam_bench/denoise_benchmark.h"
 #include "client/tools/seam_bench/service_overhead.h"
 #include "server/runtime/model_bundle.h"
@@ -95,26 +96,22 @@ int RunDenoise(DenoiseFlags& flags) {
   load.device = flags.device;
   load.verify_checksums = !flags.no_verify;
   load.require_prefix = false;
-  auto bundle = ModelBundle::Load(flags.model, load);
-  if (!bundle.ok()) {
-    spdlog::error("{}", bundle.status().ToString());
+  Result<ToolModel> model = LoadToolModel(flags.model, load, flags.dims);
+  if (!model.ok()) {
+    spdlog::error("{}", model.status().ToString());
     return 2;
   }
-  const BundleManifest& m = (*bundle)->manifest();
-  auto dims = ResolveGuidedDims(m, flags.dims);
-  if (!dims.ok()) {
-    spdlog::error("{}", dims.status().ToString());
-    return 2;
-  }
+  std::unique_ptr<ModelBundle>& bundle = model->bundle;
+  const BundleManifest& m = bundle->manifest();
   DenoiseBenchmarkOptions& o = flags.bench;
   o.methods = SplitCommas(flags.methods);
-  o.vls.dims = *dims;
+  o.vls.dims = model->guided_dims;
   o.num_steps = flags.steps > 0 ? flags.steps : m.default_num_steps;
   o.execute_steps = flags.execute_steps > 0 ? flags.execute_steps : m.default_execute_steps;
 
-  PrefixCache cache = (*bundle)->SyntheticPrefixCache(o.batch, o.seed);
-  if ((*bundle)->prefix_encoder() && !flags.skip_prefix) {
-    auto encoded = (*bundle)->prefix_encoder()->Encode((*bundle)->ZeroObservation(o.batch));
+  PrefixCache cache = bundle->SyntheticPrefixCache(o.batch, o.seed);
+  if (bundle->prefix_encoder() && !flags.skip_prefix) {
+    auto encoded = bundle->prefix_encoder()->Encode(bundle->ZeroObservation(o.batch));
     if (!encoded.ok()) {
       spdlog::error("{}", encoded.status().ToString());
       return 1;
@@ -124,7 +121,7 @@ int RunDenoise(DenoiseFlags& flags) {
   spdlog::info("model {} ({}), N={}, batch={}, {} warm-up + {} measured rounds", m.name, m.config,
                o.num_steps, o.batch, o.warmup, o.repeats);
   ProgressLine progress("denoise", o.warmup + o.repeats);
-  auto report = RunDenoiseBenchmark((*bundle)->expert(), cache, m.geometry(), o,
+  auto report = RunDenoiseBenchmark(bundle->expert(), cache, m.geometry(), o,
                                     [&](int done, int, const std::string& note) { progress.Update(done, note); });
   progress.Finish();
   if (!report.ok()) {
@@ -134,7 +131,7 @@ int RunDenoise(DenoiseFlags& flags) {
   PrintTable(*report);
   if (!flags.json_path.empty()) {
     std::ofstream out(flags.json_path);
-    out << ReportJson(*report, **bundle, flags, threads).dump(2) << "\n";
+    out << ReportJson(*report, *bundle, flags, threads).dump(2) << "\n";
     if (!out) {
       spdlog::error("cannot write {}", flags.json_path);
       return 1;

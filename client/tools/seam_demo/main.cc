@@ -15,6 +15,7 @@
 
 #include "client/metrics/smoothness_metrics.h"
 #include "client/tools/common/progress.h"
+#include "client/tools/common/tool_model.h"
 #include "server/guidance/vls_guidance.h"
 #include "server/runtime/euler_sampler.h"
 #include "server/runtime/model_bundle.h"
@@ -57,31 +58,27 @@ int Run(const DemoFlags& flags) {
   spdlog::info("threads: {}", ApplyThreadSettings(flags.threads).ToString());
   BundleLoadOptions load;
   load.device = flags.device;
-  auto bundle = ModelBundle::Load(flags.model, load);
-  if (!bundle.ok()) {
-    spdlog::error("{}", bundle.status().ToString());
+  Result<ToolModel> model = LoadToolModel(flags.model, load, flags.dims);
+  if (!model.ok()) {
+    spdlog::error("{}", model.status().ToString());
     return 2;
   }
-  const BundleManifest& m = (*bundle)->manifest();
-  auto dims = ResolveGuidedDims(m, flags.dims);
-  if (!dims.ok()) {
-    spdlog::error("{}", dims.status().ToString());
-    return 2;
-  }
+  std::unique_ptr<ModelBundle>& bundle = model->bundle;
+  const BundleManifest& m = bundle->manifest();
   VlsOptions vls = flags.vls;
-  vls.dims = *dims;
+  vls.dims = model->guided_dims;
   const int horizon = m.horizon, k = m.default_execute_steps, real = m.real_action_dim;
   spdlog::info("model {} ({}): H={} D={} real dims={} N={} K={}; SEAM lambda={} M={} dims={}", m.name,
                m.config, horizon, m.action_dim, real, m.default_num_steps, k, flags.vls.lambda, flags.vls.window,
                flags.dims);
-  EulerSampler sampler(&(*bundle)->expert());
+  EulerSampler sampler(&bundle->expert());
   MethodRun runs[] = {{"baseline", false, SmoothnessAccumulator(k)}, {"seam", true, SmoothnessAccumulator(k)}};
   double prefix_ms = 0;
   ProgressLine progress("demo", flags.episodes);
 
   for (int e = 0; e < flags.episodes; ++e) {
     const auto prefix_start = std::chrono::steady_clock::now();
-    auto cache = (*bundle)->prefix_encoder()->Encode(RandomObservation(**bundle, flags.seed + static_cast<uint64_t>(e)));
+    auto cache = bundle->prefix_encoder()->Encode(RandomObservation(*bundle, flags.seed + static_cast<uint64_t>(e)));
     prefix_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - prefix_start).count();
     if (!cache.ok()) {
       spdlog::error("{}", cache.status().ToString());
