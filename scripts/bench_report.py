@@ -63,7 +63,7 @@ def denoise_plot(results, path):
         ax.set_title(f"{r['model']['name']} ({r['machine']['device']}, {len(samples[0])} rounds)", fontsize=10)
         ax.set_ylabel("ms per N-step chunk")
         lo = min(min(x) for x in samples)
-        ax.set_ylim(lo * 0.97, top * 1.08)
+        ax.set_ylim(lo * 0.97, top * 1.18)
     fig.suptitle("Cached-prefix denoising loop: chunk time per round (paired D-Cost and in-loop cost)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
