@@ -1,5 +1,6 @@
 # client/: the client library (metrics and, later, the gRPC client), then the tools.
 add_subdirectory(metrics)
+add_subdirectory(sim)
 add_subdirectory(client_lib)
 add_subdirectory(tools)
 
