@@ -1,5 +1,6 @@
 #include "client/client_lib/chunk_executor.h"
 
+#include <cmath>
 #include <utility>
 
 #include "client/client_lib/tensor_codec.h"
@@ -11,6 +12,34 @@ using SteadyClock = std::chrono::steady_clock;
 
 double MillisecondsBetween(SteadyClock::time_point from, SteadyClock::time_point to) {
   return std::chrono::duration<double, std::milli>(to - from).count();
+}
+
+Status ValidateExecution(const ChunkExecutorOptions& options, int horizon, int k) {
+  if (options.execution == ExecutionMode::kTemporalEnsemble) {
+    if (!std::isfinite(options.ensemble_k) || options.ensemble_k < 0.0) {
+      return InvalidArgumentError("ensemble_k must be finite and >= 0, got " +
+                                  std::to_string(options.ensemble_k));
+    }
+    if (options.mode == ChunkMode::kSession) {
+      return InvalidArgumentError(
+          "temporal ensembling sends no previous chunk: use ChunkMode::kStateless, not "
+          "kSession");
+    }
+    if (options.prefetch_steps != 0) {
+      return InvalidArgumentError(
+          "temporal ensembling queries synchronously at every step: prefetch_steps must be "
+          "0, got " + std::to_string(options.prefetch_steps));
+    }
+    return Status::Ok();
+  }
+  const int p = options.prefetch_steps;
+  if (p < 0 || p >= k || (p > 0 && k + p > horizon)) {
+    return InvalidArgumentError(
+        "prefetch_steps must be 0 or in [1, execute_steps = " + std::to_string(k) +
+        ") with execute_steps + prefetch_steps <= horizon = " + std::to_string(horizon) +
+        " (later chunks execute rows [d, d + K)), got " + std::to_string(p));
+  }
+  return Status::Ok();
 }
 
 }  // namespace
@@ -41,11 +70,7 @@ Result<std::unique_ptr<ChunkExecutor>> ChunkExecutor::Create(
         std::to_string(k) +
         (options.execute_steps > 0 ? "" : " (metadata.default_execute_steps)"));
   }
-  if (options.prefetch_steps < 0 || options.prefetch_steps > k) {
-    return InvalidArgumentError("prefetch_steps must be in [0, execute_steps = " +
-                                std::to_string(k) + "], got " +
-                                std::to_string(options.prefetch_steps));
-  }
+  SEAM_RETURN_IF_ERROR(ValidateExecution(options, horizon, k));
   std::unique_ptr<ChunkExecutor> executor(
       new ChunkExecutor(client, std::move(options), horizon, dims, k));
   if (executor->options_.mode == ChunkMode::kSession) {
@@ -83,28 +108,32 @@ Status ChunkExecutor::Close() {
   return client_->EndSession(session_id_, options_.deadline);
 }
 
-Result<seam::v1::InferRequest> ChunkExecutor::BuildRequest(
-    const ObservationProvider& observe) const {
+Result<seam::v1::InferRequest> ChunkExecutor::BuildRequest(const ObservationProvider& observe,
+                                                           int inference_delay) const {
   SEAM_ASSIGN_OR_RETURN(seam::v1::Observation observation, observe());
   seam::v1::InferRequest request;
   *request.mutable_observation() = std::move(observation);
-  const bool have_chunk = !chunk_.empty();
-  if (options_.mode == ChunkMode::kStateless) {
-    // The rows the robot will not execute: the ones the new chunk should join.
-    const int tail_rows = horizon_ - execute_steps_;
+  const bool chunked = options_.execution == ExecutionMode::kChunked;
+  const bool have_chunk = chunked && !chunk_.empty();
+  if (chunked && options_.mode == ChunkMode::kStateless) {
+    // From the row about to run: the new chunk's row 0 is this observation's step, and
+    // the tail must be in the same frame for the server to join them.
+    const int tail_rows = horizon_ - row_;
     if (have_chunk && tail_rows > 0) {
-      const size_t offset = static_cast<size_t>(execute_steps_) * static_cast<size_t>(dims_);
+      const size_t offset = static_cast<size_t>(row_) * static_cast<size_t>(dims_);
       const std::vector<int64_t> shape = {tail_rows, dims_};
       SEAM_ASSIGN_OR_RETURN(*request.mutable_previous_tail(),
                             MakeFloatTensor(chunk_.data() + offset, chunk_.size() - offset,
                                             shape, "InferRequest.previous_tail"));
     }
-  } else {
+  } else if (chunked) {
+    // The server cuts the tail at executed_actions, so this puts it in the same frame.
     seam::v1::SessionProgress* session = request.mutable_session();
     session->set_session_id(session_id_);
     session->set_chunk_id(have_chunk ? chunk_id_ : 0);
-    session->set_executed_actions(have_chunk ? execute_steps_ : 0);
+    session->set_executed_actions(have_chunk ? row_ : 0);
   }
+  if (inference_delay > 0) request.set_inference_delay(inference_delay);
   *request.mutable_guidance() = options_.guidance;
   if (options_.base_seed) request.set_seed(*options_.base_seed + chunks_received_);
   if (options_.num_steps) request.set_num_steps(*options_.num_steps);
@@ -113,11 +142,13 @@ Result<seam::v1::InferRequest> ChunkExecutor::BuildRequest(
 }
 
 bool ChunkExecutor::StartPrefetch(const ObservationProvider& observe) {
-  Result<seam::v1::InferRequest> request = BuildRequest(observe);
+  const int delay = options_.prefetch_steps;
+  Result<seam::v1::InferRequest> request = BuildRequest(observe, delay);
   if (!request.ok()) return false;
   auto pending = std::make_shared<Pending>();
   pending->sent_at = SteadyClock::now();
   pending->request_step = steps_;
+  pending->inference_delay = delay;
   pending_ = pending;
   client_->InferAsync(
       std::move(request).value(),
@@ -139,35 +170,48 @@ void ChunkExecutor::PollPending() {
   }
 }
 
-Status ChunkExecutor::Install(Result<seam::v1::InferResponse> result, const ChunkRecord& record) {
+Result<std::vector<float>> ChunkExecutor::DecodeChunk(
+    const Result<seam::v1::InferResponse>& result) const {
   if (!result.ok()) return result.status();
-  const seam::v1::InferResponse& response = result.value();
   Result<std::vector<float>> actions =
-      ReadFloatTensor(response.actions(), "InferResponse.actions", {horizon_, dims_});
+      ReadFloatTensor(result.value().actions(), "InferResponse.actions", {horizon_, dims_});
   if (!actions.ok()) {
     return InternalError("the server sent a malformed chunk: " + actions.status().message());
   }
-  chunk_ = std::move(actions).value();
-  chunk_id_ = response.chunk_id();
-  row_ = 0;
-  ++chunks_received_;
+  return actions;
+}
 
-  ChunkRecord done = record;
-  done.chunk_id = response.chunk_id();
-  done.seed = response.seed();
-  done.guidance = response.guidance();
-  done.timing = response.timing();
-  history_.push_back(std::move(done));
+void ChunkExecutor::Record(ChunkRecord record, const seam::v1::InferResponse& response) {
+  record.chunk_id = response.chunk_id();
+  record.seed = response.seed();
+  record.guidance = response.guidance();
+  record.timing = response.timing();
+  history_.push_back(std::move(record));
   while (history_.size() > options_.history_limit) history_.pop_front();
+}
+
+Status ChunkExecutor::Install(Result<seam::v1::InferResponse> result, const ChunkRecord& record,
+                              int start_row) {
+  SEAM_ASSIGN_OR_RETURN(std::vector<float> actions, DecodeChunk(result));
+  chunk_ = std::move(actions);
+  chunk_id_ = result.value().chunk_id();
+  row_ = start_row;
+  end_row_ = start_row + execute_steps_;
+  ++chunks_received_;
+  Record(record, result.value());
   return Status::Ok();
 }
 
 Result<std::vector<float>> ChunkExecutor::NextAction(const ObservationProvider& observe) {
+  if (options_.execution == ExecutionMode::kTemporalEnsemble) return NextEnsembledAction(observe);
+  return NextChunkedAction(observe);
+}
+
+Result<std::vector<float>> ChunkExecutor::NextChunkedAction(const ObservationProvider& observe) {
   PollPending();
-  if (chunk_.empty() || row_ >= execute_steps_) {
+  if (chunk_.empty() || row_ >= end_row_) {
     ChunkRecord record;
     record.index = chunks_received_;
-    std::optional<Result<seam::v1::InferResponse>> result;
     if (pending_) {
       std::shared_ptr<Pending> pending = std::move(pending_);
       pending_.reset();
@@ -177,29 +221,75 @@ Result<std::vector<float>> ChunkExecutor::NextAction(const ObservationProvider& 
       pending->ready.wait(lock, [&pending] { return pending->result.has_value(); });
       record.prefetched = true;
       record.request_step = pending->request_step;
+      record.inference_delay = pending->inference_delay;
       record.delay_steps =
           pending->delay_steps.value_or(static_cast<int>(steps_ - pending->request_step));
       record.latency_ms = MillisecondsBetween(pending->sent_at, pending->done_at);
       record.blocked_ms = was_ready ? 0.0 : MillisecondsBetween(wait_start, SteadyClock::now());
-      result = std::move(*pending->result);
+      // The d rows it stands in for have just run from the current chunk.
+      SEAM_RETURN_IF_ERROR(
+          Install(std::move(*pending->result), record, pending->inference_delay));
     } else {
-      SEAM_ASSIGN_OR_RETURN(const seam::v1::InferRequest request, BuildRequest(observe));
+      SEAM_ASSIGN_OR_RETURN(const seam::v1::InferRequest request, BuildRequest(observe, 0));
       record.request_step = steps_;
       const SteadyClock::time_point sent = SteadyClock::now();
-      result = client_->Infer(request, options_.deadline);
+      Result<seam::v1::InferResponse> result = client_->Infer(request, options_.deadline);
       record.latency_ms = MillisecondsBetween(sent, SteadyClock::now());
       record.blocked_ms = record.latency_ms;
+      SEAM_RETURN_IF_ERROR(Install(std::move(result), record, 0));
     }
-    SEAM_RETURN_IF_ERROR(Install(std::move(*result), record));
   }
-  if (options_.prefetch_steps > 0 && !pending_ &&
-      row_ == execute_steps_ - options_.prefetch_steps) {
+  if (options_.prefetch_steps > 0 && !pending_ && row_ == end_row_ - options_.prefetch_steps) {
     StartPrefetch(observe);
   }
   const auto begin = chunk_.begin() + static_cast<std::ptrdiff_t>(row_) * dims_;
   std::vector<float> action(begin, begin + dims_);
   ++row_;
   ++steps_;
+  return action;
+}
+
+Result<std::vector<float>> ChunkExecutor::NextEnsembledAction(
+    const ObservationProvider& observe) {
+  SEAM_ASSIGN_OR_RETURN(const seam::v1::InferRequest request, BuildRequest(observe, 0));
+  ChunkRecord record;
+  record.index = chunks_received_;
+  record.request_step = steps_;
+  const SteadyClock::time_point sent = SteadyClock::now();
+  Result<seam::v1::InferResponse> result = client_->Infer(request, options_.deadline);
+  record.latency_ms = MillisecondsBetween(sent, SteadyClock::now());
+  record.blocked_ms = record.latency_ms;
+  SEAM_ASSIGN_OR_RETURN(std::vector<float> actions, DecodeChunk(result));
+  ++chunks_received_;
+  Record(record, result.value());
+  chunk_ = actions;
+  chunk_id_ = result.value().chunk_id();
+  row_ = 1;
+  predictions_.push_back(Prediction{steps_, std::move(actions)});
+
+  // Coverage comes from the step range alone, so any value, 0.0 included, counts. The
+  // weights follow the deque's order, oldest first, as ACT defines i.
+  std::vector<double> sum(static_cast<size_t>(dims_), 0.0);
+  double total_weight = 0.0;
+  int i = 0;
+  for (const Prediction& prediction : predictions_) {
+    const int64_t row = steps_ - prediction.start_step;
+    if (row < 0 || row >= horizon_) continue;
+    const double weight = std::exp(-options_.ensemble_k * static_cast<double>(i));
+    ++i;
+    total_weight += weight;
+    const size_t offset = static_cast<size_t>(row) * static_cast<size_t>(dims_);
+    for (size_t d = 0; d < sum.size(); ++d) {
+      sum[d] += weight * static_cast<double>(prediction.actions[offset + d]);
+    }
+  }
+  std::vector<float> action(sum.size());
+  for (size_t d = 0; d < sum.size(); ++d) action[d] = static_cast<float>(sum[d] / total_weight);
+  ++steps_;
+  // Bounded memory: a prediction whose last step has passed can never be used again.
+  while (!predictions_.empty() && predictions_.front().start_step + horizon_ <= steps_) {
+    predictions_.pop_front();
+  }
   return action;
 }
 

@@ -93,6 +93,7 @@ grpc::Status FakePolicyService::DefaultInfer(const seam::v1::InferRequest& reque
   response->mutable_guidance()->set_applied(request.has_previous_tail() || request.has_session()
                                                 ? request.guidance().method()
                                                 : seam::v1::GUIDANCE_METHOD_NONE);
+  response->mutable_guidance()->set_inference_delay(request.inference_delay());
   response->mutable_timing()->set_total_us(1234);
   response->mutable_timing()->set_denoise_us(1000);
   return grpc::Status::OK;

@@ -5,8 +5,9 @@
 // - GetMetadata returns metadata() (default: H = 6, D = 8, 2 real dims, K = 2).
 // - Infer records each request, then runs the handler. The default handler answers a
 //   chunk with chunk_id = 1, 2, 3, ... and actions[h][d] = FakeAction(chunk_id, h, d) of
-//   shape [H, real dims], echoing the seed and request id. A test replaces the handler to
-//   fail, sleep or inspect.
+//   shape [H, real dims], echoing the seed, the request id and the inference delay (in
+//   GuidanceReport). A test replaces the handler to fail, sleep, inspect or answer its own
+//   chunks.
 // - StartSession answers the requested id, or "session-N"; EndSession records the id.
 // - SetServing flips the health status of every service (including "").
 // Thread-safety: the recorders and setters are safe from any thread (handlers run on
