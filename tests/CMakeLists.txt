@@ -14,7 +14,8 @@ set_tests_properties(export_test_bundles PROPERTIES
 
 add_executable(seam_integration_test
   integration/bundle_loading_test.cc
-  integration/parity_test.cc)
+  integration/parity_test.cc
+  integration/rtc_sampler_test.cc)
 seam_target_defaults(seam_integration_test)
 target_link_libraries(seam_integration_test PRIVATE seam_runtime seam_test_support
                       nlohmann_json::nlohmann_json GTest::gtest_main)

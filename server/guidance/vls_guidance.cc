@@ -10,13 +10,9 @@ Result<std::unique_ptr<VlsGuidance>> VlsGuidance::Create(const VlsOptions& optio
                                                          const ChunkGeometry& geometry,
                                                          std::vector<float> tail,
                                                          int tail_rows) {
+  SEAM_RETURN_IF_ERROR(CheckGeometry(geometry));
   const int horizon = geometry.horizon;
   const int real_dims = geometry.real_action_dim;
-  if (horizon <= 0 || real_dims <= 0 || real_dims > geometry.action_dim) {
-    return InvalidArgumentError("chunk geometry is invalid: horizon " + std::to_string(horizon) +
-                                ", action_dim " + std::to_string(geometry.action_dim) +
-                                ", real_action_dim " + std::to_string(real_dims));
-  }
   if (!std::isfinite(options.lambda) || options.lambda < 0.0 || options.lambda > kMaxLambda) {
     return InvalidArgumentError("guidance.lambda must be in [0, 0.5], got " +
                                 std::to_string(options.lambda));
@@ -25,38 +21,9 @@ Result<std::unique_ptr<VlsGuidance>> VlsGuidance::Create(const VlsOptions& optio
     return InvalidArgumentError("guidance.window (M) must be in [1, " + std::to_string(horizon) +
                                 "], got " + std::to_string(options.window));
   }
-  if (tail_rows < 1 || tail_rows > horizon) {
-    return InvalidArgumentError("tail must have between 1 and " + std::to_string(horizon) +
-                                " rows, got " + std::to_string(tail_rows));
-  }
-  if (tail.size() != static_cast<size_t>(tail_rows) * static_cast<size_t>(real_dims)) {
-    return InvalidArgumentError("tail holds " + std::to_string(tail.size()) + " values; expected " +
-                                std::to_string(tail_rows) + " rows x " +
-                                std::to_string(real_dims) + " real dims");
-  }
-  for (size_t i = 0; i < tail.size(); ++i) {
-    if (!std::isfinite(tail[i])) {
-      return InvalidArgumentError("tail[" + std::to_string(i / real_dims) + "][" +
-                                  std::to_string(i % real_dims) + "] is not finite");
-    }
-  }
-
-  std::vector<int> dims = options.dims;
-  if (dims.empty()) {
-    dims.resize(real_dims);
-    for (int d = 0; d < real_dims; ++d) dims[d] = d;
-  }
-  std::sort(dims.begin(), dims.end());
-  for (size_t i = 0; i < dims.size(); ++i) {
-    if (dims[i] < 0 || dims[i] >= real_dims) {
-      return InvalidArgumentError("guidance.dims entry " + std::to_string(dims[i]) +
-                                  " is outside the real action dims [0, " +
-                                  std::to_string(real_dims) + ")");
-    }
-    if (i > 0 && dims[i] == dims[i - 1]) {
-      return InvalidArgumentError("guidance.dims lists dim " + std::to_string(dims[i]) + " twice");
-    }
-  }
+  SEAM_RETURN_IF_ERROR(CheckTail(geometry, tail, tail_rows));
+  SEAM_RETURN_IF_ERROR(CheckInferenceDelay(options.inference_delay, tail_rows));
+  SEAM_ASSIGN_OR_RETURN(std::vector<int> dims, SortedGuidedDims(options.dims, real_dims));
 
   // Extend(a_tail, H): keep the tail, then repeat its last row up to H rows.
   std::vector<float> prior(static_cast<size_t>(horizon) * real_dims);
@@ -65,7 +32,7 @@ Result<std::unique_ptr<VlsGuidance>> VlsGuidance::Create(const VlsOptions& optio
     std::copy_n(tail.begin() + static_cast<ptrdiff_t>(source) * real_dims, real_dims,
                 prior.begin() + static_cast<ptrdiff_t>(h) * real_dims);
   }
-  const int window = std::min(options.window, tail_rows);
+  const int window = std::min(options.window + options.inference_delay, tail_rows);
   return std::unique_ptr<VlsGuidance>(
       new VlsGuidance(options.lambda, window, std::move(dims), std::move(prior), geometry));
 }

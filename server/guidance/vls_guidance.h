@@ -7,12 +7,17 @@
 //   guided dims d only:
 //       r = s·a_al[h, d];   g = −2·(x̃[h, d] − r);   x[h, d] = x̃[h, d] + λ·s·g.
 //   Everything else keeps its Euler value bit-for-bit. No network backward pass.
-// - M_eff = min(M, tail rows): the paper guides at most the overlap it actually has.
+// - M_eff = min(M + d, tail rows): the paper guides at most the overlap it actually has.
+//   d is the inference delay (asynchronous execution; 0 = synchronous, the paper's only
+//   case): the first d rows of the new chunk are never executed, because the previous
+//   chunk keeps running while the request is in flight, so the window is extended by d
+//   to keep M guided rows among those that will be executed. The prior itself is not
+//   shifted: the tail already starts at the new chunk's row 0 (the observation's step).
 // - λ = 0 leaves the candidate untouched, so the row is exactly the baseline.
 // - Units: the tail is in the model's normalized action space, [tail_rows, real_dims].
 // - Valid parameters: 0 ≤ λ ≤ 0.5 (at most 2λs ≤ 1, i.e. the update is a blend between
 //   the candidate and the target and never overshoots it), 1 ≤ M ≤ H, guided dims unique
-//   and within the real dims, 1 ≤ tail rows ≤ H, finite tail values.
+//   and within the real dims, 1 ≤ tail rows ≤ H, finite tail values, 0 ≤ d ≤ tail rows.
 // Cost: O(M·|dims|) scalar operations per step on raw memory (sub-microsecond at M = 20,
 // D = 32), which is what keeps SEAM's denoising cost at the baseline's.
 // Thread-safety: immutable after Create; AfterEulerStep is safe to call concurrently.
@@ -24,6 +29,7 @@
 
 #include "server/common/status.h"
 #include "server/guidance/guidance.h"
+#include "server/guidance/guidance_inputs.h"
 
 namespace seam {
 
@@ -31,13 +37,7 @@ struct VlsOptions {
   double lambda = 0.1;    // λ, the paper's default
   int window = 20;        // M, the paper's default
   std::vector<int> dims;  // guided real dims; empty means all real dims
-};
-
-// The chunk geometry guidance needs, from the bundle manifest.
-struct ChunkGeometry {
-  int horizon = 0;          // H
-  int action_dim = 0;       // D, padded
-  int real_action_dim = 0;  // the robot's dims, the first ones of D
+  int inference_delay = 0;  // d: rows the robot will not execute; widens the window by d
 };
 
 class VlsGuidance final : public Guidance {
@@ -51,6 +51,7 @@ class VlsGuidance final : public Guidance {
                                                      std::vector<float> tail, int tail_rows);
 
   std::string_view Name() const override { return kName; }
+  GuidanceHooks Hooks() const override { return {false, false, true}; }
   void AfterEulerStep(const StepContext& ctx, const RowStep& row) const override;
 
   double lambda() const { return lambda_; }

@@ -191,5 +191,32 @@ INSTANTIATE_TEST_SUITE_P(
         BadOptionsCase{"NonFiniteTail", Opts(0.1, 2, {}), {1, std::nanf("")}, 1, "tail[0][1]"}),
     [](const auto& p) { return std::string(p.param.name); });
 
+TEST(VlsGuidanceTest, InferenceDelayWidensTheWindowWithinTheTail) {
+  // M = 2, d = 1: rows [0, 3) of a 4-row tail are guided; the delayed row is not executed.
+  VlsOptions o = Opts(0.1, 2, {});
+  o.inference_delay = 1;
+  auto widened = VlsGuidance::Create(o, kGeometry, std::vector<float>(8, 1.f), 4);
+  ASSERT_TRUE(widened.ok()) << widened.status().ToString();
+  EXPECT_EQ((*widened)->effective_window(), 3);
+  o.window = 3;
+  o.inference_delay = 3;
+  auto clamped = VlsGuidance::Create(o, kGeometry, std::vector<float>(8, 1.f), 4);
+  ASSERT_TRUE(clamped.ok());
+  EXPECT_EQ((*clamped)->effective_window(), 4) << "min(L, d + M)";
+  std::vector<float> x(12, 0.5f);
+  const std::vector<float> before = x;
+  (*widened)->AfterEulerStep({3, 10, 0.7, 0.6}, Row(x, kGeometry));
+  EXPECT_NE(x[2 * 3], before[2 * 3]) << "row 2 is inside min(L, d + M) = 3";
+  EXPECT_EQ(x[3 * 3], before[3 * 3]);
+}
+
+TEST(VlsGuidanceTest, RejectsAnInferenceDelayPastTheTail) {
+  VlsOptions o = Opts(0.1, 2, {});
+  o.inference_delay = 3;
+  auto created = VlsGuidance::Create(o, kGeometry, std::vector<float>(4, 1.f), 2);
+  ASSERT_FALSE(created.ok());
+  EXPECT_NE(created.status().message().find("inference_delay"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace seam

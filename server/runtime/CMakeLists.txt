@@ -6,6 +6,7 @@ target_link_libraries(seam_manifest PUBLIC seam_common seam_guidance
                       PRIVATE nlohmann_json::nlohmann_json OpenSSL::Crypto)
 
 add_library(seam_runtime
+  action_expert.cc
   euler_sampler.cc
   model_bundle.cc
   row_noise.cc

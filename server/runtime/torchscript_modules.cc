@@ -56,6 +56,9 @@ Result<TorchScriptModule> TorchScriptModule::Load(const std::string& path, c10::
       [&] {
         module = torch::jit::load(path, device);
         module.eval();
+        // Frozen whatever the file says: a backward pass (RTC) then forms only the input
+        // gradient and never records parameter paths.
+        for (at::Tensor parameter : module.parameters()) parameter.requires_grad_(false);
       },
       StatusCode::kDataLoss);
   if (!loaded.ok()) return loaded;

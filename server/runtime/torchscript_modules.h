@@ -1,8 +1,9 @@
 // TorchScript implementations of the runtime's model interfaces: prefix.pt and expert.pt.
 //
 // Contract
-// - Load() reads a TorchScript file onto a device, in eval mode. A file that is missing,
-//   corrupt or not TorchScript gives NOT_FOUND / DATA_LOSS naming the file.
+// - Load() reads a TorchScript file onto a device, in eval mode, with every parameter
+//   frozen (requires_grad false). A file that is missing, corrupt or not TorchScript gives
+//   NOT_FOUND / DATA_LOSS naming the file.
 // - IntAttribute() reads the int attributes the exporter stamps on each module
 //   (num_layers, head_dim, ...), so the bundle loader can check them against the manifest.
 // - Every forward call is wrapped by GuardTorch: a module that throws returns INTERNAL

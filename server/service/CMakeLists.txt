@@ -13,3 +13,5 @@ target_link_libraries(seam_service PUBLIC
 add_executable(seam-server main.cc)
 seam_target_defaults(seam-server)
 target_link_libraries(seam-server PRIVATE seam_service CLI11::CLI11 spdlog::spdlog)
+
+seam_add_gtest(seam_request_validator_test SOURCES request_validator_test.cc LIBS seam_service)

@@ -54,9 +54,9 @@ void ConfigureLogging(const std::string& format, const std::string& level) {
 }
 
 int Run(int argc, char** argv) {
-  CLI::App app{"seam-server: serves a π0.5 model bundle over gRPC, with SEAM chunk joining"};
+  CLI::App app{"seam-server: serves a π0.5 model bundle over gRPC, with cross-chunk joining (SEAM, RTC, BID)"};
   ServerOptions o;
-  std::string log_format = "text", log_level = "info", default_method = "seam", port_file;
+  std::string log_format = "text", log_level = "info", default_method = "seam", rtc_schedule = "exp", port_file;
   int drain_ms = 10000, max_message_mb = 16;
   app.set_config("--config", "", "TOML or INI file with any of these flags (flag = value)");
   app.add_option("--model", o.model_dir, "Model bundle directory")->required();
@@ -71,11 +71,19 @@ int Run(int argc, char** argv) {
   app.add_option("--session-idle-seconds", o.session_idle_seconds, "Evict sessions idle this long")->capture_default_str();
   app.add_option("--threads", o.threads.intra_op_threads, "LibTorch intra-op threads (see README, Thread settings)")->capture_default_str();
   app.add_option("--blas-threads", o.threads.blas_threads, "OpenBLAS threads, 0 = one per core")->capture_default_str();
-  app.add_option("--default-method", default_method, "Guidance when a request leaves it unset: seam or baseline")
-      ->capture_default_str()->check(CLI::IsMember({"seam", "baseline"}));
+  app.add_option("--default-method", default_method,
+                 "Guidance when a request leaves it unset: baseline, seam, rtc, rtc-nojac or bid")
+      ->capture_default_str()->check(CLI::IsMember({"baseline", "seam", "rtc", "rtc-nojac", "bid"}));
   app.add_option("--lambda", o.defaults.lambda, "Default SEAM lambda")->capture_default_str()->check(CLI::Range(0.0, 0.5));
   app.add_option("--window", o.defaults.window, "Default SEAM window M")->capture_default_str();
-  app.add_option("--dims", o.defaults.dims, "Default guided dims: all, a dim group, or 0,1,2")->capture_default_str();
+  app.add_option("--dims", o.defaults.dims, "Default guided dims (SEAM, RTC) and scored dims (BID): all, a dim group, or 0,1,2")
+      ->capture_default_str();
+  app.add_option("--rtc-beta", o.defaults.beta, "Default RTC maximum guidance weight beta (> 0; the paper's 5)")
+      ->capture_default_str();
+  app.add_option("--rtc-schedule", rtc_schedule, "Default RTC and BID prefix-weight schedule: exp, linear, ones or zeros")
+      ->capture_default_str()->check(CLI::IsMember({"exp", "linear", "ones", "zeros"}));
+  app.add_option("--bid-candidates", o.defaults.num_candidates, "Default BID candidates n, sampled as one batch (1 to 64)")
+      ->capture_default_str()->check(CLI::Range(1, 64));
   app.add_option("--max-steps", o.defaults.max_num_steps, "Largest num_steps a request may ask for")->capture_default_str();
   app.add_option("--drain-ms", drain_ms, "On SIGTERM, how long in-flight requests may take")->capture_default_str();
   app.add_flag("--no-verify", [&o](int64_t) { o.verify_checksums = false; }, "Skip the bundle's SHA-256 checks");
@@ -84,7 +92,8 @@ int Run(int argc, char** argv) {
   app.add_option("--port-file", port_file, "Write the bound gRPC port here once serving (for scripts and tests)");
   CLI11_PARSE(app, argc, argv);
   o.max_message_bytes = max_message_mb << 20;
-  o.defaults.method = default_method == "seam" ? GuidanceKind::kSeam : GuidanceKind::kNone;
+  o.defaults.method = GuidanceKindFromName(default_method).value_or(GuidanceKind::kSeam);
+  o.defaults.schedule = ParsePrefixSchedule(rtc_schedule).value();
   ConfigureLogging(log_format, log_level);
 
   // Signals are taken synchronously by this thread only; every thread started below

@@ -9,8 +9,15 @@
 //   and after the loop; a non-OK status (deadline passed, client cancelled) stops the
 //   work and is returned as is. No result is produced late.
 // - `prior` is the previous chunk's unexecuted tail in the model's normalized space
-//   (from the request's tail or the session); absent means SEAM has nothing to join and
-//   is skipped, and the outcome says why.
+//   (from the request's tail or the session), row 0 at the new chunk's row 0; absent
+//   means no method has anything to join: every method but the baseline is skipped (the
+//   plain policy runs, one sample) and the caller says why.
+// - Methods: SEAM and RTC guide the loop; BID samples num_candidates chunks as one batch
+//   and returns the most coherent one (GuidanceOutcome.chosen_candidate). BID has no
+//   weak model for its forward contrast, so `skipped_reason` says that part was skipped
+//   while `applied` is BID.
+// - The request's inference_delay must not exceed the prior's rows (INVALID_ARGUMENT,
+//   naming inference_delay); the outcome reports the d a method applied (0 otherwise).
 // - Errors: INVALID_ARGUMENT for observation content that only decoding reveals (bad
 //   JPEG, prompt over the token budget), INTERNAL for model failures; never throws.
 #pragma once
@@ -36,10 +43,15 @@ struct TailPrior {
 struct GuidanceOutcome {
   GuidanceKind requested = GuidanceKind::kNone;
   GuidanceKind applied = GuidanceKind::kNone;
-  std::string skipped_reason;
+  std::string skipped_reason;  // why the method (or, for BID, its forward contrast) was skipped
   double lambda = 0.0;
   int window = 0;          // effective M
-  std::vector<int> dims;   // guided real dims
+  std::vector<int> dims;   // guided (RTC) or scored (BID) real dims
+  double beta = 0.0;       // RTC β
+  std::string schedule;    // SEAM "linear"; RTC / BID prefix-weight schedule
+  int inference_delay = 0;  // the d the applied method used
+  int num_candidates = 0;   // BID n
+  int chosen_candidate = 0;  // BID: index of the returned candidate
 };
 
 struct EngineTimings {

@@ -1,5 +1,6 @@
 #include "server/service/policy_service.h"
 
+#include <algorithm>
 #include <cstring>
 
 #include <spdlog/spdlog.h>
@@ -17,7 +18,14 @@ int64_t MicrosBetween(Clock::time_point a, Clock::time_point b) {
 }
 
 seam::v1::GuidanceMethod ToProto(GuidanceKind kind) {
-  return kind == GuidanceKind::kSeam ? seam::v1::GUIDANCE_METHOD_SEAM : seam::v1::GUIDANCE_METHOD_NONE;
+  switch (kind) {
+    case GuidanceKind::kNone: return seam::v1::GUIDANCE_METHOD_NONE;
+    case GuidanceKind::kSeam: return seam::v1::GUIDANCE_METHOD_SEAM;
+    case GuidanceKind::kRtc: return seam::v1::GUIDANCE_METHOD_RTC;
+    case GuidanceKind::kRtcNoJacobian: return seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN;
+    case GuidanceKind::kBid: return seam::v1::GUIDANCE_METHOD_BID;
+  }
+  return seam::v1::GUIDANCE_METHOD_NONE;
 }
 
 // Replies at once from a handler thread.
@@ -85,15 +93,29 @@ grpc::ServerUnaryReactor* PolicyService::GetMetadata(grpc::CallbackServerContext
     for (int d : dims) group.add_dims(d);
   }
   const ServiceDefaults& d = options_.defaults;
-  for (GuidanceKind kind : {GuidanceKind::kNone, GuidanceKind::kSeam}) {
+  for (GuidanceKind kind : kAllGuidanceKinds) {
     auto* g = response->add_guidance_methods();
     g->set_method(ToProto(kind));
     g->set_name(GuidanceKindName(kind));
-    if (kind == GuidanceKind::kSeam) {
-      g->set_lambda(d.lambda);
-      g->set_window(d.window);
-      g->set_dims(d.dims);
-      g->set_schedule("linear");
+    switch (kind) {
+      case GuidanceKind::kNone: break;
+      case GuidanceKind::kSeam:
+        g->set_lambda(d.lambda);
+        g->set_window(d.window);
+        g->set_dims(d.dims);
+        g->set_schedule("linear");
+        break;
+      case GuidanceKind::kRtc:
+      case GuidanceKind::kRtcNoJacobian:
+        g->set_beta(d.beta);
+        g->set_dims(d.dims);
+        g->set_schedule(std::string(PrefixScheduleName(d.schedule)));
+        break;
+      case GuidanceKind::kBid:
+        g->set_num_candidates(d.num_candidates);
+        g->set_dims(d.dims);
+        g->set_schedule(std::string(PrefixScheduleName(d.schedule)));
+        break;
     }
   }
   response->set_default_guidance(ToProto(d.method));
@@ -107,7 +129,12 @@ Status PolicyService::ResolvePrior(InferTask& task) {
     TailPrior prior;
     prior.rows = r.tail_rows;
     prior.normalized = r.tail;
-    SEAM_RETURN_IF_ERROR(action_normalizer_->Normalize(prior.normalized, "previous_tail"));
+    // Row by row: the normalizer maps one action vector and passes extra entries through.
+    const size_t dims = prior.normalized.size() / static_cast<size_t>(std::max(prior.rows, 1));
+    for (size_t row = 0; dims > 0 && row + dims <= prior.normalized.size(); row += dims) {
+      SEAM_RETURN_IF_ERROR(
+          action_normalizer_->Normalize(prior.normalized.data() + row, dims, "previous_tail"));
+    }
     task.prior = std::move(prior);
     return Status::Ok();
   }
@@ -136,6 +163,10 @@ Status PolicyService::ResolvePrior(InferTask& task) {
   if (executed >= last->horizon) {
     task.prior_skip_reason = "the previous chunk was fully executed: no tail to join";
     return Status::Ok();
+  }
+  if (r.inference_delay > last->horizon - executed) {
+    return InvalidArgumentError("inference_delay must be in [0, " + std::to_string(last->horizon - executed) +
+                                "] (the session's unexecuted rows), got " + std::to_string(r.inference_delay));
   }
   TailPrior prior;
   prior.rows = last->horizon - executed;
@@ -218,6 +249,11 @@ void PolicyService::Process(InferTask& task) {
   g->set_lambda(r.guidance.lambda);
   g->set_window(r.guidance.window);
   for (int d : r.guidance.dims) g->add_dims(d);
+  g->set_beta(r.guidance.beta);
+  g->set_schedule(r.guidance.schedule);
+  g->set_inference_delay(r.guidance.inference_delay);
+  g->set_num_candidates(r.guidance.num_candidates);
+  g->set_chosen_candidate(r.guidance.chosen_candidate);
   if (task.lease) {
     if (metrics_ && !task.last_executed.empty()) {
       // The robot switches from the previous chunk's last executed action to this chunk's

@@ -13,6 +13,15 @@
 //   and never with a late result.
 // - A session lease is released before the reply is sent, so a robot's next request
 //   can never see its own previous one as still in flight.
+// - GuidanceReport: requested / applied method and, when they differ, why (no tail, a
+//   fresh session, a fully executed chunk, λ = 0); for BID, applied = BID and
+//   skipped_reason says the forward contrast was skipped (no weak model). The parameters
+//   the applied method used (λ, M, dims, β, schedule, d, n, chosen_candidate) are filled;
+//   the others are 0 / empty. Metrics use the requested method's name as their label.
+// - GetMetadata lists every method (baseline, seam, rtc, rtc-nojac, bid) with the
+//   server's defaults for it.
+// - inference_delay in session mode must not exceed the session's unexecuted rows
+//   (INVALID_ARGUMENT), checked when the session is resolved.
 // Thread-safety: gRPC calls the handlers from many threads; all state is synchronized.
 #pragma once
 

@@ -4,6 +4,8 @@
 #include <cstring>
 #include <set>
 
+#include "server/guidance/bid_selection.h"
+
 namespace seam {
 namespace {
 
@@ -122,15 +124,33 @@ Status ValidateImages(const seam::v1::Observation& obs, const BundleManifest& m,
   return Status::Ok();
 }
 
+Status CheckBeta(double beta, const std::string& field) {
+  if (!std::isfinite(beta) || beta <= 0.0) {
+    return InvalidArgumentError(field + " must be a finite number > 0, got " + std::to_string(beta));
+  }
+  return Status::Ok();
+}
+
+Status CheckNumCandidates(int n, const std::string& field) {
+  if (n < 1 || n > BidSelector::kMaxCandidates) {
+    return InvalidArgumentError(field + " must be in [1, " + std::to_string(BidSelector::kMaxCandidates) + "], got " +
+                                std::to_string(n));
+  }
+  return Status::Ok();
+}
+
 Status ValidateGuidance(const seam::v1::GuidanceParams& g, const BundleManifest& m,
                         const ServiceDefaults& defaults, GuidanceRequest& out) {
   switch (g.method()) {
     case seam::v1::GUIDANCE_METHOD_UNSPECIFIED: out.method = defaults.method; break;
     case seam::v1::GUIDANCE_METHOD_NONE: out.method = GuidanceKind::kNone; break;
     case seam::v1::GUIDANCE_METHOD_SEAM: out.method = GuidanceKind::kSeam; break;
+    case seam::v1::GUIDANCE_METHOD_RTC: out.method = GuidanceKind::kRtc; break;
+    case seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN: out.method = GuidanceKind::kRtcNoJacobian; break;
+    case seam::v1::GUIDANCE_METHOD_BID: out.method = GuidanceKind::kBid; break;
     default:
       return InvalidArgumentError("guidance.method " + std::to_string(g.method()) +
-                                  " is unknown; this server offers NONE and SEAM");
+                                  " is unknown; this server offers NONE, SEAM, RTC, RTC_NO_JACOBIAN and BID");
   }
   out.lambda = g.has_lambda() ? g.lambda() : defaults.lambda;
   if (!std::isfinite(out.lambda) || out.lambda < 0.0 || out.lambda > 0.5) {
@@ -145,8 +165,18 @@ Status ValidateGuidance(const seam::v1::GuidanceParams& g, const BundleManifest&
   Result<std::vector<int>> dims = ResolveGuidedDims(m, out.dims_spec);
   if (!dims.ok()) return dims.status().WithContext("guidance.dims");
   out.dims = std::move(dims).value();
-  if (!g.schedule().empty() && g.schedule() != "linear") {
-    return InvalidArgumentError("guidance.schedule '" + g.schedule() + "' is unknown; SEAM uses 'linear' (λ·(1 − t))");
+  out.beta = g.has_beta() ? g.beta() : defaults.beta;
+  SEAM_RETURN_IF_ERROR(CheckBeta(out.beta, "guidance.beta"));
+  out.num_candidates = g.has_num_candidates() ? g.num_candidates() : defaults.num_candidates;
+  SEAM_RETURN_IF_ERROR(CheckNumCandidates(out.num_candidates, "guidance.num_candidates"));
+  out.schedule = defaults.schedule;
+  if (!g.schedule().empty()) {
+    if (out.method == GuidanceKind::kSeam && g.schedule() != "linear") {
+      return InvalidArgumentError("guidance.schedule '" + g.schedule() +
+                                  "' is not SEAM's; SEAM uses 'linear' (λ·(1 − t))");
+    }
+    SEAM_ASSIGN_OR_RETURN(PrefixSchedule schedule, ParsePrefixSchedule(g.schedule()));
+    if (out.method != GuidanceKind::kSeam) out.schedule = schedule;
   }
   return Status::Ok();
 }
@@ -157,8 +187,33 @@ const char* GuidanceKindName(GuidanceKind kind) {
   switch (kind) {
     case GuidanceKind::kNone: return "baseline";
     case GuidanceKind::kSeam: return "seam";
+    case GuidanceKind::kRtc: return "rtc";
+    case GuidanceKind::kRtcNoJacobian: return "rtc-nojac";
+    case GuidanceKind::kBid: return "bid";
   }
   return "unknown";
+}
+
+std::optional<GuidanceKind> GuidanceKindFromName(std::string_view name) {
+  for (GuidanceKind kind : kAllGuidanceKinds) {
+    if (name == GuidanceKindName(kind)) return kind;
+  }
+  return std::nullopt;
+}
+
+Status ValidateServiceDefaults(const ServiceDefaults& defaults, const BundleManifest& m) {
+  if (!std::isfinite(defaults.lambda) || defaults.lambda < 0.0 || defaults.lambda > 0.5) {
+    return InvalidArgumentError("--lambda must be in [0, 0.5], got " + std::to_string(defaults.lambda));
+  }
+  if (defaults.window < 1 || defaults.window > m.horizon) {
+    return InvalidArgumentError("--window must be in [1, " + std::to_string(m.horizon) + "]");
+  }
+  if (Result<std::vector<int>> dims = ResolveGuidedDims(m, defaults.dims); !dims.ok()) {
+    return dims.status().WithContext("--dims");
+  }
+  SEAM_RETURN_IF_ERROR(CheckBeta(defaults.beta, "--rtc-beta"));
+  SEAM_RETURN_IF_ERROR(CheckNumCandidates(defaults.num_candidates, "--bid-candidates"));
+  return Status::Ok();
 }
 
 Result<InferenceRequest> ValidateInferRequest(const seam::v1::InferRequest& request,
@@ -209,6 +264,14 @@ Result<InferenceRequest> ValidateInferRequest(const seam::v1::InferRequest& requ
   }
 
   SEAM_RETURN_IF_ERROR(ValidateGuidance(request.guidance(), m, defaults, out.guidance));
+
+  out.inference_delay = request.has_inference_delay() ? request.inference_delay() : 0;
+  const int max_delay = out.tail.empty() ? m.horizon : out.tail_rows;
+  if (out.inference_delay < 0 || out.inference_delay > max_delay) {
+    return InvalidArgumentError("inference_delay must be in [0, " + std::to_string(max_delay) + "] (" +
+                                (out.tail.empty() ? "the horizon" : "the previous_tail's rows") + "), got " +
+                                std::to_string(out.inference_delay));
+  }
 
   if (request.has_initial_noise()) {
     const auto& noise = request.initial_noise();

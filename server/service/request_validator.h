@@ -6,7 +6,11 @@
 //   so bad requests are refused at once without taking a queue slot.
 // - Every error is INVALID_ARGUMENT with a message that names the proto field and says
 //   what was expected, e.g. "previous_tail: shape [40, 6] does not match [L, 7] ...".
-// - Fills defaults from ServiceDefaults (method, λ, M, dims, N) for fields left unset.
+// - Fills defaults from ServiceDefaults (method, λ, M, dims, β, schedule, n, N) for
+//   fields left unset. Ranges: λ in [0, 0.5], M in [1, H], β > 0 finite, n in [1, 64],
+//   N in [1, max_num_steps], inference_delay in [0, H] and, with a previous_tail, at most
+//   its rows. schedule: SEAM takes only "linear" (its default); RTC and BID take "exp"
+//   (default), "linear", "ones", "zeros"; the baseline accepts any of those names.
 // Thread-safety: pure function of its inputs.
 #pragma once
 
@@ -24,8 +28,15 @@ struct ServiceDefaults {
   double lambda = 0.1;
   int window = 20;
   std::string dims = "all";
+  double beta = 5.0;                                  // RTC β, the paper's setting
+  PrefixSchedule schedule = PrefixSchedule::kExp;     // RTC / BID prefix weights
+  int num_candidates = 16;                            // BID n
   int max_num_steps = 128;  // a request may not ask for more Euler steps than this
 };
+
+// The defaults themselves, checked once at startup against the bundle: errors name the
+// seam-server flag (--lambda, --window, --dims, --rtc-beta, --bid-candidates).
+Status ValidateServiceDefaults(const ServiceDefaults& defaults, const BundleManifest& manifest);
 
 Result<InferenceRequest> ValidateInferRequest(const seam::v1::InferRequest& request,
                                               const BundleManifest& manifest,

@@ -110,12 +110,7 @@ Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& optio
   const std::string model_name = (*bundle)->manifest().name;
   // Defaults that the bundle cannot honour are a configuration error, found now rather
   // than on every request that leaves the field unset.
-  if (Result<std::vector<int>> dims = ResolveGuidedDims((*bundle)->manifest(), options.defaults.dims); !dims.ok()) {
-    return dims.status().WithContext("--dims");
-  }
-  if (options.defaults.window < 1 || options.defaults.window > (*bundle)->manifest().horizon) {
-    return InvalidArgumentError("--window must be in [1, " + std::to_string((*bundle)->manifest().horizon) + "]");
-  }
+  SEAM_RETURN_IF_ERROR(ValidateServiceDefaults(options.defaults, (*bundle)->manifest()));
   SEAM_ASSIGN_OR_RETURN(std::unique_ptr<TorchPolicyEngine> engine, TorchPolicyEngine::Create(std::move(bundle).value()));
   SEAM_RETURN_IF_ERROR(impl->service->SetEngine(std::move(engine)));
   impl->metrics->SetBuildInfo("", model_name);

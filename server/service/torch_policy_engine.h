@@ -5,6 +5,19 @@
 // the Euler loop with the row's guidance, and unnormalizes the chunk's real dims with the
 // bundle's quantile stats. Noise: the request's initial noise, else RowNoise(seed), with a
 // seed drawn by the server when none was given (and reported back).
+// Methods:
+// - SEAM (VlsGuidance) and RTC (RtcGuidance, both variants) are the row's guidance in one
+//   loop. RTC with the Jacobian runs its row with autograd over a copy of the prefix
+//   cache made outside inference mode (euler_sampler.h: 6 MB for pi05-small, 36 MB for
+//   pi05, once per request), plus a backward pass per step.
+// - BID (BidSelector): n candidates in ONE batch of n rows over the prefix cache expanded
+//   to n rows (a stride-0 view: no copy). Candidate 0 uses the request's noise; candidate
+//   j ≥ 1 uses RowNoise(BidSelector::CandidateSeed(seed, j)), where seed is the request's
+//   (or the drawn) seed, reported back, so a request with a seed is reproducible. The
+//   candidates are scored by backward coherence against the prior with the RTC weights
+//   and the best is returned; its index is GuidanceOutcome.chosen_candidate. The scoring
+//   counts as guidance time. No weak model is configured, so there is no forward
+//   contrast; the outcome's skipped_reason says so.
 // Thread-safety: Run may be called from several workers; the bundle and preprocessor are
 // immutable, and LibTorch modules support concurrent inference.
 #pragma once
@@ -21,7 +34,10 @@ namespace seam {
 
 class TorchPolicyEngine final : public PolicyEngine {
  public:
-  // Needs a bundle with prefix.pt; builds the tokenizer the manifest names.
+  // Needs a bundle with prefix.pt; builds the tokenizer the manifest names. Also warms up
+  // the expert's autograd path (two forward + backward passes at batch 1), so the first
+  // RTC request does not pay TorchScript's re-specialisation; a bundle whose expert cannot
+  // be differentiated is refused here.
   static Result<std::unique_ptr<TorchPolicyEngine>> Create(std::unique_ptr<ModelBundle> bundle);
 
   const BundleManifest& manifest() const override { return bundle_->manifest(); }

@@ -17,6 +17,9 @@
 #include <httplib.h>
 
 #include "seam/v1/policy.grpc.pb.h"
+#include "server/guidance/bid_selection.h"
+#include "server/preprocess/quantile_normalizer.h"
+#include "server/runtime/bundle_manifest.h"
 #include "server/service/seam_server.h"
 #include "tests/integration/test_data.h"
 
@@ -138,9 +141,24 @@ TEST_F(ServiceTest, MetadataDescribesTheBundle) {
   EXPECT_EQ(m.cameras_size(), 3);
   EXPECT_EQ(m.state_dim(), 8);
   EXPECT_EQ(m.default_guidance(), seam::v1::GUIDANCE_METHOD_SEAM);
-  ASSERT_EQ(m.guidance_methods_size(), 2);
-  EXPECT_EQ(m.guidance_methods(1).name(), "seam");
+  ASSERT_EQ(m.guidance_methods_size(), 5);
+  const char* names[] = {"baseline", "seam", "rtc", "rtc-nojac", "bid"};
+  const seam::v1::GuidanceMethod methods[] = {seam::v1::GUIDANCE_METHOD_NONE, seam::v1::GUIDANCE_METHOD_SEAM,
+                                              seam::v1::GUIDANCE_METHOD_RTC, seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN,
+                                              seam::v1::GUIDANCE_METHOD_BID};
+  for (int i = 0; i < 5; ++i) {
+    EXPECT_EQ(m.guidance_methods(i).name(), names[i]);
+    EXPECT_EQ(m.guidance_methods(i).method(), methods[i]);
+  }
   EXPECT_DOUBLE_EQ(m.guidance_methods(1).lambda(), 0.1);
+  EXPECT_EQ(m.guidance_methods(1).schedule(), "linear");
+  for (int i : {2, 3}) {
+    EXPECT_DOUBLE_EQ(m.guidance_methods(i).beta(), 5.0);
+    EXPECT_EQ(m.guidance_methods(i).schedule(), "exp");
+    EXPECT_EQ(m.guidance_methods(i).dims(), "all");
+  }
+  EXPECT_EQ(m.guidance_methods(4).num_candidates(), 16);
+  EXPECT_EQ(m.guidance_methods(4).schedule(), "exp");
   EXPECT_EQ(m.dim_groups().at("position").dims_size(), 3);
   EXPECT_EQ(m.model_version().size(), 16u);
 }
@@ -371,10 +389,213 @@ INSTANTIATE_TEST_SUITE_P(
                          SetTensor(r.mutable_initial_noise(), seam::v1::DATA_TYPE_FLOAT32, {2, 5}, n.data(), n.size() * 4);
                        },
                        "initial_noise"},
+        BadRequestCase{"ZeroBeta", [](InferRequest& r) { r.mutable_guidance()->set_beta(0.0); }, "guidance.beta"},
+        BadRequestCase{"TooManyCandidates", [](InferRequest& r) { r.mutable_guidance()->set_num_candidates(65); },
+                       "guidance.num_candidates"},
+        BadRequestCase{"UnknownSchedule",
+                       [](InferRequest& r) {
+                         r.mutable_guidance()->set_method(seam::v1::GUIDANCE_METHOD_RTC);
+                         r.mutable_guidance()->set_schedule("cosine");
+                       },
+                       "guidance.schedule"},
+        BadRequestCase{"SeamWithRtcSchedule", [](InferRequest& r) { r.mutable_guidance()->set_schedule("exp"); },
+                       "guidance.schedule"},
+        BadRequestCase{"NegativeInferenceDelay", [](InferRequest& r) { r.set_inference_delay(-1); }, "inference_delay"},
+        BadRequestCase{"InferenceDelayPastTail",
+                       [](InferRequest& r) {
+                         std::vector<float> rows(5 * 7, 0.f);
+                         SetTensor(r.mutable_previous_tail(), seam::v1::DATA_TYPE_FLOAT32, {5, 7}, rows.data(), rows.size() * 4);
+                         r.mutable_guidance()->set_method(seam::v1::GUIDANCE_METHOD_RTC);
+                         r.set_inference_delay(6);
+                       },
+                       "inference_delay"},
         BadRequestCase{"PromptOverTokenBudget",
                        [](InferRequest& r) { r.mutable_observation()->set_prompt(std::string(200, 'a')); },
                        "observation.prompt"}),
     [](const auto& p) { return std::string(p.param.name); });
+
+// RTC, RTC without the Jacobian and BID end to end, each against the baseline with the
+// same seed and the same 40-row tail (K = 10).
+class ComparisonMethodsTest : public ServiceTest {
+ protected:
+  InferRequest WithTail(uint64_t seed, seam::v1::GuidanceMethod method, int num_steps = 10) {
+    InferRequest r = BaseRequest(seed);
+    SetTail(r, tail_, 40);
+    r.set_num_steps(num_steps);
+    r.mutable_guidance()->set_method(method);
+    return r;
+  }
+  InferResponse Run(const InferRequest& r) {
+    InferResponse out;
+    EXPECT_TRUE(Ok(Call(r, &out)));
+    return out;
+  }
+  // Σ |a − tail| over rows [first, end), real dims, robot units.
+  double Gap(const InferResponse& r, int first, int end) const {
+    const auto a = Actions(r);
+    double gap = 0;
+    for (int h = first; h < end; ++h) {
+      for (int d = 0; d < kRealDims; ++d) gap += std::abs(a[static_cast<size_t>(h * kRealDims + d)] - tail_[static_cast<size_t>(h * kRealDims + d)]);
+    }
+    return gap;
+  }
+  std::vector<float> tail_ = [] {
+    std::vector<float> t(40 * kRealDims);
+    for (size_t i = 0; i < t.size(); ++i) t[i] = 0.8f * std::sin(0.1f * static_cast<float>(i));
+    return t;
+  }();
+};
+
+TEST_F(ComparisonMethodsTest, RtcVariantsApplyAndPullTheOverlapTowardTheTail) {
+  const InferResponse base = Run(WithTail(77, seam::v1::GUIDANCE_METHOD_NONE));
+  for (auto method : {seam::v1::GUIDANCE_METHOD_RTC, seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN}) {
+    const InferResponse r = Run(WithTail(77, method));
+    EXPECT_EQ(r.guidance().requested(), method);
+    EXPECT_EQ(r.guidance().applied(), method);
+    EXPECT_TRUE(r.guidance().skipped_reason().empty()) << r.guidance().skipped_reason();
+    EXPECT_DOUBLE_EQ(r.guidance().beta(), 5.0);
+    EXPECT_EQ(r.guidance().schedule(), "exp");
+    EXPECT_EQ(r.guidance().inference_delay(), 0);
+    EXPECT_EQ(r.guidance().dims_size(), kRealDims);
+    EXPECT_EQ(r.guidance().num_candidates(), 0);
+    EXPECT_LT(Gap(r, 0, 10), 0.5 * Gap(base, 0, 10)) << seam::v1::GuidanceMethod_Name(method);
+    EXPECT_GT(r.timing().guidance_us(), 0);
+  }
+}
+
+TEST_F(ComparisonMethodsTest, OneStepWithoutTheJacobianChangesOnlyTheTailRowsWithItEveryRow) {
+  // One Euler step: the correction is the last thing that happens. g = r is zero past
+  // the tail's 40 rows; g = r − t·J_fᵀr is not, because the expert mixes rows.
+  const InferResponse base = Run(WithTail(78, seam::v1::GUIDANCE_METHOD_NONE, 1));
+  const InferResponse nojac = Run(WithTail(78, seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN, 1));
+  const InferResponse rtc = Run(WithTail(78, seam::v1::GUIDANCE_METHOD_RTC, 1));
+  const auto xb = Actions(base), xn = Actions(nojac), xr = Actions(rtc);
+  int changed_inside = 0, rtc_changed_outside = 0;
+  for (int h = 0; h < kHorizon; ++h) {
+    for (int d = 0; d < kRealDims; ++d) {
+      const size_t i = static_cast<size_t>(h * kRealDims + d);
+      if (h < 40) {
+        changed_inside += xn[i] != xb[i];
+      } else {
+        EXPECT_EQ(std::memcmp(&xn[i], &xb[i], 4), 0) << h << "," << d;
+        rtc_changed_outside += xr[i] != xb[i];
+      }
+    }
+  }
+  EXPECT_EQ(changed_inside, 40 * kRealDims);
+  EXPECT_GT(rtc_changed_outside, 0);
+}
+
+TEST_F(ComparisonMethodsTest, InferenceDelayFreezesTheFirstRowsAndWidensSeam) {
+  InferRequest delayed = WithTail(79, seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN);
+  delayed.set_inference_delay(5);
+  const InferResponse with_delay = Run(delayed);
+  const InferResponse without = Run(WithTail(79, seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN));
+  EXPECT_EQ(with_delay.guidance().inference_delay(), 5);
+  EXPECT_LT(Gap(with_delay, 1, 5), Gap(without, 1, 5)) << "w = 1 on the delayed rows instead of the exp ramp";
+
+  InferRequest seam = WithTail(79, seam::v1::GUIDANCE_METHOD_SEAM);
+  seam.mutable_guidance()->set_window(10);
+  seam.set_inference_delay(5);
+  const InferResponse widened = Run(seam);
+  EXPECT_EQ(widened.guidance().window(), 15) << "min(L, d + M)";
+  EXPECT_EQ(widened.guidance().inference_delay(), 5);
+
+  const InferResponse base = Run([&] {
+    InferRequest r = WithTail(79, seam::v1::GUIDANCE_METHOD_NONE);
+    r.set_inference_delay(5);
+    return r;
+  }());
+  EXPECT_EQ(base.guidance().inference_delay(), 0) << "the baseline applies no delay";
+}
+
+TEST_F(ComparisonMethodsTest, BidReturnsItsMostCoherentCandidate) {
+  // Re-sample each candidate alone with the baseline and its documented seed, score them
+  // in normalized units, and check the server returned the best one.
+  constexpr int kCandidates = 4;
+  constexpr uint64_t kSeed = 80;
+  InferRequest request = WithTail(kSeed, seam::v1::GUIDANCE_METHOD_BID, 4);
+  request.mutable_guidance()->set_num_candidates(kCandidates);
+  const InferResponse bid = Run(request);
+  EXPECT_EQ(bid.guidance().applied(), seam::v1::GUIDANCE_METHOD_BID);
+  EXPECT_EQ(bid.guidance().num_candidates(), kCandidates);
+  EXPECT_EQ(bid.guidance().schedule(), "exp");
+  EXPECT_NE(bid.guidance().skipped_reason().find("forward contrast"), std::string::npos);
+  EXPECT_EQ(bid.seed(), kSeed);
+
+  auto manifest = ReadBundleManifest(TestDataPath("tiny"));
+  ASSERT_TRUE(manifest.ok()) << manifest.status().ToString();
+  auto normalizer = QuantileNormalizer::Create(manifest->action_stats.q01, manifest->action_stats.q99);
+  ASSERT_TRUE(normalizer.ok());
+  std::vector<float> normalized_tail = tail_;
+  ASSERT_TRUE(normalizer->Normalize(normalized_tail, "tail").ok());
+  auto selector = BidSelector::Create({kCandidates, PrefixSchedule::kExp, 0, {}},
+                                      {kHorizon, kRealDims, kRealDims}, normalized_tail, 40);
+  ASSERT_TRUE(selector.ok());
+  std::vector<float> candidates;
+  std::vector<std::vector<float>> robot;
+  for (int j = 0; j < kCandidates; ++j) {
+    const InferResponse one = Run(WithTail(BidSelector::CandidateSeed(kSeed, j), seam::v1::GUIDANCE_METHOD_NONE, 4));
+    robot.push_back(Actions(one));
+    std::vector<float> n = robot.back();
+    ASSERT_TRUE(normalizer->Normalize(n, "candidate").ok());
+    candidates.insert(candidates.end(), n.begin(), n.end());
+  }
+  const BidChoice choice = (*selector)->Choose(candidates.data(), kCandidates, kRealDims);
+  EXPECT_EQ(bid.guidance().chosen_candidate(), choice.index);
+  const auto returned = Actions(bid);
+  const auto& expected = robot[static_cast<size_t>(choice.index)];
+  ASSERT_EQ(returned.size(), expected.size());
+  for (size_t i = 0; i < returned.size(); ++i) {
+    EXPECT_NEAR(returned[i], expected[i], 1e-4) << i;
+  }
+}
+
+TEST_F(ComparisonMethodsTest, BidWithOneCandidateIsTheBaseline) {
+  InferRequest request = WithTail(81, seam::v1::GUIDANCE_METHOD_BID);
+  request.mutable_guidance()->set_num_candidates(1);
+  const InferResponse bid = Run(request);
+  const InferResponse base = Run(WithTail(81, seam::v1::GUIDANCE_METHOD_NONE));
+  EXPECT_EQ(bid.guidance().chosen_candidate(), 0);
+  EXPECT_EQ(bid.actions().data(), base.actions().data());
+}
+
+TEST_F(ComparisonMethodsTest, WithoutATailEveryMethodIsSkippedAndSaysWhy) {
+  for (auto method : {seam::v1::GUIDANCE_METHOD_RTC, seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN,
+                      seam::v1::GUIDANCE_METHOD_BID}) {
+    InferRequest r = BaseRequest(82);
+    r.mutable_guidance()->set_method(method);
+    const InferResponse out = Run(r);
+    EXPECT_EQ(out.guidance().requested(), method);
+    EXPECT_EQ(out.guidance().applied(), seam::v1::GUIDANCE_METHOD_NONE);
+    EXPECT_NE(out.guidance().skipped_reason().find("no previous tail"), std::string::npos)
+        << out.guidance().skipped_reason();
+    EXPECT_EQ(out.guidance().num_candidates(), 0);
+  }
+}
+
+TEST_F(ComparisonMethodsTest, SessionDelayMustFitTheUnexecutedRows) {
+  grpc::ClientContext start_context;
+  seam::v1::StartSessionResponse started;
+  ASSERT_TRUE(stub_->StartSession(&start_context, seam::v1::StartSessionRequest(), &started).ok());
+  InferRequest first = BaseRequest(1);
+  first.mutable_session()->set_session_id(started.session_id());
+  const InferResponse r1 = Run(first);
+  InferRequest second = BaseRequest(2);
+  second.mutable_guidance()->set_method(seam::v1::GUIDANCE_METHOD_RTC);
+  second.mutable_session()->set_session_id(started.session_id());
+  second.mutable_session()->set_chunk_id(r1.chunk_id());
+  second.mutable_session()->set_executed_actions(45);
+  second.set_inference_delay(6);
+  InferResponse refused;
+  grpc::Status s = Call(second, &refused);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << s.error_message();
+  EXPECT_NE(s.error_message().find("inference_delay"), std::string::npos) << s.error_message();
+  second.set_inference_delay(5);
+  const InferResponse r2 = Run(second);
+  EXPECT_EQ(r2.guidance().applied(), seam::v1::GUIDANCE_METHOD_RTC);
+  EXPECT_EQ(r2.guidance().inference_delay(), 5);
+}
 
 TEST_F(ServiceTest, ExpiredDeadlineIsNeverAnsweredLate) {
   InferRequest slow = BaseRequest(1);
@@ -435,6 +656,9 @@ TEST_F(ServiceTest, HealthGoesNotServingOnDrainAndInferBecomesUnavailable) {
 TEST_F(ServiceTest, MetricsPageIsPrometheusTextWithRequestCounts) {
   InferResponse r;
   ASSERT_TRUE(Ok(Call(BaseRequest(1), &r)));
+  InferRequest rtc = BaseRequest(1);
+  rtc.mutable_guidance()->set_method(seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN);
+  ASSERT_TRUE(Ok(Call(rtc, &r)));
   InferRequest bad = BaseRequest(1);
   bad.mutable_guidance()->set_lambda(9);
   Call(bad, &r);
@@ -445,7 +669,7 @@ TEST_F(ServiceTest, MetricsPageIsPrometheusTextWithRequestCounts) {
   EXPECT_NE(page->get_header_value("Content-Type").find("version=0.0.4"), std::string::npos);
   std::istringstream lines(page->body);
   std::string line;
-  bool ok_seen = false, invalid_seen = false, histogram_seen = false;
+  bool ok_seen = false, rtc_seen = false, invalid_seen = false, histogram_seen = false;
   while (std::getline(lines, line)) {
     if (line.empty() || line[0] == '#') continue;
     // Every sample line is `name{labels} value`.
@@ -454,11 +678,14 @@ TEST_F(ServiceTest, MetricsPageIsPrometheusTextWithRequestCounts) {
     EXPECT_NO_THROW(std::stod(line.substr(space + 1))) << line;
     if (line.rfind("seam_requests_total{", 0) == 0) {
       ok_seen = ok_seen || (line.find("code=\"OK\"") != std::string::npos && line.find("method=\"seam\"") != std::string::npos);
+      rtc_seen = rtc_seen || (line.find("code=\"OK\"") != std::string::npos &&
+                              line.find("method=\"rtc-nojac\"") != std::string::npos);
       invalid_seen = invalid_seen || line.find("code=\"INVALID_ARGUMENT\"") != std::string::npos;
     }
     histogram_seen = histogram_seen || line.rfind("seam_denoise_seconds_bucket", 0) == 0;
   }
   EXPECT_TRUE(ok_seen) << page->body;
+  EXPECT_TRUE(rtc_seen) << page->body;
   EXPECT_TRUE(invalid_seen);
   EXPECT_TRUE(histogram_seen);
 }

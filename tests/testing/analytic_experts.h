@@ -6,6 +6,7 @@
 
 #include <vector>
 
+#include <c10/core/InferenceMode.h>
 #include <c10/util/Exception.h>
 #include <torch/torch.h>
 
@@ -13,8 +14,16 @@
 
 namespace seam::testing {
 
+// How the sampler called an expert: batch size and whether autograd could record it.
+struct ExpertCall {
+  int64_t batch = 0;
+  bool inference_mode = false;  // c10::InferenceMode was on
+  bool records_graph = false;   // x_t requires grad
+};
+
 // v(x, t) = slope·x + offset: constant field for slope 0, and for slope 1 the Euler
-// product x_N = x_0·(1 − 1/N)^N.
+// product x_N = x_0·(1 − 1/N)^N. Its Jacobian is slope·I, so RTC's correction is
+// g = (1 − t·slope)·r; the default autograd pullback computes it (torch ops only).
 class AffineVelocityField : public ActionExpert {
  public:
   AffineVelocityField(ExpertShape shape, float slope, float offset)
@@ -24,15 +33,18 @@ class AffineVelocityField : public ActionExpert {
   Result<at::Tensor> Velocity(const at::Tensor& x_t, const at::Tensor& t,
                               const PrefixCache&) const override {
     times_.push_back(t[0].item<float>());
+    calls_.push_back({x_t.size(0), c10::InferenceMode::is_enabled(), x_t.requires_grad()});
     return x_t * slope_ + offset_;
   }
   const std::vector<float>& times_seen() const { return times_; }
+  const std::vector<ExpertCall>& calls() const { return calls_; }
 
  private:
   ExpertShape shape_;
   float slope_;
   float offset_;
   mutable std::vector<float> times_;
+  mutable std::vector<ExpertCall> calls_;
 };
 
 // Fails with a Status on call number `fail_at` (0-based).

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <memory>
 
@@ -9,6 +10,7 @@
 #include <torch/cuda.h>
 #include <torch/torch.h>
 
+#include "server/guidance/bid_selection.h"
 #include "server/runtime/euler_sampler.h"
 #include "server/runtime/row_noise.h"
 
@@ -36,7 +38,85 @@ Result<std::vector<std::unique_ptr<Guidance>>> MakeGuidance(const std::string& m
     }
     return rows;
   }
+  if (method == RtcGuidance::kName || method == RtcGuidance::kNoJacobianName) {
+    RtcOptions rtc = options.rtc;
+    rtc.use_jacobian = method == RtcGuidance::kName;
+    for (size_t b = 0; b < rows.size(); ++b) {
+      SEAM_ASSIGN_OR_RETURN(rows[b], RtcGuidance::Create(rtc, geometry, tails[b], tail_rows));
+    }
+    return rows;
+  }
   return InvalidArgumentError("unknown method '" + method + "'");
+}
+
+BidOptions BidOptionsFor(const DenoiseBenchmarkOptions& options) {
+  BidOptions bid;
+  bid.num_candidates = options.bid_candidates;
+  bid.schedule = options.rtc.schedule;
+  bid.inference_delay = options.rtc.inference_delay;
+  bid.dims = options.rtc.dims;
+  return bid;
+}
+
+// BID's inputs, made before timing: n candidates per query row (candidate j of row b at
+// b·n + j, with the engine's seed derivation) and the prefix cache widened to match.
+struct BidInputs {
+  at::Tensor noise;    // [B·n, H, D]
+  PrefixCache prefix;  // batch B·n
+};
+
+BidInputs MakeBidInputs(const PrefixCache& prefix, const std::vector<uint64_t>& seeds, int n,
+                        const ChunkGeometry& geometry) {
+  std::vector<uint64_t> candidate_seeds;
+  std::vector<int64_t> source_rows;
+  for (size_t b = 0; b < seeds.size(); ++b) {
+    for (int j = 0; j < n; ++j) {
+      candidate_seeds.push_back(BidSelector::CandidateSeed(seeds[b], j));
+      source_rows.push_back(static_cast<int64_t>(b));
+    }
+  }
+  BidInputs inputs;
+  inputs.noise = BatchNoise(candidate_seeds, geometry.horizon, geometry.action_dim);
+  c10::InferenceMode inference_mode;
+  if (seeds.size() == 1) {
+    // As the engine does: a stride-0 view, no copy of the cache.
+    inputs.prefix = PrefixCache{prefix.keys.expand({prefix.keys.size(0), n, prefix.keys.size(2), prefix.keys.size(3)}),
+                                prefix.values.expand({prefix.values.size(0), n, prefix.values.size(2),
+                                                      prefix.values.size(3)}),
+                                prefix.mask.expand({n, prefix.mask.size(1)})};
+  } else {
+    const at::Tensor index = torch::tensor(source_rows, torch::kInt64).to(prefix.keys.device());
+    inputs.prefix = PrefixCache{prefix.keys.index_select(1, index), prefix.values.index_select(1, index),
+                                prefix.mask.index_select(0, index)};
+  }
+  return inputs;
+}
+
+// One BID query per row: sample every candidate as one batch, score, keep the best.
+// `scoring` receives the time spent selecting.
+Status RunBid(const EulerSampler& sampler, const BidInputs& inputs, const DenoiseBenchmarkOptions& options,
+              const ChunkGeometry& geometry, const std::vector<std::vector<float>>& tails, int tail_rows,
+              SamplerStats& stats, Clock::duration& scoring) {
+  std::vector<std::unique_ptr<BidSelector>> selectors;
+  for (const auto& tail : tails) {
+    SEAM_ASSIGN_OR_RETURN(auto selector, BidSelector::Create(BidOptionsFor(options), geometry, tail, tail_rows));
+    selectors.push_back(std::move(selector));
+  }
+  const int n = options.bid_candidates;
+  const std::vector<const Guidance*> none(static_cast<size_t>(inputs.noise.size(0)), nullptr);
+  SEAM_ASSIGN_OR_RETURN(at::Tensor chunks, sampler.Sample(inputs.prefix, inputs.noise, none, options.num_steps, &stats));
+  const auto start = Clock::now();
+  const at::Tensor all = chunks.contiguous();
+  const int64_t per_query = static_cast<int64_t>(n) * geometry.horizon * geometry.action_dim;
+  float sink = 0;
+  for (size_t b = 0; b < selectors.size(); ++b) {
+    const float* first = all.data_ptr<float>() + static_cast<int64_t>(b) * per_query;
+    const BidChoice choice = selectors[b]->Choose(first, n, geometry.action_dim);
+    sink += first[static_cast<int64_t>(choice.index) * geometry.horizon * geometry.action_dim];
+  }
+  scoring = Clock::now() - start;
+  if (!std::isfinite(sink)) return InternalError("bid: a chosen candidate is not finite");
+  return Status::Ok();
 }
 
 std::vector<const Guidance*> Pointers(const std::vector<std::unique_ptr<Guidance>>& rows) {
@@ -49,7 +129,10 @@ std::vector<const Guidance*> Pointers(const std::vector<std::unique_ptr<Guidance
 }  // namespace
 
 const std::vector<std::string>& SupportedDenoiseMethods() {
-  static const std::vector<std::string> methods = {"baseline", std::string(VlsGuidance::kName)};
+  static const std::vector<std::string> methods = {"baseline", std::string(VlsGuidance::kName),
+                                                   std::string(RtcGuidance::kName),
+                                                   std::string(RtcGuidance::kNoJacobianName),
+                                                   std::string(BidSelector::kName)};
   return methods;
 }
 
@@ -70,6 +153,9 @@ Result<DenoiseBenchmarkReport> RunDenoiseBenchmark(const ActionExpert& expert,
   }
   if (options.execute_steps < 1 || options.execute_steps >= geometry.horizon) {
     return InvalidArgumentError("execute_steps (K) must be in [1, horizon)");
+  }
+  if (options.bid_candidates < 1 || options.bid_candidates > BidSelector::kMaxCandidates) {
+    return InvalidArgumentError("bid candidates must be in [1, 64]");
   }
   const auto& supported = SupportedDenoiseMethods();
   std::vector<std::string> methods = {"baseline"};
@@ -104,12 +190,16 @@ Result<DenoiseBenchmarkReport> RunDenoiseBenchmark(const ActionExpert& expert,
     tails.emplace_back(tail.data_ptr<float>(), tail.data_ptr<float>() + tail.numel());
   }
 
+  const bool with_bid = std::find(methods.begin(), methods.end(), BidSelector::kName) != methods.end();
+  const BidInputs bid_inputs = with_bid ? MakeBidInputs(prefix, seeds, options.bid_candidates, geometry) : BidInputs{};
+
   std::vector<std::string> rotation = methods;
   rotation.push_back(kRawExpert);
   struct Samples {
     std::vector<double> chunk_ms, guidance_us_per_step, expert_ms;
     std::vector<double> guidance_cost_ratio;  // loop / (loop − guidance), per round
     std::vector<double> host_overhead_pct;    // (loop − expert − guidance) / expert, per round
+    std::vector<double> vjp_us_per_step;
   };
   std::vector<Samples> samples(rotation.size());
   const int rounds = options.warmup + options.repeats;
@@ -133,6 +223,15 @@ Result<DenoiseBenchmarkReport> RunDenoiseBenchmark(const ActionExpert& expert,
         if (expert.device().is_cuda()) torch::cuda::synchronize();
         chunk_ms = MsSince(start);
         stats.expert_us = static_cast<int64_t>(chunk_ms * 1000);
+      } else if (method == BidSelector::kName) {
+        const auto start = Clock::now();
+        Clock::duration scoring{};
+        SEAM_RETURN_IF_ERROR(RunBid(sampler, bid_inputs, options, geometry, tails, tail_rows, stats, scoring));
+        chunk_ms = MsSince(start);
+        // Scoring happens after the loop: count it as BID's guidance, on top of the loop.
+        const int64_t scoring_us = std::chrono::duration_cast<std::chrono::microseconds>(scoring).count();
+        stats.guidance_us += scoring_us;
+        stats.loop_us += scoring_us;
       } else {
         const auto start = Clock::now();
         SEAM_ASSIGN_OR_RETURN(auto guidance, MakeGuidance(method, options, geometry, tails, tail_rows));
@@ -144,6 +243,7 @@ Result<DenoiseBenchmarkReport> RunDenoiseBenchmark(const ActionExpert& expert,
         samples[index].chunk_ms.push_back(chunk_ms);
         samples[index].guidance_us_per_step.push_back(static_cast<double>(stats.guidance_us) / options.num_steps);
         samples[index].expert_ms.push_back(static_cast<double>(stats.expert_us) / 1000.0);
+        samples[index].vjp_us_per_step.push_back(static_cast<double>(stats.vjp_us) / options.num_steps);
         if (method != kRawExpert && stats.expert_us > 0) {
           const double loop = static_cast<double>(stats.loop_us);
           const double guidance_us = static_cast<double>(stats.guidance_us);
@@ -184,6 +284,8 @@ Result<DenoiseBenchmarkReport> RunDenoiseBenchmark(const ActionExpert& expert,
     t.expert_ms_per_chunk = Median(samples[i].expert_ms);
     t.d_cost_in_loop = Median(samples[i].guidance_cost_ratio);
     t.host_overhead_pct = Median(samples[i].host_overhead_pct);
+    t.vjp_us_per_step = Median(samples[i].vjp_us_per_step);
+    t.rows = methods[i] == BidSelector::kName ? options.batch * options.bid_candidates : options.batch;
     report.methods.push_back(std::move(t));
   }
   report.raw_expert_ms_per_chunk = Median(samples.back().chunk_ms);

@@ -18,9 +18,18 @@
 // - A "raw expert" row times N bare expert calls, to show what the C++ host loop adds:
 //   host_loop_overhead_pct = median over rounds of (baseline chunk / raw chunk − 1).
 // - "baseline" is always measured (it is every ratio's denominator).
-// - SEAM's tail comes from a baseline chunk sampled before timing (rows K..H, real dims),
-//   so guidance works on realistic values; its guidance objects are built inside the
-//   timed region, as a request would.
+// - Methods: "baseline", "seam" (VLS), "rtc" (RTC with the vector-Jacobian product: a
+//   backward pass per step, its rows run with autograd), "rtc-nojac" (g = r), "bid"
+//   (best-of-n). Their tail comes from a baseline chunk sampled before timing (rows K..H,
+//   real dims), so guidance works on realistic values; guidance objects (and BID's
+//   selectors) are built inside the timed region, as a request would.
+// - BID's chunk time is one sampler call over batch·n rows (the prefix cache expanded to
+//   n rows per query, a view) plus scoring and choosing; its candidate noise is made
+//   before timing, as every method's is. Its guidance_us is the scoring, and its
+//   d_cost_in_loop is (loop + scoring) / loop: the n-row batch itself shows in D-Cost.
+// - RTC's guidance_us includes the backward passes (vjp_us_per_step shows them alone);
+//   the extra cost of recording the forward pass for autograd lands in expert time, so
+//   for "rtc" D-Cost, not d_cost_in_loop, is the whole cost.
 // Thread-safety: runs on the calling thread; the expert must not be shared with a
 // concurrent user while it runs (that would corrupt the timings, not the results).
 #pragma once
@@ -30,6 +39,7 @@
 #include <vector>
 
 #include "server/common/status.h"
+#include "server/guidance/rtc_guidance.h"
 #include "server/guidance/vls_guidance.h"
 #include "server/runtime/action_expert.h"
 
@@ -43,6 +53,8 @@ struct DenoiseBenchmarkOptions {
   int repeats = 10;        // measured rounds
   int execute_steps = 10;  // K: the tail is rows K..H of the previous chunk
   VlsOptions vls;          // λ, M, dims for "seam"
+  RtcOptions rtc;          // β, schedule, d, dims for "rtc" and "rtc-nojac" (and BID's W)
+  int bid_candidates = 16;  // n for "bid"
   uint64_t seed = 0;
 };
 
@@ -56,6 +68,8 @@ struct MethodTiming {
   double expert_ms_per_chunk = 0;   // median sum of expert calls inside the loop
   double d_cost_in_loop = 1.0;      // median loop / (loop − guidance)
   double host_overhead_pct = 0;     // median (loop − expert − guidance) / expert, in %
+  double vjp_us_per_step = 0;       // median, the backward passes alone (rtc)
+  int rows = 0;                     // rows per sampler call: batch, or batch·n for bid
   std::vector<double> chunk_ms;     // every measured round, in order
 };
 

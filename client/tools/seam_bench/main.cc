@@ -1,5 +1,5 @@
 // seam-bench: SEAM Server's benchmarks.
-//   seam-bench denoise --model DIR --methods baseline,seam --json FILE
+//   seam-bench denoise --model DIR --methods baseline,seam,rtc,rtc-nojac,bid --json FILE
 // times the cached-prefix denoising loop with the seed paper's columns (Extra, Step,
 // Chunk, D-Cost). `scripts/bench_report.py` turns the JSON into Markdown and a plot.
 #include <cstdio>
@@ -27,6 +27,7 @@ struct DenoiseFlags {
   std::string json_path;
   std::string device = "cpu";
   std::string dims = "all";
+  std::string schedule = "exp";
   int steps = 0;  // 0 = manifest default
   int execute_steps = 0;
   bool skip_prefix = false;
@@ -45,18 +46,20 @@ std::vector<std::string> SplitCommas(const std::string& text) {
   return out;
 }
 
-nlohmann::json ReportJson(const DenoiseBenchmarkReport& report, const ModelBundle& bundle,
-                          const DenoiseFlags& flags, const AppliedThreadSettings& threads) {
+nlohmann::ordered_json ReportJson(const DenoiseBenchmarkReport& report, const ModelBundle& bundle,
+                                  const DenoiseFlags& flags, const AppliedThreadSettings& threads) {
   const BundleManifest& m = bundle.manifest();
   const MachineInfo machine = ReadMachineInfo();
-  nlohmann::json methods = nlohmann::json::object();
+  // Ordered: methods appear in the order they were requested, as the report tables show them.
+  nlohmann::ordered_json methods = nlohmann::ordered_json::object();
   for (const auto& t : report.methods) {
     methods[t.name] = {
         {"extra_ms_per_step", t.extra_ms_per_step}, {"ms_per_step", t.ms_per_step},
         {"ms_per_chunk", t.ms_per_chunk},           {"d_cost", t.d_cost},
         {"guidance_us_per_step", t.guidance_us_per_step},
         {"expert_ms_per_chunk", t.expert_ms_per_chunk}, {"d_cost_in_loop", t.d_cost_in_loop},
-        {"host_overhead_pct", t.host_overhead_pct}, {"chunk_ms_samples", t.chunk_ms},
+        {"host_overhead_pct", t.host_overhead_pct}, {"vjp_us_per_step", t.vjp_us_per_step},
+        {"rows", t.rows}, {"chunk_ms_samples", t.chunk_ms},
     };
   }
   const auto& o = report.options;
@@ -69,7 +72,9 @@ nlohmann::json ReportJson(const DenoiseBenchmarkReport& report, const ModelBundl
                    {"device", flags.device}, {"threads", threads.ToString()}}},
       {"num_steps", o.num_steps}, {"batch", o.batch}, {"warmup", o.warmup}, {"repeats", o.repeats},
       {"execute_steps", o.execute_steps},
-      {"guidance", {{"lambda", o.vls.lambda}, {"window", o.vls.window}, {"dims", flags.dims}}},
+      {"guidance", {{"lambda", o.vls.lambda}, {"window", o.vls.window}, {"dims", flags.dims},
+                    {"beta", o.rtc.beta}, {"schedule", std::string(PrefixScheduleName(o.rtc.schedule))},
+                    {"inference_delay", o.rtc.inference_delay}, {"bid_candidates", o.bid_candidates}}},
       {"prefix", flags.skip_prefix || !bundle.prefix_encoder() ? "synthetic K/V cache" : "prefix.pt on a zero observation"},
       {"raw_expert_ms_per_chunk", report.raw_expert_ms_per_chunk},
       {"host_loop_overhead_pct", report.host_loop_overhead_pct},
@@ -78,12 +83,12 @@ nlohmann::json ReportJson(const DenoiseBenchmarkReport& report, const ModelBundl
 }
 
 void PrintTable(const DenoiseBenchmarkReport& report) {
-  std::printf("\n%-10s %12s %10s %11s %8s %14s %13s %10s\n", "method", "Extra ms/st", "Step ms",
-              "Chunk ms", "D-Cost", "guidance us/st", "in-loop cost", "host loop");
+  std::printf("\n%-10s %5s %12s %10s %11s %8s %14s %13s %10s %12s\n", "method", "rows", "Extra ms/st", "Step ms",
+              "Chunk ms", "D-Cost", "guidance us/st", "in-loop cost", "host loop", "vjp us/st");
   for (const auto& t : report.methods) {
-    std::printf("%-10s %12.4f %10.3f %11.2f %7.4fx %14.2f %12.5fx %9.3f%%\n", t.name.c_str(),
+    std::printf("%-10s %5d %12.4f %10.3f %11.2f %7.4fx %14.2f %12.5fx %9.3f%% %12.1f\n", t.name.c_str(), t.rows,
                 t.extra_ms_per_step, t.ms_per_step, t.ms_per_chunk, t.d_cost, t.guidance_us_per_step,
-                t.d_cost_in_loop, t.host_overhead_pct);
+                t.d_cost_in_loop, t.host_overhead_pct, t.vjp_us_per_step);
   }
   std::printf("raw expert calls: %.2f ms per chunk; host loop overhead %.2f%%\n",
               report.raw_expert_ms_per_chunk, report.host_loop_overhead_pct);
@@ -106,6 +111,14 @@ int RunDenoise(DenoiseFlags& flags) {
   DenoiseBenchmarkOptions& o = flags.bench;
   o.methods = SplitCommas(flags.methods);
   o.vls.dims = model->guided_dims;
+  o.rtc.dims = model->guided_dims;
+  Result<PrefixSchedule> schedule = ParsePrefixSchedule(flags.schedule);
+  if (!schedule.ok()) {
+    spdlog::error("--schedule: {}", schedule.status().ToString());
+    return 2;
+  }
+  o.rtc.schedule = *schedule;
+  o.vls.inference_delay = o.rtc.inference_delay;
   o.num_steps = flags.steps > 0 ? flags.steps : m.default_num_steps;
   o.execute_steps = flags.execute_steps > 0 ? flags.execute_steps : m.default_execute_steps;
 
@@ -187,7 +200,8 @@ int main(int argc, char** argv) {
   CLI::App* denoise = app.add_subcommand(
       "denoise", "Time the cached-prefix denoising loop of each method side by side (the paper's columns)");
   denoise->add_option("--model", flags.model, "Model bundle directory")->required()->check(CLI::ExistingDirectory);
-  denoise->add_option("--methods", flags.methods, "Comma-separated methods: baseline, seam")->capture_default_str();
+  denoise->add_option("--methods", flags.methods, "Comma-separated methods: baseline, seam, rtc, rtc-nojac, bid")
+      ->capture_default_str();
   denoise->add_option("--json", flags.json_path, "Write the figures as JSON to this file");
   denoise->add_option("--device", flags.device, "cpu, cuda or cuda:N")->capture_default_str();
   denoise->add_option("--steps", flags.steps, "Euler steps N (default: the manifest's)");
@@ -198,6 +212,13 @@ int main(int argc, char** argv) {
   denoise->add_option("--lambda", flags.bench.vls.lambda, "SEAM lambda")->capture_default_str();
   denoise->add_option("--window", flags.bench.vls.window, "SEAM window M")->capture_default_str();
   denoise->add_option("--dims", flags.dims, "Guided dims: all, a manifest dim group, or indices 0,1,2")->capture_default_str();
+  denoise->add_option("--beta", flags.bench.rtc.beta, "RTC maximum guidance weight beta")->capture_default_str();
+  denoise->add_option("--schedule", flags.schedule, "RTC and BID prefix weights: exp, linear, ones, zeros")
+      ->capture_default_str()->check(CLI::IsMember({"exp", "linear", "ones", "zeros"}));
+  denoise->add_option("--inference-delay", flags.bench.rtc.inference_delay,
+                      "d, rows frozen by RTC / BID (SEAM's window grows by d)")->capture_default_str();
+  denoise->add_option("--bid-candidates", flags.bench.bid_candidates, "BID candidates n per query (one batch)")
+      ->capture_default_str()->check(CLI::Range(1, 64));
   denoise->add_option("--seed", flags.bench.seed, "Noise seed")->capture_default_str();
   denoise->add_flag("--skip-prefix", flags.skip_prefix, "Use a synthetic K/V cache even if prefix.pt exists");
   denoise->add_flag("--no-verify", flags.no_verify, "Skip the bundle's SHA-256 checks (faster start for huge bundles)");

@@ -1,0 +1,184 @@
+// ValidateInferRequest's guidance fields against a hand-built manifest: defaults, ranges,
+// schedules per method, and the inference delay against the tail.
+#include "server/service/request_validator.h"
+
+#include <cmath>
+#include <limits>
+
+#include <gtest/gtest.h>
+
+namespace seam {
+namespace {
+
+BundleManifest Manifest() {
+  BundleManifest m;
+  m.horizon = 50;
+  m.action_dim = 32;
+  m.real_action_dim = 7;
+  m.default_num_steps = 10;
+  m.default_execute_steps = 10;
+  m.dim_groups = {{"position", {0, 1, 2}}};
+  m.cameras = {"base_0_rgb"};
+  m.state_dim = 0;
+  return m;
+}
+
+seam::v1::InferRequest Request(seam::v1::GuidanceMethod method, int tail_rows = 0) {
+  seam::v1::InferRequest r;
+  r.mutable_observation()->set_prompt("go");
+  r.mutable_guidance()->set_method(method);
+  if (tail_rows > 0) {
+    auto* tail = r.mutable_previous_tail();
+    tail->set_dtype(seam::v1::DATA_TYPE_FLOAT32);
+    tail->add_shape(tail_rows);
+    tail->add_shape(7);
+    tail->set_data(std::string(static_cast<size_t>(tail_rows) * 7 * 4, '\0'));
+  }
+  return r;
+}
+
+Result<InferenceRequest> Validate(const seam::v1::InferRequest& r, const ServiceDefaults& d = {}) {
+  return ValidateInferRequest(r, Manifest(), d);
+}
+
+void ExpectInvalid(const seam::v1::InferRequest& r, const std::string& field) {
+  auto v = Validate(r);
+  ASSERT_FALSE(v.ok()) << "accepted; expected an error naming " << field;
+  EXPECT_EQ(v.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(v.status().message().find(field), std::string::npos) << v.status().message();
+}
+
+TEST(RequestValidatorTest, EveryProtoMethodMapsToItsKind) {
+  const std::pair<seam::v1::GuidanceMethod, GuidanceKind> cases[] = {
+      {seam::v1::GUIDANCE_METHOD_NONE, GuidanceKind::kNone},
+      {seam::v1::GUIDANCE_METHOD_SEAM, GuidanceKind::kSeam},
+      {seam::v1::GUIDANCE_METHOD_RTC, GuidanceKind::kRtc},
+      {seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN, GuidanceKind::kRtcNoJacobian},
+      {seam::v1::GUIDANCE_METHOD_BID, GuidanceKind::kBid}};
+  for (const auto& [proto, kind] : cases) {
+    auto v = Validate(Request(proto));
+    ASSERT_TRUE(v.ok()) << v.status().ToString();
+    EXPECT_EQ(v->guidance.method, kind) << GuidanceKindName(kind);
+  }
+  ServiceDefaults d;
+  d.method = GuidanceKind::kBid;
+  EXPECT_EQ(Validate(Request(seam::v1::GUIDANCE_METHOD_UNSPECIFIED), d)->guidance.method, GuidanceKind::kBid);
+  auto unknown = Validate(Request(static_cast<seam::v1::GuidanceMethod>(42)));
+  ASSERT_FALSE(unknown.ok());
+  EXPECT_NE(unknown.status().message().find("NONE, SEAM, RTC, RTC_NO_JACOBIAN and BID"), std::string::npos);
+}
+
+TEST(RequestValidatorTest, NamesRoundTrip) {
+  for (GuidanceKind kind : kAllGuidanceKinds) {
+    EXPECT_EQ(GuidanceKindFromName(GuidanceKindName(kind)), kind);
+  }
+  EXPECT_EQ(std::string(GuidanceKindName(GuidanceKind::kRtcNoJacobian)), "rtc-nojac");
+  EXPECT_FALSE(GuidanceKindFromName("act-te").has_value());
+}
+
+TEST(RequestValidatorTest, UnsetFieldsTakeTheServiceDefaults) {
+  ServiceDefaults d;
+  d.beta = 2.5;
+  d.num_candidates = 8;
+  d.schedule = PrefixSchedule::kLinear;
+  auto v = Validate(Request(seam::v1::GUIDANCE_METHOD_RTC, 40), d);
+  ASSERT_TRUE(v.ok()) << v.status().ToString();
+  EXPECT_EQ(v->guidance.beta, 2.5);
+  EXPECT_EQ(v->guidance.num_candidates, 8);
+  EXPECT_EQ(v->guidance.schedule, PrefixSchedule::kLinear);
+  EXPECT_EQ(v->inference_delay, 0);
+  auto plain = Validate(Request(seam::v1::GUIDANCE_METHOD_BID));
+  EXPECT_EQ(plain->guidance.beta, 5.0);
+  EXPECT_EQ(plain->guidance.num_candidates, 16);
+  EXPECT_EQ(plain->guidance.schedule, PrefixSchedule::kExp);
+}
+
+TEST(RequestValidatorTest, ExplicitFieldsAreKept) {
+  auto r = Request(seam::v1::GUIDANCE_METHOD_BID, 40);
+  r.mutable_guidance()->set_beta(0.5);
+  r.mutable_guidance()->set_num_candidates(64);
+  r.mutable_guidance()->set_schedule("ones");
+  r.set_inference_delay(40);
+  auto v = Validate(r);
+  ASSERT_TRUE(v.ok()) << v.status().ToString();
+  EXPECT_EQ(v->guidance.beta, 0.5);
+  EXPECT_EQ(v->guidance.num_candidates, 64);
+  EXPECT_EQ(v->guidance.schedule, PrefixSchedule::kOnes);
+  EXPECT_EQ(v->inference_delay, 40);
+}
+
+TEST(RequestValidatorTest, BetaMustBePositiveAndFinite) {
+  for (double beta : {0.0, -1.0, std::nan(""), std::numeric_limits<double>::infinity()}) {
+    auto r = Request(seam::v1::GUIDANCE_METHOD_RTC);
+    r.mutable_guidance()->set_beta(beta);
+    ExpectInvalid(r, "guidance.beta");
+  }
+}
+
+TEST(RequestValidatorTest, CandidatesMustBeOneToSixtyFour) {
+  for (int n : {0, -3, 65}) {
+    auto r = Request(seam::v1::GUIDANCE_METHOD_BID);
+    r.mutable_guidance()->set_num_candidates(n);
+    ExpectInvalid(r, "guidance.num_candidates");
+  }
+  auto one = Request(seam::v1::GUIDANCE_METHOD_BID);
+  one.mutable_guidance()->set_num_candidates(1);
+  EXPECT_TRUE(Validate(one).ok());
+}
+
+TEST(RequestValidatorTest, SchedulesDependOnTheMethod) {
+  auto seam_exp = Request(seam::v1::GUIDANCE_METHOD_SEAM);
+  seam_exp.mutable_guidance()->set_schedule("exp");
+  ExpectInvalid(seam_exp, "guidance.schedule 'exp'");
+  auto seam_linear = Request(seam::v1::GUIDANCE_METHOD_SEAM);
+  seam_linear.mutable_guidance()->set_schedule("linear");
+  EXPECT_TRUE(Validate(seam_linear).ok());
+  for (auto method : {seam::v1::GUIDANCE_METHOD_RTC, seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN,
+                      seam::v1::GUIDANCE_METHOD_BID, seam::v1::GUIDANCE_METHOD_NONE}) {
+    for (const char* name : {"exp", "linear", "ones", "zeros"}) {
+      auto r = Request(method);
+      r.mutable_guidance()->set_schedule(name);
+      auto v = Validate(r);
+      ASSERT_TRUE(v.ok()) << name << ": " << v.status().ToString();
+      if (method != seam::v1::GUIDANCE_METHOD_NONE) {
+        EXPECT_EQ(PrefixScheduleName(v->guidance.schedule), name);
+      }
+    }
+    auto bad = Request(method);
+    bad.mutable_guidance()->set_schedule("cosine");
+    ExpectInvalid(bad, "guidance.schedule 'cosine'");
+  }
+}
+
+TEST(RequestValidatorTest, InferenceDelayStaysWithinTheTailOrTheHorizon) {
+  auto negative = Request(seam::v1::GUIDANCE_METHOD_RTC, 40);
+  negative.set_inference_delay(-1);
+  ExpectInvalid(negative, "inference_delay");
+  auto past_tail = Request(seam::v1::GUIDANCE_METHOD_RTC, 40);
+  past_tail.set_inference_delay(41);
+  ExpectInvalid(past_tail, "inference_delay must be in [0, 40]");
+  auto no_tail = Request(seam::v1::GUIDANCE_METHOD_RTC);
+  no_tail.set_inference_delay(50);
+  EXPECT_TRUE(Validate(no_tail).ok()) << "a session's tail is only known later";
+  no_tail.set_inference_delay(51);
+  ExpectInvalid(no_tail, "inference_delay must be in [0, 50]");
+}
+
+TEST(RequestValidatorTest, ServiceDefaultsNameTheFlag) {
+  ServiceDefaults d;
+  EXPECT_TRUE(ValidateServiceDefaults(d, Manifest()).ok());
+  d.beta = 0;
+  EXPECT_NE(ValidateServiceDefaults(d, Manifest()).message().find("--rtc-beta"), std::string::npos);
+  d = ServiceDefaults{};
+  d.num_candidates = 100;
+  EXPECT_NE(ValidateServiceDefaults(d, Manifest()).message().find("--bid-candidates"), std::string::npos);
+  d = ServiceDefaults{};
+  d.window = 51;
+  EXPECT_NE(ValidateServiceDefaults(d, Manifest()).message().find("--window"), std::string::npos);
+  d = ServiceDefaults{};
+  d.dims = "elbow";
+  EXPECT_NE(ValidateServiceDefaults(d, Manifest()).message().find("--dims"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace seam
