@@ -1,8 +1,12 @@
 # Tools built on the libraries. The in-process ones (denoise benchmark, local demo) link
 # the runtime directly; the networked ones arrive with the client library.
-add_library(seam_tool_support common/progress.cc common/machine_info.cc common/tool_model.cc)
+# seam_tool_common has no LibTorch, for the networked tools (seam-eval).
+add_library(seam_tool_common common/progress.cc common/machine_info.cc)
+seam_target_defaults(seam_tool_common)
+
+add_library(seam_tool_support common/tool_model.cc)
 seam_target_defaults(seam_tool_support)
-target_link_libraries(seam_tool_support PUBLIC seam_runtime)
+target_link_libraries(seam_tool_support PUBLIC seam_runtime seam_tool_common)
 
 add_library(seam_denoise_benchmark seam_bench/denoise_benchmark.cc)
 seam_target_defaults(seam_denoise_benchmark)
@@ -49,3 +53,6 @@ if(SEAM_BUILD_TESTS)
   target_compile_definitions(seam_cli_test PRIVATE SEAM_CLI_PATH="$<TARGET_FILE:seam-cli>")
   gtest_discover_tests(seam_cli_test PROPERTIES TIMEOUT 120)
 endif()
+
+# seam-eval: closed-loop evaluation on the bifurcation suite through seam-server.
+add_subdirectory(seam_eval)

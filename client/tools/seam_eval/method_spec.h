@@ -1,0 +1,121 @@
+// Method specs for seam-eval: which cross-chunk method an evaluation row runs, with which
+// parameters, and the paper's ablation grids.
+//
+// Contract
+// - Grammar of --methods (whitespace around tokens is ignored):
+//     LIST   := SPEC ("," SPEC)*
+//     SPEC   := NAME [":" PARAM ("," PARAM)*]
+//     PARAM  := KEY "=" VALUE
+//   A comma-separated token with "=" and no ":" before it continues the current spec's
+//   parameters; any other token starts a new spec. So
+//     baseline,seam:lambda=0.05,dims=position,window=20,rtc:beta=5,schedule=exp
+//   is three specs. Names and their parameters:
+//     baseline                 the plain policy (no parameters)
+//     seam                     lambda in [0, 0.5], window (M) >= 1,
+//                              dims = all | a metadata dim group | indices joined by "+"
+//                              (dims=0+1; "+" because "," separates parameters)
+//     rtc, rtc-nojac           beta > 0, schedule = exp | linear | ones | zeros
+//     bid                      n (candidates) in [1, 64], schedule as RTC's
+//     act-te                   k (ensemble decay) >= 0; client-side ACT temporal
+//                              ensembling over baseline queries
+//   Parameters left out take the server's defaults (ModelMetadata.guidance_methods); act-te's
+//   k defaults to 0.01.
+// - Each spec's key is its text as written (trimmed), e.g. "seam:lambda=0.05,dims=position";
+//   it names the row in the JSON and in the tables. Keys must be unique.
+// - Errors are INVALID_ARGUMENT naming the offending token and the whole list.
+// - Ablations (--ablations lambda-dims,window): the seed paper's grids, SEAM only,
+//     lambda-dims: lambda in {0.05, 0.10, 0.15, 0.20} x dims in {all, position}, window 20
+//     window:      window in {2, 4, ..., 20}, lambda 0.1, dims all
+//   with canonical keys "seam:lambda=0.05,dims=all,window=20". BuildEvalPlan merges them with
+//   the requested specs: a grid point whose effective parameters (after the server's
+//   defaults) equal an existing row reuses that row, which then carries both groups.
+// Thread-safety: pure functions on values.
+#pragma once
+
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "seam/v1/policy.pb.h"
+#include "server/common/status.h"
+
+namespace seam::eval {
+
+enum class MethodKind { kBaseline, kSeam, kRtc, kRtcNoJacobian, kBid, kActTe };
+
+// "baseline", "seam", "rtc", "rtc-nojac", "bid", "act-te".
+std::string_view MethodKindName(MethodKind kind);
+// The name the server lists in ModelMetadata.guidance_methods for this kind's queries
+// ("baseline" for act-te, which sends plain queries).
+std::string_view ServerMethodName(MethodKind kind);
+seam::v1::GuidanceMethod ServerGuidanceMethod(MethodKind kind);
+
+struct MethodSpec {
+  std::string key;
+  MethodKind kind = MethodKind::kBaseline;
+  // Explicit parameters; unset = the server's default (act-te: kDefaultEnsembleK).
+  std::optional<double> lambda;
+  std::optional<int> window;
+  std::string dims;  // as the server spells it ("position", "0,1"); empty = default
+  std::optional<double> beta;
+  std::string schedule;
+  std::optional<int> num_candidates;
+  std::optional<double> ensemble_k;
+};
+
+inline constexpr double kDefaultEnsembleK = 0.01;
+
+Result<MethodSpec> ParseMethodSpec(std::string_view text);
+Result<std::vector<MethodSpec>> ParseMethodList(std::string_view text);
+
+// What the server gets in InferRequest.guidance for this spec.
+seam::v1::GuidanceParams ToGuidanceParams(const MethodSpec& spec);
+
+enum class Ablation { kLambdaDims, kWindow };
+// "lambda-dims", "window": the group names used in the JSON.
+std::string_view AblationName(Ablation ablation);
+Result<std::vector<Ablation>> ParseAblationList(std::string_view text);
+std::vector<MethodSpec> AblationSpecs(Ablation ablation);
+
+// The parameters a spec runs with once the server's defaults fill what it leaves out.
+struct EffectiveParams {
+  MethodKind kind = MethodKind::kBaseline;
+  double lambda = 0.0;
+  int window = 0;
+  std::string dims;
+  double beta = 0.0;
+  std::string schedule;
+  int num_candidates = 0;
+  double ensemble_k = 0.0;
+  bool operator==(const EffectiveParams& other) const;
+};
+
+// FAILED_PRECONDITION when the server does not offer the spec's method (naming the key and
+// what the server lists), or INVALID_ARGUMENT for a dim group the model lacks or a window
+// above the horizon.
+Result<EffectiveParams> ResolveParams(const MethodSpec& spec,
+                                      const seam::v1::ModelMetadata& metadata);
+
+// One evaluated row: the spec, what it resolved to, how many episodes per task it runs and
+// which report groups it belongs to ("main", "lambda-dims", "window").
+struct PlannedMethod {
+  MethodSpec spec;
+  EffectiveParams params;
+  int episodes_per_task = 0;
+  std::vector<std::string> groups;
+};
+
+struct EvalPlan {
+  std::vector<PlannedMethod> methods;
+};
+
+// Requested specs first (group "main", `episodes_per_task` each), then each ablation's grid
+// (`ablation_episodes_per_task`, plus a baseline row for the grid's "none" line), merged as
+// described above. Errors: any spec the server cannot run (ResolveParams).
+Result<EvalPlan> BuildEvalPlan(const std::vector<MethodSpec>& requested,
+                               const std::vector<Ablation>& ablations, int episodes_per_task,
+                               int ablation_episodes_per_task,
+                               const seam::v1::ModelMetadata& metadata);
+
+}  // namespace seam::eval

@@ -1,0 +1,113 @@
+#!/usr/bin/env bash
+# Closed-loop evaluation on the bifurcation suite: starts seam-server on a bundle, runs
+# seam-eval against it, writes the report (tables + plots) and always stops the server.
+#
+#   scripts/eval.sh --quick            a few episodes per task, baseline vs SEAM (the demo)
+#   scripts/eval.sh --full             the documented run: >= 50 episodes per task of
+#                                      baseline, act-te, rtc, rtc-nojac, bid and seam, plus
+#                                      the lambda-dims and window ablations at 20 per task;
+#                                      results in client/tools/seam_eval/results/
+#   scripts/eval.sh [options] [-- seam-eval flags]   anything else, e.g.
+#   scripts/eval.sh --out /tmp/e -- --methods baseline,seam:lambda=0.2 --episodes-per-task 5
+#
+# Options: --bundle DIR (default model_export/bundles/bifurcation), --out DIR, --workers W
+# (server model workers), --parallel P (episodes in flight). Environment: SEAM_BUILD_DIR
+# (default build/); the binaries are built there if missing.
+#
+# Threads, for a 2-core machine: the bifurcation model is small (a 128-wide, 4-layer
+# expert), so one request cannot use two cores well. Each of W = 2 server workers runs one
+# request on one core (intra-op 1, OpenBLAS 1), and P = 4 episodes in flight keep both
+# workers busy while the client steps the simulator and encodes the next observation.
+# More in flight only lengthens the queue. On more cores: W = cores, P = 2 W.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+build="${SEAM_BUILD_DIR:-$root/build}"
+bundle="$root/model_export/bundles/bifurcation"
+out=""
+mode="custom"
+cores="$(nproc)"
+workers="$cores"
+parallel=$((2 * cores))
+eval_args=()
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --quick) mode="quick"; shift ;;
+    --full) mode="full"; shift ;;
+    --bundle) bundle="$2"; shift 2 ;;
+    --out) out="$2"; shift 2 ;;
+    --workers) workers="$2"; shift 2 ;;
+    --parallel) parallel="$2"; shift 2 ;;
+    --) shift; eval_args+=("$@"); break ;;
+    -h|--help) sed -n '2,22p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "eval.sh: unknown option '$1' (seam-eval flags go after --)" >&2; exit 2 ;;
+  esac
+done
+
+case "$mode" in
+  quick)
+    out="${out:-$build/eval-quick}"
+    eval_args=(--methods baseline,seam --episodes-per-task 3 "${eval_args[@]}") ;;
+  full)
+    out="${out:-$root/client/tools/seam_eval/results}"
+    # Ablation rows keep only their summaries: their episodes' arrays would triple the file.
+    eval_args=(--methods baseline,act-te,rtc,rtc-nojac,bid,seam --episodes-per-task 50
+               --ablations lambda-dims,window --ablation-episodes-per-task 20
+               --trajectories main "${eval_args[@]}") ;;
+  custom)
+    out="${out:-$build/eval}" ;;
+esac
+
+if [ ! -f "$bundle/manifest.json" ]; then
+  echo "eval.sh: no bundle at $bundle (manifest.json missing)" >&2
+  exit 1
+fi
+server_bin="$build/server/service/seam-server"
+eval_bin="$build/client/tools/seam_eval/seam-eval"
+if [ ! -x "$server_bin" ] || [ ! -x "$eval_bin" ]; then
+  if [ -f "$build/CMakeCache.txt" ]; then
+    cmake --build "$build" --target seam-server seam-eval -j "${SEAM_JOBS:-$cores}"
+  else
+    SEAM_BUILD_DIR="$build" "$root/scripts/build.sh"
+  fi
+fi
+
+mkdir -p "$out"
+port_file="$(mktemp)"
+server_log="$out/server.log"
+# One request per worker per core: no intra-op pool, single-threaded BLAS (see above).
+export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1
+"$server_bin" --model "$bundle" --listen 127.0.0.1:0 --metrics "" --port-file "$port_file" \
+  --workers "$workers" --threads 1 --blas-threads 1 --queue 256 --log-level warn \
+  >"$server_log" 2>&1 &
+server=$!
+cleanup() {
+  kill -TERM "$server" 2>/dev/null || true
+  wait "$server" 2>/dev/null || true
+  rm -f "$port_file"
+}
+trap cleanup EXIT
+for _ in $(seq 1 1200); do
+  [ -s "$port_file" ] && break
+  if ! kill -0 "$server" 2>/dev/null; then
+    echo "eval.sh: seam-server failed to start:" >&2
+    cat "$server_log" >&2
+    exit 1
+  fi
+  sleep 0.1
+done
+[ -s "$port_file" ] || { echo "eval.sh: seam-server did not start serving within 120 s" >&2; exit 1; }
+target="127.0.0.1:$(cat "$port_file")"
+
+echo "== seam-eval ($mode) against $target, bundle $bundle, $workers workers, $parallel in flight"
+# seam-eval's own text tables go to a file; the report below prints the same figures.
+"$eval_bin" --target "$target" --parallel "$parallel" --json "$out/eval.json" "${eval_args[@]}" \
+  >"$out/eval_summary.txt"
+
+echo "== report: $out/eval_report.md"
+/usr/bin/python3 "$root/scripts/eval_report.py" "$out/eval.json" --markdown "$out/eval_report.md" \
+  --plots "$out" --prefix eval
+if [ "$mode" = "full" ]; then
+  # Every episode's actions make tens of MB of JSON; eval_report.py reads the .gz directly.
+  gzip -9 -f "$out/eval.json"
+  echo "== wrote $out/eval.json.gz"
+fi
