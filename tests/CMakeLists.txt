@@ -24,6 +24,13 @@ target_compile_definitions(seam_integration_test PRIVATE
 gtest_discover_tests(seam_integration_test DISCOVERY_TIMEOUT 60
                      PROPERTIES FIXTURES_REQUIRED test_bundles TIMEOUT 300)
 
+# The trainer's prompt path (model_export/seam_export/prompt.py) against the server's
+# QuantileNormalizer + PromptBuilder, on the committed cases of prompt_parity.json.
+seam_add_gtest(prompt_parity_test SOURCES integration/prompt_parity_test.cc
+               LIBS seam_preprocess nlohmann_json::nlohmann_json)
+target_compile_definitions(prompt_parity_test PRIVATE
+  SEAM_PROMPT_PARITY_FILE="${PROJECT_SOURCE_DIR}/model_export/tests/data/prompt_parity.json")
+
 add_executable(seam_service_test integration/service_test.cc)
 seam_target_defaults(seam_service_test)
 target_link_libraries(seam_service_test PRIVATE seam_service seam_test_support GTest::gtest_main)

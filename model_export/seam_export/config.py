@@ -1,9 +1,12 @@
 """Model configurations, the registry, and analytic parameter / FLOP counts.
 
 Contract
-- ``CONFIGS`` maps exactly ``tiny``, ``pi05-small`` and ``pi05`` to a frozen ``ModelConfig``.
-  ``tiny`` (< 1M params) is for tests, ``pi05-small`` (about 1/20 of the real compute) for CPU
-  benchmarking, ``pi05`` has the real pi0.5 sizes (about 3.3B parameters).
+- ``CONFIGS`` maps exactly ``tiny``, ``pi05-small``, ``pi05`` and ``bifurcation`` to a frozen
+  ``ModelConfig``. ``tiny`` (< 1M params) is for tests, ``pi05-small`` (about 1/20 of the real
+  compute) for CPU benchmarking, ``pi05`` has the real pi0.5 sizes (about 3.3B parameters),
+  ``bifurcation`` is the policy trained on the bifurcation suite (train.py; client/sim):
+  3 real action dims (dx, dy, dgrip), a 4-dim state in the prompt, one camera that the
+  evaluator never sends, sized to train on a 2-core CPU in minutes.
 - ``ModelConfig.validate()`` raises ``ValueError`` on an inconsistent config; every registry
   entry is validated at import. The action expert must have the LM's depth, query-head count
   and head_dim (prefix and suffix attend jointly at every layer), and exactly one KV head.
@@ -171,7 +174,31 @@ def _pi05() -> ModelConfig:
     )
 
 
-CONFIGS: Dict[str, ModelConfig] = {c.name: c for c in (_tiny(), _pi05_small(), _pi05())}
+def _bifurcation() -> ModelConfig:
+    # The image is always masked (the simulator renders none), so the vision tower is the
+    # smallest SigLIP that keeps the architecture: one 28-pixel camera, 2x2 patches of 14.
+    # Everything the policy knows comes from the prompt (task + discretized state) through
+    # the prefix LM; the byte vocabulary is exactly the byte tokenizer's 259 ids.
+    return ModelConfig(
+        name="bifurcation",
+        display_name="pi05-bifurcation",
+        vision=VisionConfig(width=32, depth=1, mlp_dim=64, num_heads=2, patch_size=14, image_size=28),
+        lm=GemmaConfig(width=128, depth=4, mlp_dim=256, num_heads=4, head_dim=32, vocab_size=259),
+        expert=GemmaConfig(width=128, depth=4, mlp_dim=256, num_heads=4, head_dim=32),
+        max_tokens=128,  # the longest task prompt with the widest state is 122 tokens
+        horizon=50,
+        action_dim=8,
+        real_action_dim=3,
+        state_dim=4,
+        default_num_steps=10,
+        default_execute_steps=10,
+        cameras=("base_0_rgb",),
+        dim_groups={"position": [0, 1], "gripper": [2]},
+        state_input="discrete_in_prompt",
+    )
+
+
+CONFIGS: Dict[str, ModelConfig] = {c.name: c for c in (_tiny(), _pi05_small(), _pi05(), _bifurcation())}
 for _cfg in CONFIGS.values():
     _cfg.validate()
 

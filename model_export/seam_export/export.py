@@ -18,6 +18,10 @@ Contract
 - An existing manifest.json in DIR is removed first; the new one is written last (atomically),
   after every file it names has been hashed.
 - Progress stages with wall times go to stdout. Exit status 0 on success, 2 on bad arguments.
+- ``write_bundle(policy, seed, out, ...)`` is the writing half, shared with the trainer
+  (train.py): it scripts and saves an already built policy (any weights) and writes the
+  manifest, with the data's normalization stats when given (random init: q01 = −1, q99 = +1).
+  It switches the policy to eval mode and freezes its parameters first.
 """
 
 import os
@@ -37,7 +41,7 @@ import torch  # noqa: E402
 from .config import CONFIGS, get_config  # noqa: E402
 from .expert import FAULTS, make_expert_module  # noqa: E402
 from .manifest import MANIFEST_NAME, build_manifest, file_entry, write_manifest  # noqa: E402
-from .pi05 import build_policy, split_counts  # noqa: E402
+from .pi05 import Pi05Policy, build_policy, split_counts  # noqa: E402
 from .prefix import PrefixModule  # noqa: E402
 
 PREFIX_FILE = "prefix.pt"
@@ -79,7 +83,7 @@ def export_bundle(
     fault: str = "none",
     log: Optional[Callable[[str], None]] = None,
 ) -> Dict[str, Any]:
-    """Write a bundle into ``out`` and return its manifest (plus nothing else)."""
+    """Write a bundle of a randomly initialised policy into ``out`` and return its manifest."""
     if parts not in PARTS_CHOICES:
         raise ValueError(f"parts must be one of {sorted(PARTS_CHOICES)}, got {parts!r}")
     if fault not in FAULTS:
@@ -87,22 +91,42 @@ def export_bundle(
     cfg = get_config(config)
     log = log or (lambda msg: print(msg, flush=True))
     stages = _Stages(log)
-    os.makedirs(out, exist_ok=True)
-    stale_manifest = os.path.join(out, MANIFEST_NAME)
-    if os.path.exists(stale_manifest):
-        os.remove(stale_manifest)  # never leave a manifest naming half-written files
     part_names = PARTS_CHOICES[parts]
-
     policy = stages.run(
         f"build {cfg.name} parts={','.join(part_names)} seed={seed}",
         lambda: build_policy(cfg, seed, part_names),
     )
+    return write_bundle(policy, seed, out, fault=fault, log=log, stages=stages)
+
+
+def write_bundle(
+    policy: Pi05Policy,
+    seed: int,
+    out: str,
+    fault: str = "none",
+    name: Optional[str] = None,
+    normalization: Optional[Dict[str, Any]] = None,
+    log: Optional[Callable[[str], None]] = None,
+    stages: Optional[_Stages] = None,
+) -> Dict[str, Any]:
+    """Script + save ``policy``'s parts into ``out``, then write the manifest (returned)."""
+    if fault not in FAULTS:
+        raise ValueError(f"fault must be one of {FAULTS}, got {fault!r}")
+    cfg = policy.cfg
+    log = log or (lambda msg: print(msg, flush=True))
+    stages = stages or _Stages(log)
+    policy.eval()
+    policy.requires_grad_(False)
+    os.makedirs(out, exist_ok=True)
+    stale_manifest = os.path.join(out, MANIFEST_NAME)
+    if os.path.exists(stale_manifest):
+        os.remove(stale_manifest)  # never leave a manifest naming half-written files
     prefix_count, expert_count = split_counts(policy)
     log(f"[export] parameters: prefix={prefix_count:,} expert={expert_count:,}")
 
     files: Dict[str, Optional[Dict[str, str]]] = {"prefix": None}
     prefix_path = os.path.join(out, PREFIX_FILE)
-    if "prefix" in part_names:
+    if policy.has("prefix"):
         stages.run(f"script+save {PREFIX_FILE}", lambda: _script_and_save(PrefixModule(policy), prefix_path))
         files["prefix"] = stages.run(f"sha256 {PREFIX_FILE}", lambda: file_entry(out, PREFIX_FILE))
     elif os.path.exists(prefix_path):
@@ -116,9 +140,11 @@ def export_bundle(
     )
     files["expert"] = stages.run(f"sha256 {EXPERT_FILE}", lambda: file_entry(out, EXPERT_FILE))
 
-    name = cfg.display_name if fault == "none" else f"{cfg.display_name}-fault-{fault}"
+    if name is None:
+        name = cfg.display_name if fault == "none" else f"{cfg.display_name}-fault-{fault}"
     manifest = build_manifest(
-        cfg, seed, {"prefix": prefix_count, "expert": expert_count}, files, name=name
+        cfg, seed, {"prefix": prefix_count, "expert": expert_count}, files, name=name,
+        normalization=normalization,
     )
     write_manifest(out, manifest)
     sizes = {

@@ -1,19 +1,23 @@
 """manifest.json construction, checksums, and a reader-side check.
 
 Contract (BUNDLE_FORMAT.md, "manifest.json")
-- ``build_manifest(cfg, seed, param_count, files, name=None)`` returns a dict holding every
+- ``build_manifest(cfg, seed, param_count, files, name=None, normalization=None)`` returns a dict holding every
   field of format version 1. ``files`` is {"prefix": entry or None, "expert": entry} with
-  entry = {"path": relative file name, "sha256": lowercase hex}. Normalization stats are the
-  identity-ish quantiles q01 = −1, q99 = +1 (random init has no data statistics).
+  entry = {"path": relative file name, "sha256": lowercase hex}. ``normalization`` is the
+  manifest's ``normalization`` object; without it (random init has no data statistics) the
+  stats are the identity-ish quantiles q01 = −1, q99 = +1. A trained policy passes the
+  quantiles of its demonstrations (demos.NormStats.manifest_entry()).
 - ``file_entry(bundle_dir, filename)`` hashes a written file.
 - ``write_manifest(bundle_dir, manifest)`` writes ``manifest.json`` (JSON, indent 2)
   atomically via a temporary file + rename; ``load_manifest(bundle_dir)`` reads it back.
 - ``validate_manifest(manifest, bundle_dir)`` raises ValueError naming the first missing or
-  bad field, or a checksum mismatch; used by the tests and the parity fixture.
+  bad field (normalization stats included: lengths, finite, q99 ≥ q01), or a checksum
+  mismatch; used by the tests and the parity fixture.
 """
 
 import hashlib
 import json
+import math
 import os
 from typing import Any, Dict, Optional
 
@@ -73,7 +77,14 @@ def build_manifest(
     param_count: Dict[str, int],
     files: Dict[str, Optional[Dict[str, str]]],
     name: Optional[str] = None,
+    normalization: Optional[Dict[str, Any]] = None,
 ) -> Dict[str, Any]:
+    if normalization is None:
+        normalization = {
+            "mode": "quantile",
+            "state": _identity_quantiles(cfg.state_dim),
+            "actions": _identity_quantiles(cfg.real_action_dim),
+        }
     return {
         "format_version": FORMAT_VERSION,
         "name": name or cfg.display_name,
@@ -100,11 +111,7 @@ def build_manifest(
         # Random-init and toy bundles use the byte tokenizer (id = 3 + UTF-8 byte, BOS 1,
         # pad 0); imported checkpoints name their SentencePiece model here.
         "tokenizer": {"type": "byte"},
-        "normalization": {
-            "mode": "quantile",
-            "state": _identity_quantiles(cfg.state_dim),
-            "actions": _identity_quantiles(cfg.real_action_dim),
-        },
+        "normalization": normalization,
     }
 
 
@@ -140,6 +147,10 @@ def validate_manifest(manifest: Dict[str, Any], bundle_dir: Optional[str] = None
         for q in ("q01", "q99"):
             if len(norm[key][q]) != n:
                 raise ValueError(f"manifest: normalization.{key}.{q} must have {n} entries")
+            if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in norm[key][q]):
+                raise ValueError(f"manifest: normalization.{key}.{q} must hold finite numbers")
+        if any(hi < lo for lo, hi in zip(norm[key]["q01"], norm[key]["q99"])):
+            raise ValueError(f"manifest: normalization.{key}.q99 must be >= q01 in every dim")
     files = manifest["files"]
     if "prefix" not in files or "expert" not in files or files["expert"] is None:
         raise ValueError("manifest: files needs 'prefix' (entry or null) and 'expert'")

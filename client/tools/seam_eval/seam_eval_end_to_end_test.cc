@@ -146,10 +146,8 @@ class EvalClosedLoopTest : public ::testing::Test {
     // SEAM_EVAL_TEST_BUNDLE points the test at another sim-compatible bundle (development).
     const char* override_bundle = std::getenv("SEAM_EVAL_TEST_BUNDLE");
     const std::string bundle = override_bundle != nullptr ? override_bundle : SEAM_BIFURCATION_BUNDLE;
-    if (!std::filesystem::exists(bundle + "/manifest.json")) {
-      // Only while the trained bundle is not committed yet; see the task report.
-      GTEST_SKIP() << "no trained bundle at " << bundle;
-    }
+    ASSERT_TRUE(std::filesystem::exists(bundle + "/manifest.json"))
+        << "no bundle at " << bundle << " (the trained bundle is committed; see scripts/train_bifurcation.sh)";
     ServerOptions o;
     o.model_dir = bundle;
     o.listen = "127.0.0.1:0";

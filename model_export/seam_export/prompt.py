@@ -1,0 +1,141 @@
+"""The server's observation -> prompt tokens path, in Python, bit for bit.
+
+Contract (mirrors server/preprocess/{quantile_normalizer,prompt_builder,tokenizer}.h; the
+prompt parity test checks it against the C++ code)
+- ``QuantileNormalizer(q01, q99)``: per dim, in float32 with exactly the C++ order of
+  operations: ``range = q99 − q01 + 1e-6``; ``normalize(x) = (x − q01) / range · 2 − 1``,
+  ``unnormalize(y) = (y + 1) / 2 · range + q01``. Only the first ``dims`` entries of the last
+  axis are transformed; further entries (padded action dims) pass through. Inputs must be
+  finite (ValueError otherwise). Stats must have equal length, be finite and q99 ≥ q01.
+- ``clean_prompt(text)``: Python ``str.strip()``, then every "_" and "\\n" becomes " ".
+- ``discretize_state(values)``: ``digitize(s, linspace(−1, 1, 257)[:−1]) − 1`` clipped to
+  [0, 255] (floor((s + 1)·128) inside [−1, 1)), on float32 values compared in float64.
+- ``prompt_text(cleaned, normalized_state)``: ``"Task: {cleaned}, State: {b0} ... {bn-1};\\nAction: "``.
+- ``byte_encode(text, add_bos)``: id = 3 + UTF-8 byte, BOS = 1 first when add_bos; pad id 0.
+- ``PromptEncoder(max_tokens, state_input)``: ``encode(prompt, normalized_state)`` returns
+  (tokens [max_tokens] int64, mask [max_tokens] bool, num_tokens); a prompt needing more
+  than max_tokens raises ValueError (never truncated, as in C++). ``state_input`` "none"
+  gives BOS + cleaned bytes + "\\n" and ignores the state.
+- Pure numpy (no torch), so the parity data can be generated without loading a model.
+"""
+
+from typing import List, Sequence, Tuple
+
+import numpy as np
+
+PAD_ID = 0
+BOS_ID = 1
+EOS_ID = 2
+FIRST_BYTE_ID = 3
+BYTE_VOCAB_SIZE = FIRST_BYTE_ID + 256
+NUM_STATE_BINS = 256
+EPSILON = np.float32(1e-6)
+STATE_INPUTS = ("discrete_in_prompt", "none")
+
+
+class QuantileNormalizer:
+    """π0.5 quantile normalization on float32 arrays (the last axis is the dim axis)."""
+
+    def __init__(self, q01: Sequence[float], q99: Sequence[float]):
+        self.q01 = np.asarray(q01, dtype=np.float32).reshape(-1)
+        self.q99 = np.asarray(q99, dtype=np.float32).reshape(-1)
+        if self.q01.shape != self.q99.shape:
+            raise ValueError(f"q01 has {self.q01.size} dims but q99 has {self.q99.size}")
+        if not (np.all(np.isfinite(self.q01)) and np.all(np.isfinite(self.q99))):
+            raise ValueError("quantiles must be finite")
+        if np.any(self.q99 < self.q01):
+            raise ValueError("q99 must be >= q01 in every dim")
+        self.range = (self.q99 - self.q01) + EPSILON
+
+    @property
+    def dims(self) -> int:
+        return int(self.q01.size)
+
+    def _apply(self, values, forward: bool) -> np.ndarray:
+        x = np.array(values, dtype=np.float32)  # a copy: the caller's array is never changed
+        if not np.all(np.isfinite(x)):
+            raise ValueError("values must be finite")
+        m = min(self.dims, x.shape[-1])
+        head = x[..., :m]
+        q01, rng = self.q01[:m], self.range[:m]
+        if forward:
+            x[..., :m] = (head - q01) / rng * np.float32(2.0) - np.float32(1.0)
+        else:
+            x[..., :m] = (head + np.float32(1.0)) / np.float32(2.0) * rng + q01
+        return x
+
+    def normalize(self, values) -> np.ndarray:
+        return self._apply(values, forward=True)
+
+    def unnormalize(self, values) -> np.ndarray:
+        return self._apply(values, forward=False)
+
+
+def clean_prompt(text: str) -> str:
+    return text.strip().replace("_", " ").replace("\n", " ")
+
+
+# linspace(-1, 1, 257)[:-1]: every edge is -1 + i/128, exact in binary (as in the C++ table).
+_STATE_BIN_EDGES = np.array([-1.0 + i / 128.0 for i in range(NUM_STATE_BINS)], dtype=np.float64)
+
+
+def discretize_state(normalized_state) -> List[int]:
+    values = np.asarray(normalized_state, dtype=np.float32).astype(np.float64).reshape(-1)
+    if not np.all(np.isfinite(values)):
+        raise ValueError("normalized state must be finite")
+    bins = np.digitize(values, _STATE_BIN_EDGES) - 1
+    return [int(b) for b in np.clip(bins, 0, NUM_STATE_BINS - 1)]
+
+
+def prompt_text(cleaned: str, normalized_state) -> str:
+    bins = " ".join(str(b) for b in discretize_state(normalized_state))
+    return f"Task: {cleaned}, State: {bins};\nAction: "
+
+
+def byte_encode(text: str, add_bos: bool) -> List[int]:
+    ids = [BOS_ID] if add_bos else []
+    ids.extend(FIRST_BYTE_ID + b for b in text.encode("utf-8"))
+    return ids
+
+
+class PromptEncoder:
+    """Prompt + normalized state -> padded byte-tokenizer ids and mask, as the server builds them."""
+
+    def __init__(self, max_tokens: int, state_input: str = "discrete_in_prompt"):
+        if max_tokens < 1:
+            raise ValueError(f"max_tokens must be >= 1, got {max_tokens}")
+        if state_input not in STATE_INPUTS:
+            raise ValueError(f"state_input must be one of {STATE_INPUTS}, got {state_input!r}")
+        self.max_tokens = int(max_tokens)
+        self.state_input = state_input
+
+    def token_ids(self, prompt: str, normalized_state) -> List[int]:
+        """The unpadded sequence, any length."""
+        cleaned = clean_prompt(prompt)
+        if self.state_input == "discrete_in_prompt":
+            return byte_encode(prompt_text(cleaned, normalized_state), add_bos=True)
+        return byte_encode(cleaned, add_bos=True) + byte_encode("\n", add_bos=False)
+
+    def encode(self, prompt: str, normalized_state) -> Tuple[np.ndarray, np.ndarray, int]:
+        ids = self.token_ids(prompt, normalized_state)
+        if len(ids) > self.max_tokens:
+            raise ValueError(
+                f"prompt needs {len(ids)} tokens but the model takes at most {self.max_tokens} (max_tokens)"
+            )
+        tokens = np.full(self.max_tokens, PAD_ID, dtype=np.int64)
+        tokens[: len(ids)] = ids
+        mask = np.zeros(self.max_tokens, dtype=bool)
+        mask[: len(ids)] = True
+        return tokens, mask, len(ids)
+
+
+def worst_case_state_tokens(state_dim: int) -> int:
+    """Bytes the state can take in the prompt: three digits per value plus separators."""
+    return 3 * state_dim + max(state_dim - 1, 0)
+
+
+def longest_prompt_tokens(prompts: Sequence[str], state_dim: int) -> int:
+    """Tokens of the longest task prompt with the widest possible state (every bin >= 100)."""
+    widest_state = np.full(state_dim, 0.999, dtype=np.float32)  # bin 255 for every value
+    encoder = PromptEncoder(max_tokens=1 << 30)
+    return max(len(encoder.token_ids(p, widest_state)) for p in prompts)

@@ -1,0 +1,532 @@
+"""CLI: train a π0.5-architecture policy on seam-demos with flow matching, then export it.
+
+Usage (from model_export/):
+    /usr/bin/python3 -m seam_export.train --demos /tmp/seam_demos/demos.json \\
+        --out bundles/bifurcation [--config bifurcation] [--seed 0] [--steps N] [--batch B]
+        [--draws D] [--lr LR] [--prefix-steps N1] [--prefix-batch B1] [--prefix-lr LR1]
+        [--threads 1] [--log-every 25] [--holdout 0.05]
+
+Contract
+- Two stages. Stage 1 (``prefix_steps`` > 0), prefix pre-training: π0.5 starts from a
+  pretrained VLM that can read its prompt, ours from random weights. Trained by flow
+  matching alone, the prefix LM does not learn to read the state's digits within the CPU
+  budget (a 400-step run ignored the state entirely), so first the prefix alone learns to
+  read them: a training-only PromptReadout (learned queries attending over each layer's
+  K/V cache, as the action tokens do, then a linear map) regresses the state the prompt
+  encodes (each value's bin centre, in [−1, 1]), MSE over the state dims. The readout is
+  discarded; nothing of it is exported. Stage 2 (``steps``), the policy's objective:
+- Objective (the seed's flow matching, in BUNDLE_FORMAT.md's time convention): x0 is the
+  normalized action chunk (demos.ChunkSampler; zero deltas past the episode's end, zeros
+  from real_action_dim to action_dim), ε ~ N(0, I), t = 0.001 + 0.999·u^(2/3) with
+  u ~ U(0, 1), i.e. Beta(1.5, 1) by its inverse CDF (π0/openpi's schedule, favouring t near
+  1, the noisy end), x_t = (1 − t)·x0 + t·ε, loss = mean over the real dims of
+  (v(x_t, t) − (ε − x0))². v comes from the same PrefixModule and ExpertModule the bundle
+  exports (eager), so gradients flow through the prefix LM and the expert. Each step runs
+  the prefix once for ``batch`` observations and the expert on ``draws`` (t, ε) pairs per
+  observation (the K/V cache is repeated), amortizing the prefix pass.
+- The camera is always masked (the evaluator sends no images), exactly as the server
+  builds a request without images: pixels −1, image_mask false. Prompts go through
+  prompt.PromptEncoder, the Python twin of the server's preprocessing.
+- Optimizer: AdamW (β = 0.9, 0.95; weight decay on matrices only), a fresh one per stage,
+  linear warm-up then cosine decay to ``min_lr_ratio``·lr, gradient-norm clipping. A fixed number of steps, not
+  a time limit, so a run is a function of its arguments: with the same seed, data, thread
+  settings and torch build it reproduces the same weights. All randomness comes from
+  generators seeded from ``seed`` (init: pi05.init_weights(seed); batches, t and ε: their
+  own generators).
+- A fraction ``holdout`` of each task's successful episodes (the last ones by file order) is
+  held out; every ``eval_every`` steps the loss on a fixed held-out batch (fixed t and ε) is
+  logged, so the curve is comparable across logs.
+- Outputs in ``out``: the bundle (export.write_bundle: manifest.json with the demos'
+  quantile stats, prefix.pt, expert.pt), ``train_log.jsonl`` (one JSON object per log
+  line: stage ("prefix" or "flow"), step, loss, lr, grad_norm, wall and CPU seconds per
+  step, elapsed, ETA of the whole run, and the held-out loss where measured) and ``train_config.json`` (the command, every argument, the model config,
+  parameter counts, the demos' checksum and generator block, the statistics with any
+  coincident-quantile fallbacks, thread settings, versions, wall times).
+- Progress lines go to stdout, prefixed "[train]". Exit status 0 on success, 2 on bad
+  arguments, 1 on bad demos (the message names the field).
+"""
+
+import os
+
+if __name__ == "__main__":
+    from .cli_env import prepare_process
+
+    prepare_process()
+
+import argparse  # noqa: E402
+import ctypes  # noqa: E402
+import ctypes.util  # noqa: E402
+import dataclasses  # noqa: E402
+import hashlib  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import platform  # noqa: E402
+import shlex  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple  # noqa: E402
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from torch import nn  # noqa: E402
+
+from .attention import MASK_VALUE  # noqa: E402
+from .config import CONFIGS, ModelConfig, count_params, get_config  # noqa: E402
+from .demos import ChunkSampler, DemoEpisode, DemoSet, load_demos, norm_stats  # noqa: E402
+from .expert import ExpertModule  # noqa: E402
+from .export import write_bundle  # noqa: E402
+from .pi05 import Pi05Policy, init_weights  # noqa: E402
+from .prefix import PrefixModule  # noqa: E402
+from .prompt import PromptEncoder, discretize_state, longest_prompt_tokens  # noqa: E402
+
+LOG_NAME = "train_log.jsonl"
+CONFIG_NAME = "train_config.json"
+T_MIN = 0.001  # openpi: t = beta(1.5, 1) * 0.999 + 0.001, never exactly 0
+
+
+@dataclasses.dataclass
+class TrainArgs:
+    demos: str
+    out: str
+    config: str = "bifurcation"
+    seed: int = 0
+    steps: int = 1000
+    batch: int = 32
+    draws: int = 4
+    lr: float = 1e-3
+    warmup: int = 100
+    min_lr_ratio: float = 0.05
+    weight_decay: float = 1e-4
+    grad_clip: float = 1.0
+    threads: int = 1
+    log_every: int = 25
+    eval_every: int = 100
+    eval_batch: int = 64
+    holdout: float = 0.05
+    prefix_steps: int = 0
+    prefix_batch: int = 64
+    prefix_lr: float = 1e-3
+    prefix_warmup: int = 20
+
+
+# glibc mallopt parameters (malloc.h).
+_M_TRIM_THRESHOLD = -1
+_M_TOP_PAD = -2
+_M_MMAP_THRESHOLD = -3
+
+
+def keep_freed_memory() -> bool:
+    """Keep freed tensor memory in the heap instead of returning it to the kernel.
+
+    Backward allocates and frees many buffers of a few MB to ~20 MB per step (attention
+    probabilities and their slice gradients). By default glibc serves those with fresh
+    mmap pages or trims them off the heap, so every step page-faults its working set
+    back in; on the shared 2-core machine that made a step ~3x slower than with the
+    memory kept (measured: 6.0 s vs 2.0 s per step under load). Numerics are unaffected.
+    Returns False where glibc's mallopt is unavailable.
+    """
+    name = ctypes.util.find_library("c")
+    if name is None:
+        return False
+    try:
+        libc = ctypes.CDLL(name)
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    ok = mallopt(_M_MMAP_THRESHOLD, 32 << 20)  # the largest threshold glibc accepts
+    ok &= mallopt(_M_TRIM_THRESHOLD, 1 << 30)
+    ok &= mallopt(_M_TOP_PAD, 256 << 20)
+    return bool(ok)
+
+
+def sample_time(n: int, generator: torch.Generator) -> torch.Tensor:
+    """t ~ 0.001 + 0.999·Beta(1.5, 1), drawn as u^(2/3) (the inverse of the CDF t^1.5)."""
+    u = torch.rand(n, generator=generator)
+    return T_MIN + (1.0 - T_MIN) * u.pow(2.0 / 3.0)
+
+
+def learning_rate(step: int, steps: int, warmup: int, peak: float, min_ratio: float) -> float:
+    """Linear warm-up over ``warmup`` steps, then cosine decay to min_ratio·peak at ``steps``."""
+    if warmup > 0 and step < warmup:
+        return peak * (step + 1) / warmup
+    span = max(1, steps - warmup)
+    progress = min(1.0, (step - warmup) / span)
+    floor = peak * min_ratio
+    return floor + (peak - floor) * 0.5 * (1.0 + math.cos(math.pi * progress))
+
+
+def split_episodes(demos: DemoSet, holdout: float) -> Tuple[List[DemoEpisode], List[DemoEpisode]]:
+    """(train, held out): the last ceil(holdout·n) successful episodes of each task are held out."""
+    train: List[DemoEpisode] = []
+    held: List[DemoEpisode] = []
+    by_task: Dict[int, List[DemoEpisode]] = {}
+    for e in demos.training_episodes():
+        by_task.setdefault(e.task, []).append(e)
+    for task in sorted(by_task):
+        eps = by_task[task]
+        n_held = min(len(eps) - 1, math.ceil(holdout * len(eps))) if holdout > 0 else 0
+        train += eps[: len(eps) - n_held]
+        held += eps[len(eps) - n_held :]
+    return train, held
+
+
+class FlowMatchingTrainer:
+    """Holds the policy, its two modules and the batch builder; one ``loss`` per batch."""
+
+    def __init__(self, cfg: ModelConfig, seed: int):
+        self.cfg = cfg
+        self.policy = init_weights(Pi05Policy(cfg), seed)
+        self.policy.train()
+        self.prefix = PrefixModule(self.policy)
+        self.expert = ExpertModule(self.policy)
+        self.encoder = PromptEncoder(cfg.max_tokens, cfg.state_input)
+
+    def observation(self, prompts: Sequence[str], normalized_states: np.ndarray):
+        """The prefix inputs the server would build for these (image-less) observations."""
+        b, cfg = len(prompts), self.cfg
+        tokens = np.zeros((b, cfg.max_tokens), dtype=np.int64)
+        mask = np.zeros((b, cfg.max_tokens), dtype=bool)
+        for i, (prompt, state) in enumerate(zip(prompts, normalized_states)):
+            tokens[i], mask[i], _ = self.encoder.encode(prompt, state)
+        s = cfg.vision.image_size
+        images = torch.full((b, cfg.num_cameras, 3, s, s), -1.0)
+        image_mask = torch.zeros(b, cfg.num_cameras, dtype=torch.bool)
+        return images, image_mask, torch.from_numpy(tokens), torch.from_numpy(mask)
+
+    def loss(self, prompts: Sequence[str], normalized_states: np.ndarray, chunks: np.ndarray, draws: int,
+             generator: torch.Generator) -> torch.Tensor:
+        K, V, prefix_mask = self.prefix(*self.observation(prompts, normalized_states))
+        if draws > 1:
+            K = K.repeat_interleave(draws, dim=1)
+            V = V.repeat_interleave(draws, dim=1)
+            prefix_mask = prefix_mask.repeat_interleave(draws, dim=0)
+        x0 = torch.from_numpy(chunks).repeat_interleave(draws, dim=0)
+        n = x0.shape[0]
+        eps = torch.randn(x0.shape, generator=generator)
+        t = sample_time(n, generator)
+        tb = t[:, None, None]
+        x_t = (1.0 - tb) * x0 + tb * eps
+        v = self.expert(x_t, t, K, V, prefix_mask)
+        r = self.cfg.real_action_dim
+        return (v[:, :, :r] - (eps - x0)[:, :, :r]).square().mean()
+
+
+def _sha256(path: str) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 22), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _thread_settings() -> Dict[str, Any]:
+    return {
+        "torch_num_threads": torch.get_num_threads(),
+        "torch_interop_threads": torch.get_num_interop_threads(),
+        "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
+        "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS"),
+    }
+
+
+class PromptReadout(nn.Module):
+    """Training-only probe of the prefix pre-training stage; never exported.
+
+    Per LM layer, ``num_queries`` learned queries attend over that layer's K/V cache (valid
+    prefix tokens only), the way the expert's action tokens read the prefix; a linear map
+    of all attention outputs predicts the state the prompt spells out.
+    """
+
+    def __init__(self, cfg: ModelConfig, seed: int, num_queries: int = 4):
+        super().__init__()
+        g = torch.Generator().manual_seed(seed)
+        hd = cfg.head_dim
+        self.scale = hd**-0.5
+        self.query = nn.Parameter(torch.randn(cfg.num_layers, num_queries, hd, generator=g) * self.scale)
+        self.out = nn.Linear(cfg.num_layers * num_queries * hd, cfg.state_dim)
+        with torch.no_grad():
+            self.out.weight.normal_(0.0, 0.02, generator=g)
+            self.out.bias.zero_()
+
+    def forward(self, K: torch.Tensor, V: torch.Tensor, prefix_mask: torch.Tensor) -> torch.Tensor:
+        scores = torch.einsum("lqd,lbpd->lbqp", self.query, K) * self.scale
+        scores = scores.masked_fill(torch.logical_not(prefix_mask)[None, :, None, :], MASK_VALUE)
+        read = torch.einsum("lbqp,lbpd->blqd", scores.softmax(dim=-1), V)
+        return self.out(read.reshape(read.shape[0], -1))
+
+
+def prompt_state_targets(normalized_states: np.ndarray) -> torch.Tensor:
+    """What the prompt says about the state: the centre of each value's bin, in [−1, 1]."""
+    bins = np.array([discretize_state(s) for s in normalized_states], dtype=np.float32)
+    return torch.from_numpy(-1.0 + (bins + 0.5) / 128.0)
+
+
+class _StageLog:
+    """Progress lines and train_log.jsonl records, with the ETA of the whole run."""
+
+    def __init__(self, path: str, total_steps: int, log: Callable[[str], None]):
+        self.file = open(path, "w")
+        self.total_steps = total_steps
+        self.log = log
+        self.start = time.perf_counter()
+        self.steps_done = 0
+        self.records: List[Dict[str, Any]] = []
+
+    def stage(self, name: str, steps: int, log_every: int, eval_every: int,
+              held_out: Optional[Callable[[], Dict[str, Any]]] = None):
+        losses: List[float] = []
+        window_start = time.perf_counter()
+        window_cpu = time.process_time()
+        stage_start = window_start
+        last_logged = 0
+
+        def record(step: int, loss: float, lr: float, grad_norm: float) -> None:
+            nonlocal window_start, window_cpu, last_logged
+            losses.append(loss)
+            self.steps_done += 1
+            done = step + 1
+            if not (done % log_every == 0 or done == steps or done == 1):
+                return
+            now = time.perf_counter()
+            n_window = done - last_logged
+            last_logged = done
+            sec_per_step = (now - window_start) / n_window
+            cpu_per_step = (time.process_time() - window_cpu) / n_window
+            window_start, window_cpu = now, time.process_time()
+            # At this stage's average rate (a later, costlier stage makes it an underestimate).
+            remaining = self.total_steps - self.steps_done
+            eta = (now - stage_start) / done * remaining
+            entry: Dict[str, Any] = {
+                "stage": name,
+                "step": done,
+                "loss": float(np.mean(losses[-n_window:])),
+                "lr": lr,
+                "grad_norm": grad_norm,
+                "sec_per_step": sec_per_step,
+                # CPU seconds of this process per step: on a machine shared with other jobs the
+                # wall time stretches, this much less so.
+                "cpu_sec_per_step": cpu_per_step,
+                "elapsed_s": now - self.start,
+                "eta_s": eta,
+            }
+            if held_out is not None and (done % eval_every == 0 or done == steps):
+                entry.update(held_out())
+            self.records.append(entry)
+            self.file.write(json.dumps(entry) + "\n")
+            self.file.flush()
+            held = entry.get("held_out_loss")
+            held_text = f" held-out {held:.4f}" if held is not None else ""
+            if "held_out_rmse_bins" in entry:
+                held_text += " (rmse bins " + " ".join(f"{b:.1f}" for b in entry["held_out_rmse_bins"]) + ")"
+            self.log(f"[train] {name} {done}/{steps} loss {entry['loss']:.4f}{held_text} lr {lr:.2e} "
+                     f"|g| {grad_norm:.2f} {sec_per_step:.3f}s/step (cpu {cpu_per_step:.3f}s) elapsed {entry['elapsed_s'] / 60:.1f}m "
+                     f"ETA {eta / 60:.1f}m")
+
+        return record
+
+    def close(self) -> None:
+        self.file.close()
+
+
+def _optimizer(params: List[torch.nn.Parameter], lr: float, weight_decay: float) -> torch.optim.Optimizer:
+    decay = [p for p in params if p.dim() >= 2]
+    no_decay = [p for p in params if p.dim() < 2]
+    groups = [{"params": decay, "weight_decay": weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
+    return torch.optim.AdamW(groups, lr=lr, betas=(0.9, 0.95))
+
+
+def _step(optimizer: torch.optim.Optimizer, loss: torch.Tensor, params: List[torch.nn.Parameter], lr: float,
+          grad_clip: float) -> float:
+    for group in optimizer.param_groups:
+        group["lr"] = lr
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    grad_norm = float(torch.nn.utils.clip_grad_norm_(params, grad_clip))
+    optimizer.step()
+    return grad_norm
+
+
+def train(args: TrainArgs, log: Optional[Callable[[str], None]] = None,
+          argv: Optional[Sequence[str]] = None) -> Dict[str, Any]:
+    """Run the whole training + export; returns the summary written into train_config.json."""
+    log = log or (lambda msg: print(msg, flush=True))
+    t_start = time.perf_counter()
+    if args.steps < 1 or args.batch < 1 or args.draws < 1 or args.prefix_steps < 0 or args.prefix_batch < 1:
+        raise ValueError("steps, batch, draws and prefix_batch must be >= 1, prefix_steps >= 0")
+    cfg = get_config(args.config)
+    torch.set_num_threads(args.threads)
+    malloc_tuned = keep_freed_memory()
+
+    demos = load_demos(args.demos)
+    if demos.state_dim != cfg.state_dim or demos.action_dim != cfg.real_action_dim:
+        raise ValueError(
+            f"demos have state_dim {demos.state_dim} / action dims {demos.action_dim}, config {cfg.name} expects "
+            f"{cfg.state_dim} / {cfg.real_action_dim}"
+        )
+    longest = longest_prompt_tokens([t.prompt for t in demos.tasks], cfg.state_dim)
+    if longest > cfg.max_tokens:
+        raise ValueError(f"the longest task prompt needs {longest} tokens > max_tokens {cfg.max_tokens}")
+    stats = norm_stats(demos)
+    train_eps, held_eps = split_episodes(demos, args.holdout)
+    sampler = ChunkSampler(demos, stats, cfg.horizon, cfg.action_dim, episodes=train_eps)
+    held_sampler = ChunkSampler(demos, stats, cfg.horizon, cfg.action_dim, episodes=held_eps) if held_eps else None
+    n_failed = len(demos.episodes) - len(demos.training_episodes())
+    log(f"[train] demos {args.demos}: {len(demos.tasks)} tasks, {len(demos.episodes)} episodes "
+        f"({n_failed} not successful, skipped), {len(train_eps)} train / {len(held_eps)} held out, "
+        f"{sampler.num_samples} training steps; longest prompt {longest}/{cfg.max_tokens} tokens")
+    for key, notes in stats.fallbacks.items():
+        log(f"[train] {key} stats fallback: {'; '.join(notes)}")
+
+    trainer = FlowMatchingTrainer(cfg, args.seed)
+    counts = count_params(cfg)
+    log(f"[train] {cfg.name}: prefix {counts['prefix']:,} + expert {counts['expert']:,} parameters; "
+        f"threads {_thread_settings()}")
+    seeds = [args.seed * 1_000_003 + k for k in range(1, 8)]
+    batch_gen = torch.Generator().manual_seed(seeds[0])
+    noise_gen = torch.Generator().manual_seed(seeds[1])
+    held_batch = held_sampler.sample(args.eval_batch, torch.Generator().manual_seed(seeds[2])) if held_sampler else None
+
+    os.makedirs(args.out, exist_ok=True)
+    progress = _StageLog(os.path.join(args.out, LOG_NAME), args.prefix_steps + args.steps, log)
+    stage_seconds: Dict[str, float] = {}
+    held_readout: Optional[Callable[[], Dict[str, Any]]] = None
+    readout_after: Dict[str, Any] = {}
+    try:
+        if args.prefix_steps > 0:
+            # Stage 1, prefix pre-training. π0.5's prefix is a pretrained VLM that can read its
+            # prompt; ours starts from random weights, and through the flow-matching loss alone
+            # it learns to read the digits of the state far too slowly for the CPU budget.
+            t0 = time.perf_counter()
+            readout = PromptReadout(cfg, seeds[3])
+            params = list(trainer.prefix.parameters()) + list(readout.parameters())
+            optimizer = _optimizer(params, args.prefix_lr, args.weight_decay)
+
+            def readout_loss(prompts, states) -> torch.Tensor:
+                K, V, mask = trainer.prefix(*trainer.observation(prompts, states))
+                return (readout(K, V, mask) - prompt_state_targets(states)).square().mean()
+
+            def held_readout() -> Dict[str, Any]:
+                if held_batch is None:
+                    return {}
+                with torch.no_grad():
+                    prompts, states = held_batch[0], held_batch[1]
+                    K, V, mask = trainer.prefix(*trainer.observation(prompts, states))
+                    err = readout(K, V, mask) - prompt_state_targets(states)
+                # Per state dim, in bins (1/128 of normalized units): how exactly the prefix reads.
+                rmse_bins = (err.square().mean(dim=0).sqrt() * 128.0).tolist()
+                return {"held_out_loss": float(err.square().mean()), "held_out_rmse_bins": rmse_bins}
+
+            record = progress.stage("prefix", args.prefix_steps, args.log_every, args.eval_every, held_readout)
+            for step in range(args.prefix_steps):
+                lr = learning_rate(step, args.prefix_steps, args.prefix_warmup, args.prefix_lr, args.min_lr_ratio)
+                prompts, states, _ = sampler.sample(args.prefix_batch, batch_gen)
+                loss = readout_loss(prompts, states)
+                record(step, float(loss), lr, _step(optimizer, loss, params, lr, args.grad_clip))
+            stage_seconds["prefix"] = time.perf_counter() - t0
+
+        # Stage 2, flow matching: the policy as the bundle will run it, prefix and expert.
+        t0 = time.perf_counter()
+        params = list(trainer.policy.parameters())
+        optimizer = _optimizer(params, args.lr, args.weight_decay)
+
+        def held_flow() -> Dict[str, Any]:
+            if held_batch is None:
+                return {}
+            with torch.no_grad():  # the same t and ε every time, so the curve is comparable
+                gen = torch.Generator().manual_seed(seeds[4])
+                return {"held_out_loss": float(trainer.loss(*held_batch, draws=4, generator=gen))}
+
+        record = progress.stage("flow", args.steps, args.log_every, args.eval_every, held_flow)
+        for step in range(args.steps):
+            lr = learning_rate(step, args.steps, args.warmup, args.lr, args.min_lr_ratio)
+            loss = trainer.loss(*sampler.sample(args.batch, batch_gen), draws=args.draws, generator=noise_gen)
+            record(step, float(loss), lr, _step(optimizer, loss, params, lr, args.grad_clip))
+        stage_seconds["flow"] = time.perf_counter() - t0
+        if held_readout is not None:
+            # The frozen stage-1 probe on the final prefix: how much flow matching moved the
+            # features the probe reads (a diagnostic only).
+            readout_after = held_readout()
+    finally:
+        progress.close()
+    records = progress.records
+    flow_records = [r for r in records if r["stage"] == "flow"]
+    train_seconds = sum(stage_seconds.values())
+
+    t_export = time.perf_counter()
+    manifest = write_bundle(trainer.policy, args.seed, args.out, name=cfg.display_name,
+                            normalization=stats.manifest_entry(), log=log)
+    export_seconds = time.perf_counter() - t_export
+    summary: Dict[str, Any] = {
+        "command": "/usr/bin/python3 -m seam_export.train " + " ".join(shlex.quote(a) for a in (argv or [])),
+        "args": dataclasses.asdict(args),
+        "model_config": dataclasses.asdict(cfg),
+        "param_count": {"prefix": counts["prefix"], "expert": counts["expert"], "total": counts["total"]},
+        "demos": {
+            "path": args.demos,
+            "sha256": _sha256(args.demos),
+            "generator": demos.generator,
+            "tasks": [dataclasses.asdict(t) for t in demos.tasks],
+            "episodes": len(demos.episodes),
+            "train_episodes": len(train_eps),
+            "held_out_episodes": len(held_eps),
+            "train_samples": sampler.num_samples,
+        },
+        "longest_prompt_tokens": longest,
+        "normalization": stats.manifest_entry(),
+        "normalization_fallbacks": stats.fallbacks,
+        "objective": {
+            "x_t": "(1 - t) * x0 + t * eps",
+            "target": "eps - x0",
+            "t": "0.001 + 0.999 * Beta(1.5, 1)",
+            "loss": "MSE over the real action dims",
+            "chunk_padding": "zero deltas after the episode's end (robot units), then normalized",
+            "prefix_pretraining": (
+                f"{args.prefix_steps} steps: per-layer query readout of the prefix K/V regresses the prompt's "
+                "state bins (centres, in [-1, 1]); the readout is discarded" if args.prefix_steps else None),
+        },
+        "threads": _thread_settings(),
+        "malloc_keeps_freed_memory": malloc_tuned,
+        "versions": {"torch": torch.__version__, "numpy": np.__version__, "python": platform.python_version()},
+        "final_loss": flow_records[-1]["loss"],
+        "final_held_out_loss": flow_records[-1].get("held_out_loss"),
+        "prefix_probe_after_flow": readout_after,
+        "stage_seconds": stage_seconds,
+        "train_seconds": train_seconds,
+        "export_seconds": export_seconds,
+        "total_seconds": time.perf_counter() - t_start,
+        "bundle_files": manifest["files"],
+    }
+    with open(os.path.join(args.out, CONFIG_NAME), "w") as f:
+        json.dump(summary, f, indent=2)
+        f.write("\n")
+    log(f"[train] done: {args.prefix_steps} + {args.steps} steps in {train_seconds / 60:.1f} min "
+        f"(+ export {export_seconds:.1f}s), final flow loss {summary['final_loss']:.4f}")
+    return summary
+
+
+def _parse(argv: Optional[Sequence[str]]) -> TrainArgs:
+    defaults = TrainArgs(demos="", out="")
+    parser = argparse.ArgumentParser(prog="python -m seam_export.train", description=__doc__.splitlines()[0])
+    parser.add_argument("--demos", required=True, help="seam-demos/1 JSON file")
+    parser.add_argument("--out", required=True, help="bundle directory (created if missing)")
+    parser.add_argument("--config", default=defaults.config, choices=sorted(CONFIGS))
+    for name in ("seed", "steps", "batch", "draws", "warmup", "threads", "log_every", "eval_every", "eval_batch",
+                 "prefix_steps", "prefix_batch", "prefix_warmup"):
+        parser.add_argument("--" + name.replace("_", "-"), type=int, default=getattr(defaults, name))
+    for name in ("lr", "min_lr_ratio", "weight_decay", "grad_clip", "holdout", "prefix_lr"):
+        parser.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(defaults, name))
+    return TrainArgs(**vars(parser.parse_args(argv)))
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = _parse(argv)
+    try:
+        train(args, argv=argv)
+    except ValueError as err:
+        print(f"[train] error: {err}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

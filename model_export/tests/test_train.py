@@ -1,0 +1,223 @@
+"""train.py: the flow-matching objective, the schedule, a 3-step run, and the trained-export path."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+import synthetic_demos
+from seam_export.config import CONFIGS, count_params
+from seam_export.demos import ChunkSampler, load_demos, norm_stats
+from seam_export.export import write_bundle
+from seam_export.manifest import load_manifest, validate_manifest
+from seam_export.train import (
+    CONFIG_NAME,
+    LOG_NAME,
+    FlowMatchingTrainer,
+    PromptReadout,
+    TrainArgs,
+    learning_rate,
+    prompt_state_targets,
+    sample_time,
+    split_episodes,
+    train,
+)
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CFG = CONFIGS["bifurcation"]
+
+
+def _quiet(_msg):
+    pass
+
+
+@pytest.fixture(scope="module")
+def demo_file(tmp_path_factory):
+    return synthetic_demos.write(str(tmp_path_factory.mktemp("demos") / "demos.json"), episodes_per_task=4)
+
+
+def _args(demo_file, out, **kw):
+    base = dict(demos=demo_file, out=str(out), steps=3, batch=4, draws=2, warmup=1, log_every=1, eval_every=2,
+                eval_batch=4, holdout=0.25, prefix_steps=2, prefix_batch=4, prefix_warmup=1)
+    base.update(kw)
+    return TrainArgs(**base)
+
+
+@pytest.fixture(scope="module")
+def trained(demo_file, tmp_path_factory):
+    out = tmp_path_factory.mktemp("trained")
+    summary = train(_args(demo_file, out), log=_quiet, argv=["--demos", demo_file])
+    return str(out), summary
+
+
+def _expert_state(bundle):
+    module = torch.jit.load(os.path.join(bundle, "expert.pt"))
+    return {k: v.clone() for k, v in module.state_dict().items()}
+
+
+def test_time_schedule_is_beta_1_5_1():
+    t = sample_time(200_000, torch.Generator().manual_seed(0)).double()
+    assert t.min() >= 0.001 and t.max() <= 1.0
+    assert abs(t.mean().item() - (0.001 + 0.999 * 0.6)) < 0.005  # Beta(1.5, 1) mean 0.6
+    # CDF of Beta(1.5, 1) is x^1.5: a third of the draws lie below ~0.48, favouring the noisy end.
+    assert abs((t < 0.5).double().mean().item() - ((0.5 - 0.001) / 0.999) ** 1.5) < 0.005
+
+
+def test_learning_rate_warms_up_then_decays_to_the_floor():
+    def lr(step):
+        return learning_rate(step, steps=100, warmup=10, peak=1e-3, min_ratio=0.1)
+
+    assert lr(0) == pytest.approx(1e-4)
+    assert lr(9) == pytest.approx(1e-3)
+    assert lr(10) == pytest.approx(1e-3)
+    assert lr(55) == pytest.approx(1e-4 + 0.9e-3 * 0.5, rel=1e-6)
+    assert lr(100) == pytest.approx(1e-4)
+    lrs = [lr(s) for s in range(10, 101)]
+    assert all(a >= b for a, b in zip(lrs, lrs[1:]))
+
+
+def test_loss_is_flow_matching_on_real_dims(demo_file):
+    demos = load_demos(demo_file)
+    stats = norm_stats(demos)
+    sampler = ChunkSampler(demos, stats, CFG.horizon, CFG.action_dim)
+    trainer = FlowMatchingTrainer(CFG, seed=3)
+    prompts, states, chunks = sampler.sample(3, torch.Generator().manual_seed(1))
+    with torch.no_grad():
+        loss = trainer.loss(prompts, states, chunks, draws=2, generator=torch.Generator().manual_seed(9))
+        # The same draws by hand: eps first, then t, from one generator.
+        gen = torch.Generator().manual_seed(9)
+        x0 = torch.from_numpy(chunks).repeat_interleave(2, dim=0)
+        eps = torch.randn(x0.shape, generator=gen)
+        t = sample_time(6, gen)
+        x_t = (1 - t[:, None, None]) * x0 + t[:, None, None] * eps
+        K, V, mask = trainer.prefix(*trainer.observation(prompts, states))
+        v = trainer.expert(x_t, t, K.repeat_interleave(2, 1), V.repeat_interleave(2, 1), mask.repeat_interleave(2, 0))
+        manual = ((v - (eps - x0))[:, :, :3] ** 2).mean()
+        all_dims = ((v - (eps - x0)) ** 2).mean()
+    assert torch.allclose(loss, manual, rtol=1e-6, atol=0)
+    assert not torch.allclose(loss, all_dims)  # padding dims are not in the loss
+
+
+def test_prefix_stage_targets_are_the_prompt_bin_centres():
+    states = np.array([[0.0, -1.0, 0.999, -3.0]], dtype=np.float32)
+    # bins 128, 0, 255, 0 (clipped): what the prompt spells, as the centre of each bin
+    expected = [-1 + 128.5 / 128, -1 + 0.5 / 128, -1 + 255.5 / 128, -1 + 0.5 / 128]
+    assert prompt_state_targets(states)[0].tolist() == pytest.approx(expected)
+
+
+def test_prompt_readout_reads_only_valid_prefix_tokens():
+    readout = PromptReadout(CFG, seed=0)
+    g = torch.Generator().manual_seed(0)
+    K = torch.randn(CFG.num_layers, 2, CFG.prefix_len, CFG.head_dim, generator=g)
+    V = torch.randn(K.shape, generator=g)
+    mask = torch.ones(2, CFG.prefix_len, dtype=torch.bool)
+    mask[:, 100:] = False
+    out = readout(K, V, mask)
+    assert out.shape == (2, CFG.state_dim)
+    K2, V2 = K.clone(), V.clone()
+    K2[:, :, 100:] += 5.0
+    V2[:, :, 100:] -= 3.0
+    assert torch.equal(readout(K2, V2, mask), out)
+    assert not torch.equal(readout(K2, V2, torch.ones_like(mask)), out)
+
+
+def test_observation_masks_the_camera(demo_file):
+    trainer = FlowMatchingTrainer(CFG, seed=0)
+    images, image_mask, tokens, token_mask = trainer.observation(["go"], np.zeros((1, 4), np.float32))
+    assert images.shape == (1, 1, 3, 28, 28) and bool((images == -1).all())
+    assert not image_mask.any()
+    assert tokens.shape == (1, CFG.max_tokens) and int(token_mask.sum()) == len("Task: go, State: 128 128 128 128;\nAction: ") + 1
+
+
+def test_holdout_split_takes_the_last_episodes_per_task(demo_file):
+    demos = load_demos(demo_file)
+    train_eps, held = split_episodes(demos, 0.25)
+    assert len(held) == 3 and len(train_eps) == 9
+    assert {e.task for e in held} == {0, 1, 2}
+    assert all(e.seed == max(x.seed for x in demos.episodes if x.task == e.task) for e in held)
+
+
+def test_three_step_run_writes_bundle_log_and_config(trained, demo_file):
+    out, summary = trained
+    manifest = load_manifest(out)
+    validate_manifest(manifest, out)
+    assert manifest["config"] == "bifurcation" and manifest["name"] == "pi05-bifurcation"
+    counts = count_params(CFG)
+    assert manifest["param_count"] == {"prefix": counts["prefix"], "expert": counts["expert"]}
+    # The manifest carries the demos' statistics, not the random-init identity stats.
+    assert manifest["normalization"] == norm_stats(load_demos(demo_file)).manifest_entry()
+    assert manifest["normalization"]["actions"]["q01"] != [-1.0] * 3
+    with open(os.path.join(out, LOG_NAME)) as f:
+        records = [json.loads(line) for line in f]
+    assert [(r["stage"], r["step"]) for r in records] == [("prefix", 1), ("prefix", 2), ("flow", 1), ("flow", 2),
+                                                          ("flow", 3)]
+    assert all(np.isfinite(r["loss"]) and r["eta_s"] >= 0 and r["cpu_sec_per_step"] > 0 for r in records)
+    assert records[-1]["eta_s"] == 0
+    assert "held_out_loss" in records[3] and "held_out_loss" not in records[2]
+    with open(os.path.join(out, CONFIG_NAME)) as f:
+        config = json.load(f)
+    assert config["args"]["steps"] == 3 and config["args"]["prefix_steps"] == 2 and config["args"]["seed"] == 0
+    assert set(config["stage_seconds"]) == {"prefix", "flow"}
+    assert config["command"].startswith("/usr/bin/python3 -m seam_export.train --demos")
+    assert config["model_config"]["max_tokens"] == CFG.max_tokens
+    assert config["bundle_files"] == manifest["files"]
+    assert config["demos"]["train_episodes"] == 9 and config["demos"]["held_out_episodes"] == 3
+    assert config == json.loads(json.dumps(summary))
+
+
+def test_training_changes_the_weights_deterministically(trained, demo_file, tmp_path):
+    out, _ = trained
+    again = tmp_path / "again"
+    train(_args(demo_file, again), log=_quiet)
+    first, second = _expert_state(out), _expert_state(str(again))
+    assert all(torch.equal(first[k], second[k]) for k in first)
+    other = tmp_path / "other_seed"
+    train(_args(demo_file, other, seed=1), log=_quiet)
+    assert not all(torch.equal(first[k], v) for k, v in _expert_state(str(other)).items())
+    # Training moved the weights off their (seed 0) init.
+    init = FlowMatchingTrainer(CFG, seed=0).expert.state_dict()
+    moved = [k for k, v in init.items() if not torch.equal(v, first[k])]
+    assert len(moved) > len(init) // 2
+
+
+def test_trained_export_path_matches_the_eager_policy(demo_file, tmp_path):
+    demos = load_demos(demo_file)
+    stats = norm_stats(demos)
+    sampler = ChunkSampler(demos, stats, CFG.horizon, CFG.action_dim)
+    trainer = FlowMatchingTrainer(CFG, seed=5)
+    opt = torch.optim.AdamW(trainer.policy.parameters(), lr=1e-2)
+    loss = trainer.loss(*sampler.sample(2, torch.Generator().manual_seed(0)), draws=2,
+                        generator=torch.Generator().manual_seed(1))
+    loss.backward()
+    opt.step()
+    manifest = write_bundle(trainer.policy, 5, str(tmp_path), normalization=stats.manifest_entry(), log=_quiet)
+    validate_manifest(manifest, str(tmp_path))
+    assert manifest["normalization"]["state"]["q01"] == stats.state_q01
+    assert not any(p.requires_grad for p in trainer.policy.parameters())
+    prompts, states, chunks = sampler.sample(3, torch.Generator().manual_seed(4))
+    obs = trainer.observation(prompts, states)
+    prefix = torch.jit.load(str(tmp_path / "prefix.pt"))
+    expert = torch.jit.load(str(tmp_path / "expert.pt"))
+    with torch.no_grad():
+        K, V, mask = trainer.prefix(*obs)
+        Ks, Vs, masks = prefix(*obs)
+        x, t = torch.from_numpy(chunks), torch.tensor([0.9, 0.5, 0.1])
+        v, vs = trainer.expert(x, t, K, V, mask), expert(x, t, Ks, Vs, masks)
+    assert torch.equal(mask, masks)
+    assert (K - Ks).abs().max() <= 1e-5 and (v - vs).abs().max() <= 1e-5
+
+
+def test_cli_rejects_bad_demos_and_bad_arguments(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"format": "other"}))
+    proc = subprocess.run([sys.executable, "-m", "seam_export.train", "--demos", str(bad), "--out",
+                           str(tmp_path / "o"), "--steps", "1"], cwd=ROOT, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 1 and "format" in proc.stderr
+    proc = subprocess.run([sys.executable, "-m", "seam_export.train", "--demos", str(bad)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
