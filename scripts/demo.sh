@@ -1,19 +1,27 @@
 #!/usr/bin/env bash
-# The README's demo command: installs what is missing, builds everything, exports the
-# default model bundle if it is not there yet, then
-#   1. samples chains of chunks in-process and prints the baseline against SEAM
-#      (smoothness at chunk boundaries, denoising cost), and
-#   2. starts seam-server on the bundle and calls it with the Python example client,
-#      baseline and SEAM per request, printing the server's timing breakdown.
-#   scripts/demo.sh [--config tiny|pi05-small] [seam-demo flags...]
+# The README's demo command: installs what is missing and builds everything, then
+#   scripts/demo.sh
+#     runs the main job on the default model, the committed bifurcation policy: seam-server
+#     on model_export/bundles/bifurcation, seam-eval closed-loop on the ten simulated tasks
+#     (3 episodes each, baseline vs SEAM per request, paired seeds), and prints the paper's
+#     main and per-task tables (scripts/eval.sh --quick; plots in build/eval-quick/).
+#   scripts/demo.sh --config tiny|pi05-small [seam-demo flags...]
+#     the random-weight mechanism demo: exports that bundle if missing, then
+#       1. samples chains of chunks in-process and prints the baseline against SEAM
+#          (smoothness at chunk boundaries, denoising cost), and
+#       2. starts seam-server on the bundle and calls it with the Python example client,
+#          baseline and SEAM per request, printing the server's timing breakdown.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${SEAM_BUILD_DIR:-$root/build}"
-config="pi05-small"
+config=""
 if [ "${1:-}" = "--config" ]; then config="$2"; shift 2; fi
 "$root/scripts/deps.sh"
 "$root/scripts/build.sh"
 source "$root/scripts/threads.sh"
+if [ -z "$config" ]; then
+  exec "$root/scripts/eval.sh" --quick "$@"
+fi
 bundle="$build/models/$config"
 if [ ! -f "$bundle/manifest.json" ]; then
   echo "== exporting the $config bundle to $bundle"
