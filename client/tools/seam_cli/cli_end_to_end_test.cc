@@ -14,28 +14,17 @@
 #include "client/client_lib/tensor_codec.h"
 #include "client/client_lib/testing/fake_policy_server.h"
 #include "client/tools/seam_cli/cli_json.h"
+#include "tests/testing/command_runner.h"
 
 namespace seam {
 namespace {
 
 using nlohmann::json;
 
-struct CliRun {
-  int exit_code = -1;
-  std::string output;  // stdout and stderr together
-};
+using CliRun = seam::testing::CommandRun;
 
 CliRun RunCli(const std::string& args) {
-  const std::string command = std::string(SEAM_CLI_PATH) + " " + args + " 2>&1";
-  CliRun run;
-  FILE* pipe = popen(command.c_str(), "r");
-  if (pipe == nullptr) return run;
-  std::array<char, 4096> buffer;
-  size_t n = 0;
-  while ((n = fread(buffer.data(), 1, buffer.size(), pipe)) > 0) run.output.append(buffer.data(), n);
-  const int status = pclose(pipe);
-  run.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return run;
+  return seam::testing::RunCommand(std::string(SEAM_CLI_PATH) + " " + args);
 }
 
 json ParseOutput(const CliRun& run) {
