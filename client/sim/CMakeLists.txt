@@ -1,8 +1,8 @@
-# The bifurcation suite: the 2-D simulator, its ten tasks and the scripted planner
-# (seam_sim), the demonstration file and SVG drawing (seam_sim_demos), the generator tool
+# The bifurcation suite: the 2-D simulator, its ten tasks, the scripted planner and the
+# top-view camera (seam_sim), the demonstration file and SVG drawing (seam_sim_demos), the generator tool
 # (seam-demos) and a C API for Python's ctypes (libseam_sim_c.so). Torch-free, gRPC-free.
 
-add_library(seam_sim bifurcation_sim.cc)
+add_library(seam_sim bifurcation_sim.cc top_view.cc)
 seam_target_defaults(seam_sim)
 target_link_libraries(seam_sim PUBLIC seam_common)
 
@@ -17,13 +17,13 @@ target_link_libraries(seam-demos PRIVATE seam_sim_demos CLI11::CLI11)
 # libseam_sim_c.so exports only the C functions. It compiles the simulator (and the Status
 # helpers it calls) itself, position-independent, rather than linking the static
 # libraries, which are built without -fPIC.
-add_library(seam_sim_c SHARED sim_c_api.cc bifurcation_sim.cc
+add_library(seam_sim_c SHARED sim_c_api.cc bifurcation_sim.cc top_view.cc
             ${PROJECT_SOURCE_DIR}/server/common/status.cc)
 seam_target_defaults(seam_sim_c)
 set_target_properties(seam_sim_c PROPERTIES OUTPUT_NAME seam_sim_c CXX_VISIBILITY_PRESET hidden
                       VISIBILITY_INLINES_HIDDEN ON)
 
-seam_add_gtest(seam_sim_test SOURCES bifurcation_sim_test.cc LIBS seam_sim)
+seam_add_gtest(seam_sim_test SOURCES bifurcation_sim_test.cc top_view_test.cc LIBS seam_sim)
 seam_add_gtest(seam_sim_demos_test SOURCES demo_file_test.cc LIBS seam_sim_demos nlohmann_json::nlohmann_json)
 
 if(SEAM_BUILD_TESTS)

@@ -3,6 +3,7 @@
 #include <new>
 
 #include "client/sim/bifurcation_sim.h"
+#include "client/sim/top_view.h"
 
 using seam::sim::Episode;
 using seam::sim::EpisodeStatus;
@@ -72,6 +73,14 @@ int seam_sim_episode_step(SeamSimEpisode* episode, const float* action3) {
 
 int seam_sim_episode_status(const SeamSimEpisode* episode) {
   return episode != nullptr ? static_cast<int>(episode->episode.status()) : -1;
+}
+
+int seam_sim_render_top_view(int task, const float* state4, int size, uint8_t* out_rgb) {
+  const TaskSpec* spec = TaskAt(task);
+  if (spec == nullptr || state4 == nullptr || out_rgb == nullptr) return -1;
+  if (size < seam::sim::kMinTopViewSize || size > seam::sim::kMaxTopViewSize) return -1;
+  seam::sim::RenderTopView(*spec, {state4[0], state4[1], state4[2], state4[3]}, size, out_rgb);
+  return 0;
 }
 
 int seam_sim_episode_steps(const SeamSimEpisode* episode) {

@@ -41,6 +41,8 @@ SEAM_SIM_API int seam_sim_episode_status(const SeamSimEpisode* episode);
 SEAM_SIM_API int seam_sim_episode_steps(const SeamSimEpisode* episode);
 SEAM_SIM_API void seam_sim_episode_free(SeamSimEpisode* episode);
 
+SEAM_SIM_API int seam_sim_render_top_view(int task, const float* state4, int size, uint8_t* out_rgb);
+
 /* "running", "success", ...; "unknown" for any other value. */
 SEAM_SIM_API const char* seam_sim_status_name(int status);
 

@@ -37,6 +37,9 @@ def lib():
     library.seam_sim_episode_status.argtypes = [ctypes.c_void_p]
     library.seam_sim_episode_steps.restype = ctypes.c_int
     library.seam_sim_episode_steps.argtypes = [ctypes.c_void_p]
+    library.seam_sim_render_top_view.restype = ctypes.c_int
+    library.seam_sim_render_top_view.argtypes = [ctypes.c_int, ctypes.POINTER(ctypes.c_float), ctypes.c_int,
+                                                 ctypes.POINTER(ctypes.c_uint8)]
     library.seam_sim_episode_free.restype = None
     library.seam_sim_episode_free.argtypes = [ctypes.c_void_p]
     library.seam_sim_status_name.restype = ctypes.c_char_p
@@ -145,3 +148,21 @@ def test_episodes_are_deterministic_per_seed_and_clip_steps(lib):
         for handle in (a, b, c):
             lib.seam_sim_episode_free(handle)
     lib.seam_sim_episode_free(None)
+
+
+def test_render_top_view_draws_the_effector_and_refuses_bad_input(lib):
+    size = 32
+    out = (ctypes.c_uint8 * (size * size * 3))()
+    state = (ctypes.c_float * 4)(0.0, -0.5, 0.0, 0.0)
+    assert lib.seam_sim_render_top_view(0, state, size, out) == 0
+    red = [out[3 * i] for i in range(size * size)]
+    peak = max(range(size * size), key=lambda i: red[i])
+    row, col = divmod(peak, size)
+    # Pixel (row, col) samples x = -1 + (col + 0.5) * 2 / size, y = 1 - (row + 0.5) * 2 / size.
+    assert abs(-1 + (col + 0.5) * 2 / size - 0.0) <= 2 / size
+    assert abs(1 - (row + 0.5) * 2 / size - (-0.5)) <= 2 / size
+    sentinel = (ctypes.c_uint8 * 3)(7, 7, 7)
+    assert lib.seam_sim_render_top_view(99, state, 8, sentinel) == -1
+    assert lib.seam_sim_render_top_view(0, state, 4, sentinel) == -1
+    assert lib.seam_sim_render_top_view(0, None, 8, sentinel) == -1
+    assert list(sentinel) == [7, 7, 7]
