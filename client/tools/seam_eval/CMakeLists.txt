@@ -14,7 +14,7 @@ seam_target_defaults(seam-eval)
 target_link_libraries(seam-eval PRIVATE seam_eval_support CLI11::CLI11)
 
 seam_add_gtest(seam_eval_test
-  SOURCES method_spec_test.cc eval_summary_test.cc eval_json_test.cc
+  SOURCES method_spec_test.cc eval_summary_test.cc eval_json_test.cc rollout_runner_test.cc
   LIBS seam_eval_support)
 
 # The real seam-eval binary against an in-process seam-server on the committed bifurcation

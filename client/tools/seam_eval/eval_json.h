@@ -9,7 +9,7 @@
 //             "dim_groups": {"position": [0, 1], ...}},
 //   "machine": {"cpu", "hardware_threads"},
 //   "settings": {"seed", "execute_steps" (K), "num_steps" (N), "delay_steps" (d),
-//                "parallel", "episodes_per_task", "ablation_episodes_per_task",
+//                "camera" ("top-view" | "none"), "parallel", "episodes_per_task", "ablation_episodes_per_task",
 //                "ablations": ["lambda-dims", ...], "deadline_ms", "trajectories"},
 //   "tasks": [{"index", "label": "T1", "name", "prompt", "kind": "reach" | "pick_place",
 //              "max_steps", "num_routes", "start": [x, y], "goal": [x, y], "goal_radius",
@@ -68,6 +68,7 @@ struct RunInfo {
   int execute_steps = 0;
   int num_steps = 0;
   int delay_steps = 0;
+  std::string camera = "top-view";  // CameraModeName
   int parallel = 1;
   int episodes_per_task = 0;
   int ablation_episodes_per_task = 0;

@@ -65,6 +65,7 @@ struct Flags {
   int ablation_episodes_per_task = 0;
   int deadline_ms = 30000;
   std::string trajectories = "all";
+  std::string camera = "top-view";
   bool quiet = false;
 };
 
@@ -152,6 +153,10 @@ int Run(int argc, char** argv) {
                  "Whose episodes keep actions, positions and queries in the JSON: all, main "
                  "(the --methods rows), none")
       ->capture_default_str()->check(CLI::IsMember({"all", "main", "none"}));
+  app.add_option("--camera", flags.camera,
+                 "What the model's first camera sees: top-view (the simulator's top-down picture, "
+                 "sent as raw pixels at the model's image_size) or none (masked)")
+      ->capture_default_str();
   app.add_flag("--quiet", flags.quiet, "No progress line on stderr (the tables still go to stdout)");
   app.footer(kMethodsHelp);
   CLI11_PARSE(app, argc, argv);
@@ -160,6 +165,8 @@ int Run(int argc, char** argv) {
   if (!specs.ok()) return Fail(specs.status().ToString(), kExitBadInput);
   Result<std::vector<Ablation>> ablations = ParseAblationList(flags.ablations);
   if (!ablations.ok()) return Fail(ablations.status().ToString(), kExitBadInput);
+  Result<CameraMode> camera = ParseCameraMode(flags.camera);
+  if (!camera.ok()) return Fail(camera.status().ToString(), kExitBadInput);
   Result<std::vector<int>> tasks = ParseTasks(flags.tasks);
   if (!tasks.ok()) return Fail(tasks.status().ToString(), kExitBadInput);
   const int ablation_episodes = flags.ablation_episodes_per_task > 0
@@ -184,6 +191,11 @@ int Run(int argc, char** argv) {
   if (Status fits = CheckModelFitsSimulator(*metadata); !fits.ok()) {
     return Fail(fits.ToString(), kExitBadInput);
   }
+  // A camera the model cannot take is a usage error, found before any episode runs.
+  if (Status view = ObservationFor(sim::Episode(sim::TaskSuite()[0], 0), *camera, *metadata).status();
+      !view.ok()) {
+    return Fail(view.ToString(), kExitBadInput);
+  }
   Result<EvalPlan> plan = BuildEvalPlan(*specs, *ablations, flags.episodes_per_task,
                                         ablation_episodes, *metadata);
   if (!plan.ok()) return Fail(plan.status().ToString(), kExitBadInput);
@@ -192,6 +204,7 @@ int Run(int argc, char** argv) {
   rollout.execute_steps = flags.execute_steps;
   if (flags.num_steps > 0) rollout.num_steps = flags.num_steps;
   rollout.delay_steps = flags.delay;
+  rollout.camera = *camera;
   rollout.deadline = std::chrono::milliseconds(flags.deadline_ms);
   rollout.parallel = flags.parallel;
   const int execute_steps =
@@ -257,6 +270,7 @@ int Run(int argc, char** argv) {
     info.execute_steps = execute_steps;
     info.num_steps = num_steps;
     info.delay_steps = flags.delay;
+    info.camera = std::string(CameraModeName(rollout.camera));
     info.parallel = flags.parallel;
     info.episodes_per_task = flags.episodes_per_task;
     info.ablation_episodes_per_task = ablations->empty() ? 0 : ablation_episodes;

@@ -9,6 +9,7 @@
 
 #include "client/client_lib/chunk_executor.h"
 #include "client/client_lib/tensor_codec.h"
+#include "client/sim/top_view.h"
 
 namespace seam::eval {
 namespace {
@@ -52,7 +53,16 @@ std::string_view GuidanceMethodLabel(seam::v1::GuidanceMethod method) {
   }
 }
 
-seam::v1::Observation ObservationFor(const sim::Episode& episode) {
+Result<CameraMode> ParseCameraMode(std::string_view text) {
+  if (text == "none") return CameraMode::kNone;
+  if (text == "top-view") return CameraMode::kTopView;
+  return InvalidArgumentError("camera '" + std::string(text) + "' is not one of: top-view, none");
+}
+
+std::string_view CameraModeName(CameraMode mode) { return mode == CameraMode::kNone ? "none" : "top-view"; }
+
+Result<seam::v1::Observation> ObservationFor(const sim::Episode& episode, CameraMode camera,
+                                             const seam::v1::ModelMetadata& metadata) {
   seam::v1::Observation observation;
   const sim::State state = episode.state();
   seam::v1::Tensor* tensor = observation.mutable_state();
@@ -61,6 +71,27 @@ seam::v1::Observation ObservationFor(const sim::Episode& episode) {
   tensor->set_data(std::string(reinterpret_cast<const char*>(state.data()),
                                state.size() * sizeof(float)));
   observation.set_prompt(episode.task().prompt);
+  if (camera == CameraMode::kTopView) {
+    if (metadata.cameras_size() == 0) {
+      return InvalidArgumentError("the model has no camera for the top view; use --camera none");
+    }
+    const int size = metadata.image_size();
+    if (size < sim::kMinTopViewSize || size > sim::kMaxTopViewSize) {
+      return InvalidArgumentError("the model's image_size " + std::to_string(size) +
+                                  " is outside the top view's [" + std::to_string(sim::kMinTopViewSize) +
+                                  ", " + std::to_string(sim::kMaxTopViewSize) + "]");
+    }
+    seam::v1::CameraImage* image = observation.add_images();
+    image->set_camera(metadata.cameras(0));
+    seam::v1::Tensor* pixels = image->mutable_pixels();
+    pixels->set_dtype(seam::v1::DATA_TYPE_UINT8);
+    pixels->add_shape(size);
+    pixels->add_shape(size);
+    pixels->add_shape(3);
+    std::string* data = pixels->mutable_data();
+    data->resize(static_cast<size_t>(size) * size * 3);
+    sim::RenderTopView(episode.task(), state, size, reinterpret_cast<uint8_t*>(data->data()));
+  }
   return observation;
 }
 
@@ -103,8 +134,10 @@ Result<EpisodeRecord> RunEpisode(PolicyClient* client, const seam::v1::ModelMeta
     record.positions.push_back({static_cast<float>(p.x), static_cast<float>(p.y)});
   };
   add_position();
-  const ObservationProvider observe = [&episode]() -> Result<seam::v1::Observation> {
-    return ObservationFor(episode);
+  // Refuse a camera the model cannot take before the first request, not inside the loop.
+  SEAM_RETURN_IF_ERROR(ObservationFor(episode, options.camera, metadata).status());
+  const ObservationProvider observe = [&episode, &options, &metadata]() -> Result<seam::v1::Observation> {
+    return ObservationFor(episode, options.camera, metadata);
   };
   while (episode.status() == sim::EpisodeStatus::kRunning) {
     SEAM_ASSIGN_OR_RETURN(const std::vector<float> next, executor->NextAction(observe));

@@ -8,7 +8,10 @@
 // - One episode: Episode(task, sim_seed); each control step the executor's next action is
 //   applied with Episode::Step until the episode ends (success, a failure, or the task's
 //   step budget). The observation is state = Episode::state() as float32 [kStateDim],
-//   prompt = the task's prompt, no images (the cameras are masked).
+//   prompt = the task's prompt, and with CameraMode::kTopView the simulator's top view
+//   (sim/top_view.h) as raw uint8 pixels [S, S, 3] for the model's first camera, S = the
+//   metadata's image_size, so the server copies rather than resamples it: the bytes the
+//   policy was trained on. kNone sends no image (the camera is masked).
 // - Each episode gets its own ChunkExecutor (stateless mode): K = execute_steps (0 = the
 //   metadata's default), N = num_steps (unset = the server's), asynchronous with
 //   prefetch_steps = delay_steps when delay_steps > 0, temporal ensembling for act-te.
@@ -30,6 +33,7 @@
 #include <functional>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "client/client_lib/policy_client.h"
@@ -40,6 +44,12 @@
 
 namespace seam::eval {
 
+enum class CameraMode { kNone, kTopView };
+
+// "none" / "top-view"; INVALID_ARGUMENT naming both otherwise.
+Result<CameraMode> ParseCameraMode(std::string_view text);
+std::string_view CameraModeName(CameraMode mode);
+
 struct PairedSeeds {
   uint64_t sim_seed = 0;    // Episode(task, sim_seed)
   uint64_t chunk_seed = 0;  // ChunkExecutorOptions::base_seed
@@ -47,7 +57,13 @@ struct PairedSeeds {
 
 PairedSeeds PairedSeedsFor(uint64_t run_seed, int task_index, int episode);
 
+// The request observation of `episode` now (see the contract). INVALID_ARGUMENT when a top
+// view is asked of a model without cameras or with an image_size the camera cannot draw.
+Result<seam::v1::Observation> ObservationFor(const sim::Episode& episode, CameraMode camera,
+                                             const seam::v1::ModelMetadata& metadata);
+
 struct RolloutOptions {
+  CameraMode camera = CameraMode::kTopView;
   int execute_steps = 0;          // K; 0 = ModelMetadata.default_execute_steps
   std::optional<int> num_steps;   // N; unset = the server's default
   int delay_steps = 0;            // d: asynchronous, delay-compensated; 0 = synchronous

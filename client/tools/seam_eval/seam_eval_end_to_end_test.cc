@@ -49,6 +49,8 @@ seam::v1::ModelMetadata SimMetadata() {
   m.set_state_dim(sim::kStateDim);
   m.set_default_num_steps(10);
   m.set_default_execute_steps(10);
+  m.add_cameras("base_0_rgb");
+  m.set_image_size(64);
   m.add_guidance_methods()->set_name("baseline");
   seam::v1::GuidanceDefaults* seam = m.add_guidance_methods();
   seam->set_name("seam");
@@ -82,6 +84,19 @@ TEST_F(EvalChecksTest, AModelThatDoesNotFitTheSimulatorIsRefused) {
   EXPECT_EQ(run.exit_code, 2) << run.output;
   EXPECT_NE(run.output.find("real_action_dim = 7"), std::string::npos) << run.output;
   EXPECT_EQ(server_->service().infer_calls(), 0);
+}
+
+TEST_F(EvalChecksTest, ATopViewForAModelWithoutCamerasIsRefusedBeforeAnyRollout) {
+  seam::v1::ModelMetadata m = SimMetadata();
+  m.clear_cameras();
+  server_->service().set_metadata(m);
+  EvalRun run = RunEval("--target " + server_->address() + " --episodes-per-task 1");
+  EXPECT_EQ(run.exit_code, 2) << run.output;
+  EXPECT_NE(run.output.find("--camera none"), std::string::npos) << run.output;
+  EXPECT_EQ(server_->service().infer_calls(), 0);
+  run = RunEval("--target " + server_->address() + " --episodes-per-task 1 --camera wrist");
+  EXPECT_EQ(run.exit_code, 2) << run.output;
+  EXPECT_NE(run.output.find("'wrist'"), std::string::npos) << run.output;
 }
 
 TEST_F(EvalChecksTest, AMethodTheServerDoesNotOfferIsRefusedBeforeAnyRollout) {
