@@ -2,7 +2,7 @@
 
 Usage (from model_export/):
     /usr/bin/python3 -m seam_export.closed_loop --bundle bundles/bifurcation \\
-        [--lib /tmp/seam_demos/LIB_PATH's file] [--episodes-per-task 50] [--tasks 0,3]
+        [--lib libseam_sim_c.so] [--episodes-per-task 50] [--tasks 0,3]
         [--methods baseline,seam] [--lambda 0.1] [--window 20] [--json out.json]
 
 A development check, not the official evaluation (that is ``seam-eval`` through the gRPC
@@ -10,10 +10,12 @@ server). It runs the bundle's TorchScript modules in-process with the reference 
 
 Contract
 - The simulator is libseam_sim_c.so (client/sim/sim_c_api.h) through ctypes; ``--lib``
-  defaults to $SEAM_SIM_C_LIB, then the path named in /tmp/seam_demos/LIB_PATH.
+  defaults to $SEAM_SIM_C_LIB, then $SEAM_BUILD_DIR (default: the repository's build/)
+  /client/sim/libseam_sim_c.so, then the path named in /tmp/seam_demos/LIB_PATH.
 - Each observation is preprocessed as the server does it (prompt.py): state quantile-
-  normalized with the manifest's stats and discretized into the π0.5 prompt, no image
-  (camera masked, pixels −1). A chunk is sampled with reference_sampler.sample (N =
+  normalized with the manifest's stats and discretized into the π0.5 prompt; the camera is
+  the simulator's top view (sim_lib.TopViewCamera) when the bundle was trained with it
+  (train_config.json's args.camera == "top-view"), else masked (pixels −1). A chunk is sampled with reference_sampler.sample (N =
   default_num_steps Euler steps), its real dims unnormalized with the action stats, and its
   first K = default_execute_steps actions are executed (fewer if the episode ends first).
 - Episode e of task k starts from seed ``seed_base + e`` (the simulator's jitter), far from
@@ -39,7 +41,6 @@ if __name__ == "__main__":
     prepare_process()
 
 import argparse  # noqa: E402
-import ctypes  # noqa: E402
 import hashlib  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
@@ -54,92 +55,9 @@ from .manifest import load_manifest, validate_manifest  # noqa: E402
 from .noise import batch_noise  # noqa: E402
 from .prompt import PromptEncoder, QuantileNormalizer  # noqa: E402
 from .reference_sampler import VLSParams, sample  # noqa: E402
+from .sim_lib import STATUS_RUNNING, SimEpisode, SimLibrary, TopViewCamera, default_lib_path  # noqa: E402
 
-LIB_PATH_FILE = "/tmp/seam_demos/LIB_PATH"
-STATUS_RUNNING = 0
-STATUS_SUCCESS = 1
 METHODS = ("baseline", "seam")
-
-
-class SimLibrary:
-    """ctypes bindings of libseam_sim_c.so."""
-
-    def __init__(self, path: str):
-        lib = ctypes.CDLL(path)
-        lib.seam_sim_num_tasks.restype = ctypes.c_int
-        lib.seam_sim_task_name.argtypes = [ctypes.c_int]
-        lib.seam_sim_task_name.restype = ctypes.c_char_p
-        lib.seam_sim_task_prompt.argtypes = [ctypes.c_int]
-        lib.seam_sim_task_prompt.restype = ctypes.c_char_p
-        lib.seam_sim_task_max_steps.argtypes = [ctypes.c_int]
-        lib.seam_sim_task_max_steps.restype = ctypes.c_int
-        lib.seam_sim_episode_new.argtypes = [ctypes.c_int, ctypes.c_uint64]
-        lib.seam_sim_episode_new.restype = ctypes.c_void_p
-        lib.seam_sim_episode_state.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_float)]
-        lib.seam_sim_episode_state.restype = None
-        lib.seam_sim_episode_step.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_float)]
-        lib.seam_sim_episode_step.restype = ctypes.c_int
-        lib.seam_sim_episode_free.argtypes = [ctypes.c_void_p]
-        lib.seam_sim_episode_free.restype = None
-        lib.seam_sim_status_name.argtypes = [ctypes.c_int]
-        lib.seam_sim_status_name.restype = ctypes.c_char_p
-        self.lib = lib
-
-    def num_tasks(self) -> int:
-        return int(self.lib.seam_sim_num_tasks())
-
-    def task_name(self, task: int) -> str:
-        return self.lib.seam_sim_task_name(task).decode()
-
-    def task_prompt(self, task: int) -> str:
-        return self.lib.seam_sim_task_prompt(task).decode()
-
-    def task_max_steps(self, task: int) -> int:
-        return int(self.lib.seam_sim_task_max_steps(task))
-
-    def status_name(self, status: int) -> str:
-        return self.lib.seam_sim_status_name(status).decode()
-
-
-class SimEpisode:
-    """One simulator episode; frees its handle when closed or collected."""
-
-    def __init__(self, sim: SimLibrary, task: int, seed: int):
-        self.sim = sim
-        self.handle = sim.lib.seam_sim_episode_new(task, ctypes.c_uint64(seed))
-        if not self.handle:
-            raise ValueError(f"no episode for task {task}")
-        self.status = STATUS_RUNNING
-        self._state = (ctypes.c_float * 4)()
-        self._action = (ctypes.c_float * 3)()
-
-    def state(self) -> np.ndarray:
-        self.sim.lib.seam_sim_episode_state(self.handle, self._state)
-        return np.frombuffer(self._state, dtype=np.float32).copy()
-
-    def step(self, action: Sequence[float]) -> int:
-        for i in range(3):
-            self._action[i] = float(action[i])
-        self.status = int(self.sim.lib.seam_sim_episode_step(self.handle, self._action))
-        return self.status
-
-    def close(self) -> None:
-        if self.handle:
-            self.sim.lib.seam_sim_episode_free(self.handle)
-            self.handle = None
-
-    def __del__(self):
-        self.close()
-
-
-def default_lib_path() -> Optional[str]:
-    path = os.environ.get("SEAM_SIM_C_LIB")
-    if path:
-        return path
-    if os.path.isfile(LIB_PATH_FILE):
-        with open(LIB_PATH_FILE) as f:
-            return f.read().strip() or None
-    return None
 
 
 def chunk_seed(task: int, episode: int, chunk: int) -> int:
@@ -197,10 +115,18 @@ class BundlePolicy:
         self.real_action_dim = m["real_action_dim"]
         self.num_steps = m["default_num_steps"]
         self.execute_steps = m["default_execute_steps"]
+        train_config = os.path.join(bundle, "train_config.json")
+        camera = None
+        if os.path.isfile(train_config):
+            with open(train_config) as f:
+                camera = json.load(f).get("args", {}).get("camera")
+        self.top_view = camera == "top-view"
 
     def chunks(self, prompt: str, states: np.ndarray, seeds: Sequence[int],
-               tails: Optional[List[Optional[np.ndarray]]], lam: float, window: int) -> np.ndarray:
-        """Normalized chunks [B, H, action_dim] for B states; rows with a tail get VLS."""
+               tails: Optional[List[Optional[np.ndarray]]], lam: float, window: int,
+               images: Optional[np.ndarray] = None) -> np.ndarray:
+        """Normalized chunks [B, H, action_dim] for B states; rows with a tail get VLS.
+        ``images``: uint8 [B, S, S, 3] top views for the first camera, or None (masked)."""
         m = self.manifest
         b = states.shape[0]
         tokens = np.zeros((b, m["max_tokens"]), dtype=np.int64)
@@ -209,10 +135,13 @@ class BundlePolicy:
         for i in range(b):
             tokens[i], mask[i], _ = self.encoder.encode(prompt, normalized[i])
         s = m["image_size"]
-        images = torch.full((b, len(m["cameras"]), 3, s, s), -1.0)
+        pixels = torch.full((b, len(m["cameras"]), 3, s, s), -1.0)
         image_mask = torch.zeros(b, len(m["cameras"]), dtype=torch.bool)
+        if images is not None:
+            pixels[:, :1] = TopViewCamera.model_pixels(images)
+            image_mask[:, 0] = True
         with torch.no_grad():
-            K, V, prefix_mask = self.prefix(images, image_mask, torch.from_numpy(tokens), torch.from_numpy(mask))
+            K, V, prefix_mask = self.prefix(pixels, image_mask, torch.from_numpy(tokens), torch.from_numpy(mask))
         noise = batch_noise(seeds, self.horizon, self.action_dim)
         guided = [i for i in range(b) if tails is not None and tails[i] is not None]
         out = torch.empty(b, self.horizon, self.action_dim)
@@ -236,6 +165,7 @@ def run_task(policy: BundlePolicy, sim: SimLibrary, task: int, episodes: int, se
     prompt = sim.task_prompt(task)
     k, r = policy.execute_steps, policy.real_action_dim
     envs = [SimEpisode(sim, task, seed_base + e) for e in range(episodes)]
+    camera = TopViewCamera(sim, policy.manifest["image_size"]) if policy.top_view else None
     executed: List[List[np.ndarray]] = [[] for _ in envs]
     tails: List[Optional[np.ndarray]] = [None] * episodes
     chunk_index = [0] * episodes
@@ -246,7 +176,8 @@ def run_task(policy: BundlePolicy, sim: SimLibrary, task: int, episodes: int, se
         states = np.stack([envs[e].state() for e in live])
         seeds = [chunk_seed(task, e, chunk_index[e]) for e in live]
         use_tails = [tails[e] for e in live] if method == "seam" else None
-        normalized = policy.chunks(prompt, states, seeds, use_tails, lam, window)
+        images = camera.render([task] * len(live), states) if camera is not None else None
+        normalized = policy.chunks(prompt, states, seeds, use_tails, lam, window, images)
         actions = policy.action_norm.unnormalize(normalized[:, :, :r])
         for row, e in enumerate(live):
             chunk_index[e] += 1

@@ -5,8 +5,8 @@ Contract
   ``ModelConfig``. ``tiny`` (< 1M params) is for tests, ``pi05-small`` (about 1/20 of the real
   compute) for CPU benchmarking, ``pi05`` has the real pi0.5 sizes (about 3.3B parameters),
   ``bifurcation`` is the policy trained on the bifurcation suite (train.py; client/sim):
-  3 real action dims (dx, dy, dgrip), a 4-dim state in the prompt, one camera that the
-  evaluator never sends, sized to train on a 2-core CPU in minutes.
+  3 real action dims (dx, dy, dgrip), a 4-dim state in the prompt, one camera (the
+  simulator's top view), sized to train on a 2-core CPU in minutes.
 - ``ModelConfig.validate()`` raises ``ValueError`` on an inconsistent config; every registry
   entry is validated at import. The action expert must have the LM's depth, query-head count
   and head_dim (prefix and suffix attend jointly at every layer), and exactly one KV head.
@@ -175,14 +175,15 @@ def _pi05() -> ModelConfig:
 
 
 def _bifurcation() -> ModelConfig:
-    # The image is always masked (the simulator renders none), so the vision tower is the
-    # smallest SigLIP that keeps the architecture: one 28-pixel camera, 2x2 patches of 14.
-    # Everything the policy knows comes from the prompt (task + discretized state) through
-    # the prefix LM; the byte vocabulary is exactly the byte tokenizer's 259 ids.
+    # One camera, the simulator's 64-pixel top view (client/sim/top_view.h), in 4x4 patches
+    # of 16: it shows where the effector is to below a pixel (1/32 of the square), finer
+    # than the prompt's state bins as a small LM reads them. The prompt still carries the
+    # task and the discretized state, as π0.5's does; the byte vocabulary is exactly the
+    # byte tokenizer's 259 ids.
     return ModelConfig(
         name="bifurcation",
         display_name="pi05-bifurcation",
-        vision=VisionConfig(width=32, depth=1, mlp_dim=64, num_heads=2, patch_size=14, image_size=28),
+        vision=VisionConfig(width=64, depth=2, mlp_dim=128, num_heads=2, patch_size=16, image_size=64),
         lm=GemmaConfig(width=128, depth=4, mlp_dim=256, num_heads=4, head_dim=32, vocab_size=259),
         expert=GemmaConfig(width=128, depth=4, mlp_dim=256, num_heads=4, head_dim=32),
         max_tokens=128,  # the longest task prompt with the widest state is 122 tokens

@@ -316,18 +316,37 @@ class ChunkSampler:
 
     def sample(self, batch: int, generator) -> Tuple[List[str], np.ndarray, np.ndarray]:
         """(prompts [B], normalized states [B, state_dim], normalized chunks [B, H, action_dim])."""
+        b = self.sample_batch(batch, generator)
+        return b.prompts, b.states, b.chunks
+
+    def sample_batch(self, batch: int, generator) -> "TrainBatch":
+        """One batch with what a camera needs besides: each sample's task and raw state
+        (the same draws as ``sample`` for the same generator state)."""
         import torch
 
         task_pick = torch.randint(len(self.task_ids), (batch,), generator=generator).tolist()
         unit = torch.rand(batch, generator=generator, dtype=torch.float64).tolist()
-        prompts: List[str] = []
-        states: List[np.ndarray] = []
-        chunks: List[np.ndarray] = []
+        out = TrainBatch([], [], [], [], [])
         for k, u in zip(task_pick, unit):
             task = self.task_ids[k]
             pairs = self.index[task]
             episode, t = (int(v) for v in pairs[min(int(u * pairs.shape[0]), pairs.shape[0] - 1)])
-            prompts.append(self.prompts[task])
-            states.append(self.normalized_states[episode][t])
-            chunks.append(self.chunk(episode, t))
-        return prompts, np.stack(states), np.stack(chunks)
+            out.prompts.append(self.prompts[task])
+            out.states.append(self.normalized_states[episode][t])
+            out.chunks.append(self.chunk(episode, t))
+            out.tasks.append(task)
+            out.raw_states.append(self.states[episode][t])
+        out.states, out.chunks, out.raw_states = np.stack(out.states), np.stack(out.chunks), np.stack(out.raw_states)
+        return out
+
+
+@dataclass
+class TrainBatch:
+    """A ChunkSampler batch: prompts [B], normalized states [B, S], normalized chunks
+    [B, H, action_dim], task indices [B] and raw (robot-unit) states [B, S]."""
+
+    prompts: List[str]
+    states: Any
+    chunks: Any
+    tasks: List[int]
+    raw_states: Any

@@ -4,7 +4,7 @@ Usage (from model_export/):
     /usr/bin/python3 -m seam_export.train --demos /tmp/seam_demos/demos.json \\
         --out bundles/bifurcation [--config bifurcation] [--seed 0] [--steps N] [--batch B]
         [--draws D] [--lr LR] [--prefix-steps N1] [--prefix-batch B1] [--prefix-lr LR1]
-        [--threads 1] [--log-every 25] [--holdout 0.05]
+        [--threads 1] [--log-every 25] [--holdout 0.05] [--camera top-view|none] [--sim-lib PATH]
 
 Contract
 - Two stages. Stage 1 (``prefix_steps`` > 0), prefix pre-training: π0.5 starts from a
@@ -24,8 +24,14 @@ Contract
   exports (eager), so gradients flow through the prefix LM and the expert. Each step runs
   the prefix once for ``batch`` observations and the expert on ``draws`` (t, ε) pairs per
   observation (the K/V cache is repeated), amortizing the prefix pass.
-- The camera is always masked (the evaluator sends no images), exactly as the server
-  builds a request without images: pixels −1, image_mask false. Prompts go through
+- The camera (``camera``): "top-view" (the default) renders each sample's task and raw
+  state with the simulator's own top-view camera (client/sim/top_view.h through
+  sim_lib.TopViewCamera, the bytes seam-eval sends) at the model's image size, scaled as
+  the server scales an image it need not resize; "none" masks it (pixels −1, image_mask
+  false), as the server does for a request without images. Why a camera: the prompt's
+  state bins are read by a randomly initialised LM only to a few bins (about 0.03 world
+  units), too coarse for the policy to see which side of an obstacle it has committed
+  to; the picture's Gaussian effector is readable below a pixel. Prompts go through
   prompt.PromptEncoder, the Python twin of the server's preprocessing.
 - Optimizer: AdamW (β = 0.9, 0.95; weight decay on matrices only), a fresh one per stage,
   linear warm-up then cosine decay to ``min_lr_ratio``·lr, gradient-norm clipping. A fixed number of steps, not
@@ -72,12 +78,13 @@ from torch import nn  # noqa: E402
 
 from .attention import MASK_VALUE  # noqa: E402
 from .config import CONFIGS, ModelConfig, count_params, get_config  # noqa: E402
-from .demos import ChunkSampler, DemoEpisode, DemoSet, load_demos, norm_stats  # noqa: E402
+from .demos import ChunkSampler, DemoEpisode, DemoSet, TrainBatch, load_demos, norm_stats  # noqa: E402
 from .expert import ExpertModule  # noqa: E402
 from .export import write_bundle  # noqa: E402
 from .pi05 import Pi05Policy, init_weights  # noqa: E402
 from .prefix import PrefixModule  # noqa: E402
 from .prompt import PromptEncoder, discretize_state, longest_prompt_tokens  # noqa: E402
+from .sim_lib import SimLibrary, TopViewCamera, default_lib_path  # noqa: E402
 
 LOG_NAME = "train_log.jsonl"
 CONFIG_NAME = "train_config.json"
@@ -107,6 +114,10 @@ class TrainArgs:
     prefix_batch: int = 64
     prefix_lr: float = 1e-3
     prefix_warmup: int = 20
+    readout_weight: float = 0.0
+    ema_decay: float = 0.0
+    camera: str = "top-view"
+    sim_lib: Optional[str] = None
 
 
 # glibc mallopt parameters (malloc.h).
@@ -181,21 +192,32 @@ class FlowMatchingTrainer:
         self.expert = ExpertModule(self.policy)
         self.encoder = PromptEncoder(cfg.max_tokens, cfg.state_input)
 
-    def observation(self, prompts: Sequence[str], normalized_states: np.ndarray):
-        """The prefix inputs the server would build for these (image-less) observations."""
+    def observation(self, prompts: Sequence[str], normalized_states: np.ndarray,
+                    images: Optional[np.ndarray] = None):
+        """The prefix inputs the server would build for these observations: ``images`` are
+        uint8 [B, S, S, 3] pictures for the first camera (at the model's size, so copied, not
+        resampled), or None for a masked camera."""
         b, cfg = len(prompts), self.cfg
         tokens = np.zeros((b, cfg.max_tokens), dtype=np.int64)
         mask = np.zeros((b, cfg.max_tokens), dtype=bool)
         for i, (prompt, state) in enumerate(zip(prompts, normalized_states)):
             tokens[i], mask[i], _ = self.encoder.encode(prompt, state)
         s = cfg.vision.image_size
-        images = torch.full((b, cfg.num_cameras, 3, s, s), -1.0)
+        pixels = torch.full((b, cfg.num_cameras, 3, s, s), -1.0)
         image_mask = torch.zeros(b, cfg.num_cameras, dtype=torch.bool)
-        return images, image_mask, torch.from_numpy(tokens), torch.from_numpy(mask)
+        if images is not None:
+            pixels[:, :1] = TopViewCamera.model_pixels(images)
+            image_mask[:, 0] = True
+        return pixels, image_mask, torch.from_numpy(tokens), torch.from_numpy(mask)
 
-    def loss(self, prompts: Sequence[str], normalized_states: np.ndarray, chunks: np.ndarray, draws: int,
-             generator: torch.Generator) -> torch.Tensor:
-        K, V, prefix_mask = self.prefix(*self.observation(prompts, normalized_states))
+    def prefix_cache(self, prompts: Sequence[str], normalized_states: np.ndarray,
+                     images: Optional[np.ndarray] = None):
+        """(K, V, prefix_mask) of the prefix for these observations, with gradients."""
+        return self.prefix(*self.observation(prompts, normalized_states, images))
+
+    def flow_loss(self, K: torch.Tensor, V: torch.Tensor, prefix_mask: torch.Tensor, chunks: np.ndarray, draws: int,
+                  generator: torch.Generator) -> torch.Tensor:
+        """The flow-matching loss of ``draws`` (t, ε) pairs per observation on a prefix cache."""
         if draws > 1:
             K = K.repeat_interleave(draws, dim=1)
             V = V.repeat_interleave(draws, dim=1)
@@ -209,6 +231,38 @@ class FlowMatchingTrainer:
         v = self.expert(x_t, t, K, V, prefix_mask)
         r = self.cfg.real_action_dim
         return (v[:, :, :r] - (eps - x0)[:, :, :r]).square().mean()
+
+    def loss(self, prompts: Sequence[str], normalized_states: np.ndarray, chunks: np.ndarray, draws: int,
+             generator: torch.Generator, images: Optional[np.ndarray] = None) -> torch.Tensor:
+        return self.flow_loss(*self.prefix_cache(prompts, normalized_states, images), chunks, draws, generator)
+
+
+class WeightAverage:
+    """An exponential moving average of the policy's parameters, exported instead of the last
+    iterate when enabled (as diffusion policies commonly do: it averages out the step-to-step
+    noise of the flow-matching gradients). The decay ramps up as min(decay, (1 + n) / (10 + n))
+    so the first updates do not freeze the random init into the average."""
+
+    def __init__(self, params: List[torch.nn.Parameter], decay: float):
+        self.params = params
+        self.decay = decay
+        self.updates = 0
+        self.shadow = [p.detach().clone() for p in params]
+
+    @torch.no_grad()
+    def update(self) -> None:
+        d = min(self.decay, (1.0 + self.updates) / (10.0 + self.updates))
+        self.updates += 1
+        for avg, p in zip(self.shadow, self.params):
+            avg.mul_(d).add_(p.detach(), alpha=1.0 - d)
+
+    @torch.no_grad()
+    def swap(self) -> None:
+        """Exchange the live parameters and the average (call twice to restore)."""
+        for avg, p in zip(self.shadow, self.params):
+            tmp = p.detach().clone()
+            p.copy_(avg)
+            avg.copy_(tmp)
 
 
 def _sha256(path: str) -> str:
@@ -279,7 +333,7 @@ class _StageLog:
         stage_start = window_start
         last_logged = 0
 
-        def record(step: int, loss: float, lr: float, grad_norm: float) -> None:
+        def record(step: int, loss: float, lr: float, grad_norm: float, **extra: float) -> None:
             nonlocal window_start, window_cpu, last_logged
             losses.append(loss)
             self.steps_done += 1
@@ -301,6 +355,7 @@ class _StageLog:
                 "loss": float(np.mean(losses[-n_window:])),
                 "lr": lr,
                 "grad_norm": grad_norm,
+                **extra,
                 "sec_per_step": sec_per_step,
                 # CPU seconds of this process per step: on a machine shared with other jobs the
                 # wall time stretches, this much less so.
@@ -315,6 +370,8 @@ class _StageLog:
             self.file.flush()
             held = entry.get("held_out_loss")
             held_text = f" held-out {held:.4f}" if held is not None else ""
+            for key, value in extra.items():
+                held_text += f" {key} {value:.4f}"
             if "held_out_rmse_bins" in entry:
                 held_text += " (rmse bins " + " ".join(f"{b:.1f}" for b in entry["held_out_rmse_bins"]) + ")"
             self.log(f"[train] {name} {done}/{steps} loss {entry['loss']:.4f}{held_text} lr {lr:.2e} "
@@ -343,6 +400,22 @@ def _step(optimizer: torch.optim.Optimizer, loss: torch.Tensor, params: List[tor
     grad_norm = float(torch.nn.utils.clip_grad_norm_(params, grad_clip))
     optimizer.step()
     return grad_norm
+
+
+CAMERAS = ("top-view", "none")
+
+
+def _camera(args: TrainArgs, cfg: ModelConfig) -> Optional[TopViewCamera]:
+    """The first camera's source: the simulator's top view, or None (masked)."""
+    if args.camera not in CAMERAS:
+        raise ValueError(f"camera must be one of {CAMERAS}, got {args.camera!r}")
+    if args.camera == "none":
+        return None
+    path = args.sim_lib or default_lib_path()
+    if not path or not os.path.isfile(path):
+        raise ValueError("camera top-view needs libseam_sim_c.so: pass --sim-lib or set SEAM_SIM_C_LIB "
+                         f"(looked for {path!r})")
+    return TopViewCamera(SimLibrary(path), cfg.vision.image_size)
 
 
 def train(args: TrainArgs, log: Optional[Callable[[str], None]] = None,
@@ -377,71 +450,113 @@ def train(args: TrainArgs, log: Optional[Callable[[str], None]] = None,
         log(f"[train] {key} stats fallback: {'; '.join(notes)}")
 
     trainer = FlowMatchingTrainer(cfg, args.seed)
+    camera = _camera(args, cfg)
+    if camera is not None:
+        log(f"[train] camera: the simulator's top view at {cfg.vision.image_size} px ({camera.sim.path})")
+
+    def views(batch: TrainBatch) -> Optional[np.ndarray]:
+        return camera.render(batch.tasks, batch.raw_states) if camera is not None else None
     counts = count_params(cfg)
     log(f"[train] {cfg.name}: prefix {counts['prefix']:,} + expert {counts['expert']:,} parameters; "
         f"threads {_thread_settings()}")
     seeds = [args.seed * 1_000_003 + k for k in range(1, 8)]
     batch_gen = torch.Generator().manual_seed(seeds[0])
     noise_gen = torch.Generator().manual_seed(seeds[1])
-    held_batch = held_sampler.sample(args.eval_batch, torch.Generator().manual_seed(seeds[2])) if held_sampler else None
+    held_batch = held_sampler.sample_batch(args.eval_batch, torch.Generator().manual_seed(seeds[2])) if held_sampler else None
+    held_images = views(held_batch) if held_batch is not None else None
 
     os.makedirs(args.out, exist_ok=True)
     progress = _StageLog(os.path.join(args.out, LOG_NAME), args.prefix_steps + args.steps, log)
     stage_seconds: Dict[str, float] = {}
-    held_readout: Optional[Callable[[], Dict[str, Any]]] = None
+    readout: Optional[PromptReadout] = None
     readout_after: Dict[str, Any] = {}
+    if args.prefix_steps > 0 or args.readout_weight > 0:
+        readout = PromptReadout(cfg, seeds[3])
+
+    def readout_error(K: torch.Tensor, V: torch.Tensor, mask: torch.Tensor, states: np.ndarray) -> torch.Tensor:
+        assert readout is not None
+        return readout(K, V, mask) - prompt_state_targets(states)
+
+    def held_readout() -> Dict[str, Any]:
+        if held_batch is None or readout is None:
+            return {}
+        with torch.no_grad():
+            err = readout_error(*trainer.prefix_cache(held_batch.prompts, held_batch.states, held_images),
+                                held_batch.states)
+        # Per state dim, in bins (1/128 of normalized units): how exactly the prefix reads.
+        return {"held_out_readout_loss": float(err.square().mean()),
+                "held_out_rmse_bins": (err.square().mean(dim=0).sqrt() * 128.0).tolist()}
+
     try:
         if args.prefix_steps > 0:
-            # Stage 1, prefix pre-training. π0.5's prefix is a pretrained VLM that can read its
-            # prompt; ours starts from random weights, and through the flow-matching loss alone
-            # it learns to read the digits of the state far too slowly for the CPU budget.
+            # Stage 1, prefix pre-training (see the contract).
+            assert readout is not None
             t0 = time.perf_counter()
-            readout = PromptReadout(cfg, seeds[3])
             params = list(trainer.prefix.parameters()) + list(readout.parameters())
             optimizer = _optimizer(params, args.prefix_lr, args.weight_decay)
 
-            def readout_loss(prompts, states) -> torch.Tensor:
-                K, V, mask = trainer.prefix(*trainer.observation(prompts, states))
-                return (readout(K, V, mask) - prompt_state_targets(states)).square().mean()
+            def held_prefix() -> Dict[str, Any]:
+                out = held_readout()
+                return {"held_out_loss": out.pop("held_out_readout_loss"), **out} if out else {}
 
-            def held_readout() -> Dict[str, Any]:
-                if held_batch is None:
-                    return {}
-                with torch.no_grad():
-                    prompts, states = held_batch[0], held_batch[1]
-                    K, V, mask = trainer.prefix(*trainer.observation(prompts, states))
-                    err = readout(K, V, mask) - prompt_state_targets(states)
-                # Per state dim, in bins (1/128 of normalized units): how exactly the prefix reads.
-                rmse_bins = (err.square().mean(dim=0).sqrt() * 128.0).tolist()
-                return {"held_out_loss": float(err.square().mean()), "held_out_rmse_bins": rmse_bins}
-
-            record = progress.stage("prefix", args.prefix_steps, args.log_every, args.eval_every, held_readout)
+            record = progress.stage("prefix", args.prefix_steps, args.log_every, args.eval_every, held_prefix)
             for step in range(args.prefix_steps):
                 lr = learning_rate(step, args.prefix_steps, args.prefix_warmup, args.prefix_lr, args.min_lr_ratio)
-                prompts, states, _ = sampler.sample(args.prefix_batch, batch_gen)
-                loss = readout_loss(prompts, states)
+                batch = sampler.sample_batch(args.prefix_batch, batch_gen)
+                cache = trainer.prefix_cache(batch.prompts, batch.states, views(batch))
+                loss = readout_error(*cache, batch.states).square().mean()
                 record(step, float(loss), lr, _step(optimizer, loss, params, lr, args.grad_clip))
             stage_seconds["prefix"] = time.perf_counter() - t0
 
-        # Stage 2, flow matching: the policy as the bundle will run it, prefix and expert.
+        # Stage 2, flow matching: the policy as the bundle will run it, prefix and expert;
+        # with readout_weight > 0 the readout's loss on the same prefix pass is added.
         t0 = time.perf_counter()
+        cotrain = args.readout_weight > 0
         params = list(trainer.policy.parameters())
+        if cotrain:
+            assert readout is not None
+            params += list(readout.parameters())
         optimizer = _optimizer(params, args.lr, args.weight_decay)
+        average = WeightAverage(list(trainer.policy.parameters()), args.ema_decay) if args.ema_decay > 0 else None
+
+        def held_flow_loss() -> float:
+            with torch.no_grad():  # the same t and ε every time, so the curve is comparable
+                gen = torch.Generator().manual_seed(seeds[4])
+                return float(trainer.loss(held_batch.prompts, held_batch.states, held_batch.chunks, draws=4,
+                                          generator=gen, images=held_images))
 
         def held_flow() -> Dict[str, Any]:
             if held_batch is None:
                 return {}
-            with torch.no_grad():  # the same t and ε every time, so the curve is comparable
-                gen = torch.Generator().manual_seed(seeds[4])
-                return {"held_out_loss": float(trainer.loss(*held_batch, draws=4, generator=gen))}
+            out: Dict[str, Any] = {"held_out_loss": held_flow_loss()}
+            if average is not None:
+                average.swap()
+                out["held_out_loss_ema"] = held_flow_loss()
+                average.swap()
+            if cotrain:
+                out.update(held_readout())
+            return out
 
         record = progress.stage("flow", args.steps, args.log_every, args.eval_every, held_flow)
         for step in range(args.steps):
             lr = learning_rate(step, args.steps, args.warmup, args.lr, args.min_lr_ratio)
-            loss = trainer.loss(*sampler.sample(args.batch, batch_gen), draws=args.draws, generator=noise_gen)
-            record(step, float(loss), lr, _step(optimizer, loss, params, lr, args.grad_clip))
+            batch = sampler.sample_batch(args.batch, batch_gen)
+            K, V, mask = trainer.prefix_cache(batch.prompts, batch.states, views(batch))
+            loss = trainer.flow_loss(K, V, mask, batch.chunks, args.draws, noise_gen)
+            extra: Dict[str, float] = {}
+            total = loss
+            if cotrain:
+                readout_loss = readout_error(K, V, mask, batch.states).square().mean()
+                total = loss + args.readout_weight * readout_loss
+                extra["readout_loss"] = float(readout_loss)
+            grad_norm = _step(optimizer, total, params, lr, args.grad_clip)
+            if average is not None:
+                average.update()
+            record(step, float(loss), lr, grad_norm, **extra)
         stage_seconds["flow"] = time.perf_counter() - t0
-        if held_readout is not None:
+        if average is not None:
+            average.swap()  # the policy now holds the averaged weights, which are exported
+        if args.prefix_steps > 0 and not cotrain:
             # The frozen stage-1 probe on the final prefix: how much flow matching moved the
             # features the probe reads (a diagnostic only).
             readout_after = held_readout()
@@ -482,12 +597,17 @@ def train(args: TrainArgs, log: Optional[Callable[[str], None]] = None,
             "prefix_pretraining": (
                 f"{args.prefix_steps} steps: per-layer query readout of the prefix K/V regresses the prompt's "
                 "state bins (centres, in [-1, 1]); the readout is discarded" if args.prefix_steps else None),
+            "prefix_readout_cotraining": (
+                f"flow loss + {args.readout_weight} x the readout's MSE on the same prefix pass; the readout is "
+                "discarded" if args.readout_weight > 0 else None),
         },
         "threads": _thread_settings(),
         "malloc_keeps_freed_memory": malloc_tuned,
         "versions": {"torch": torch.__version__, "numpy": np.__version__, "python": platform.python_version()},
         "final_loss": flow_records[-1]["loss"],
         "final_held_out_loss": flow_records[-1].get("held_out_loss"),
+        "final_held_out_loss_ema": flow_records[-1].get("held_out_loss_ema"),
+        "exported_weights": "ema" if args.ema_decay > 0 else "last",
         "prefix_probe_after_flow": readout_after,
         "stage_seconds": stage_seconds,
         "train_seconds": train_seconds,
@@ -509,10 +629,15 @@ def _parse(argv: Optional[Sequence[str]]) -> TrainArgs:
     parser.add_argument("--demos", required=True, help="seam-demos/1 JSON file")
     parser.add_argument("--out", required=True, help="bundle directory (created if missing)")
     parser.add_argument("--config", default=defaults.config, choices=sorted(CONFIGS))
+    parser.add_argument("--camera", default=defaults.camera, choices=CAMERAS,
+                        help="the first camera: the simulator's top view (default), or masked")
+    parser.add_argument("--sim-lib", default=None, help="libseam_sim_c.so for the top view (default: "
+                        "$SEAM_SIM_C_LIB, then $SEAM_BUILD_DIR/client/sim/libseam_sim_c.so)")
     for name in ("seed", "steps", "batch", "draws", "warmup", "threads", "log_every", "eval_every", "eval_batch",
                  "prefix_steps", "prefix_batch", "prefix_warmup"):
         parser.add_argument("--" + name.replace("_", "-"), type=int, default=getattr(defaults, name))
-    for name in ("lr", "min_lr_ratio", "weight_decay", "grad_clip", "holdout", "prefix_lr"):
+    for name in ("lr", "min_lr_ratio", "weight_decay", "grad_clip", "holdout", "prefix_lr", "readout_weight",
+                 "ema_decay"):
         parser.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(defaults, name))
     return TrainArgs(**vars(parser.parse_args(argv)))
 

@@ -10,10 +10,12 @@ import pytest
 import torch
 
 import synthetic_demos
+from seam_export.closed_loop import BundlePolicy
 from seam_export.config import CONFIGS, count_params
 from seam_export.demos import ChunkSampler, load_demos, norm_stats
 from seam_export.export import write_bundle
 from seam_export.manifest import load_manifest, validate_manifest
+from seam_export.sim_lib import SimLibrary, TopViewCamera, default_lib_path
 from seam_export.train import (
     CONFIG_NAME,
     LOG_NAME,
@@ -41,8 +43,9 @@ def demo_file(tmp_path_factory):
 
 
 def _args(demo_file, out, **kw):
+    # The masked camera unless a test asks for the top view (which needs libseam_sim_c.so).
     base = dict(demos=demo_file, out=str(out), steps=3, batch=4, draws=2, warmup=1, log_every=1, eval_every=2,
-                eval_batch=4, holdout=0.25, prefix_steps=2, prefix_batch=4, prefix_warmup=1)
+                eval_batch=4, holdout=0.25, prefix_steps=2, prefix_batch=4, prefix_warmup=1, camera="none")
     base.update(kw)
     return TrainArgs(**base)
 
@@ -128,9 +131,49 @@ def test_prompt_readout_reads_only_valid_prefix_tokens():
 def test_observation_masks_the_camera(demo_file):
     trainer = FlowMatchingTrainer(CFG, seed=0)
     images, image_mask, tokens, token_mask = trainer.observation(["go"], np.zeros((1, 4), np.float32))
-    assert images.shape == (1, 1, 3, 28, 28) and bool((images == -1).all())
+    s = CFG.vision.image_size
+    assert images.shape == (1, 1, 3, s, s) and bool((images == -1).all())
     assert not image_mask.any()
     assert tokens.shape == (1, CFG.max_tokens) and int(token_mask.sum()) == len("Task: go, State: 128 128 128 128;\nAction: ") + 1
+
+
+def _sim_lib():
+    path = default_lib_path()
+    assert path and os.path.isfile(path), "build libseam_sim_c.so first (scripts/build.sh), or set SEAM_SIM_C_LIB"
+    return path
+
+
+def test_top_view_images_reach_the_prefix_as_the_server_scales_them():
+    camera = TopViewCamera(SimLibrary(_sim_lib()), CFG.vision.image_size)
+    raw = np.array([[0.0, -0.9, 0.0, 0.0], [0.3, 0.2, 1.0, 1.0]], np.float32)
+    rgb = camera.render([0, 4], raw)
+    s = CFG.vision.image_size
+    assert rgb.shape == (2, s, s, 3) and rgb.dtype == np.uint8 and rgb[..., 0].max() > 150
+    trainer = FlowMatchingTrainer(CFG, seed=0)
+    states = np.zeros((2, 4), np.float32)
+    pixels, image_mask, _, _ = trainer.observation(["go", "go"], states, rgb)
+    assert bool(image_mask.all())
+    # Channel-first, x / 255 * 2 - 1 in float32: what ResizeWithPad copies for an image at size.
+    expected = torch.from_numpy(rgb[1, :, :, 2].astype(np.float32)) / 255.0 * 2.0 - 1.0
+    assert torch.equal(pixels[1, 0, 2], expected)
+    with torch.no_grad():
+        K_img, _, mask_img = trainer.prefix_cache(["go", "go"], states, rgb)
+        K_none, _, mask_none = trainer.prefix_cache(["go", "go"], states)
+    assert bool(mask_img[:, : CFG.tokens_per_image].all()) and not mask_none[:, : CFG.tokens_per_image].any()
+    # The picture changes what the action tokens attend to, and differs between the two views.
+    assert not torch.allclose(K_img, K_none)
+    assert not torch.allclose(K_img[:, 0], K_img[:, 1])
+
+
+def test_training_with_the_top_view_records_it_for_the_evaluators(demo_file, tmp_path):
+    summary = train(_args(demo_file, tmp_path, camera="top-view", sim_lib=_sim_lib(), steps=2, prefix_steps=0),
+                    log=_quiet)
+    assert summary["args"]["camera"] == "top-view"
+    with open(os.path.join(tmp_path, CONFIG_NAME)) as f:
+        assert json.load(f)["args"]["camera"] == "top-view"
+    assert BundlePolicy(str(tmp_path)).top_view
+    with pytest.raises(ValueError, match="camera must be one of"):
+        train(_args(demo_file, tmp_path / "bad", camera="wrist"), log=_quiet)
 
 
 def test_holdout_split_takes_the_last_episodes_per_task(demo_file):
@@ -167,6 +210,41 @@ def test_three_step_run_writes_bundle_log_and_config(trained, demo_file):
     assert config["bundle_files"] == manifest["files"]
     assert config["demos"]["train_episodes"] == 9 and config["demos"]["held_out_episodes"] == 3
     assert config == json.loads(json.dumps(summary))
+
+
+def test_cotraining_logs_the_readout(demo_file, tmp_path):
+    summary = train(_args(demo_file, tmp_path, prefix_steps=0, readout_weight=0.5, steps=2, eval_every=2), log=_quiet)
+    with open(os.path.join(str(tmp_path), LOG_NAME)) as f:
+        records = [json.loads(line) for line in f]
+    assert [r["stage"] for r in records] == ["flow", "flow"]
+    assert all(r["readout_loss"] > 0 for r in records)
+    assert len(records[-1]["held_out_rmse_bins"]) == CFG.state_dim
+    assert "0.5" in summary["objective"]["prefix_readout_cotraining"]
+    assert summary["objective"]["prefix_pretraining"] is None
+    validate_manifest(load_manifest(str(tmp_path)), str(tmp_path))
+
+
+def test_weight_average_ramps_and_swaps():
+    from seam_export.train import WeightAverage
+
+    p = torch.nn.Parameter(torch.zeros(3))
+    avg = WeightAverage([p], decay=0.99)
+    with torch.no_grad():
+        p.fill_(10.0)
+    avg.update()  # first decay is 1/10: the average moves 90% of the way
+    assert torch.allclose(avg.shadow[0], torch.full((3,), 9.0))
+    avg.swap()
+    assert torch.allclose(p.detach(), torch.full((3,), 9.0)) and torch.allclose(avg.shadow[0], torch.full((3,), 10.0))
+    avg.swap()
+    assert torch.allclose(p.detach(), torch.full((3,), 10.0))
+
+
+def test_ema_weights_are_exported(trained, demo_file, tmp_path):
+    out, _ = trained
+    summary = train(_args(demo_file, tmp_path, ema_decay=0.9), log=_quiet)
+    assert summary["exported_weights"] == "ema" and summary["final_held_out_loss_ema"] is not None
+    last, averaged = _expert_state(out), _expert_state(str(tmp_path))
+    assert not all(torch.equal(last[k], averaged[k]) for k in last)
 
 
 def test_training_changes_the_weights_deterministically(trained, demo_file, tmp_path):
