@@ -156,9 +156,13 @@ Status PolicyService::ResolvePrior(InferTask& task) {
     return Status::Ok();
   }
   const int executed = r.session->executed_actions;
-  if (executed >= 1 && !last->robot_actions.empty()) {
-    const auto row = last->robot_actions.begin() + static_cast<ptrdiff_t>(executed - 1) * last->dims;
+  // While this chunk was computed the robot went on with the previous one for d more rows,
+  // then starts this one at row d: the join is after previous row executed + d − 1.
+  const int last_row = std::min(executed + r.inference_delay, last->horizon) - 1;
+  if (last_row >= 0 && !last->robot_actions.empty()) {
+    const auto row = last->robot_actions.begin() + static_cast<ptrdiff_t>(last_row) * last->dims;
     task.last_executed.assign(row, row + last->dims);
+    task.join_row = r.inference_delay;
   }
   if (executed >= last->horizon) {
     task.prior_skip_reason = "the previous chunk was fully executed: no tail to join";
@@ -255,11 +259,12 @@ void PolicyService::Process(InferTask& task) {
   g->set_num_candidates(r.guidance.num_candidates);
   g->set_chosen_candidate(r.guidance.chosen_candidate);
   if (task.lease) {
-    if (metrics_ && !task.last_executed.empty()) {
-      // The robot switches from the previous chunk's last executed action to this chunk's
-      // first two: the paper's boundary jerk and discontinuity, live, per method.
+    if (metrics_ && !task.last_executed.empty() && task.join_row + 1 < m.horizon) {
+      // The robot switches from the previous chunk's last executed action to the first two
+      // it executes of this one: the paper's boundary jerk and discontinuity, live, per method.
       (void)metrics_->RecordJoin(GuidanceKindName(r.guidance.applied), task.last_executed.data(),
-                                 r.actions.data(), m.real_action_dim);
+                                 r.actions.data() + static_cast<ptrdiff_t>(task.join_row) * m.real_action_dim,
+                                 m.real_action_dim);
     }
     task.lease->Commit(SessionChunk{chunk_id, m.horizon, m.real_action_dim, std::move(r.normalized), r.actions});
   }

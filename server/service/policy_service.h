@@ -88,7 +88,10 @@ class PolicyService final : public seam::v1::PolicyService::CallbackService {
     std::optional<SessionLease> lease;
     std::optional<TailPrior> prior;
     std::string prior_skip_reason;
-    std::vector<float> last_executed;  // robot units: the session's last executed action, for join telemetry
+    // Join telemetry: the previous chunk's last action the robot executed (robot units) and
+    // the row of this chunk it executes first (d: the rows it skips for inference delay).
+    std::vector<float> last_executed;
+    int join_row = 0;
     Clock::time_point arrival;
   };
 

@@ -597,6 +597,52 @@ TEST_F(ComparisonMethodsTest, SessionDelayMustFitTheUnexecutedRows) {
   EXPECT_EQ(r2.guidance().inference_delay(), 5);
 }
 
+// The value of the sample `name{...method="<method>"...}` on the metrics page, or NaN.
+double MetricValue(int metrics_port, const std::string& name, const std::string& method) {
+  httplib::Client http("127.0.0.1", metrics_port);
+  auto page = http.Get("/metrics");
+  if (!page || page->status != 200) return std::nan("");
+  std::istringstream lines(page->body);
+  std::string line;
+  while (std::getline(lines, line)) {
+    if (line.rfind(name + "{", 0) == 0 && line.find("method=\"" + method + "\"") != std::string::npos) {
+      return std::stod(line.substr(line.rfind(' ') + 1));
+    }
+  }
+  return std::nan("");
+}
+
+TEST_F(ComparisonMethodsTest, JoinTelemetryWithDelayJoinsWhereTheRobotSwitches) {
+  grpc::ClientContext start_context;
+  seam::v1::StartSessionResponse started;
+  ASSERT_TRUE(stub_->StartSession(&start_context, seam::v1::StartSessionRequest(), &started).ok());
+  InferRequest first = BaseRequest(1);
+  first.mutable_session()->set_session_id(started.session_id());
+  const InferResponse r1 = Run(first);
+  // Observed after 10 executed actions; 4 more ran while the chunk was computed, so the robot
+  // goes from row 13 of r1 to rows 4 and 5 of r2.
+  constexpr int kExecuted = 10, kDelay = 4;
+  InferRequest second = BaseRequest(2);
+  second.mutable_session()->set_session_id(started.session_id());
+  second.mutable_session()->set_chunk_id(r1.chunk_id());
+  second.mutable_session()->set_executed_actions(kExecuted);
+  second.set_inference_delay(kDelay);
+  const InferResponse r2 = Run(second);
+  ASSERT_EQ(r2.guidance().applied(), seam::v1::GUIDANCE_METHOD_SEAM);
+  const std::vector<float> a1 = Actions(r1), a2 = Actions(r2);
+  const auto at = [](const std::vector<float>& a, int row, int d) { return static_cast<double>(a[static_cast<size_t>(row * kRealDims + d)]); };
+  double jerk = 0.0, step = 0.0;
+  for (int d = 0; d < kRealDims; ++d) {
+    const double prev = at(a1, kExecuted + kDelay - 1, d), t0 = at(a2, kDelay, d), t1 = at(a2, kDelay + 1, d);
+    jerk += (t1 - 2.0 * t0 + prev) * (t1 - 2.0 * t0 + prev);
+    step += (t0 - prev) * (t0 - prev);
+  }
+  EXPECT_NEAR(MetricValue(server_->metrics_port(), "seam_join_discontinuity_mean", "seam"), std::sqrt(step),
+              1e-5 * (1.0 + std::sqrt(step)));
+  EXPECT_NEAR(MetricValue(server_->metrics_port(), "seam_join_boundary_jerk_mean", "seam"), std::sqrt(jerk),
+              1e-5 * (1.0 + std::sqrt(jerk)));
+}
+
 TEST_F(ServiceTest, ExpiredDeadlineIsNeverAnsweredLate) {
   InferRequest slow = BaseRequest(1);
   slow.set_num_steps(128);
