@@ -430,6 +430,21 @@ class ComparisonMethodsTest : public ServiceTest {
     EXPECT_TRUE(Ok(Call(r, &out)));
     return out;
   }
+  // Starts a session, runs its first chunk (seed 1) into *first, and returns the second
+  // request (seed 2) naming that chunk after `executed` actions.
+  InferRequest SecondInSession(int executed, InferResponse* first) {
+    grpc::ClientContext start_context;
+    seam::v1::StartSessionResponse started;
+    EXPECT_TRUE(stub_->StartSession(&start_context, seam::v1::StartSessionRequest(), &started).ok());
+    InferRequest request = BaseRequest(1);
+    request.mutable_session()->set_session_id(started.session_id());
+    *first = Run(request);
+    InferRequest second = BaseRequest(2);
+    second.mutable_session()->set_session_id(started.session_id());
+    second.mutable_session()->set_chunk_id(first->chunk_id());
+    second.mutable_session()->set_executed_actions(executed);
+    return second;
+  }
   // Σ |a − tail| over rows [first, end), real dims, robot units.
   double Gap(const InferResponse& r, int first, int end) const {
     const auto a = Actions(r);
@@ -575,17 +590,9 @@ TEST_F(ComparisonMethodsTest, WithoutATailEveryMethodIsSkippedAndSaysWhy) {
 }
 
 TEST_F(ComparisonMethodsTest, SessionDelayMustFitTheUnexecutedRows) {
-  grpc::ClientContext start_context;
-  seam::v1::StartSessionResponse started;
-  ASSERT_TRUE(stub_->StartSession(&start_context, seam::v1::StartSessionRequest(), &started).ok());
-  InferRequest first = BaseRequest(1);
-  first.mutable_session()->set_session_id(started.session_id());
-  const InferResponse r1 = Run(first);
-  InferRequest second = BaseRequest(2);
+  InferResponse r1;
+  InferRequest second = SecondInSession(45, &r1);
   second.mutable_guidance()->set_method(seam::v1::GUIDANCE_METHOD_RTC);
-  second.mutable_session()->set_session_id(started.session_id());
-  second.mutable_session()->set_chunk_id(r1.chunk_id());
-  second.mutable_session()->set_executed_actions(45);
   second.set_inference_delay(6);
   InferResponse refused;
   grpc::Status s = Call(second, &refused);
@@ -613,19 +620,11 @@ double MetricValue(int metrics_port, const std::string& name, const std::string&
 }
 
 TEST_F(ComparisonMethodsTest, JoinTelemetryWithDelayJoinsWhereTheRobotSwitches) {
-  grpc::ClientContext start_context;
-  seam::v1::StartSessionResponse started;
-  ASSERT_TRUE(stub_->StartSession(&start_context, seam::v1::StartSessionRequest(), &started).ok());
-  InferRequest first = BaseRequest(1);
-  first.mutable_session()->set_session_id(started.session_id());
-  const InferResponse r1 = Run(first);
   // Observed after 10 executed actions; 4 more ran while the chunk was computed, so the robot
   // goes from row 13 of r1 to rows 4 and 5 of r2.
   constexpr int kExecuted = 10, kDelay = 4;
-  InferRequest second = BaseRequest(2);
-  second.mutable_session()->set_session_id(started.session_id());
-  second.mutable_session()->set_chunk_id(r1.chunk_id());
-  second.mutable_session()->set_executed_actions(kExecuted);
+  InferResponse r1;
+  InferRequest second = SecondInSession(kExecuted, &r1);
   second.set_inference_delay(kDelay);
   const InferResponse r2 = Run(second);
   ASSERT_EQ(r2.guidance().applied(), seam::v1::GUIDANCE_METHOD_SEAM);
