@@ -12,20 +12,11 @@ Result<std::unique_ptr<BidSelector>> BidSelector::Create(const BidOptions& optio
     return InvalidArgumentError("guidance.num_candidates must be in [1, " + std::to_string(kMaxCandidates) +
                                 "], got " + std::to_string(options.num_candidates));
   }
-  SEAM_RETURN_IF_ERROR(CheckTail(geometry, tail, tail_rows));
-  SEAM_RETURN_IF_ERROR(CheckInferenceDelay(options.inference_delay, tail_rows));
-  SEAM_ASSIGN_OR_RETURN(std::vector<int> dims, SortedGuidedDims(options.dims, geometry.real_action_dim));
-  SEAM_ASSIGN_OR_RETURN(std::vector<float> weights,
-                        PrefixWeights(geometry.horizon, options.inference_delay, tail_rows, options.schedule));
+  SEAM_ASSIGN_OR_RETURN(PrefixTarget prefix, MakePrefixTarget(geometry, tail, tail_rows, options.dims,
+                                                              options.inference_delay, options.schedule));
   std::unique_ptr<BidSelector> bid(new BidSelector());
   bid->num_candidates_ = options.num_candidates;
-  bid->schedule_ = options.schedule;
-  bid->inference_delay_ = options.inference_delay;
-  bid->guided_end_ = tail_rows;
-  bid->weights_ = std::move(weights);
-  bid->target_ = ShiftedTarget(tail, tail_rows, geometry.real_action_dim, geometry.horizon);
-  bid->dims_ = std::move(dims);
-  bid->geometry_ = geometry;
+  bid->prefix_ = std::move(prefix);
   return bid;
 }
 
@@ -39,15 +30,15 @@ uint64_t BidSelector::CandidateSeed(uint64_t seed, int candidate) {
 }
 
 double BidSelector::BackwardCoherence(const float* chunk, int action_dim) const {
-  const int real_dims = geometry_.real_action_dim;
+  const int real_dims = prefix_.geometry.real_action_dim;
   double score = 0.0;
-  for (int h = 0; h < guided_end_; ++h) {
-    const double w = weights_[static_cast<size_t>(h)];
+  for (int h = 0; h < prefix_.guided_end; ++h) {
+    const double w = prefix_.weights[static_cast<size_t>(h)];
     if (w == 0.0) continue;
     const float* a = chunk + static_cast<ptrdiff_t>(h) * action_dim;
-    const float* y = target_.data() + static_cast<ptrdiff_t>(h) * real_dims;
+    const float* y = prefix_.target.data() + static_cast<ptrdiff_t>(h) * real_dims;
     double squared = 0.0;
-    for (const int d : dims_) {
+    for (const int d : prefix_.dims) {
       const double diff = static_cast<double>(a[d]) - static_cast<double>(y[d]);
       squared += diff * diff;
     }
@@ -59,7 +50,7 @@ double BidSelector::BackwardCoherence(const float* chunk, int action_dim) const 
 BidChoice BidSelector::Choose(const float* candidates, int count, int action_dim) const {
   BidChoice choice;
   choice.scores.resize(static_cast<size_t>(count));
-  const ptrdiff_t stride = static_cast<ptrdiff_t>(geometry_.horizon) * action_dim;
+  const ptrdiff_t stride = static_cast<ptrdiff_t>(prefix_.geometry.horizon) * action_dim;
   for (int j = 0; j < count; ++j) {
     choice.scores[static_cast<size_t>(j)] = BackwardCoherence(candidates + j * stride, action_dim);
     if (choice.scores[static_cast<size_t>(j)] < choice.scores[static_cast<size_t>(choice.index)]) choice.index = j;

@@ -58,22 +58,16 @@ class BidSelector {
   BidChoice Choose(const float* candidates, int count, int action_dim) const;
 
   int num_candidates() const { return num_candidates_; }
-  PrefixSchedule schedule() const { return schedule_; }
-  int inference_delay() const { return inference_delay_; }
-  const std::vector<float>& weights() const { return weights_; }
-  const std::vector<int>& dims() const { return dims_; }
+  PrefixSchedule schedule() const { return prefix_.schedule; }
+  int inference_delay() const { return prefix_.inference_delay; }
+  const std::vector<float>& weights() const { return prefix_.weights; }
+  const std::vector<int>& dims() const { return prefix_.dims; }
 
  private:
   BidSelector() = default;
 
   int num_candidates_ = 0;
-  PrefixSchedule schedule_ = PrefixSchedule::kExp;
-  int inference_delay_ = 0;
-  int guided_end_ = 0;
-  std::vector<float> weights_;
-  std::vector<float> target_;
-  std::vector<int> dims_;
-  ChunkGeometry geometry_;
+  PrefixTarget prefix_;
 };
 
 }  // namespace seam

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <string>
+#include <utility>
 
 namespace seam {
 
@@ -65,6 +66,22 @@ std::vector<float> ShiftedTarget(const std::vector<float>& tail, int tail_rows, 
   const size_t rows = static_cast<size_t>(std::min(tail_rows, horizon));
   std::copy_n(tail.begin(), rows * static_cast<size_t>(real_dims), target.begin());
   return target;
+}
+
+Result<PrefixTarget> MakePrefixTarget(const ChunkGeometry& geometry, const std::vector<float>& tail,
+                                      int tail_rows, std::vector<int> dims, int inference_delay,
+                                      PrefixSchedule schedule) {
+  SEAM_RETURN_IF_ERROR(CheckTail(geometry, tail, tail_rows));
+  SEAM_RETURN_IF_ERROR(CheckInferenceDelay(inference_delay, tail_rows));
+  PrefixTarget out;
+  SEAM_ASSIGN_OR_RETURN(out.dims, SortedGuidedDims(std::move(dims), geometry.real_action_dim));
+  SEAM_ASSIGN_OR_RETURN(out.weights, PrefixWeights(geometry.horizon, inference_delay, tail_rows, schedule));
+  out.geometry = geometry;
+  out.schedule = schedule;
+  out.inference_delay = inference_delay;
+  out.guided_end = tail_rows;
+  out.target = ShiftedTarget(tail, tail_rows, geometry.real_action_dim, geometry.horizon);
+  return out;
 }
 
 }  // namespace seam

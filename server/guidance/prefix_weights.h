@@ -18,6 +18,9 @@
 // - ShiftedTarget: Y = the tail (already in the new chunk's frame: its row 0 is the new
 //   chunk's row 0) zero-padded to H rows, [H, real_action_dim] row-major, normalized
 //   units.
+// - MakePrefixTarget: what RTC and BID both compare a chunk with, built once per request:
+//   the tail, d and dims checked (guidance_inputs.h), then W, Y and the sorted dims. The
+//   geometry must already have passed CheckGeometry.
 // Thread-safety: pure functions.
 #pragma once
 
@@ -25,6 +28,7 @@
 #include <vector>
 
 #include "server/common/status.h"
+#include "server/guidance/guidance_inputs.h"
 
 namespace seam {
 
@@ -43,5 +47,19 @@ double RtcGuidanceWeight(double t, double beta);
 // `tail` is [tail_rows, real_dims] row-major; tail_rows ≤ horizon.
 std::vector<float> ShiftedTarget(const std::vector<float>& tail, int tail_rows, int real_dims,
                                  int horizon);
+
+struct PrefixTarget {
+  ChunkGeometry geometry;
+  PrefixSchedule schedule = PrefixSchedule::kExp;
+  int inference_delay = 0;    // d
+  int guided_end = 0;         // L, the tail's rows
+  std::vector<float> weights; // W [H]
+  std::vector<float> target;  // Y [H, real_action_dim]
+  std::vector<int> dims;      // sorted, unique
+};
+
+Result<PrefixTarget> MakePrefixTarget(const ChunkGeometry& geometry, const std::vector<float>& tail,
+                                      int tail_rows, std::vector<int> dims, int inference_delay,
+                                      PrefixSchedule schedule);
 
 }  // namespace seam

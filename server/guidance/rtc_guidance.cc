@@ -13,37 +13,28 @@ Result<std::unique_ptr<RtcGuidance>> RtcGuidance::Create(const RtcOptions& optio
   if (!std::isfinite(options.beta) || options.beta <= 0.0) {
     return InvalidArgumentError("guidance.beta must be a finite number > 0, got " + std::to_string(options.beta));
   }
-  SEAM_RETURN_IF_ERROR(CheckTail(geometry, tail, tail_rows));
-  SEAM_RETURN_IF_ERROR(CheckInferenceDelay(options.inference_delay, tail_rows));
-  SEAM_ASSIGN_OR_RETURN(std::vector<int> dims, SortedGuidedDims(options.dims, geometry.real_action_dim));
-  SEAM_ASSIGN_OR_RETURN(std::vector<float> weights,
-                        PrefixWeights(geometry.horizon, options.inference_delay, tail_rows, options.schedule));
+  SEAM_ASSIGN_OR_RETURN(PrefixTarget prefix, MakePrefixTarget(geometry, tail, tail_rows, options.dims,
+                                                              options.inference_delay, options.schedule));
   std::unique_ptr<RtcGuidance> rtc(new RtcGuidance());
   rtc->beta_ = options.beta;
-  rtc->schedule_ = options.schedule;
-  rtc->inference_delay_ = options.inference_delay;
   rtc->use_jacobian_ = options.use_jacobian;
-  rtc->guided_end_ = tail_rows;
-  rtc->weights_ = std::move(weights);
-  rtc->target_ = ShiftedTarget(tail, tail_rows, geometry.real_action_dim, geometry.horizon);
-  rtc->dims_ = std::move(dims);
-  rtc->geometry_ = geometry;
+  rtc->prefix_ = std::move(prefix);
   return rtc;
 }
 
 void RtcGuidance::VelocityResidual(const StepContext& ctx, const RowStep& row, float* residual) const {
   const int action_dim = row.action_dim;
-  const int real_dims = geometry_.real_action_dim;
+  const int real_dims = prefix_.geometry.real_action_dim;
   std::fill_n(residual, static_cast<size_t>(row.horizon) * static_cast<size_t>(action_dim), 0.0f);
   const float t = static_cast<float>(ctx.t_now);
-  for (int h = 0; h < guided_end_; ++h) {
-    const float w = weights_[static_cast<size_t>(h)];
+  for (int h = 0; h < prefix_.guided_end; ++h) {
+    const float w = prefix_.weights[static_cast<size_t>(h)];
     const ptrdiff_t offset = static_cast<ptrdiff_t>(h) * action_dim;
     const float* x = row.x_now + offset;
     const float* v = row.velocity + offset;
-    const float* y = target_.data() + static_cast<ptrdiff_t>(h) * real_dims;
+    const float* y = prefix_.target.data() + static_cast<ptrdiff_t>(h) * real_dims;
     float* r = residual + offset;
-    for (const int d : dims_) r[d] = w * (y[d] - (x[d] - t * v[d]));
+    for (const int d : prefix_.dims) r[d] = w * (y[d] - (x[d] - t * v[d]));
   }
 }
 
@@ -54,9 +45,9 @@ void RtcGuidance::CorrectStep(const StepContext& ctx, const RowStep& row, const 
   if (vjp == nullptr) {
     // g = r is zero outside the guided block: touch only that block, so every other entry
     // keeps its Euler value bit-for-bit.
-    for (int h = 0; h < guided_end_; ++h) {
+    for (int h = 0; h < prefix_.guided_end; ++h) {
       const ptrdiff_t offset = static_cast<ptrdiff_t>(h) * row.action_dim;
-      for (const int d : dims_) candidate[offset + d] += step * residual[offset + d];
+      for (const int d : prefix_.dims) candidate[offset + d] += step * residual[offset + d];
     }
     return;
   }

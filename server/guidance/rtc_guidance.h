@@ -57,26 +57,20 @@ class RtcGuidance final : public Guidance {
                    const float* vjp) const override;
 
   double beta() const { return beta_; }
-  PrefixSchedule schedule() const { return schedule_; }
-  int inference_delay() const { return inference_delay_; }
+  PrefixSchedule schedule() const { return prefix_.schedule; }
+  int inference_delay() const { return prefix_.inference_delay; }
   bool use_jacobian() const { return use_jacobian_; }
-  int guided_end() const { return guided_end_; }         // L
-  const std::vector<float>& weights() const { return weights_; }  // W [H]
-  const std::vector<float>& target() const { return target_; }    // Y [H, real_dims]
-  const std::vector<int>& dims() const { return dims_; }
+  int guided_end() const { return prefix_.guided_end; }                  // L
+  const std::vector<float>& weights() const { return prefix_.weights; }  // W [H]
+  const std::vector<float>& target() const { return prefix_.target; }    // Y [H, real_dims]
+  const std::vector<int>& dims() const { return prefix_.dims; }
 
  private:
   RtcGuidance() = default;
 
   double beta_ = 0;
-  PrefixSchedule schedule_ = PrefixSchedule::kExp;
-  int inference_delay_ = 0;
   bool use_jacobian_ = true;
-  int guided_end_ = 0;
-  std::vector<float> weights_;
-  std::vector<float> target_;
-  std::vector<int> dims_;  // sorted, unique
-  ChunkGeometry geometry_;
+  PrefixTarget prefix_;
 };
 
 }  // namespace seam
