@@ -79,6 +79,12 @@ Result<std::unique_ptr<ServerMetrics>> ServerMetrics::Create(ServerMetricsOption
                         r.AddHistogram("seam_request_seconds", "Whole request time on the server.",
                                        by_method, buckets));
 
+  HistogramFamily* batch_family = nullptr;
+  SEAM_ASSIGN_OR_RETURN(batch_family,
+                        r.AddHistogram("seam_batch_size", "Requests computed together in one batch.", {},
+                                       {1, 2, 4, 8, 16, 32, 64, 128, 256}));
+  m->batch_size_ = &batch_family->WithLabels({});
+
   GaugeFamily* family = nullptr;
   SEAM_ASSIGN_OR_RETURN(family, r.AddGauge("seam_active_sessions", "Open robot sessions."));
   m->active_sessions_ = &family->WithLabels({});
@@ -160,6 +166,10 @@ void ServerMetrics::SetActiveSessions(int sessions) {
 }
 
 void ServerMetrics::SetQueueDepth(int depth) { queue_depth_->Set(static_cast<double>(depth)); }
+
+void ServerMetrics::RecordBatch(int rows) {
+  if (rows > 0) batch_size_->Observe(static_cast<double>(rows));
+}
 
 ServerMetrics::InflightRequest::InflightRequest(Gauge* gauge) : gauge_(gauge) {
   if (gauge_ != nullptr) gauge_->Increment();

@@ -10,6 +10,8 @@
 //                                           is the ratio of its means across methods)
 //     seam_request_seconds{method}          histogram, whole request, server side
 //     seam_active_sessions                  gauge
+//     seam_batch_size                       histogram, requests per computed batch
+//                                           (buckets 1, 2, 4, ..., 256)
 //     seam_queue_depth                      gauge
 //     seam_inflight_requests                gauge
 //     seam_build_info{version, model}       gauge, always 1 (one series at a time)
@@ -84,6 +86,8 @@ class ServerMetrics {
 
   void SetActiveSessions(int sessions);
   void SetQueueDepth(int depth);
+  // One batch handed to the engine, of `rows` requests (ignored when not positive).
+  void RecordBatch(int rows);
 
   // Counts one in-flight request from construction until destruction (movable, so it can
   // travel with a callback-API reactor).
@@ -144,6 +148,7 @@ class ServerMetrics {
   HistogramFamily* request_seconds_ = nullptr;
   Gauge* active_sessions_ = nullptr;
   Gauge* queue_depth_ = nullptr;
+  Histogram* batch_size_ = nullptr;
   Gauge* inflight_ = nullptr;
   GaugeFamily* build_info_ = nullptr;
   std::unique_ptr<SmoothnessTelemetry> smoothness_;

@@ -47,11 +47,25 @@ TEST(ServerMetricsTest, DeclaresEveryFamilyWithItsType) {
       {"seam_inflight_requests", "gauge"},       {"seam_build_info", "gauge"},
       {"seam_joins_total", "counter"},           {"seam_join_boundary_jerk_mean", "gauge"},
       {"seam_join_discontinuity_mean", "gauge"}, {"seam_join_boundary_jerk", "histogram"},
-      {"seam_join_discontinuity", "histogram"},
+      {"seam_join_discontinuity", "histogram"},  {"seam_batch_size", "histogram"},
   };
   EXPECT_EQ(p.types, expected);
   EXPECT_EQ(p.Value("seam_build_info", {{"version", "1.2.3"}, {"model", "pi05-small"}}), 1.0);
   EXPECT_EQ(p.Value("seam_active_sessions"), 0.0);
+}
+
+TEST(ServerMetricsTest, BatchSizesAreCountedPerBatch) {
+  auto metrics = Make(Build("1", "m"));
+  metrics->RecordBatch(1);
+  metrics->RecordBatch(3);
+  metrics->RecordBatch(8);
+  metrics->RecordBatch(0);  // not a batch
+  const ParsedExposition p = Parse(*metrics);
+  EXPECT_EQ(p.Value("seam_batch_size_count"), 3.0);
+  EXPECT_EQ(p.Value("seam_batch_size_sum"), 12.0);
+  EXPECT_EQ(p.Value("seam_batch_size_bucket", {{"le", "2"}}), 1.0);
+  EXPECT_EQ(p.Value("seam_batch_size_bucket", {{"le", "4"}}), 2.0);
+  EXPECT_EQ(p.Value("seam_batch_size_bucket", {{"le", "8"}}), 3.0);
 }
 
 TEST(ServerMetricsTest, LatencyBucketsSpan100MicrosecondsTo30Seconds) {

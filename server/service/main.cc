@@ -66,6 +66,12 @@ int Run(int argc, char** argv) {
   app.add_option("--workers", o.workers, "Model worker threads")->capture_default_str()->check(CLI::Range(1, 64));
   app.add_option("--queue", o.queue_capacity, "Requests waiting for a worker before RESOURCE_EXHAUSTED")
       ->capture_default_str()->check(CLI::Range(1, 100000));
+  app.add_option("--max-batch-size", o.max_batch_size,
+                 "Requests computed together in one prefix pass and denoising loop (1 disables batching)")
+      ->capture_default_str()->check(CLI::Range(1, 256));
+  app.add_option("--max-queue-delay-us", o.max_queue_delay_us,
+                 "Longest a request waits for its batch to fill, microseconds (0 = take what is queued)")
+      ->capture_default_str()->check(CLI::Range(int64_t{0}, int64_t{1000000}));
   app.add_option("--max-message-mb", max_message_mb, "Largest request or reply, MiB")->capture_default_str()->check(CLI::Range(1, 1024));
   app.add_option("--max-sessions", o.max_sessions, "Session table size")->capture_default_str();
   app.add_option("--session-idle-seconds", o.session_idle_seconds, "Evict sessions idle this long")->capture_default_str();

@@ -3,11 +3,20 @@
 // touches tensors.
 //
 // Contract
-// - Run() is called by one worker thread at a time per engine instance (the model's
-//   threads are the scarce resource; parallelism comes from batching and replicas).
-// - `keep_going` is polled before the prefix pass, between the prefix pass and the loop,
-//   and after the loop; a non-OK status (deadline passed, client cancelled) stops the
-//   work and is returned as is. No result is produced late.
+// - RunBatch() runs several requests as one batch: one prefix pass over all their
+//   observations and one denoising loop per distinct num_steps (BID rows sample their
+//   candidates as their own batch). Each row keeps its own observation, method, tail,
+//   seed, noise and deadline, and its result is what Run() gives that row alone (within
+//   float rounding: BLAS kernels may differ with the batch size). One row's error
+//   (bad JPEG, expired deadline) fails that row only; results come back in row order.
+//   Timings of batched rows are the batch's (prefix_us and denoise_us are shared);
+//   EngineTimings::batch_size says how many rows shared the prefix pass.
+// - Run() is RunBatch() with one row.
+// - Workers call the engine concurrently only when the service runs several; the model's
+//   threads are the scarce resource, so parallelism comes from batching and replicas.
+// - A row's `keep_going` is polled before the prefix pass, between the prefix pass and
+//   the loop, and after the loop; a non-OK status (deadline passed, client cancelled)
+//   stops that row's work and is returned as is. No result is produced late.
 // - `prior` is the previous chunk's unexecuted tail in the model's normalized space
 //   (from the request's tail or the session), row 0 at the new chunk's row 0; absent
 //   means no method has anything to join: every method but the baseline is skipped (the
@@ -59,6 +68,7 @@ struct EngineTimings {
   int64_t prefix_us = 0;
   int64_t denoise_us = 0;
   int64_t guidance_us = 0;
+  int batch_size = 1;  // rows that shared the prefix pass
 };
 
 struct EngineResult {
@@ -70,12 +80,24 @@ struct EngineResult {
   EngineTimings timings;
 };
 
+// One row of a batch; the pointers are not owned and must outlive RunBatch.
+struct EngineRow {
+  const InferenceRequest* request = nullptr;
+  const std::optional<TailPrior>* prior = nullptr;
+  std::function<Status()> keep_going;
+};
+
 class PolicyEngine {
  public:
   virtual ~PolicyEngine() = default;
   virtual const BundleManifest& manifest() const = 0;
-  virtual Result<EngineResult> Run(const InferenceRequest& request, const std::optional<TailPrior>& prior,
-                                   const std::function<Status()>& keep_going) = 0;
+  virtual std::vector<Result<EngineResult>> RunBatch(const std::vector<EngineRow>& rows) = 0;
+
+  Result<EngineResult> Run(const InferenceRequest& request, const std::optional<TailPrior>& prior,
+                           std::function<Status()> keep_going) {
+    std::vector<Result<EngineResult>> results = RunBatch({EngineRow{&request, &prior, std::move(keep_going)}});
+    return std::move(results.front());
+  }
 };
 
 }  // namespace seam

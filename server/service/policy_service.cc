@@ -35,6 +35,14 @@ grpc::ServerUnaryReactor* FinishNow(grpc::CallbackServerContext* context, const 
   return reactor;
 }
 
+// gRPC deadlines are system_clock; the scheduler runs on steady_clock. "No deadline" is
+// gRPC's far future, kept as the steady clock's far future (no overflow).
+Clock::time_point SteadyDeadline(std::chrono::system_clock::time_point deadline) {
+  const auto remaining = deadline - std::chrono::system_clock::now();
+  if (remaining > std::chrono::hours(24 * 365)) return Clock::time_point::max();
+  return Clock::now() + std::chrono::duration_cast<Clock::duration>(remaining);
+}
+
 Status CheckStillWanted(grpc::CallbackServerContext* context) {
   if (context->IsCancelled()) return CancelledError("the client cancelled the call");
   if (std::chrono::system_clock::now() > context->deadline()) {
@@ -46,7 +54,7 @@ Status CheckStillWanted(grpc::CallbackServerContext* context) {
 }  // namespace
 
 PolicyService::PolicyService(PolicyServiceOptions options, SessionStore* sessions, ServerMetrics* metrics)
-    : options_(std::move(options)), sessions_(sessions), metrics_(metrics), queue_(options_.queue_capacity) {}
+    : options_(std::move(options)), sessions_(sessions), metrics_(metrics), scheduler_(options_.batching) {}
 
 PolicyService::~PolicyService() { StopWorkers(); }
 
@@ -64,7 +72,7 @@ Status PolicyService::SetEngine(std::unique_ptr<PolicyEngine> engine) {
 void PolicyService::BeginDrain() { draining_.store(true); }
 
 void PolicyService::StopWorkers() {
-  queue_.Close();
+  scheduler_.Close();
   for (auto& w : workers_) {
     if (w.joinable()) w.join();
   }
@@ -202,37 +210,56 @@ grpc::ServerUnaryReactor* PolicyService::Infer(grpc::CallbackServerContext* cont
 
   task->reactor = context->DefaultReactor();
   grpc::ServerUnaryReactor* reactor = task->reactor;
-  if (Status pushed = queue_.TryPush(task); !pushed.ok()) {
+  if (Status pushed = scheduler_.TryPush(task, SteadyDeadline(context->deadline())); !pushed.ok()) {
     task->lease.reset();
     if (metrics_) metrics_->RecordRequest(pushed.code(), method, RequestTimings{});
     reactor->Finish(ToGrpcStatus(pushed));
   }
-  if (metrics_) metrics_->SetQueueDepth(static_cast<int>(queue_.size()));
+  if (metrics_) metrics_->SetQueueDepth(static_cast<int>(scheduler_.size()));
   return reactor;
 }
 
 void PolicyService::WorkerLoop() {
-  for (auto batch = queue_.PopBatch(1); !batch.empty(); batch = queue_.PopBatch(1)) {
-    if (metrics_) metrics_->SetQueueDepth(static_cast<int>(queue_.size()));
-    for (auto& task : batch) Process(*task);
+  for (auto batch = scheduler_.WaitForBatch(); !batch.closed; batch = scheduler_.WaitForBatch()) {
+    const auto taken = Clock::now();
+    if (metrics_) metrics_->SetQueueDepth(static_cast<int>(scheduler_.size()));
+    for (auto& task : batch.expired) {
+      task->queue_us = MicrosBetween(task->arrival, taken);
+      FinishInfer(*task, DeadlineExceededError("the deadline passed while the request waited in the queue"),
+                  EngineTimings{});
+    }
+    for (auto& task : batch.ready) task->queue_us = MicrosBetween(task->arrival, taken);
+    if (!batch.ready.empty()) ProcessBatch(batch.ready);
   }
 }
 
-void PolicyService::Process(InferTask& task) {
-  const int64_t queue_us = MicrosBetween(task.arrival, Clock::now());
-  Status wanted = CheckStillWanted(task.context);
-  if (!wanted.ok()) {
-    FinishInfer(task, wanted, EngineTimings{}, queue_us);
-    return;
+void PolicyService::ProcessBatch(std::vector<std::unique_ptr<InferTask>>& batch) {
+  std::vector<InferTask*> live;
+  std::vector<EngineRow> rows;
+  for (auto& task : batch) {
+    // A call cancelled or timed out in the queue is answered without compute.
+    if (Status wanted = CheckStillWanted(task->context); !wanted.ok()) {
+      FinishInfer(*task, wanted, EngineTimings{});
+      continue;
+    }
+    InferTask* t = task.get();
+    live.push_back(t);
+    rows.push_back(EngineRow{&t->request, &t->prior, [t] { return CheckStillWanted(t->context); }});
   }
-  Result<EngineResult> result =
-      engine_->Run(task.request, task.prior, [&task] { return CheckStillWanted(task.context); });
-  if (!result.ok()) {
-    FinishInfer(task, result.status(), EngineTimings{}, queue_us);
-    return;
+  if (live.empty()) return;
+  if (metrics_) metrics_->RecordBatch(static_cast<int>(live.size()));
+  std::vector<Result<EngineResult>> results = engine_->RunBatch(rows);
+  for (size_t i = 0; i < live.size(); ++i) {
+    if (!results[i].ok()) {
+      FinishInfer(*live[i], results[i].status(), EngineTimings{});
+      continue;
+    }
+    Respond(*live[i], *results[i]);
   }
+}
+
+void PolicyService::Respond(InferTask& task, EngineResult& r) {
   const BundleManifest& m = engine_->manifest();
-  EngineResult& r = *result;
   const uint64_t chunk_id = next_chunk_id_.fetch_add(1);
   seam::v1::InferResponse* out = task.response;
   auto* actions = out->mutable_actions();
@@ -268,10 +295,11 @@ void PolicyService::Process(InferTask& task) {
     }
     task.lease->Commit(SessionChunk{chunk_id, m.horizon, m.real_action_dim, std::move(r.normalized), r.actions});
   }
-  FinishInfer(task, Status::Ok(), r.timings, queue_us);
+  FinishInfer(task, Status::Ok(), r.timings);
 }
 
-void PolicyService::FinishInfer(InferTask& task, const Status& status, const EngineTimings& timings, int64_t queue_us) {
+void PolicyService::FinishInfer(InferTask& task, const Status& status, const EngineTimings& timings) {
+  const int64_t queue_us = task.queue_us;
   task.lease.reset();  // before the reply: the robot's next request must find the session free
   const int64_t total_us = MicrosBetween(task.arrival, Clock::now());
   if (status.ok()) {
@@ -282,6 +310,7 @@ void PolicyService::FinishInfer(InferTask& task, const Status& status, const Eng
     t->set_denoise_us(timings.denoise_us);
     t->set_guidance_us(timings.guidance_us);
     t->set_total_us(total_us);
+    t->set_batch_size(timings.batch_size);
   } else if (status.code() == StatusCode::kInternal) {
     spdlog::error("request '{}' failed: {}", task.request.request_id, status.ToString());
   }

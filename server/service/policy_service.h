@@ -2,9 +2,13 @@
 //
 // Contract
 // - Handlers never block on the model. Infer validates the request, resolves the
-//   session (ABORTED / NOT_FOUND / FAILED_PRECONDITION at once), and hands a task to a
-//   bounded WorkQueue; a full queue answers RESOURCE_EXHAUSTED immediately. Worker
-//   threads run the engine and finish the call.
+//   session (ABORTED / NOT_FOUND / FAILED_PRECONDITION at once), and hands a task to the
+//   bounded BatchScheduler; a full queue answers RESOURCE_EXHAUSTED immediately, saying
+//   so. Worker threads take batches (up to max_batch_size requests, after at most
+//   max_queue_delay), run them through the engine as one batch, and finish each call.
+// - Dynamic batching keeps per-request state: each row has its own method, tail, seed
+//   and deadline, and gets what it would alone (policy_engine.h). Requests whose
+//   deadline passed in the queue are answered DEADLINE_EXCEEDED before any compute.
 // - Until SetEngine (model loaded and warmed up), and again after BeginDrain, Infer
 //   answers UNAVAILABLE so clients retry elsewhere; GetMetadata and sessions answer
 //   UNAVAILABLE before the model is loaded.
@@ -38,7 +42,7 @@
 #include "seam/v1/policy.grpc.pb.h"
 #include "server/metrics/server_metrics.h"
 #include "server/preprocess/quantile_normalizer.h"
-#include "server/scheduler/work_queue.h"
+#include "server/scheduler/batch_scheduler.h"
 #include "server/service/policy_engine.h"
 #include "server/service/request_validator.h"
 #include "server/sessions/session_store.h"
@@ -46,7 +50,7 @@
 namespace seam {
 
 struct PolicyServiceOptions {
-  size_t queue_capacity = 64;
+  BatchingOptions batching;  // queue capacity, max batch size, max queue delay
   int workers = 1;
   ServiceDefaults defaults;
   std::string server_version = "0.1.0";
@@ -62,7 +66,7 @@ class PolicyService final : public seam::v1::PolicyService::CallbackService {
   Status SetEngine(std::unique_ptr<PolicyEngine> engine);
   // New Infer calls get UNAVAILABLE; queued ones still finish.
   void BeginDrain();
-  // Closes the queue and joins the workers after they finish what is queued.
+  // Closes the scheduler and joins the workers after they finish what is queued.
   void StopWorkers();
   bool ready() const { return ready_.load(std::memory_order_acquire); }
 
@@ -93,12 +97,14 @@ class PolicyService final : public seam::v1::PolicyService::CallbackService {
     std::vector<float> last_executed;
     int join_row = 0;
     Clock::time_point arrival;
+    int64_t queue_us = 0;  // arrival until its batch was taken
   };
 
   Status ResolvePrior(InferTask& task);
   void WorkerLoop();
-  void Process(InferTask& task);
-  void FinishInfer(InferTask& task, const Status& status, const EngineTimings& timings, int64_t queue_us);
+  void ProcessBatch(std::vector<std::unique_ptr<InferTask>>& batch);
+  void Respond(InferTask& task, EngineResult& result);
+  void FinishInfer(InferTask& task, const Status& status, const EngineTimings& timings);
 
   PolicyServiceOptions options_;
   SessionStore* sessions_;
@@ -108,7 +114,7 @@ class PolicyService final : public seam::v1::PolicyService::CallbackService {
   std::atomic<bool> ready_{false};
   std::atomic<bool> draining_{false};
   std::atomic<uint64_t> next_chunk_id_{1};
-  WorkQueue<InferTask> queue_;
+  BatchScheduler<InferTask> scheduler_;
   std::vector<std::thread> workers_;
 };
 

@@ -66,7 +66,10 @@ Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& optio
   session_options.idle_timeout = std::chrono::seconds(options.session_idle_seconds);
   impl->sessions = std::make_unique<SessionStore>(session_options);
   PolicyServiceOptions service_options;
-  service_options.queue_capacity = options.queue_capacity;
+  service_options.batching.queue_capacity = options.queue_capacity;
+  service_options.batching.max_batch_size = options.max_batch_size;
+  service_options.batching.max_queue_delay = std::chrono::microseconds(options.max_queue_delay_us);
+  SEAM_RETURN_IF_ERROR(ValidateBatchingOptions(service_options.batching));
   service_options.workers = options.workers;
   service_options.defaults = options.defaults;
   impl->service = std::make_unique<PolicyService>(service_options, impl->sessions.get(), impl->metrics.get());

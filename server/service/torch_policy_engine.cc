@@ -1,6 +1,7 @@
 #include "server/service/torch_policy_engine.h"
 
 #include <chrono>
+#include <map>
 #include <random>
 
 #include <c10/core/InferenceMode.h>
@@ -153,107 +154,207 @@ Result<std::unique_ptr<TorchPolicyEngine>> TorchPolicyEngine::Create(std::unique
       new TorchPolicyEngine(std::move(bundle), std::move(preprocessor), std::move(actions)));
 }
 
-Result<EngineResult> TorchPolicyEngine::Run(const InferenceRequest& request, const std::optional<TailPrior>& prior,
-                                            const std::function<Status()>& keep_going) {
-  const BundleManifest& m = bundle_->manifest();
+namespace {
+
+// One request's state through a batch.
+struct RowWork {
+  size_t index = 0;  // into the batch's rows and results
+  PreprocessedObservation obs;
+  MethodPlan plan;
   EngineResult result;
-  result.num_steps = request.num_steps;
+  at::Tensor noise;   // [H, D], CPU
+  int64_t cache_row = 0;  // this row's index in the batch's prefix cache
+  at::Tensor chunk;   // [H, real_action_dim], CPU, contiguous, normalized units
+  Status status;      // non-OK: the row failed and is not worked on further
+};
 
-  auto start = Clock::now();
-  SEAM_ASSIGN_OR_RETURN(PreprocessedObservation obs, preprocessor_->Preprocess(request.observation));
-  result.timings.preprocess_us = MicrosSince(start);
-  SEAM_RETURN_IF_ERROR(keep_going());
+// The rows' observations as one batch on `device`. A single row is viewed without
+// copying (from_blob); several are gathered into one tensor per input, once.
+ObservationBatch StackObservations(const std::vector<RowWork*>& rows, const BundleManifest& m, c10::Device device) {
+  const int64_t cameras = static_cast<int64_t>(m.cameras.size());
+  const int64_t size = m.image_size;
+  std::vector<at::Tensor> images, image_masks, tokens, token_masks;
+  for (RowWork* w : rows) {
+    PreprocessedObservation& o = w->obs;
+    images.push_back(torch::from_blob(o.images.data(), {1, cameras, 3, size, size}, torch::kFloat32));
+    image_masks.push_back(torch::from_blob(o.image_mask.data(), {1, cameras}, torch::kUInt8));
+    tokens.push_back(torch::from_blob(o.tokens.data(), {1, m.max_tokens}, torch::kInt64));
+    token_masks.push_back(torch::from_blob(o.token_mask.data(), {1, m.max_tokens}, torch::kUInt8));
+  }
+  auto join = [](std::vector<at::Tensor>& parts) { return parts.size() == 1 ? parts[0] : torch::cat(parts, 0); };
+  const auto on = torch::TensorOptions().device(device);
+  return ObservationBatch{join(images).to(on.dtype(torch::kFloat32)), join(image_masks).to(on.dtype(torch::kBool)),
+                          join(tokens).to(on.dtype(torch::kInt64)), join(token_masks).to(on.dtype(torch::kBool))};
+}
 
-  // Guidance first: its parameters were validated, and building it costs microseconds.
-  SEAM_ASSIGN_OR_RETURN(MethodPlan plan, PlanMethod(request, prior, m.geometry(), result.guidance));
+// The cache rows `rows` (in that order) of a batch's prefix cache; the cache itself when
+// they are all of its rows in order, so an unmixed batch copies nothing.
+PrefixCache SelectCacheRows(const PrefixCache& cache, const std::vector<int64_t>& rows) {
+  bool identity = static_cast<int64_t>(rows.size()) == cache.batch();
+  for (size_t i = 0; identity && i < rows.size(); ++i) identity = rows[i] == static_cast<int64_t>(i);
+  if (identity) return cache;
+  const at::Tensor index = torch::tensor(rows, torch::kInt64).to(cache.mask.device());
+  return PrefixCache{cache.keys.index_select(1, index), cache.values.index_select(1, index),
+                     cache.mask.index_select(0, index)};
+}
 
-  // Errors inside the LibTorch section are kept in `inner`; GuardTorch catches the rest.
-  at::Tensor chunk;
-  Status inner;
-  Status guarded = GuardTorch("prefix and denoising", [&] {
-    c10::InferenceMode inference_mode;
-    const auto on = torch::TensorOptions().device(bundle_->device());
-    const int64_t cameras = static_cast<int64_t>(m.cameras.size());
-    const int64_t size = m.image_size;
-    // from_blob views the preprocessed vectors without copying; the prefix pass only reads.
-    ObservationBatch batch{
-        torch::from_blob(obs.images.data(), {1, cameras, 3, size, size}, torch::kFloat32).to(on.dtype(torch::kFloat32)),
-        torch::from_blob(obs.image_mask.data(), {1, cameras}, torch::kUInt8).to(on.dtype(torch::kBool)),
-        torch::from_blob(obs.tokens.data(), {1, m.max_tokens}, torch::kInt64).to(on.dtype(torch::kInt64)),
-        torch::from_blob(obs.token_mask.data(), {1, m.max_tokens}, torch::kUInt8).to(on.dtype(torch::kBool)),
-    };
-    start = Clock::now();
-    Result<PrefixCache> cache = bundle_->prefix_encoder()->Encode(batch);
-    result.timings.prefix_us = MicrosSince(start);
-    if (!cache.ok()) {
-      inner = cache.status();
-      return;
-    }
-    inner = keep_going();
-    if (!inner.ok()) return;
-    at::Tensor noise;
-    if (!request.initial_noise.empty()) {
-      noise = torch::from_blob(const_cast<float*>(request.initial_noise.data()), {1, m.horizon, m.action_dim},
-                               torch::kFloat32);
-    } else {
-      result.seed = request.seed ? *request.seed : DrawSeed();
-      noise = RowNoise(result.seed, m.horizon, m.action_dim).unsqueeze(0);
+// Runs the rows that need the plain loop (baseline, SEAM, RTC), grouped by N: rows with
+// the same num_steps share one loop.
+void SampleLoopRows(const EulerSampler& sampler, const BundleManifest& m, const PrefixCache& cache,
+                    const std::vector<RowWork*>& rows) {
+  std::map<int, std::vector<RowWork*>> by_steps;
+  for (RowWork* w : rows) by_steps[w->result.num_steps].push_back(w);
+  for (auto& [steps, group] : by_steps) {
+    std::vector<int64_t> cache_rows;
+    std::vector<at::Tensor> noise;
+    std::vector<const Guidance*> guidance;
+    for (RowWork* w : group) {
+      cache_rows.push_back(w->cache_row);
+      noise.push_back(w->noise);
+      guidance.push_back(w->plan.guidance.get());
     }
     SamplerStats stats;
-    if (!plan.bid) {
-      Result<at::Tensor> sampled = sampler_.Sample(*cache, noise, {plan.guidance.get()}, request.num_steps, &stats);
-      result.timings.denoise_us = stats.loop_us;
-      result.timings.guidance_us = stats.guidance_us;
+    Result<at::Tensor> sampled =
+        sampler.Sample(SelectCacheRows(cache, cache_rows), torch::stack(noise), guidance, steps, &stats);
+    for (size_t j = 0; j < group.size(); ++j) {
+      RowWork& w = *group[j];
+      w.result.timings.denoise_us = stats.loop_us;
+      w.result.timings.guidance_us = stats.guidance_us;
       if (!sampled.ok()) {
-        inner = sampled.status();
-        return;
+        w.status = sampled.status();
+        continue;
       }
-      chunk = (*sampled)[0].slice(1, 0, m.real_action_dim).contiguous();
-      return;
+      w.chunk = (*sampled)[static_cast<int64_t>(j)].slice(1, 0, m.real_action_dim).contiguous();
     }
-    // BID: candidate 0 is the request's own noise; the others come from derived seeds.
-    const int n = plan.bid->num_candidates();
-    if (!request.initial_noise.empty()) result.seed = request.seed ? *request.seed : DrawSeed();
-    at::Tensor candidates_noise = torch::empty({n, m.horizon, m.action_dim}, torch::kFloat32);
-    candidates_noise[0].copy_(noise[0]);
-    for (int j = 1; j < n; ++j) {
-      candidates_noise[j].copy_(RowNoise(BidSelector::CandidateSeed(result.seed, j), m.horizon, m.action_dim));
-    }
-    const PrefixCache expanded{cache->keys.expand({cache->keys.size(0), n, cache->keys.size(2), cache->keys.size(3)}),
-                               cache->values.expand({cache->values.size(0), n, cache->values.size(2),
-                                                     cache->values.size(3)}),
-                               cache->mask.expand({n, cache->mask.size(1)})};
-    Result<at::Tensor> sampled = sampler_.Sample(expanded, candidates_noise,
-                                                 std::vector<const Guidance*>(static_cast<size_t>(n), nullptr),
-                                                 request.num_steps, &stats);
-    if (!sampled.ok()) {
-      result.timings.denoise_us = stats.loop_us;
-      inner = sampled.status();
-      return;
-    }
-    const auto scoring_start = Clock::now();
-    const at::Tensor all = sampled->contiguous();
-    const BidChoice choice = plan.bid->Choose(all.data_ptr<float>(), n, m.action_dim);
-    chunk = all[choice.index].slice(1, 0, m.real_action_dim).contiguous();
-    const int64_t scoring_us = MicrosSince(scoring_start);
-    result.guidance.chosen_candidate = choice.index;
-    result.timings.denoise_us = stats.loop_us + scoring_us;
-    result.timings.guidance_us = scoring_us;
-  });
-  SEAM_RETURN_IF_ERROR(guarded);
-  SEAM_RETURN_IF_ERROR(inner);
-  SEAM_RETURN_IF_ERROR(keep_going());
-
-  const float* data = chunk.data_ptr<float>();
-  result.normalized.assign(data, data + chunk.numel());
-  result.actions = result.normalized;
-  // The normalizer maps one action vector (extra entries pass through), so the [H, dims]
-  // chunk goes row by row; the whole buffer at once would unnormalize row 0 only.
-  const size_t dims = static_cast<size_t>(m.real_action_dim);
-  for (size_t row = 0; row + dims <= result.actions.size(); row += dims) {
-    SEAM_RETURN_IF_ERROR(action_normalizer_.Unnormalize(result.actions.data() + row, dims, "actions"));
   }
-  return result;
+}
+
+// BID: the row's n candidates as one batch over its cache row expanded to n rows (a
+// stride-0 view of a narrowed view: no copy). Candidate 0 is the row's own noise; the
+// others come from seeds derived from the row's seed. Scoring counts as guidance time.
+void SampleBidRow(const EulerSampler& sampler, const BundleManifest& m, const PrefixCache& cache, RowWork& w) {
+  const int n = w.plan.bid->num_candidates();
+  at::Tensor candidates_noise = torch::empty({n, m.horizon, m.action_dim}, torch::kFloat32);
+  candidates_noise[0].copy_(w.noise);
+  for (int j = 1; j < n; ++j) {
+    candidates_noise[j].copy_(RowNoise(BidSelector::CandidateSeed(w.result.seed, j), m.horizon, m.action_dim));
+  }
+  const at::Tensor keys = cache.keys.narrow(1, w.cache_row, 1);
+  const at::Tensor values = cache.values.narrow(1, w.cache_row, 1);
+  const at::Tensor mask = cache.mask.narrow(0, w.cache_row, 1);
+  const PrefixCache expanded{keys.expand({keys.size(0), n, keys.size(2), keys.size(3)}),
+                             values.expand({values.size(0), n, values.size(2), values.size(3)}),
+                             mask.expand({n, mask.size(1)})};
+  SamplerStats stats;
+  Result<at::Tensor> sampled = sampler.Sample(expanded, candidates_noise,
+                                              std::vector<const Guidance*>(static_cast<size_t>(n), nullptr),
+                                              w.result.num_steps, &stats);
+  if (!sampled.ok()) {
+    w.result.timings.denoise_us = stats.loop_us;
+    w.status = sampled.status();
+    return;
+  }
+  const auto scoring_start = Clock::now();
+  const at::Tensor all = sampled->contiguous();
+  const BidChoice choice = w.plan.bid->Choose(all.data_ptr<float>(), n, m.action_dim);
+  w.chunk = all[choice.index].slice(1, 0, m.real_action_dim).contiguous();
+  const int64_t scoring_us = MicrosSince(scoring_start);
+  w.result.guidance.chosen_candidate = choice.index;
+  w.result.timings.denoise_us = stats.loop_us + scoring_us;
+  w.result.timings.guidance_us = scoring_us;
+}
+
+}  // namespace
+
+std::vector<Result<EngineResult>> TorchPolicyEngine::RunBatch(const std::vector<EngineRow>& rows) {
+  const BundleManifest& m = bundle_->manifest();
+  std::vector<Result<EngineResult>> results;
+  results.reserve(rows.size());
+  for (size_t i = 0; i < rows.size(); ++i) results.emplace_back(InternalError("row was not run"));
+
+  std::vector<RowWork> work;
+  work.reserve(rows.size());
+  for (size_t i = 0; i < rows.size(); ++i) {
+    const EngineRow& row = rows[i];
+    RowWork w;
+    w.index = i;
+    w.result.num_steps = row.request->num_steps;
+    const auto start = Clock::now();
+    Result<PreprocessedObservation> obs = preprocessor_->Preprocess(row.request->observation);
+    w.result.timings.preprocess_us = MicrosSince(start);
+    if (!obs.ok()) {
+      results[i] = obs.status();
+      continue;
+    }
+    w.obs = std::move(obs).value();
+    if (Status wanted = row.keep_going(); !wanted.ok()) {
+      results[i] = wanted;
+      continue;
+    }
+    // Guidance first: its parameters were validated, and building it costs microseconds.
+    Result<MethodPlan> plan = PlanMethod(*row.request, *row.prior, m.geometry(), w.result.guidance);
+    if (!plan.ok()) {
+      results[i] = plan.status();
+      continue;
+    }
+    w.plan = std::move(plan).value();
+    work.push_back(std::move(w));
+  }
+  if (work.empty()) return results;
+
+  std::vector<RowWork*> live;
+  for (RowWork& w : work) {
+    w.result.timings.batch_size = static_cast<int>(work.size());
+    w.cache_row = static_cast<int64_t>(live.size());
+    live.push_back(&w);
+  }
+  Status guarded = GuardTorch("prefix and denoising", [&] {
+    c10::InferenceMode inference_mode;
+    const ObservationBatch batch = StackObservations(live, m, bundle_->device());
+    const auto start = Clock::now();
+    Result<PrefixCache> cache = bundle_->prefix_encoder()->Encode(batch);
+    const int64_t prefix_us = MicrosSince(start);
+    std::vector<RowWork*> loop_rows, bid_rows;
+    for (RowWork* w : live) {
+      w->result.timings.prefix_us = prefix_us;
+      w->status = cache.ok() ? rows[w->index].keep_going() : cache.status();
+      if (!w->status.ok()) continue;
+      const InferenceRequest& request = *rows[w->index].request;
+      if (!request.initial_noise.empty()) {
+        w->noise = torch::from_blob(const_cast<float*>(request.initial_noise.data()), {m.horizon, m.action_dim},
+                                    torch::kFloat32);
+        // BID derives its other candidates' seeds from one, so it draws one regardless.
+        if (w->plan.bid) w->result.seed = request.seed ? *request.seed : DrawSeed();
+      } else {
+        w->result.seed = request.seed ? *request.seed : DrawSeed();
+        w->noise = RowNoise(w->result.seed, m.horizon, m.action_dim);
+      }
+      (w->plan.bid ? bid_rows : loop_rows).push_back(w);
+    }
+    if (!loop_rows.empty()) SampleLoopRows(sampler_, m, *cache, loop_rows);
+    for (RowWork* w : bid_rows) SampleBidRow(sampler_, m, *cache, *w);
+  });
+
+  const size_t dims = static_cast<size_t>(m.real_action_dim);
+  for (RowWork& w : work) {
+    if (w.status.ok()) w.status = guarded;
+    if (w.status.ok()) w.status = rows[w.index].keep_going();
+    if (!w.status.ok()) {
+      results[w.index] = w.status;
+      continue;
+    }
+    const float* data = w.chunk.data_ptr<float>();
+    w.result.normalized.assign(data, data + w.chunk.numel());
+    w.result.actions = w.result.normalized;
+    // The normalizer maps one action vector (extra entries pass through), so the [H, dims]
+    // chunk goes row by row; the whole buffer at once would unnormalize row 0 only.
+    Status unnormalized;
+    for (size_t row = 0; unnormalized.ok() && row + dims <= w.result.actions.size(); row += dims) {
+      unnormalized = action_normalizer_.Unnormalize(w.result.actions.data() + row, dims, "actions");
+    }
+    results[w.index] = unnormalized.ok() ? Result<EngineResult>(std::move(w.result)) : Result<EngineResult>(unnormalized);
+  }
+  return results;
 }
 
 }  // namespace seam

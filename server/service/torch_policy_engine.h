@@ -1,9 +1,13 @@
 // TorchPolicyEngine: the PolicyEngine over a loaded ModelBundle (LibTorch runtime).
 //
-// Contract: see policy_engine.h. Per request it decodes and resizes the images, builds
+// Contract: see policy_engine.h. Per row it decodes and resizes the images, builds
 // the π0.5 prompt (discretized state when the bundle says so), runs prefix.pt once, then
 // the Euler loop with the row's guidance, and unnormalizes the chunk's real dims with the
-// bundle's quantile stats. Noise: the request's initial noise, else RowNoise(seed), with a
+// bundle's quantile stats.
+// Batching: the rows' observations are gathered into one prefix pass (a single row is
+// viewed in place, without a copy); loop rows with the same N share one Euler loop over
+// their cache rows (the whole cache when that is every row, else an index_select copy);
+// per-row guidance keeps each row's own method (euler_sampler.h). Noise: the request's initial noise, else RowNoise(seed), with a
 // seed drawn by the server when none was given (and reported back).
 // Methods:
 // - SEAM (VlsGuidance) and RTC (RtcGuidance, both variants) are the row's guidance in one
@@ -18,7 +22,7 @@
 //   and the best is returned; its index is GuidanceOutcome.chosen_candidate. The scoring
 //   counts as guidance time. No weak model is configured, so there is no forward
 //   contrast; the outcome's skipped_reason says so.
-// Thread-safety: Run may be called from several workers; the bundle and preprocessor are
+// Thread-safety: RunBatch may be called from several workers; the bundle and preprocessor are
 // immutable, and LibTorch modules support concurrent inference.
 #pragma once
 
@@ -41,8 +45,7 @@ class TorchPolicyEngine final : public PolicyEngine {
   static Result<std::unique_ptr<TorchPolicyEngine>> Create(std::unique_ptr<ModelBundle> bundle);
 
   const BundleManifest& manifest() const override { return bundle_->manifest(); }
-  Result<EngineResult> Run(const InferenceRequest& request, const std::optional<TailPrior>& prior,
-                           const std::function<Status()>& keep_going) override;
+  std::vector<Result<EngineResult>> RunBatch(const std::vector<EngineRow>& rows) override;
 
  private:
   TorchPolicyEngine(std::unique_ptr<ModelBundle> bundle, std::unique_ptr<ObservationPreprocessor> preprocessor,
