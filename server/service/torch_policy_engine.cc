@@ -5,6 +5,7 @@
 #include <random>
 
 #include <c10/core/InferenceMode.h>
+#include <spdlog/spdlog.h>
 #include <torch/torch.h>
 
 #include "server/guidance/bid_selection.h"
@@ -355,6 +356,44 @@ std::vector<Result<EngineResult>> TorchPolicyEngine::RunBatch(const std::vector<
     results[w.index] = unnormalized.ok() ? Result<EngineResult>(std::move(w.result)) : Result<EngineResult>(unnormalized);
   }
   return results;
+}
+
+Status TorchPolicyEngine::WarmUp(const std::vector<int>& batch_sizes, int passes) {
+  const BundleManifest& m = bundle_->manifest();
+  const size_t pixels = static_cast<size_t>(m.image_size) * static_cast<size_t>(m.image_size) * 3;
+  const std::vector<uint8_t> gray(pixels, 128);
+  InferenceRequest request;
+  for (const std::string& camera : m.cameras) {
+    RawImage image;
+    image.camera = camera;
+    image.pixels = gray.data();
+    image.pixels_size = gray.size();
+    image.height = image.width = m.image_size;
+    image.channels = 3;
+    request.observation.images.push_back(image);
+  }
+  request.observation.state.assign(static_cast<size_t>(m.state_dim), 0.0);
+  request.observation.prompt = "warm up";
+  request.guidance.method = GuidanceKind::kSeam;
+  request.num_steps = m.default_num_steps;
+  request.seed = 0;
+  request.request_id = "warm-up";
+  TailPrior tail;
+  tail.rows = m.horizon - m.default_execute_steps;
+  tail.normalized.assign(static_cast<size_t>(tail.rows) * static_cast<size_t>(m.real_action_dim), 0.0f);
+  const std::optional<TailPrior> prior = tail;
+  for (int batch : batch_sizes) {
+    for (int pass = 0; pass < passes; ++pass) {
+      std::vector<EngineRow> rows(static_cast<size_t>(std::max(batch, 1)),
+                                  EngineRow{&request, &prior, [] { return Status::Ok(); }});
+      const auto start = Clock::now();
+      for (Result<EngineResult>& r : RunBatch(rows)) {
+        if (!r.ok()) return r.status().WithContext("warm-up at batch " + std::to_string(batch));
+      }
+      spdlog::debug("warm-up: batch {} pass {} took {:.0f} ms", batch, pass + 1, MicrosSince(start) / 1000.0);
+    }
+  }
+  return Status::Ok();
 }
 
 }  // namespace seam

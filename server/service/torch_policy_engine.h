@@ -47,6 +47,12 @@ class TorchPolicyEngine final : public PolicyEngine {
   const BundleManifest& manifest() const override { return bundle_->manifest(); }
   std::vector<Result<EngineResult>> RunBatch(const std::vector<EngineRow>& rows) override;
 
+  // Runs whole synthetic requests (every camera, a prompt, SEAM with a tail) at each batch
+  // size in `batch_sizes`, `passes` times each, so TorchScript's profiling executor has
+  // specialised the graphs for those shapes before the server says SERVING: the first
+  // real requests at those sizes then cost what later ones do. Errors are the model's.
+  Status WarmUp(const std::vector<int>& batch_sizes, int passes = 2);
+
  private:
   TorchPolicyEngine(std::unique_ptr<ModelBundle> bundle, std::unique_ptr<ObservationPreprocessor> preprocessor,
                     QuantileNormalizer action_normalizer)
