@@ -75,9 +75,11 @@ mkdir -p "$out"
 port_file="$(mktemp)"
 server_log="$out/server.log"
 # One request per worker per core: no intra-op pool, single-threaded BLAS (see above).
+# Batching off: a batched row matches its solo run only to float rounding, which closed
+# loop amplifies; with one request per batch, every episode is reproducible bit for bit.
 export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1
 "$server_bin" --model "$bundle" --listen 127.0.0.1:0 --metrics "" --port-file "$port_file" \
-  --workers "$workers" --threads 1 --blas-threads 1 --queue 256 --log-level warn \
+  --workers "$workers" --threads 1 --blas-threads 1 --queue 256 --max-batch-size 1 --log-level warn \
   >"$server_log" 2>&1 &
 server=$!
 cleanup() {

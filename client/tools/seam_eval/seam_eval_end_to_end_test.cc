@@ -157,6 +157,10 @@ class EvalClosedLoopTest : public ::testing::Test {
     o.listen = "127.0.0.1:0";
     o.metrics_listen = "";
     o.workers = 2;
+    // Batched rows agree with solo rows only to float rounding (which partners share a
+    // batch changes the BLAS kernels), and closed loop amplifies that; these tests compare
+    // episodes exactly, so each request runs alone.
+    o.max_batch_size = 1;
     auto server = SeamServer::Start(o);
     ASSERT_TRUE(server.ok()) << server.status().ToString();
     server_ = std::move(server).value();
