@@ -41,6 +41,17 @@ add_dependencies(seam_service_test seam-server)
 gtest_discover_tests(seam_service_test DISCOVERY_TIMEOUT 60
                      PROPERTIES FIXTURES_REQUIRED test_bundles TIMEOUT 300)
 
+# Failover between two seam-server processes, one SIGKILLed mid-run, through PolicyClient.
+add_executable(seam_replica_failover_test integration/replica_failover_test.cc)
+seam_target_defaults(seam_replica_failover_test)
+target_link_libraries(seam_replica_failover_test PRIVATE seam_client GTest::gtest_main)
+target_compile_definitions(seam_replica_failover_test PRIVATE
+                           SEAM_TEST_DATA_DIR="${SEAM_TEST_DATA_DIR}"
+                           SEAM_SERVER_BINARY="$<TARGET_FILE:seam-server>")
+add_dependencies(seam_replica_failover_test seam-server)
+gtest_discover_tests(seam_replica_failover_test DISCOVERY_TIMEOUT 60
+                     PROPERTIES FIXTURES_REQUIRED test_bundles TIMEOUT 180)
+
 # The Python example client against the real server binary.
 add_test(NAME python_client_e2e
          COMMAND ${SEAM_PYTHON} -m pytest -q -p no:cacheprovider

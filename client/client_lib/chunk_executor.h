@@ -21,7 +21,9 @@
 //     chunk_id 0 and executed_actions 0: the session has no chunk yet.
 //   Both modes send inference_delay = d only when d > 0 (asynchronous execution).
 // - Seeds: request i (counting from 0) is sent with seed base_seed + i, so a run is
-//   reproducible on any replica; without a base seed the server draws them.
+//   reproducible on any replica, and a request lost with a replica that died is retried
+//   on another (retry_policy.h); without a base seed the server draws them, and such a
+//   request is not retried.
 // - Synchronous (prefetch_steps = 0): when K rows of the current chunk are used (or there
 //   is none yet), NextAction takes the current observation, requests a chunk, blocks for
 //   it and executes its rows [0, K). d = 0; the tail is rows K..H−1.

@@ -1,5 +1,6 @@
 #include "client/client_lib/policy_client.h"
 
+#include <atomic>
 #include <thread>
 #include <utility>
 
@@ -28,8 +29,20 @@ Status FinalError(const Status& last, const char* method, int attempts) {
 }
 
 // Whether a failed attempt may be retried at all (the deadline is checked separately).
-bool ShouldRetry(const Status& error, const Backoff& backoff, const RetryOptions& retry) {
-  return IsRetryable(error.code()) && backoff.retries() < retry.max_retries;
+bool ShouldRetry(const Status& error, bool repeatable, const Backoff& backoff,
+                 const RetryOptions& retry) {
+  return IsRetryable(error.code(), repeatable) && backoff.retries() < retry.max_retries;
+}
+
+// An UNAVAILABLE that would have been retried if the call were safe to repeat.
+bool HeldBack(const Status& error, bool repeatable, const RetryOptions& retry) {
+  return !repeatable && IsRetryable(error.code()) && retry.max_retries > 0;
+}
+
+Status NotRetriedError(const Status& last, const char* method) {
+  return Status(last.code(), last.message() + " (" + method +
+                                 ": not retried: the request has no seed or initial_noise, so "
+                                 "it may have run; set a seed to make it safe to retry)");
 }
 
 grpc::ChannelArguments BaseChannelArguments(const PolicyClientOptions& options) {
@@ -40,6 +53,21 @@ grpc::ChannelArguments BaseChannelArguments(const PolicyClientOptions& options) 
 }
 
 }  // namespace
+
+struct PolicyClient::Counters {
+  std::atomic<uint64_t> calls{0};
+  std::atomic<uint64_t> attempts{0};
+  std::atomic<uint64_t> retried_calls{0};
+  std::atomic<uint64_t> unretried_unavailable{0};
+
+  // One finished call's totals.
+  void Record(int call_attempts, bool held_back) {
+    calls.fetch_add(1, std::memory_order_relaxed);
+    attempts.fetch_add(static_cast<uint64_t>(call_attempts), std::memory_order_relaxed);
+    if (call_attempts > 1) retried_calls.fetch_add(1, std::memory_order_relaxed);
+    if (held_back) unretried_unavailable.fetch_add(1, std::memory_order_relaxed);
+  }
+};
 
 std::string_view HealthStateName(HealthState state) {
   switch (state) {
@@ -58,16 +86,17 @@ std::string_view HealthStateName(HealthState state) {
 // One InferAsync call across its attempts. Owned by shared_ptrs held by the pending gRPC
 // callback or alarm, so it lives exactly as long as the call, independent of the client.
 struct PolicyClient::AsyncInferCall {
-  AsyncInferCall(std::shared_ptr<seam::v1::PolicyService::Stub> s, const PolicyClientOptions& o,
-                 uint64_t jitter_seed)
-      : stub(std::move(s)), retry(o.retry), wait_for_ready(o.wait_for_ready),
-        backoff(o.retry, jitter_seed) {}
+  AsyncInferCall(std::shared_ptr<seam::v1::PolicyService::Stub> s,
+                 std::shared_ptr<Counters> c, const PolicyClientOptions& o, uint64_t jitter_seed)
+      : stub(std::move(s)), counters(std::move(c)), retry(o.retry),
+        wait_for_ready(o.wait_for_ready), backoff(o.retry, jitter_seed) {}
 
   static void StartAttempt(const std::shared_ptr<AsyncInferCall>& call) {
     call->contexts.push_back(std::make_unique<grpc::ClientContext>());
     grpc::ClientContext* context = call->contexts.back().get();
     context->set_deadline(call->deadline);
     context->set_wait_for_ready(call->wait_for_ready);
+    if (call->repeatable) context->AddMetadata(kIdempotentMetadataKey, "1");
     call->response.Clear();
     ++call->attempts;
     call->stub->async()->Infer(context, &call->request, &call->response,
@@ -81,7 +110,11 @@ struct PolicyClient::AsyncInferCall {
       return;
     }
     Status error = FromGrpcStatus(status);
-    if (ShouldRetry(error, call->backoff, call->retry)) {
+    if (HeldBack(error, call->repeatable, call->retry)) {
+      call->Finish(NotRetriedError(error, "Infer"), /*held_back=*/true);
+      return;
+    }
+    if (ShouldRetry(error, call->repeatable, call->backoff, call->retry)) {
       const auto delay = call->backoff.Next();
       const auto wake = Clock::now() + delay;
       if (wake < call->deadline) {
@@ -101,15 +134,18 @@ struct PolicyClient::AsyncInferCall {
     call->Finish(FinalError(error, "Infer", call->attempts));
   }
 
-  void Finish(Result<seam::v1::InferResponse> result) {
+  void Finish(Result<seam::v1::InferResponse> result, bool held_back = false) {
+    counters->Record(attempts, held_back);
     InferCallback callback = std::move(done);
     done = nullptr;
     if (callback) callback(std::move(result));
   }
 
   std::shared_ptr<seam::v1::PolicyService::Stub> stub;
+  std::shared_ptr<Counters> counters;
   RetryOptions retry;
   bool wait_for_ready;
+  bool repeatable = false;  // IsIdempotentInfer(request)
   Backoff backoff;
   Clock::time_point deadline;
   seam::v1::InferRequest request;
@@ -152,6 +188,7 @@ PolicyClient::PolicyClient(PolicyClientOptions options, std::string channel_targ
       probe_targets_(std::move(probe_targets)),
       channel_(std::move(channel)),
       stub_(seam::v1::PolicyService::NewStub(channel_)),
+      counters_(std::make_shared<Counters>()),
       jitter_rng_(std::random_device{}()),
       probe_channels_(probe_targets_.size()) {}
 
@@ -167,9 +204,18 @@ uint64_t PolicyClient::NextJitterSeed() {
   return jitter_rng_();
 }
 
+PolicyClientCounters PolicyClient::counters() const {
+  PolicyClientCounters out;
+  out.calls = counters_->calls.load(std::memory_order_relaxed);
+  out.attempts = counters_->attempts.load(std::memory_order_relaxed);
+  out.retried_calls = counters_->retried_calls.load(std::memory_order_relaxed);
+  out.unretried_unavailable = counters_->unretried_unavailable.load(std::memory_order_relaxed);
+  return out;
+}
+
 template <typename Response, typename Attempt>
-Result<Response> PolicyClient::CallWithRetries(const char* method, Clock::time_point deadline,
-                                               Attempt attempt) {
+Result<Response> PolicyClient::CallWithRetries(const char* method, bool repeatable,
+                                               Clock::time_point deadline, Attempt attempt) {
   Backoff backoff(options_.retry, NextJitterSeed());
   int attempts = 0;
   while (true) {
@@ -179,11 +225,24 @@ Result<Response> PolicyClient::CallWithRetries(const char* method, Clock::time_p
     Response response;
     const grpc::Status status = attempt(&context, &response);
     ++attempts;
-    if (status.ok()) return response;
+    if (status.ok()) {
+      counters_->Record(attempts, false);
+      return response;
+    }
     const Status error = FromGrpcStatus(status);
-    if (!ShouldRetry(error, backoff, options_.retry)) return FinalError(error, method, attempts);
+    if (HeldBack(error, repeatable, options_.retry)) {
+      counters_->Record(attempts, true);
+      return NotRetriedError(error, method);
+    }
+    if (!ShouldRetry(error, repeatable, backoff, options_.retry)) {
+      counters_->Record(attempts, false);
+      return FinalError(error, method, attempts);
+    }
     const auto delay = backoff.Next();
-    if (Clock::now() + delay >= deadline) return FinalError(error, method, attempts);
+    if (Clock::now() + delay >= deadline) {
+      counters_->Record(attempts, false);
+      return FinalError(error, method, attempts);
+    }
     std::this_thread::sleep_for(delay);
   }
 }
@@ -192,7 +251,7 @@ Result<seam::v1::ModelMetadata> PolicyClient::GetMetadata(
     std::optional<std::chrono::milliseconds> deadline) {
   const seam::v1::GetMetadataRequest request;
   return CallWithRetries<seam::v1::ModelMetadata>(
-      "GetMetadata", DeadlineFrom(deadline),
+      "GetMetadata", /*repeatable=*/true, DeadlineFrom(deadline),
       [&](grpc::ClientContext* context, seam::v1::ModelMetadata* response) {
         return stub_->GetMetadata(context, request, response);
       });
@@ -200,17 +259,20 @@ Result<seam::v1::ModelMetadata> PolicyClient::GetMetadata(
 
 Result<seam::v1::InferResponse> PolicyClient::Infer(
     const seam::v1::InferRequest& request, std::optional<std::chrono::milliseconds> deadline) {
+  const bool idempotent = IsIdempotentInfer(request);
   return CallWithRetries<seam::v1::InferResponse>(
-      "Infer", DeadlineFrom(deadline),
+      "Infer", idempotent, DeadlineFrom(deadline),
       [&](grpc::ClientContext* context, seam::v1::InferResponse* response) {
+        if (idempotent) context->AddMetadata(kIdempotentMetadataKey, "1");
         return stub_->Infer(context, request, response);
       });
 }
 
 void PolicyClient::InferAsync(seam::v1::InferRequest request, InferCallback done,
                               std::optional<std::chrono::milliseconds> deadline) {
-  auto call = std::make_shared<AsyncInferCall>(stub_, options_, NextJitterSeed());
+  auto call = std::make_shared<AsyncInferCall>(stub_, counters_, options_, NextJitterSeed());
   call->deadline = DeadlineFrom(deadline);
+  call->repeatable = IsIdempotentInfer(request);
   call->request = std::move(request);
   call->done = std::move(done);
   AsyncInferCall::StartAttempt(call);
@@ -221,7 +283,7 @@ Result<seam::v1::StartSessionResponse> PolicyClient::StartSession(
   seam::v1::StartSessionRequest request;
   request.set_session_id(session_id);
   return CallWithRetries<seam::v1::StartSessionResponse>(
-      "StartSession", DeadlineFrom(deadline),
+      "StartSession", /*repeatable=*/true, DeadlineFrom(deadline),
       [&](grpc::ClientContext* context, seam::v1::StartSessionResponse* response) {
         return stub_->StartSession(context, request, response);
       });
@@ -232,7 +294,7 @@ Status PolicyClient::EndSession(const std::string& session_id,
   seam::v1::EndSessionRequest request;
   request.set_session_id(session_id);
   Result<seam::v1::EndSessionResponse> result = CallWithRetries<seam::v1::EndSessionResponse>(
-      "EndSession", DeadlineFrom(deadline),
+      "EndSession", /*repeatable=*/true, DeadlineFrom(deadline),
       [&](grpc::ClientContext* context, seam::v1::EndSessionResponse* response) {
         return stub_->EndSession(context, request, response);
       });

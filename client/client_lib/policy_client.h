@@ -1,24 +1,37 @@
-// PolicyClient: a seam.v1.PolicyService client with deadlines, retries on UNAVAILABLE,
-// round-robin over replicas and client-side health checking.
+// PolicyClient: a seam.v1.PolicyService client with deadlines, retries on UNAVAILABLE for
+// calls that are safe to repeat, round-robin over replicas and client-side health checking.
 //
 // Contract
 // - Every call carries a deadline: the call's own, or options.default_deadline. The
 //   deadline covers the whole call, retries and backoff included.
 // - A call that fails with UNAVAILABLE is retried up to retry.max_retries times with
 //   exponential backoff and jitter (retry_policy.h), as long as the next attempt can start
-//   before the deadline. No other code is retried. Errors come back as seam::Status with
+//   before the deadline, if it is safe to repeat: GetMetadata, StartSession, EndSession,
+//   and an Infer request that is idempotent, i.e. carries a seed or initial_noise
+//   (IsIdempotentInfer). No other code is retried. Errors come back as seam::Status with
 //   gRPC's code and message unchanged (grpc_status.h); after retries the message says how
-//   many attempts were made.
+//   many attempts were made, and an UNAVAILABLE Infer that was not retried because it had
+//   no explicit noise says so.
+// - Failover: a replica that dies mid-call fails its calls in flight with UNAVAILABLE
+//   although they may have run. An idempotent stateless Infer (seed + previous_tail) is
+//   sent again, and round_robin gives the retry to a replica that is still connected, so
+//   it gets the same chunk there. A session lives on one replica: after that replica dies
+//   its requests fail NOT_FOUND (not retried) and the caller starts a new session.
+//   Infer without explicit noise is left to the caller (it may have run). retry_policy.h
+//   has the reasoning; counters() counts the retries. Each attempt of an idempotent Infer
+//   carries the metadata kIdempotentMetadataKey = "1" for proxies (docker/envoy/).
 // - Replicas: see channel_config.h. Several targets form one channel balanced by gRPC's
 //   round_robin policy; with health checking on, replicas whose grpc.health.v1 status is
 //   not SERVING get no calls. When no replica is SERVING, calls fail UNAVAILABLE (and are
 //   retried as above); `wait_for_ready` makes them wait for one instead, up to the
-//   deadline.
+//   deadline. Session calls need one replica: round_robin would send a session's calls to
+//   any replica (NOT_FOUND), so a session client uses one target.
 // - Message size: send and receive limits are max_message_bytes (default 16 MiB; gRPC's
 //   own receive default of 4 MiB is too small for several raw camera images).
 // - CheckHealth asks each configured target directly, on a separate channel without
 //   client-side health checking, so it can see NOT_SERVING rather than only "no replica".
-// Thread-safety: all methods are safe to call concurrently from any thread.
+// Thread-safety: all methods are safe to call concurrently from any thread; counters() is
+// a snapshot of atomics (each total exact, the four not read at one instant).
 // Blocking: GetMetadata, Infer, StartSession, EndSession, CheckHealth and CheckTargets block
 // until done or the deadline. InferAsync returns at once; `done` runs exactly once, on a
 // gRPC thread (keep it short and do not block in it). In-flight async calls keep what they
@@ -58,6 +71,17 @@ struct PolicyClientOptions {
   // Wait for a SERVING replica (up to the deadline) instead of failing fast with
   // UNAVAILABLE while none is.
   bool wait_for_ready = false;
+};
+
+// Totals since the client was created, over every method. attempts − calls is the
+// number of retries.
+struct PolicyClientCounters {
+  uint64_t calls = 0;          // calls finished, whatever the outcome
+  uint64_t attempts = 0;       // RPC attempts made (a call's first, and each retry)
+  uint64_t retried_calls = 0;  // calls that made more than one attempt (failovers included)
+  // Infer calls that failed UNAVAILABLE and were not retried because they carried no
+  // explicit noise (they may have run).
+  uint64_t unretried_unavailable = 0;
 };
 
 enum class HealthState { kUnknown, kServing, kNotServing, kServiceUnknown };
@@ -107,6 +131,8 @@ class PolicyClient {
   // Each configured target's health, asked in order.
   std::vector<TargetHealth> CheckTargets(std::optional<std::chrono::milliseconds> deadline = {});
 
+  PolicyClientCounters counters() const;
+
   const PolicyClientOptions& options() const { return options_; }
   // The gRPC target the balanced channel was built from (e.g. "ipv4:a:1,b:2").
   const std::string& channel_target() const { return channel_target_; }
@@ -114,6 +140,7 @@ class PolicyClient {
 
  private:
   struct AsyncInferCall;
+  struct Counters;  // atomics, shared with in-flight async calls
 
   PolicyClient(PolicyClientOptions options, std::string channel_target,
                std::vector<std::string> probe_targets, std::shared_ptr<grpc::Channel> channel);
@@ -124,8 +151,10 @@ class PolicyClient {
   std::shared_ptr<grpc::Channel> ProbeChannel(size_t index);
 
   // Runs `attempt` (one RPC on a fresh context) with the retry policy, up to `deadline`.
+  // `repeatable`: whether the call is safe to send again after an UNAVAILABLE attempt
+  // that may have run (retry_policy.h).
   template <typename Response, typename Attempt>
-  Result<Response> CallWithRetries(const char* method,
+  Result<Response> CallWithRetries(const char* method, bool repeatable,
                                    std::chrono::system_clock::time_point deadline,
                                    Attempt attempt);
 
@@ -134,6 +163,7 @@ class PolicyClient {
   const std::vector<std::string> probe_targets_;
   std::shared_ptr<grpc::Channel> channel_;
   std::shared_ptr<seam::v1::PolicyService::Stub> stub_;
+  std::shared_ptr<Counters> counters_;
 
   std::mutex mutex_;
   std::mt19937_64 jitter_rng_;                                // guarded by mutex_

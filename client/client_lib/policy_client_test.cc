@@ -3,6 +3,7 @@
 #include <atomic>
 #include <chrono>
 #include <future>
+#include <mutex>
 #include <thread>
 
 #include <google/protobuf/util/message_differencer.h>
@@ -160,6 +161,101 @@ TEST_F(PolicyClientTest, GivesUpAfterMaxRetriesWithTheLastError) {
   EXPECT_EQ(service().infer_calls(), 3);
 }
 
+TEST_F(PolicyClientTest, InferWithoutExplicitNoiseIsNotRetried) {
+  auto seen = std::make_shared<std::atomic<int>>(0);
+  service().set_infer_handler(FailFirst(&service(), 2, grpc::StatusCode::UNAVAILABLE, seen));
+  auto client = MakeClient(FastOptions({server_->address()}));
+  seam::v1::InferRequest unseeded = SmallRequest();
+  unseeded.clear_noise();
+  auto response = client->Infer(unseeded);
+  ASSERT_FALSE(response.ok());
+  EXPECT_EQ(response.status().code(), StatusCode::kUnavailable);
+  EXPECT_NE(response.status().message().find("replica warming up"), std::string::npos);
+  EXPECT_NE(response.status().message().find("not retried"), std::string::npos)
+      << response.status().message();
+  EXPECT_EQ(service().infer_calls(), 1);
+  EXPECT_EQ(client->counters().unretried_unavailable, 1u);
+
+  // With a seed the same failures are retried.
+  ASSERT_TRUE(client->Infer(SmallRequest()).ok());
+  EXPECT_EQ(service().infer_calls(), 3);
+}
+
+TEST_F(PolicyClientTest, SeedZeroAndInitialNoiseMakeInferRetryable) {
+  auto seen = std::make_shared<std::atomic<int>>(0);
+  service().set_infer_handler(FailFirst(&service(), 1, grpc::StatusCode::UNAVAILABLE, seen));
+  auto client = MakeClient(FastOptions({server_->address()}));
+  seam::v1::InferRequest seed_zero = SmallRequest();
+  seed_zero.set_seed(0);
+  ASSERT_TRUE(client->Infer(seed_zero).ok());
+  EXPECT_EQ(service().infer_calls(), 2);
+
+  seen->store(0);
+  seam::v1::InferRequest noise = SmallRequest();
+  auto tensor = MakeFloatTensor(std::vector<float>(6 * 8, 0.5f), {6, 8}, "initial_noise");
+  ASSERT_TRUE(tensor.ok());
+  *noise.mutable_initial_noise() = *tensor;
+  ASSERT_TRUE(client->Infer(noise).ok());
+  EXPECT_EQ(service().infer_calls(), 4);
+}
+
+TEST_F(PolicyClientTest, SeededSessionRetryIsFencedByTheServer) {
+  // The lost first attempt committed; the server then refuses the repeat as stale, and
+  // that answer is final.
+  std::atomic<int> seen{0};
+  service().set_infer_handler([&](grpc::ServerContext*, const seam::v1::InferRequest&,
+                                  seam::v1::InferResponse*) {
+    if (seen.fetch_add(1) == 0) return grpc::Status(grpc::StatusCode::UNAVAILABLE, "Socket closed");
+    return grpc::Status(grpc::StatusCode::FAILED_PRECONDITION, "session.chunk_id 3 is stale");
+  });
+  auto client = MakeClient(FastOptions({server_->address()}));
+  seam::v1::InferRequest request = SmallRequest();
+  request.mutable_session()->set_session_id("robot-1");
+  request.mutable_session()->set_chunk_id(3);
+  auto response = client->Infer(request);
+  ASSERT_FALSE(response.ok());
+  EXPECT_EQ(response.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_EQ(service().infer_calls(), 2);
+}
+
+TEST_F(PolicyClientTest, IdempotentInferCarriesTheMetadataProxiesRetryOn) {
+  std::mutex mu;
+  std::vector<std::string> marks;
+  service().set_infer_handler([&](grpc::ServerContext* context, const seam::v1::InferRequest& r,
+                                  seam::v1::InferResponse* out) {
+    const auto& metadata = context->client_metadata();
+    const auto it = metadata.find(kIdempotentMetadataKey);
+    std::lock_guard<std::mutex> lock(mu);
+    marks.push_back(it == metadata.end() ? "-" : std::string(it->second.data(), it->second.size()));
+    return service().DefaultInfer(r, out);
+  });
+  auto client = MakeClient(FastOptions({server_->address()}));
+  seam::v1::InferRequest unseeded = SmallRequest();
+  unseeded.clear_noise();
+  ASSERT_TRUE(client->Infer(SmallRequest()).ok());
+  ASSERT_TRUE(client->Infer(unseeded).ok());
+  std::promise<void> done;
+  client->InferAsync(SmallRequest(),
+                     [&done](Result<seam::v1::InferResponse>) { done.set_value(); });
+  ASSERT_EQ(done.get_future().wait_for(std::chrono::seconds(5)), std::future_status::ready);
+  std::lock_guard<std::mutex> lock(mu);
+  EXPECT_EQ(marks, (std::vector<std::string>{"1", "-", "1"}));
+}
+
+TEST_F(PolicyClientTest, CountersCountCallsAttemptsAndRetries) {
+  auto seen = std::make_shared<std::atomic<int>>(0);
+  service().set_infer_handler(FailFirst(&service(), 2, grpc::StatusCode::UNAVAILABLE, seen));
+  auto client = MakeClient(FastOptions({server_->address()}));
+  ASSERT_TRUE(client->Infer(SmallRequest()).ok());  // 3 attempts
+  ASSERT_TRUE(client->Infer(SmallRequest()).ok());  // 1
+  ASSERT_TRUE(client->GetMetadata().ok());          // 1
+  PolicyClientCounters c = client->counters();
+  EXPECT_EQ(c.calls, 3u);
+  EXPECT_EQ(c.attempts, 5u);
+  EXPECT_EQ(c.retried_calls, 1u);
+  EXPECT_EQ(c.unretried_unavailable, 0u);
+}
+
 TEST_F(PolicyClientTest, OtherCodesAreNeverRetried) {
   for (grpc::StatusCode code :
        {grpc::StatusCode::INVALID_ARGUMENT, grpc::StatusCode::RESOURCE_EXHAUSTED,
@@ -242,6 +338,26 @@ TEST_F(PolicyClientTest, AsyncInferRetriesUnavailable) {
   ASSERT_EQ(future.wait_for(std::chrono::seconds(5)), std::future_status::ready);
   EXPECT_TRUE(future.get().ok());
   EXPECT_EQ(service().infer_calls(), 3);
+}
+
+TEST_F(PolicyClientTest, AsyncInferWithoutExplicitNoiseIsNotRetried) {
+  auto seen = std::make_shared<std::atomic<int>>(0);
+  service().set_infer_handler(FailFirst(&service(), 2, grpc::StatusCode::UNAVAILABLE, seen));
+  auto client = MakeClient(FastOptions({server_->address()}));
+  seam::v1::InferRequest unseeded = SmallRequest();
+  unseeded.clear_noise();
+  std::promise<Result<seam::v1::InferResponse>> promise;
+  client->InferAsync(unseeded, [&promise](Result<seam::v1::InferResponse> result) {
+    promise.set_value(std::move(result));
+  });
+  auto future = promise.get_future();
+  ASSERT_EQ(future.wait_for(std::chrono::seconds(5)), std::future_status::ready);
+  Result<seam::v1::InferResponse> result = future.get();
+  ASSERT_FALSE(result.ok());
+  EXPECT_EQ(result.status().code(), StatusCode::kUnavailable);
+  EXPECT_NE(result.status().message().find("not retried"), std::string::npos);
+  EXPECT_EQ(service().infer_calls(), 1);
+  EXPECT_EQ(client->counters().unretried_unavailable, 1u);
 }
 
 TEST_F(PolicyClientTest, AsyncInferReportsErrorsAndOutlivesTheClient) {
@@ -333,6 +449,38 @@ TEST_F(PolicyClientTest, RoundRobinSpreadsCallsOverReplicas) {
   EXPECT_EQ(service().infer_calls() + second->service().infer_calls(), 20);
   EXPECT_GE(service().infer_calls(), 8);  // strict alternation gives 10 and 10
   EXPECT_GE(second->service().infer_calls(), 8);
+}
+
+TEST_F(PolicyClientTest, SeededInferFailsOverToTheOtherReplica) {
+  // A replica that loses every call it gets (as one dying mid-call does): seeded requests
+  // are sent again, and round_robin hands the retry to the other replica.
+  auto failing = FakePolicyServer::Start();
+  failing->service().set_infer_handler(
+      [](grpc::ServerContext*, const seam::v1::InferRequest&, seam::v1::InferResponse*) {
+        return grpc::Status(grpc::StatusCode::UNAVAILABLE, "Socket closed");
+      });
+  PolicyClientOptions options = FastOptions({server_->address(), failing->address()});
+  options.retry.max_retries = 5;
+  auto client = MakeClient(options);
+  for (int i = 0; i < 200 && (service().metadata_calls() == 0 ||
+                              failing->service().metadata_calls() == 0); ++i) {
+    ASSERT_TRUE(client->GetMetadata().ok());
+    std::this_thread::sleep_for(milliseconds(5));
+  }
+  const PolicyClientCounters before = client->counters();
+  for (int i = 0; i < 20; ++i) {
+    auto response = client->Infer(SmallRequest());
+    ASSERT_TRUE(response.ok()) << response.status().ToString();
+    EXPECT_EQ(response->seed(), 7u);
+  }
+  const PolicyClientCounters after = client->counters();
+  EXPECT_EQ(service().infer_calls(), 20);
+  EXPECT_GE(failing->service().infer_calls(), 5);  // strict alternation gives 10
+  EXPECT_EQ(after.calls - before.calls, 20u);
+  // Every failed attempt was on the failing replica, and each was followed by a retry.
+  EXPECT_EQ(after.attempts - before.attempts,
+            20u + static_cast<uint64_t>(failing->service().infer_calls()));
+  EXPECT_GE(after.retried_calls - before.retried_calls, 5u);
 }
 
 TEST_F(PolicyClientTest, HealthCheckingRoutesAroundANotServingReplica) {

@@ -33,6 +33,12 @@ Status ValidateRetryOptions(const RetryOptions& options) {
 
 bool IsRetryable(StatusCode code) { return code == StatusCode::kUnavailable; }
 
+bool IsIdempotentInfer(const seam::v1::InferRequest& request) {
+  return request.noise_case() != seam::v1::InferRequest::NOISE_NOT_SET;
+}
+
+bool IsRetryable(StatusCode code, bool repeatable) { return repeatable && IsRetryable(code); }
+
 std::chrono::microseconds BackoffDelay(const RetryOptions& options, int retry, double unit) {
   const double max_us = static_cast<double>(
       std::chrono::duration_cast<std::chrono::microseconds>(options.max_backoff).count());

@@ -16,6 +16,37 @@ TEST(RetryPolicyTest, OnlyUnavailableIsRetryable) {
   }
 }
 
+TEST(RetryPolicyTest, OnlyRepeatableCallsAreRetriedOnUnavailable) {
+  for (int code = 0; code <= 16; ++code) {
+    EXPECT_EQ(IsRetryable(static_cast<StatusCode>(code), true), code == 14) << code;
+    EXPECT_FALSE(IsRetryable(static_cast<StatusCode>(code), false)) << code;
+  }
+}
+
+TEST(RetryPolicyTest, InferIsIdempotentExactlyWhenItCarriesExplicitNoise) {
+  seam::v1::InferRequest request;
+  request.mutable_observation()->set_prompt("pick");
+  EXPECT_FALSE(IsIdempotentInfer(request));  // the server would draw the seed
+
+  request.set_seed(0);  // presence, not value: seed 0 is a seed
+  EXPECT_TRUE(IsIdempotentInfer(request));
+  request.set_seed(42);
+  EXPECT_TRUE(IsIdempotentInfer(request));
+
+  request.mutable_initial_noise()->set_dtype(seam::v1::DATA_TYPE_FLOAT32);
+  EXPECT_TRUE(IsIdempotentInfer(request));
+
+  request.clear_noise();
+  EXPECT_FALSE(IsIdempotentInfer(request));
+
+  // A session request: chunk_id pins its prior; the noise still decides.
+  request.mutable_session()->set_session_id("robot-1");
+  request.mutable_session()->set_chunk_id(3);
+  EXPECT_FALSE(IsIdempotentInfer(request));
+  request.set_seed(9);
+  EXPECT_TRUE(IsIdempotentInfer(request));
+}
+
 TEST(RetryPolicyTest, DelaysGrowGeometricallyUpToTheCap) {
   RetryOptions options;  // 50 ms, x2, 1 s
   EXPECT_EQ(BackoffDelay(options, 0, 0.0), microseconds(50000));

@@ -160,7 +160,9 @@ void AddCommonFlags(CLI::App* sub, CommonFlags* flags) {
   sub->add_option("--deadline-ms", flags->deadline_ms, "deadline of each call, in ms")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
-  sub->add_option("--retries", flags->retries, "retries on UNAVAILABLE")
+  sub->add_option("--retries", flags->retries,
+                  "retries on UNAVAILABLE (for infer only with --seed: an unseeded call may "
+                  "have run)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
 }
@@ -192,7 +194,9 @@ int Main(int argc, char** argv) {
   infer->add_option("--method", infer_flags.method, "guidance: baseline, seam or default")
       ->capture_default_str()
       ->check(CLI::IsMember({"baseline", "seam", "default"}));
-  infer->add_option("--seed", infer_flags.seed, "noise seed (default: the server draws one)");
+  infer->add_option("--seed", infer_flags.seed,
+                    "noise seed (default: the server draws one, and a call lost with its "
+                    "replica is not retried)");
   infer->add_option("--tail", infer_flags.tail, "previous chunk's tail, JSON file")
       ->check(CLI::ExistingFile);
   infer->add_option("--executed", infer_flags.executed,
