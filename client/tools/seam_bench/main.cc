@@ -2,6 +2,10 @@
 //   seam-bench denoise --model DIR --methods baseline,seam,rtc,rtc-nojac,bid --json FILE
 // times the cached-prefix denoising loop with the seed paper's columns (Extra, Step,
 // Chunk, D-Cost). `scripts/bench_report.py` turns the JSON into Markdown and a plot.
+//   seam-bench load --target HOST:PORT --concurrency 1,8 --duration SECONDS --json FILE
+// load-tests a running seam-server with virtual robots (load_command.h);
+// `scripts/load_report.py` turns the JSON into Markdown and a latency-throughput plot.
+// Bad usage exits 2 (CLI11's parse errors included).
 #include <cstdio>
 #include <fstream>
 #include <sstream>
@@ -14,6 +18,7 @@
 #include "client/tools/common/progress.h"
 #include "client/tools/common/tool_model.h"
 #include "client/tools/seam_bench/denoise_benchmark.h"
+#include "client/tools/seam_bench/load_command.h"
 #include "client/tools/seam_bench/service_overhead.h"
 #include "server/runtime/model_bundle.h"
 #include "server/runtime/thread_config.h"
@@ -235,8 +240,16 @@ int main(int argc, char** argv) {
   service->add_option("--warmup", service_options.warmup, "Discarded warm-up rounds")->capture_default_str();
   service->add_option("--repeats", service_options.repeats, "Measured rounds")->capture_default_str();
   service->add_option("--json", service_json, "Write the figures as JSON to this file");
-  CLI11_PARSE(app, argc, argv);
+  seam::load::LoadFlags load_flags;
+  CLI::App* load = seam::load::AddLoadCommand(app, load_flags);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? 0 : 2;
+  }
   if (denoise->parsed()) return seam::RunDenoise(flags);
   if (service->parsed()) return seam::RunService(service_options, service_json, service_threads);
+  if (load->parsed()) return seam::load::RunLoadCommand(load_flags);
   return 0;
 }

@@ -1,0 +1,51 @@
+// `seam-bench load`: the command line of the load tester (load_generator.h) and its
+// outputs (load_report.h).
+//
+// Contract
+// - AddLoadCommand registers the subcommand and its flags on `app`, writing into `flags`;
+//   RunLoadCommand runs it after parsing.
+// - Flow: parse --concurrency, --mix and --mode (bad values: exit 2 with the reason); make
+//   a PolicyClient for every --target (repeated or comma-separated: one round-robin
+//   channel); GetMetadata (failure, e.g. an unreachable server: exit 1 naming the targets
+//   and the gRPC error); check the options against the model (exit 2); then run every
+//   level with a progress line on stderr (unless --quiet), print the Markdown table on
+//   stdout and write --json / --csv (a file that cannot be written: exit 1, found before
+//   the run).
+// - Exit codes: 0 done (even if some requests failed: they are counted by status code),
+//   1 the server could not be reached, a level could not run, or an output not written,
+//   2 bad usage.
+// Thread-safety: one call per process, from main.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+namespace seam::load {
+
+struct LoadFlags {
+  std::vector<std::string> targets;
+  std::string concurrency = "1";
+  double duration_s = 10.0;
+  int64_t requests = 0;
+  int warmup = 2;
+  std::string json_path;
+  std::string csv_path;
+  double control_hz = 0.0;
+  int execute_steps = 0;
+  std::string mix = "seam=1";
+  std::string mode = "tail";
+  int deadline_ms = 30000;
+  int retries = 0;
+  uint64_t seed = 0;
+  int image_size = 224;
+  std::string prompt = "pick up the red block and place it in the bowl";
+  bool quiet = false;
+};
+
+CLI::App* AddLoadCommand(CLI::App& app, LoadFlags& flags);
+int RunLoadCommand(const LoadFlags& flags);
+
+}  // namespace seam::load
