@@ -69,6 +69,9 @@ int Run(int argc, char** argv) {
   app.add_option("--max-batch-size", o.max_batch_size,
                  "Requests computed together in one prefix pass and denoising loop (1 disables batching)")
       ->capture_default_str()->check(CLI::Range(1, 256));
+  app.add_option("--max-prefix-batch", o.max_prefix_batch,
+                 "Rows per prefix pass within a batch; 0 = automatic (1 on CPU, the whole batch on CUDA)")
+      ->capture_default_str()->check(CLI::Range(0, 256));
   app.add_option("--max-queue-delay-us", o.max_queue_delay_us,
                  "Longest a request waits for its batch to fill, microseconds (0 = take what is queued)")
       ->capture_default_str()->check(CLI::Range(int64_t{0}, int64_t{1000000}));

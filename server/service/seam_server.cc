@@ -114,7 +114,7 @@ Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& optio
   // Defaults that the bundle cannot honour are a configuration error, found now rather
   // than on every request that leaves the field unset.
   SEAM_RETURN_IF_ERROR(ValidateServiceDefaults(options.defaults, (*bundle)->manifest()));
-  SEAM_ASSIGN_OR_RETURN(std::unique_ptr<TorchPolicyEngine> engine, TorchPolicyEngine::Create(std::move(bundle).value()));
+  SEAM_ASSIGN_OR_RETURN(std::unique_ptr<TorchPolicyEngine> engine, TorchPolicyEngine::Create(std::move(bundle).value(), EngineOptions{options.max_prefix_batch}));
   // Two whole requests at batch 1, so the first robot does not pay for graph
   // specialisation (pi05-small on the 2-core CPU: the first pass costs ~10 % more than the
   // second). Larger batches are not warmed: measured there, a first batch of 8 was no

@@ -31,6 +31,7 @@ struct ServerOptions {
   size_t queue_capacity = 64;
   int max_batch_size = 8;           // requests per batch; 1 disables batching
   int64_t max_queue_delay_us = 2000;  // longest a partial batch waits to fill
+  int max_prefix_batch = 0;  // rows per prefix pass; 0 = automatic (torch_policy_engine.h)
   int max_message_bytes = 16 << 20;
   size_t max_sessions = 4096;
   int session_idle_seconds = 600;

@@ -1,6 +1,7 @@
 #include "server/service/torch_policy_engine.h"
 
 #include <chrono>
+#include <limits>
 #include <map>
 #include <random>
 
@@ -139,7 +140,12 @@ Status WarmUpGradientPath(const ModelBundle& bundle) {
 
 }  // namespace
 
-Result<std::unique_ptr<TorchPolicyEngine>> TorchPolicyEngine::Create(std::unique_ptr<ModelBundle> bundle) {
+Result<std::unique_ptr<TorchPolicyEngine>> TorchPolicyEngine::Create(std::unique_ptr<ModelBundle> bundle,
+                                                                   EngineOptions options) {
+  if (options.max_prefix_rows < 0) {
+    return InvalidArgumentError("--max-prefix-batch must be >= 0 (0 = automatic), got " +
+                                std::to_string(options.max_prefix_rows));
+  }
   if (bundle->prefix_encoder() == nullptr) {
     return FailedPreconditionError("bundle '" + bundle->directory() + "' has no prefix.pt; the server needs the whole model");
   }
@@ -151,8 +157,10 @@ Result<std::unique_ptr<TorchPolicyEngine>> TorchPolicyEngine::Create(std::unique
   if (Status warm = WarmUpGradientPath(*bundle); !warm.ok()) {
     return warm.WithContext("bundle '" + bundle->directory() + "': RTC needs a differentiable expert.pt");
   }
+  int max_prefix_rows = options.max_prefix_rows;
+  if (max_prefix_rows == 0) max_prefix_rows = bundle->device().is_cuda() ? std::numeric_limits<int>::max() : 1;
   return std::unique_ptr<TorchPolicyEngine>(
-      new TorchPolicyEngine(std::move(bundle), std::move(preprocessor), std::move(actions)));
+      new TorchPolicyEngine(std::move(bundle), std::move(preprocessor), std::move(actions), max_prefix_rows));
 }
 
 namespace {
@@ -186,6 +194,24 @@ ObservationBatch StackObservations(const std::vector<RowWork*>& rows, const Bund
   const auto on = torch::TensorOptions().device(device);
   return ObservationBatch{join(images).to(on.dtype(torch::kFloat32)), join(image_masks).to(on.dtype(torch::kBool)),
                           join(tokens).to(on.dtype(torch::kInt64)), join(token_masks).to(on.dtype(torch::kBool))};
+}
+
+// The rows' prefix caches in passes of at most `max_rows` rows, joined along the batch
+// dimension (a single pass is returned as is). Runs inside the caller's inference mode.
+Result<PrefixCache> EncodeInPasses(const PrefixEncoder& encoder, const std::vector<RowWork*>& rows,
+                                   const BundleManifest& m, c10::Device device, int max_rows) {
+  const size_t step = static_cast<size_t>(std::max(max_rows, 1));
+  std::vector<at::Tensor> keys, values, masks;
+  for (size_t first = 0; first < rows.size(); first += step) {
+    const std::vector<RowWork*> pass(rows.begin() + static_cast<ptrdiff_t>(first),
+                                     rows.begin() + static_cast<ptrdiff_t>(std::min(rows.size(), first + step)));
+    SEAM_ASSIGN_OR_RETURN(PrefixCache cache, encoder.Encode(StackObservations(pass, m, device)));
+    if (pass.size() == rows.size()) return cache;
+    keys.push_back(cache.keys);
+    values.push_back(cache.values);
+    masks.push_back(cache.mask);
+  }
+  return PrefixCache{torch::cat(keys, 1), torch::cat(values, 1), torch::cat(masks, 0)};
 }
 
 // The cache rows `rows` (in that order) of a batch's prefix cache; the cache itself when
@@ -311,9 +337,9 @@ std::vector<Result<EngineResult>> TorchPolicyEngine::RunBatch(const std::vector<
   }
   Status guarded = GuardTorch("prefix and denoising", [&] {
     c10::InferenceMode inference_mode;
-    const ObservationBatch batch = StackObservations(live, m, bundle_->device());
     const auto start = Clock::now();
-    Result<PrefixCache> cache = bundle_->prefix_encoder()->Encode(batch);
+    Result<PrefixCache> cache =
+        EncodeInPasses(*bundle_->prefix_encoder(), live, m, bundle_->device(), max_prefix_rows_);
     const int64_t prefix_us = MicrosSince(start);
     std::vector<RowWork*> loop_rows, bid_rows;
     for (RowWork* w : live) {

@@ -36,13 +36,23 @@
 
 namespace seam {
 
+struct EngineOptions {
+  // Rows per prefix pass: a batch's observations are encoded in passes of at most this
+  // many rows, then their caches are joined for the loop. 0 = automatic: 1 on CPU, where a
+  // batched prefix pass costs more per row than single ones (pi05-small on 2 cores: 3.5 s
+  // against 2.25 s per row at batch 5; the large activations spill the caches), and the
+  // whole batch on CUDA. The loop is always batched: that is where CPU batching pays.
+  int max_prefix_rows = 0;
+};
+
 class TorchPolicyEngine final : public PolicyEngine {
  public:
   // Needs a bundle with prefix.pt; builds the tokenizer the manifest names. Also warms up
   // the expert's autograd path (two forward + backward passes at batch 1), so the first
   // RTC request does not pay TorchScript's re-specialisation; a bundle whose expert cannot
   // be differentiated is refused here.
-  static Result<std::unique_ptr<TorchPolicyEngine>> Create(std::unique_ptr<ModelBundle> bundle);
+  static Result<std::unique_ptr<TorchPolicyEngine>> Create(std::unique_ptr<ModelBundle> bundle,
+                                                           EngineOptions options = {});
 
   const BundleManifest& manifest() const override { return bundle_->manifest(); }
   std::vector<Result<EngineResult>> RunBatch(const std::vector<EngineRow>& rows) override;
@@ -55,12 +65,14 @@ class TorchPolicyEngine final : public PolicyEngine {
 
  private:
   TorchPolicyEngine(std::unique_ptr<ModelBundle> bundle, std::unique_ptr<ObservationPreprocessor> preprocessor,
-                    QuantileNormalizer action_normalizer)
-      : bundle_(std::move(bundle)),
+                    QuantileNormalizer action_normalizer, int max_prefix_rows)
+      : max_prefix_rows_(max_prefix_rows),
+        bundle_(std::move(bundle)),
         preprocessor_(std::move(preprocessor)),
         action_normalizer_(std::move(action_normalizer)),
         sampler_(&bundle_->expert()) {}
 
+  const int max_prefix_rows_;  // resolved: >= 1
   std::unique_ptr<ModelBundle> bundle_;
   std::unique_ptr<ObservationPreprocessor> preprocessor_;
   QuantileNormalizer action_normalizer_;

@@ -71,15 +71,21 @@ float MaxAbsDiff(const std::vector<float>& a, const std::vector<float>& b) {
 
 class EngineBatchingTest : public ::testing::Test {
  protected:
+  // Two engines: the CPU default (one prefix pass per row, the loop batched) and one
+  // that encodes the whole batch in one prefix pass (the CUDA default).
   static void SetUpTestSuite() {
-    auto bundle = ModelBundle::Load(TestDataPath("tiny"));
-    ASSERT_TRUE(bundle.ok()) << bundle.status().ToString();
-    auto engine = TorchPolicyEngine::Create(std::move(bundle).value());
-    ASSERT_TRUE(engine.ok()) << engine.status().ToString();
-    engine_ = std::move(engine).value().release();
+    for (int max_prefix_rows : {0, 64}) {
+      auto bundle = ModelBundle::Load(TestDataPath("tiny"));
+      ASSERT_TRUE(bundle.ok()) << bundle.status().ToString();
+      auto engine = TorchPolicyEngine::Create(std::move(bundle).value(), EngineOptions{max_prefix_rows});
+      ASSERT_TRUE(engine.ok()) << engine.status().ToString();
+      engines_.push_back(std::move(engine).value().release());
+    }
+    engine_ = engines_.front();
   }
   static void TearDownTestSuite() {
-    delete engine_;
+    for (PolicyEngine* e : engines_) delete e;
+    engines_.clear();
     engine_ = nullptr;
   }
 
@@ -104,9 +110,11 @@ class EngineBatchingTest : public ::testing::Test {
     return EngineRow{&row.request, &row.prior, std::move(keep_going)};
   }
 
-  static PolicyEngine* engine_;
+  static PolicyEngine* engine_;  // validates requests (both engines share the manifest)
+  static std::vector<PolicyEngine*> engines_;
 };
 PolicyEngine* EngineBatchingTest::engine_ = nullptr;
+std::vector<PolicyEngine*> EngineBatchingTest::engines_;
 
 TEST_F(EngineBatchingTest, EachRowMatchesItsSoloRunInAMixedBatch) {
   std::vector<std::unique_ptr<Row>> rows;
@@ -124,33 +132,40 @@ TEST_F(EngineBatchingTest, EachRowMatchesItsSoloRunInAMixedBatch) {
   same_seed.set_seed(1001);  // row 1's seed on another observation: rows must not mix
   rows.push_back(MakeRow(same_seed));
 
-  std::vector<EngineResult> solo;
-  for (const auto& row : rows) {
-    auto r = engine_->Run(row->request, row->prior, [] { return Status::Ok(); });
-    ASSERT_TRUE(r.ok()) << r.status().ToString();
-    EXPECT_EQ(r->timings.batch_size, 1);
-    solo.push_back(std::move(r).value());
-  }
-  std::vector<EngineRow> batch;
-  for (const auto& row : rows) batch.push_back(Engine(*row));
-  std::vector<Result<EngineResult>> batched = engine_->RunBatch(batch);
-  ASSERT_EQ(batched.size(), rows.size());
-  for (size_t i = 0; i < rows.size(); ++i) {
-    SCOPED_TRACE("row " + std::to_string(i));
-    ASSERT_TRUE(batched[i].ok()) << batched[i].status().ToString();
-    const EngineResult& b = *batched[i];
-    EXPECT_EQ(b.timings.batch_size, static_cast<int>(rows.size()));
-    EXPECT_EQ(b.seed, solo[i].seed);
-    EXPECT_EQ(b.num_steps, solo[i].num_steps);
-    EXPECT_EQ(b.guidance.applied, solo[i].guidance.applied);
-    EXPECT_EQ(b.guidance.chosen_candidate, solo[i].guidance.chosen_candidate);
-    ASSERT_EQ(b.actions.size(), static_cast<size_t>(kHorizon * kRealDims));
-    EXPECT_LE(MaxAbsDiff(b.actions, solo[i].actions), kTolerance);
-    EXPECT_LE(MaxAbsDiff(b.normalized, solo[i].normalized), kTolerance);
+  for (PolicyEngine* engine : engines_) {
+    SCOPED_TRACE(engine == engines_.front() ? "a prefix pass per row" : "one prefix pass for the batch");
+    std::vector<EngineResult> solo;
+    for (const auto& row : rows) {
+      auto r = engine->Run(row->request, row->prior, [] { return Status::Ok(); });
+      ASSERT_TRUE(r.ok()) << r.status().ToString();
+      EXPECT_EQ(r->timings.batch_size, 1);
+      solo.push_back(std::move(r).value());
+    }
+    std::vector<EngineRow> batch;
+    for (const auto& row : rows) batch.push_back(Engine(*row));
+    std::vector<Result<EngineResult>> batched = engine->RunBatch(batch);
+    ASSERT_EQ(batched.size(), rows.size());
+    for (size_t i = 0; i < rows.size(); ++i) {
+      SCOPED_TRACE("row " + std::to_string(i));
+      ASSERT_TRUE(batched[i].ok()) << batched[i].status().ToString();
+      const EngineResult& b = *batched[i];
+      EXPECT_EQ(b.timings.batch_size, static_cast<int>(rows.size()));
+      EXPECT_EQ(b.seed, solo[i].seed);
+      EXPECT_EQ(b.num_steps, solo[i].num_steps);
+      EXPECT_EQ(b.guidance.applied, solo[i].guidance.applied);
+      EXPECT_EQ(b.guidance.chosen_candidate, solo[i].guidance.chosen_candidate);
+      ASSERT_EQ(b.actions.size(), static_cast<size_t>(kHorizon * kRealDims));
+      EXPECT_LE(MaxAbsDiff(b.actions, solo[i].actions), kTolerance);
+      EXPECT_LE(MaxAbsDiff(b.normalized, solo[i].normalized), kTolerance);
+    }
   }
   // The rows really differ, so agreement above is not agreement of identical rows.
-  EXPECT_GT(MaxAbsDiff(solo[1].actions, solo[6].actions), 1e-3f);
-  EXPECT_GT(MaxAbsDiff(solo[0].actions, solo[1].actions), 1e-3f);
+  auto solo1 = engine_->Run(rows[1]->request, rows[1]->prior, [] { return Status::Ok(); });
+  auto solo6 = engine_->Run(rows[6]->request, rows[6]->prior, [] { return Status::Ok(); });
+  auto solo0 = engine_->Run(rows[0]->request, rows[0]->prior, [] { return Status::Ok(); });
+  ASSERT_TRUE(solo0.ok() && solo1.ok() && solo6.ok());
+  EXPECT_GT(MaxAbsDiff(solo1->actions, solo6->actions), 1e-3f);
+  EXPECT_GT(MaxAbsDiff(solo0->actions, solo1->actions), 1e-3f);
 }
 
 TEST_F(EngineBatchingTest, OneRowsFailureLeavesTheOthersUntouched) {
