@@ -87,6 +87,11 @@ def plot(labelled_runs, path, title=None, logy=False):
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(8, 5.5))
+    # Runs of different models can differ by 100x in both axes: log scales keep each visible.
+    xs = [lv["throughput_rps"] for _, run in labelled_runs for lv in run["levels"] if lv["throughput_rps"] > 0]
+    ys = [lv["p99_ms"] for _, run in labelled_runs for lv in run["levels"] if lv["p50_ms"] > 0]
+    logx = bool(xs) and max(xs) / min(xs) > 20
+    logy = logy or (bool(ys) and max(ys) / min(ys) > 20)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for i, (label, run) in enumerate(labelled_runs):
         color = colors[i % len(colors)]
@@ -102,6 +107,8 @@ def plot(labelled_runs, path, title=None, logy=False):
     ax.set_ylabel("client latency (ms)")
     if logy:
         ax.set_yscale("log")
+    if logx:
+        ax.set_xscale("log")
     ax.set_title(title or "seam-bench load: latency against throughput, one point per concurrency")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
