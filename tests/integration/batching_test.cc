@@ -17,9 +17,12 @@
 #include "server/service/seam_server.h"
 #include "server/service/torch_policy_engine.h"
 #include "tests/integration/test_data.h"
+#include "tests/testing/proto_tensors.h"
 
 namespace seam {
 namespace {
+
+using testing::SetTensor;
 
 using seam::v1::InferRequest;
 using seam::v1::InferResponse;
@@ -29,13 +32,6 @@ constexpr int kHorizon = 50, kRealDims = 7, kTailRows = 40;
 // Batched BLAS kernels may round differently from batch-1 ones; the rows must agree to
 // float precision, far below the effect of any method (SEAM moves rows by ~1e-2).
 constexpr float kTolerance = 1e-5f;
-
-void SetTensor(seam::v1::Tensor* t, seam::v1::DataType dtype, std::vector<int64_t> shape, const void* data,
-               size_t bytes) {
-  t->set_dtype(dtype);
-  for (int64_t d : shape) t->add_shape(d);
-  t->set_data(std::string(static_cast<const char*>(data), bytes));
-}
 
 // Observations differ per row (pixels, state, prompt), so a batch that mixed rows up
 // would show.

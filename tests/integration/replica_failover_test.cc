@@ -31,11 +31,14 @@
 #include "client/client_lib/policy_client.h"
 #include "seam/v1/policy.pb.h"
 #include "tests/integration/test_data.h"
+#include "tests/testing/proto_tensors.h"
 
 extern char** environ;
 
 namespace seam {
 namespace {
+
+using testing::SetTensor;
 
 using seam::v1::InferRequest;
 using seam::v1::InferResponse;
@@ -48,13 +51,6 @@ constexpr int kRequests = 48;     // seeds kSeedBase .. kSeedBase + kRequests âˆ
 constexpr uint64_t kSeedBase = 1000;
 constexpr int kLoopSteps = 20;    // ~20 ms per request on an idle 2-core machine
 constexpr int kProbeSteps = 1000; // allowed by --max-steps below: seconds of work
-
-void SetTensor(seam::v1::Tensor* t, seam::v1::DataType dtype, std::vector<int64_t> shape,
-               const void* data, size_t bytes) {
-  t->set_dtype(dtype);
-  for (int64_t d : shape) t->add_shape(d);
-  t->set_data(std::string(static_cast<const char*>(data), bytes));
-}
 
 // A stateless SEAM request: an observation, the previous chunk's unexecuted tail (40 rows,
 // depending on the seed so that requests differ in more than their noise) and the seed.

@@ -22,23 +22,20 @@
 #include "server/runtime/bundle_manifest.h"
 #include "server/service/seam_server.h"
 #include "tests/integration/test_data.h"
+#include "tests/testing/proto_tensors.h"
 
 extern char** environ;
 
 namespace seam {
 namespace {
 
+using testing::SetTensor;
+
 using seam::v1::InferRequest;
 using seam::v1::InferResponse;
 using testing::TestDataPath;
 
 constexpr int kHorizon = 50, kRealDims = 7, kActionDim = 32;
-
-void SetTensor(seam::v1::Tensor* t, seam::v1::DataType dtype, std::vector<int64_t> shape, const void* data, size_t bytes) {
-  t->set_dtype(dtype);
-  for (int64_t d : shape) t->add_shape(d);
-  t->set_data(std::string(static_cast<const char*>(data), bytes));
-}
 
 InferRequest BaseRequest(uint64_t seed) {
   InferRequest r;

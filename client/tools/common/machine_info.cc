@@ -1,5 +1,6 @@
 #include "client/tools/common/machine_info.h"
 
+#include <ctime>
 #include <fstream>
 #include <thread>
 
@@ -23,6 +24,15 @@ MachineInfo ReadMachineInfo() {
   }
   if (info.cpu_model.empty()) info.cpu_model = "unknown CPU";
   return info;
+}
+
+std::string UtcNowIso8601() {
+  const std::time_t now = std::time(nullptr);
+  std::tm utc{};
+  gmtime_r(&now, &utc);
+  char text[32];
+  std::strftime(text, sizeof(text), "%Y-%m-%dT%H:%M:%SZ", &utc);
+  return text;
 }
 
 }  // namespace seam

@@ -1,4 +1,5 @@
-// What machine a benchmark ran on, so every published figure names its hardware.
+// What machine a benchmark ran on, and when, so every published figure names its hardware
+// and date.
 #pragma once
 
 #include <string>
@@ -12,5 +13,9 @@ struct MachineInfo {
 };
 
 MachineInfo ReadMachineInfo();
+
+// The current UTC time as ISO 8601 to the second ("2026-12-13T21:35:01Z"), the date every
+// benchmark and evaluation JSON carries.
+std::string UtcNowIso8601();
 
 }  // namespace seam

@@ -131,7 +131,4 @@ nlohmann::ordered_json LoadReportJson(const std::vector<LevelStats>& levels,
 std::string LevelsCsv(const std::vector<LevelStats>& levels);
 extern const char* const kCsvColumns;
 
-// Now, as "2025-01-31T12:34:56Z".
-std::string UtcNowIso8601();
-
 }  // namespace seam::load

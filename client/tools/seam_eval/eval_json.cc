@@ -78,15 +78,6 @@ std::string_view TrajectoryDetailName(TrajectoryDetail detail) {
   return "?";
 }
 
-std::string UtcNow() {
-  const std::time_t now = std::time(nullptr);
-  std::tm utc{};
-  gmtime_r(&now, &utc);
-  char text[32];
-  std::strftime(text, sizeof(text), "%Y-%m-%dT%H:%M:%SZ", &utc);
-  return text;
-}
-
 json ParamsToJson(const MethodSpec& spec) {
   json params = json::object();
   if (spec.lambda) params["lambda"] = *spec.lambda;

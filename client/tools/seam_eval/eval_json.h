@@ -81,9 +81,6 @@ struct RunInfo {
   double wall_s = 0.0;
 };
 
-// "2025-01-01T12:00:00Z" for now.
-std::string UtcNow();
-
 nlohmann::ordered_json ParamsToJson(const MethodSpec& spec);
 nlohmann::ordered_json EffectiveToJson(const EffectiveParams& params);
 nlohmann::ordered_json MethodToJson(const PlannedMethod& method, const MethodSummary& summary);

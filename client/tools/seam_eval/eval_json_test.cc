@@ -70,7 +70,7 @@ class EvalJsonTest : public ::testing::Test {
     info_.episodes_per_task = 1;
     info_.ablations = {Ablation::kWindow};
     info_.task_indices = {0, 1};
-    info_.date = UtcNow();
+    info_.date = UtcNowIso8601();
     info_.machine = ReadMachineInfo();
     info_.wall_s = 2.0;
   }

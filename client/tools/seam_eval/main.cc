@@ -280,7 +280,7 @@ int Run(int argc, char** argv) {
     info.trajectories = flags.trajectories == "all"    ? TrajectoryDetail::kAll
                         : flags.trajectories == "main" ? TrajectoryDetail::kMain
                                                        : TrajectoryDetail::kNone;
-    info.date = UtcNow();
+    info.date = UtcNowIso8601();
     info.machine = ReadMachineInfo();
     info.wall_s = wall_s;
     std::ofstream json_out(flags.json_path, std::ios::trunc);
