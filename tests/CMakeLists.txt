@@ -31,9 +31,10 @@ seam_add_gtest(prompt_parity_test SOURCES integration/prompt_parity_test.cc
 target_compile_definitions(prompt_parity_test PRIVATE
   SEAM_PROMPT_PARITY_FILE="${PROJECT_SOURCE_DIR}/model_export/tests/data/prompt_parity.json")
 
-add_executable(seam_service_test integration/service_test.cc integration/batching_test.cc)
+add_executable(seam_service_test integration/service_test.cc integration/batching_test.cc
+                                 integration/access_control_test.cc)
 seam_target_defaults(seam_service_test)
-target_link_libraries(seam_service_test PRIVATE seam_service seam_test_support GTest::gtest_main)
+target_link_libraries(seam_service_test PRIVATE seam_service seam_client seam_test_support GTest::gtest_main)
 target_compile_definitions(seam_service_test PRIVATE
                            SEAM_TEST_DATA_DIR="${SEAM_TEST_DATA_DIR}"
                            SEAM_SERVER_BINARY="$<TARGET_FILE:seam-server>")

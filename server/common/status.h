@@ -76,6 +76,7 @@ Status UnimplementedError(std::string message);
 Status ResourceExhaustedError(std::string message);
 Status DeadlineExceededError(std::string message);
 Status CancelledError(std::string message);
+Status UnauthenticatedError(std::string message);
 
 template <typename T>
 class [[nodiscard]] Result {

@@ -1,6 +1,7 @@
 # The gRPC front end: validation, the policy service, the server assembly, seam-server.
 # The only library that sees gRPC; it hands plain C++ requests to the engine.
 add_library(seam_service
+  access_control.cc
   policy_service.cc
   request_validator.cc
   seam_server.cc

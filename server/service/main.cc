@@ -62,6 +62,14 @@ int Run(int argc, char** argv) {
   app.add_option("--model", o.model_dir, "Model bundle directory")->required();
   app.add_option("--listen", o.listen, "gRPC address HOST:PORT (port 0 picks a free port)")->capture_default_str();
   app.add_option("--metrics", o.metrics_listen, "Prometheus /metrics address HOST:PORT; empty disables")->capture_default_str();
+  std::string token_file;
+  app.add_option("--tls-cert", o.tls.cert_file, "PEM certificate chain: serve TLS (with --tls-key)");
+  app.add_option("--tls-key", o.tls.key_file, "PEM private key of --tls-cert");
+  app.add_option("--tls-client-ca", o.tls.client_ca_file,
+                 "PEM CA bundle: require client certificates signed by it (mutual TLS)");
+  app.add_option("--auth-token-file", token_file,
+                 "File holding the bearer token every call must send ('authorization: Bearer <token>'); "
+                 "without it, $SEAM_AUTH_TOKEN; neither = no token check. Health checks stay open");
   app.add_option("--device", o.device, "cpu, cuda or cuda:N")->capture_default_str();
   app.add_option("--workers", o.workers, "Model worker threads")->capture_default_str()->check(CLI::Range(1, 64));
   app.add_option("--queue", o.queue_capacity, "Requests waiting for a worker before RESOURCE_EXHAUSTED")
@@ -104,6 +112,12 @@ int Run(int argc, char** argv) {
   o.defaults.method = GuidanceKindFromName(default_method).value_or(GuidanceKind::kSeam);
   o.defaults.schedule = ParsePrefixSchedule(rtc_schedule).value();
   ConfigureLogging(log_format, log_level);
+  Result<std::string> token = LoadAuthToken(token_file);
+  if (!token.ok()) {
+    spdlog::error("startup failed: {}", token.status().ToString());
+    return 1;
+  }
+  o.auth_token = std::move(token).value();
 
   // Signals are taken synchronously by this thread only; every thread started below
   // inherits the mask, so none of them is interrupted.

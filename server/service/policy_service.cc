@@ -6,6 +6,7 @@
 #include <spdlog/spdlog.h>
 
 #include "server/preprocess/quantile_normalizer.h"
+#include "server/service/access_control.h"
 #include "proto/grpc_status.h"
 
 namespace seam {
@@ -82,6 +83,7 @@ void PolicyService::StopWorkers() {
 grpc::ServerUnaryReactor* PolicyService::GetMetadata(grpc::CallbackServerContext* context,
                                                      const seam::v1::GetMetadataRequest*,
                                                      seam::v1::ModelMetadata* response) {
+  if (Status auth = Authenticate(context); !auth.ok()) return FinishNow(context, auth);
   if (!ready()) return FinishNow(context, UnavailableError("the model is still loading"));
   const BundleManifest& m = engine_->manifest();
   response->set_model_name(m.name);
@@ -129,6 +131,15 @@ grpc::ServerUnaryReactor* PolicyService::GetMetadata(grpc::CallbackServerContext
   response->set_default_guidance(ToProto(d.method));
   response->set_server_version(options_.server_version);
   return FinishNow(context, Status::Ok());
+}
+
+Status PolicyService::Authenticate(grpc::CallbackServerContext* context) const {
+  if (options_.auth_token.empty()) return Status::Ok();
+  const auto& metadata = context->client_metadata();
+  const auto it = metadata.find("authorization");
+  std::optional<std::string_view> authorization;
+  if (it != metadata.end()) authorization = std::string_view(it->second.data(), it->second.size());
+  return CheckBearerToken(authorization, options_.auth_token);
 }
 
 Status PolicyService::ResolvePrior(InferTask& task) {
@@ -195,6 +206,7 @@ grpc::ServerUnaryReactor* PolicyService::Infer(grpc::CallbackServerContext* cont
     if (metrics_) metrics_->RecordRequest(status.code(), method, RequestTimings{});
     return FinishNow(context, status);
   };
+  if (Status auth = Authenticate(context); !auth.ok()) return reject(auth, "unknown");
   if (!ready()) return reject(UnavailableError("the model is still loading; retry shortly"), "unknown");
   if (draining_.load()) return reject(UnavailableError("the server is draining for shutdown; retry on another replica"), "unknown");
 
@@ -329,6 +341,7 @@ void PolicyService::FinishInfer(InferTask& task, const Status& status, const Eng
 grpc::ServerUnaryReactor* PolicyService::StartSession(grpc::CallbackServerContext* context,
                                                       const seam::v1::StartSessionRequest* request,
                                                       seam::v1::StartSessionResponse* response) {
+  if (Status auth = Authenticate(context); !auth.ok()) return FinishNow(context, auth);
   if (!ready() || draining_.load()) return FinishNow(context, UnavailableError("the server is not serving"));
   Result<std::string> id = sessions_->Start(request->session_id());
   if (!id.ok()) return FinishNow(context, id.status());
@@ -341,6 +354,7 @@ grpc::ServerUnaryReactor* PolicyService::StartSession(grpc::CallbackServerContex
 grpc::ServerUnaryReactor* PolicyService::EndSession(grpc::CallbackServerContext* context,
                                                     const seam::v1::EndSessionRequest* request,
                                                     seam::v1::EndSessionResponse*) {
+  if (Status auth = Authenticate(context); !auth.ok()) return FinishNow(context, auth);
   Status ended = sessions_->End(request->session_id());
   if (metrics_) metrics_->SetActiveSessions(static_cast<int>(sessions_->size()));
   return FinishNow(context, ended);

@@ -54,6 +54,9 @@ struct PolicyServiceOptions {
   int workers = 1;
   ServiceDefaults defaults;
   std::string server_version = "0.1.0";
+  // Bearer token every PolicyService call must carry (access_control.h); "" = off. The
+  // gRPC health service stays open, so load balancers and probes need no secret.
+  std::string auth_token;
 };
 
 class PolicyService final : public seam::v1::PolicyService::CallbackService {
@@ -100,6 +103,7 @@ class PolicyService final : public seam::v1::PolicyService::CallbackService {
     int64_t queue_us = 0;  // arrival until its batch was taken
   };
 
+  Status Authenticate(grpc::CallbackServerContext* context) const;
   Status ResolvePrior(InferTask& task);
   void WorkerLoop();
   void ProcessBatch(std::vector<std::unique_ptr<InferTask>>& batch);

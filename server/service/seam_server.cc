@@ -72,12 +72,14 @@ Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& optio
   SEAM_RETURN_IF_ERROR(ValidateBatchingOptions(service_options.batching));
   service_options.workers = options.workers;
   service_options.defaults = options.defaults;
+  service_options.auth_token = options.auth_token;
   impl->service = std::make_unique<PolicyService>(service_options, impl->sessions.get(), impl->metrics.get());
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
-  builder.AddListeningPort(options.listen, grpc::InsecureServerCredentials(), &impl->port);
+  SEAM_ASSIGN_OR_RETURN(std::shared_ptr<grpc::ServerCredentials> credentials, MakeServerCredentials(options.tls));
+  builder.AddListeningPort(options.listen, credentials, &impl->port);
   // gRPC sets SO_REUSEPORT by default, which would let a second server bind a port that is
   // in use and silently split the traffic; a port conflict must be a startup error.
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
@@ -89,7 +91,17 @@ Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& optio
     return UnavailableError("cannot listen on " + options.listen + " (address in use, or not a valid HOST:PORT)");
   }
   impl->SetHealth(false);
-  spdlog::info("gRPC listening on {} (port {}); NOT_SERVING until the model is warm", options.listen, impl->port);
+  spdlog::info("gRPC listening on {} (port {}, {}{}); NOT_SERVING until the model is warm", options.listen,
+               impl->port, options.tls.client_ca_file.empty() ? (options.tls.enabled() ? "TLS" : "plaintext") : "mutual TLS",
+               options.auth_token.empty() ? "" : ", bearer token required");
+  if (IsLoopbackListen(options.listen)) {
+    spdlog::info("loopback only: robots on other hosts cannot connect; pass --listen 0.0.0.0:{} to serve them",
+                 impl->port);
+  } else if (!options.tls.enabled()) {
+    spdlog::warn("serving {} without TLS: observations, actions{} cross the network in clear text; "
+                 "pass --tls-cert and --tls-key",
+                 options.listen, options.auth_token.empty() ? "" : " and the bearer token");
+  }
 
   if (!options.metrics_listen.empty()) {
     SEAM_ASSIGN_OR_RETURN(auto host_port, SplitHostPort(options.metrics_listen));

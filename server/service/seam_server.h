@@ -18,14 +18,18 @@
 
 #include "server/common/status.h"
 #include "server/runtime/thread_config.h"
+#include "server/service/access_control.h"
 #include "server/service/request_validator.h"
 
 namespace seam {
 
 struct ServerOptions {
   std::string model_dir;
-  std::string listen = "0.0.0.0:50051";
-  std::string metrics_listen = "0.0.0.0:9464";  // empty disables /metrics
+  // Loopback by default: serving other hosts is a decision (--listen 0.0.0.0:50051).
+  std::string listen = "127.0.0.1:50051";
+  std::string metrics_listen = "127.0.0.1:9464";  // empty disables /metrics
+  TlsFiles tls;            // TLS / mutual TLS (access_control.h); none = plaintext
+  std::string auth_token;  // bearer token for PolicyService calls; "" = off
   std::string device = "cpu";
   int workers = 1;
   size_t queue_capacity = 64;
