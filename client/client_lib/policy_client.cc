@@ -18,6 +18,15 @@
 namespace seam {
 namespace {
 
+std::shared_ptr<grpc::ChannelCredentials> ChannelCredentials(const PolicyClientOptions& options) {
+  if (!options.tls) return grpc::InsecureChannelCredentials();
+  grpc::SslCredentialsOptions ssl;
+  ssl.pem_root_certs = options.tls_root_certs;
+  ssl.pem_private_key = options.tls_client_key;
+  ssl.pem_cert_chain = options.tls_client_cert;
+  return grpc::SslCredentials(ssl);
+}
+
 using Clock = std::chrono::system_clock;
 
 // The error of the last attempt; when there were retries the message says so, because
@@ -89,12 +98,14 @@ struct PolicyClient::AsyncInferCall {
   AsyncInferCall(std::shared_ptr<seam::v1::PolicyService::Stub> s,
                  std::shared_ptr<Counters> c, const PolicyClientOptions& o, uint64_t jitter_seed)
       : stub(std::move(s)), counters(std::move(c)), retry(o.retry),
-        wait_for_ready(o.wait_for_ready), backoff(o.retry, jitter_seed) {}
+        wait_for_ready(o.wait_for_ready), backoff(o.retry, jitter_seed),
+        authorization(o.auth_token.empty() ? "" : "Bearer " + o.auth_token) {}
 
   static void StartAttempt(const std::shared_ptr<AsyncInferCall>& call) {
     call->contexts.push_back(std::make_unique<grpc::ClientContext>());
     grpc::ClientContext* context = call->contexts.back().get();
     context->set_deadline(call->deadline);
+    if (!call->authorization.empty()) context->AddMetadata("authorization", call->authorization);
     context->set_wait_for_ready(call->wait_for_ready);
     if (call->repeatable) context->AddMetadata(kIdempotentMetadataKey, "1");
     call->response.Clear();
@@ -154,6 +165,7 @@ struct PolicyClient::AsyncInferCall {
   int attempts = 0;
   // Attempts run one after another, so these are only touched by one thread at a time.
   std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
+  std::string authorization;  // the metadata value, "" = none
   std::vector<std::unique_ptr<grpc::Alarm>> alarms;
 };
 
@@ -174,8 +186,13 @@ Result<std::unique_ptr<PolicyClient>> PolicyClient::Create(const PolicyClientOpt
       ServiceConfigJson(options.health_checking, options.health_service_name));
   // Retries are this class's (with the deadline and the count it documents); gRPC keeps
   // only its transparent retries of calls that never reached a server.
-  std::shared_ptr<grpc::Channel> channel =
-      grpc::CreateCustomChannel(plan.target, grpc::InsecureChannelCredentials(), args);
+  if (options.tls_client_cert.empty() != options.tls_client_key.empty()) {
+    return InvalidArgumentError("tls_client_cert and tls_client_key go together (mutual TLS needs both)");
+  }
+  if (!options.tls && (!options.tls_client_cert.empty() || !options.tls_root_certs.empty())) {
+    return InvalidArgumentError("TLS certificates were given but tls is off");
+  }
+  std::shared_ptr<grpc::Channel> channel = grpc::CreateCustomChannel(plan.target, ChannelCredentials(options), args);
   return std::unique_ptr<PolicyClient>(new PolicyClient(
       options, std::move(plan.target), std::move(plan.probe_targets), std::move(channel)));
 }
@@ -222,6 +239,7 @@ Result<Response> PolicyClient::CallWithRetries(const char* method, bool repeatab
     grpc::ClientContext context;
     context.set_deadline(deadline);
     context.set_wait_for_ready(options_.wait_for_ready);
+    if (!options_.auth_token.empty()) context.AddMetadata("authorization", "Bearer " + options_.auth_token);
     Response response;
     const grpc::Status status = attempt(&context, &response);
     ++attempts;
@@ -308,8 +326,7 @@ std::shared_ptr<grpc::Channel> PolicyClient::ProbeChannel(size_t index) {
     // subchannel: it reaches a NOT_SERVING server, which the balanced channel would not.
     grpc::ChannelArguments args = BaseChannelArguments(options_);
     args.SetInt(GRPC_ARG_INHIBIT_HEALTH_CHECKING, 1);
-    probe_channels_[index] = grpc::CreateCustomChannel(
-        probe_targets_[index], grpc::InsecureChannelCredentials(), args);
+    probe_channels_[index] = grpc::CreateCustomChannel(probe_targets_[index], ChannelCredentials(options_), args);
   }
   return probe_channels_[index];
 }

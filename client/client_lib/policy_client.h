@@ -26,6 +26,10 @@
 //   retried as above); `wait_for_ready` makes them wait for one instead, up to the
 //   deadline. Session calls need one replica: round_robin would send a session's calls to
 //   any replica (NOT_FOUND), so a session client uses one target.
+// - Access control: options.tls makes every channel TLS (mutual TLS with a client
+//   certificate), and options.auth_token is sent as "authorization: Bearer <token>" on
+//   every PolicyService attempt (not on health probes, which seam-server leaves open). A
+//   client certificate without its key, or certificates with tls off, is INVALID_ARGUMENT.
 // - Message size: send and receive limits are max_message_bytes (default 16 MiB; gRPC's
 //   own receive default of 4 MiB is too small for several raw camera images).
 // - CheckHealth asks each configured target directly, on a separate channel without
@@ -71,6 +75,15 @@ struct PolicyClientOptions {
   // Wait for a SERVING replica (up to the deadline) instead of failing fast with
   // UNAVAILABLE while none is.
   bool wait_for_ready = false;
+  // Transport security: with `tls`, the channel is TLS, verified against tls_root_certs
+  // (PEM contents; empty = the system's roots), presenting tls_client_cert/tls_client_key
+  // (PEM contents; both or neither) for mutual TLS.
+  bool tls = false;
+  std::string tls_root_certs;
+  std::string tls_client_cert;
+  std::string tls_client_key;
+  // Sent as "authorization: Bearer <auth_token>" on every PolicyService call; "" = none.
+  std::string auth_token;
 };
 
 // Totals since the client was created, over every method. attempts − calls is the
