@@ -7,9 +7,12 @@
 // Exit codes: 0 success, 1 not SERVING (health), 2 bad usage or input, 3 the RPC failed.
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <optional>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -43,6 +46,8 @@ struct CommonFlags {
   std::vector<std::string> targets;
   int deadline_ms = 10000;
   int retries = 3;
+  bool tls = false;
+  std::string tls_ca, tls_cert, tls_key, token_file;
 };
 
 struct InferFlags {
@@ -67,8 +72,41 @@ int Fail(const Status& status, int exit_code) {
   return exit_code;
 }
 
+Result<std::string> ReadWholeFile(const std::string& path, const char* flag) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return InvalidArgumentError(std::string(flag) + " '" + path + "': cannot be read");
+  std::stringstream content;
+  content << in.rdbuf();
+  return content.str();
+}
+
+// TLS and the bearer token, from files (and $SEAM_AUTH_TOKEN): never from a flag's value,
+// so no secret shows in `ps`.
+Status ApplyAccessFlags(const CommonFlags& flags, PolicyClientOptions& options) {
+  options.tls = flags.tls || !flags.tls_ca.empty() || !flags.tls_cert.empty();
+  if (!flags.tls_ca.empty()) {
+    SEAM_ASSIGN_OR_RETURN(options.tls_root_certs, ReadWholeFile(flags.tls_ca, "--tls-ca"));
+  }
+  if (!flags.tls_cert.empty()) {
+    SEAM_ASSIGN_OR_RETURN(options.tls_client_cert, ReadWholeFile(flags.tls_cert, "--tls-cert"));
+  }
+  if (!flags.tls_key.empty()) {
+    SEAM_ASSIGN_OR_RETURN(options.tls_client_key, ReadWholeFile(flags.tls_key, "--tls-key"));
+  }
+  std::string token;
+  if (!flags.token_file.empty()) {
+    SEAM_ASSIGN_OR_RETURN(token, ReadWholeFile(flags.token_file, "--token-file"));
+  } else if (const char* env = std::getenv("SEAM_AUTH_TOKEN")) {
+    token = env;
+  }
+  const size_t first = token.find_first_not_of(" \t\r\n");
+  options.auth_token = first == std::string::npos ? "" : token.substr(first, token.find_last_not_of(" \t\r\n") - first + 1);
+  return Status::Ok();
+}
+
 Result<std::unique_ptr<PolicyClient>> MakeClient(const CommonFlags& flags) {
   PolicyClientOptions options;
+  SEAM_RETURN_IF_ERROR(ApplyAccessFlags(flags, options));
   options.targets = flags.targets;
   options.default_deadline = std::chrono::milliseconds(flags.deadline_ms);
   options.retry.max_retries = flags.retries;
@@ -91,6 +129,7 @@ int RunHealth(const CommonFlags& flags, const std::string& service) {
   options.targets = flags.targets;
   options.default_deadline = std::chrono::milliseconds(flags.deadline_ms);
   options.health_service_name = service;
+  if (Status access = ApplyAccessFlags(flags, options); !access.ok()) return Fail(access, kExitBadInput);
   Result<std::unique_ptr<PolicyClient>> client = PolicyClient::Create(options);
   if (!client.ok()) return Fail(client.status(), kExitBadInput);
   const std::vector<TargetHealth> targets = (*client)->CheckTargets();
@@ -165,6 +204,12 @@ void AddCommonFlags(CLI::App* sub, CommonFlags* flags) {
                   "have run)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  sub->add_flag("--tls", flags->tls, "connect with TLS, verified against the system's roots (or --tls-ca)");
+  sub->add_option("--tls-ca", flags->tls_ca, "PEM CA bundle that signed the server's certificate (implies --tls)");
+  sub->add_option("--tls-cert", flags->tls_cert, "PEM client certificate for mutual TLS (with --tls-key)");
+  sub->add_option("--tls-key", flags->tls_key, "PEM private key of --tls-cert");
+  sub->add_option("--token-file", flags->token_file,
+                  "file holding the server's bearer token (default: $SEAM_AUTH_TOKEN, if set)");
 }
 
 int Main(int argc, char** argv) {
