@@ -6,7 +6,6 @@
 #include <fstream>
 #include <sstream>
 
-#include <grpcpp/generic/generic_stub.h>
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -16,6 +15,7 @@
 #include "server/service/access_control.h"
 #include "server/service/seam_server.h"
 #include "tests/integration/test_data.h"
+#include "tests/testing/health_probe.h"
 
 namespace seam {
 namespace {
@@ -91,30 +91,6 @@ grpc::Status Metadata(int port, const std::shared_ptr<grpc::ChannelCredentials>&
   if (!authorization.empty()) context.AddMetadata("authorization", authorization);
   seam::v1::ModelMetadata response;
   return stub->GetMetadata(&context, seam::v1::GetMetadataRequest{}, &response);
-}
-
-// grpc.health.v1.Health/Check with an empty request, by generic stub.
-grpc::Status Health(int port) {
-  auto channel = grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials());
-  grpc::GenericStub generic(channel);
-  grpc::ClientContext context;
-  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
-  grpc::Slice empty(std::string{});
-  grpc::ByteBuffer request(&empty, 1), response;
-  std::mutex mu;
-  std::condition_variable cv;
-  bool done = false;
-  grpc::Status status;
-  generic.UnaryCall(&context, "/grpc.health.v1.Health/Check", grpc::StubOptions(), &request, &response,
-                    [&](grpc::Status s) {
-                      std::lock_guard<std::mutex> lock(mu);
-                      status = s;
-                      done = true;
-                      cv.notify_one();
-                    });
-  std::unique_lock<std::mutex> lock(mu);
-  cv.wait(lock, [&] { return done; });
-  return status;
 }
 
 class TlsTest : public ::testing::Test {
@@ -204,7 +180,9 @@ TEST(BearerTokenTest, PolicyCallsNeedTheTokenHealthDoesNot) {
   EXPECT_EQ(wrong.error_message().find("tokex"), std::string::npos) << "never echo what the client sent";
   EXPECT_EQ(Metadata(server->port(), plain, "Basic s3cret-token").error_code(), grpc::StatusCode::UNAUTHENTICATED);
   EXPECT_TRUE(Metadata(server->port(), plain, "Bearer s3cret-token").ok());
-  EXPECT_TRUE(Health(server->port()).ok()) << "probes and load balancers need no secret";
+  EXPECT_EQ(testing::HealthStatus(grpc::CreateChannel("127.0.0.1:" + std::to_string(server->port()), plain)),
+            "SERVING")
+      << "probes and load balancers need no secret";
 }
 
 TEST(BearerTokenTest, TokenComesFromAFileOrTheEnvironmentAndIsChecked) {

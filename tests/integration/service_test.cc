@@ -11,7 +11,6 @@
 #include <fstream>
 #include <thread>
 
-#include <grpcpp/generic/generic_stub.h>
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 #include <httplib.h>
@@ -22,6 +21,7 @@
 #include "server/runtime/bundle_manifest.h"
 #include "server/service/seam_server.h"
 #include "tests/integration/test_data.h"
+#include "tests/testing/health_probe.h"
 #include "tests/testing/proto_tensors.h"
 
 extern char** environ;
@@ -92,35 +92,7 @@ class ServiceTest : public ::testing::Test {
     return stub_->Infer(&context, request, response);
   }
 
-  std::string HealthStatus() {
-    grpc::ClientContext context;
-    // grpc.health.v1.HealthCheckRequest{service: ""} serializes to zero bytes.
-    grpc::Slice empty(std::string{});
-    grpc::ByteBuffer request_buffer(&empty, 1), response_buffer;
-    grpc::GenericStub generic(health_channel_);
-    grpc::Status status;
-    std::mutex mu;
-    std::condition_variable cv;
-    bool done = false;
-    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
-    generic.UnaryCall(&context, "/grpc.health.v1.Health/Check", grpc::StubOptions(), &request_buffer,
-                      &response_buffer, [&](grpc::Status s) {
-                        std::lock_guard<std::mutex> lock(mu);
-                        status = s;
-                        done = true;
-                        cv.notify_one();
-                      });
-    std::unique_lock<std::mutex> lock(mu);
-    cv.wait(lock, [&] { return done; });
-    if (!status.ok()) return "ERROR " + status.error_message();
-    std::vector<grpc::Slice> slices;
-    response_buffer.Dump(&slices);
-    std::string bytes;
-    for (auto& s : slices) bytes.append(reinterpret_cast<const char*>(s.begin()), s.size());
-    // HealthCheckResponse{status = 1 (SERVING) | 2 (NOT_SERVING)}: field 1 varint.
-    if (bytes.size() == 2 && bytes[0] == 0x08) return bytes[1] == 1 ? "SERVING" : "NOT_SERVING";
-    return "UNKNOWN";
-  }
+  std::string HealthStatus() { return testing::HealthStatus(health_channel_); }
 
   std::unique_ptr<SeamServer> server_;
   std::unique_ptr<seam::v1::PolicyService::Stub> stub_;
