@@ -9,10 +9,8 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
-#include <fstream>
 #include <iostream>
 #include <optional>
-#include <sstream>
 #include <string>
 #include <vector>
 
@@ -72,12 +70,11 @@ int Fail(const Status& status, int exit_code) {
   return exit_code;
 }
 
-Result<std::string> ReadWholeFile(const std::string& path, const char* flag) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return InvalidArgumentError(std::string(flag) + " '" + path + "': cannot be read");
-  std::stringstream content;
-  content << in.rdbuf();
-  return content.str();
+// A file named by a flag; errors say which flag.
+Result<std::string> ReadFlagFile(const std::string& path, const char* flag) {
+  Result<std::string> bytes = ReadFileBytes(path);
+  if (!bytes.ok()) return bytes.status().WithContext(flag);
+  return bytes;
 }
 
 // TLS and the bearer token, from files (and $SEAM_AUTH_TOKEN): never from a flag's value,
@@ -85,17 +82,17 @@ Result<std::string> ReadWholeFile(const std::string& path, const char* flag) {
 Status ApplyAccessFlags(const CommonFlags& flags, PolicyClientOptions& options) {
   options.tls = flags.tls || !flags.tls_ca.empty() || !flags.tls_cert.empty();
   if (!flags.tls_ca.empty()) {
-    SEAM_ASSIGN_OR_RETURN(options.tls_root_certs, ReadWholeFile(flags.tls_ca, "--tls-ca"));
+    SEAM_ASSIGN_OR_RETURN(options.tls_root_certs, ReadFlagFile(flags.tls_ca, "--tls-ca"));
   }
   if (!flags.tls_cert.empty()) {
-    SEAM_ASSIGN_OR_RETURN(options.tls_client_cert, ReadWholeFile(flags.tls_cert, "--tls-cert"));
+    SEAM_ASSIGN_OR_RETURN(options.tls_client_cert, ReadFlagFile(flags.tls_cert, "--tls-cert"));
   }
   if (!flags.tls_key.empty()) {
-    SEAM_ASSIGN_OR_RETURN(options.tls_client_key, ReadWholeFile(flags.tls_key, "--tls-key"));
+    SEAM_ASSIGN_OR_RETURN(options.tls_client_key, ReadFlagFile(flags.tls_key, "--tls-key"));
   }
   std::string token;
   if (!flags.token_file.empty()) {
-    SEAM_ASSIGN_OR_RETURN(token, ReadWholeFile(flags.token_file, "--token-file"));
+    SEAM_ASSIGN_OR_RETURN(token, ReadFlagFile(flags.token_file, "--token-file"));
   } else if (const char* env = std::getenv("SEAM_AUTH_TOKEN")) {
     token = env;
   }
