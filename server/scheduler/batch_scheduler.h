@@ -96,8 +96,9 @@ class BatchScheduler {
     return TakeLocked(now);
   }
 
-  // When the oldest queued task's delay runs out (the next time TakeReady could release
-  // a partial batch); nullopt when nothing is queued.
+  // The next time TakeReady could release something without a new push: the oldest queued
+  // task's delay running out, or the earliest queued deadline, whichever comes first;
+  // nullopt when nothing is queued.
   std::optional<TimePoint> NextReleaseTime() const {
     std::lock_guard<std::mutex> lock(mu_);
     return NextReleaseLocked();
