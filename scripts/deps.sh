@@ -11,7 +11,8 @@ packages=(
   libturbojpeg0-dev libpng-dev
   libcpp-httplib-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  python3-numpy python3-pytest python3-matplotlib python3-grpcio
+  clang-14 libclang-rt-14-dev
+  python3-numpy python3-pytest python3-matplotlib python3-grpcio python3-sentencepiece
 )
 
 missing=()

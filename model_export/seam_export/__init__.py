@@ -18,6 +18,11 @@ Contract
     noise             per-row noise, identical in Python and LibTorch
     reference_sampler Euler sampler + VLS guidance, the oracle for C++ parity
     parity_fixture    CLI writing parity.json / parity_tensors.pt for the C++ tests
+    mixed_precision   casting Linear, openpi's fp32 parameter set, bf16 weight casting
+    safetensors_io    our own safetensors reader / writer (bounds-checked)
+    checkpoint_import openpi / LeRobot checkpoint -> bundle: keys, norm stats, tokenizer
+    import_checkpoint CLI entry point for checkpoint_import
+    synthetic_checkpoint  a tiny checkpoint in openpi's layout, for the import tests
 """
 
 FORMAT_VERSION = 1

@@ -15,7 +15,8 @@ Contract (all functions are TorchScript-compatible and never modify their inputs
   bmm against the shared KV head serves all heads. Returns [B, S, nh·hd].
 - ``mqa_attention_cached``: the same, but over two key sets without concatenating them: a
   read-only cache (k_cache, v_cache [B, P, hd], cache_mask [B, P]) and fresh keys
-  (k_new, v_new [B, S, hd], always visible). One softmax spans both sets.
+  (k_new, v_new [B, S, hd], always visible). One softmax spans both sets; the value
+  products run in the cache's dtype (float32), whatever dtype v_new has.
 - ``mha_attention``: plain multi-head attention without a mask, q/k/v [B, S, nh, hd].
 - Every batch row is computed independently of the others.
 """
@@ -83,8 +84,10 @@ def mqa_attention_cached(
     scores_cache = scores_cache.masked_fill(torch.logical_not(cache_mask)[:, None, :], _mask_value())
     scores_new = torch.bmm(qf, k_new.transpose(1, 2))
     scores = torch.cat([scores_cache, scores_new], dim=-1).to(torch.float32)
-    probs = torch.softmax(scores, dim=-1).to(v_new.dtype)
-    out = torch.bmm(probs[:, :, :p], v_cache) + torch.bmm(probs[:, :, p:], v_new)
+    # With bf16 weights the fresh values are bf16 while the cache stays float32 (its
+    # contract); mixing them in one bmm is an error, so the values follow the cache.
+    probs = torch.softmax(scores, dim=-1).to(v_cache.dtype)
+    out = torch.bmm(probs[:, :, :p], v_cache) + torch.bmm(probs[:, :, p:], v_new.to(v_cache.dtype))
     return out.reshape(b, s, nh * hd)
 
 

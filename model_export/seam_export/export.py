@@ -2,7 +2,7 @@
 
 Usage (from model_export/):
     /usr/bin/python3 -m seam_export.export --config {tiny,pi05-small,pi05} --seed INT --out DIR
-        [--parts all|expert] [--fault none|raise|bad-shape]
+        [--parts all|expert] [--fault none|raise|bad-shape] [--dtype float32|bfloat16]
 
 Contract
 - Deterministic: the same (config, seed, parts, fault) gives identical tensors, and from the
@@ -22,6 +22,11 @@ Contract
   (train.py): it scripts and saves an already built policy (any weights) and writes the
   manifest, with the data's normalization stats when given (random init: q01 = −1, q99 = +1).
   It switches the policy to eval mode and freezes its parameters first.
+- ``dtype="bfloat16"`` (``--dtype``) casts the policy's weights in place with
+  mixed_precision.cast_for_compute (norms, patch/position embeddings and the top-level
+  projections stay float32, as openpi keeps them) and writes manifest dtype "bfloat16". The
+  modules' inputs and outputs stay float32, so the runtime needs no change; bf16 halves the
+  disk and memory and is meant for CUDA (CPU bf16 matmuls are slow).
 """
 
 import os
@@ -40,6 +45,7 @@ import torch  # noqa: E402
 
 from .config import CONFIGS, get_config  # noqa: E402
 from .expert import FAULTS, make_expert_module  # noqa: E402
+from .mixed_precision import WEIGHT_DTYPES, cast_for_compute  # noqa: E402
 from .manifest import MANIFEST_NAME, build_manifest, file_entry, write_manifest  # noqa: E402
 from .pi05 import Pi05Policy, build_policy, split_counts  # noqa: E402
 from .prefix import PrefixModule  # noqa: E402
@@ -82,6 +88,7 @@ def export_bundle(
     parts: str = "all",
     fault: str = "none",
     log: Optional[Callable[[str], None]] = None,
+    dtype: str = "float32",
 ) -> Dict[str, Any]:
     """Write a bundle of a randomly initialised policy into ``out`` and return its manifest."""
     if parts not in PARTS_CHOICES:
@@ -96,7 +103,7 @@ def export_bundle(
         f"build {cfg.name} parts={','.join(part_names)} seed={seed}",
         lambda: build_policy(cfg, seed, part_names),
     )
-    return write_bundle(policy, seed, out, fault=fault, log=log, stages=stages)
+    return write_bundle(policy, seed, out, fault=fault, log=log, stages=stages, dtype=dtype)
 
 
 def write_bundle(
@@ -108,15 +115,26 @@ def write_bundle(
     normalization: Optional[Dict[str, Any]] = None,
     log: Optional[Callable[[str], None]] = None,
     stages: Optional[_Stages] = None,
+    dtype: str = "float32",
+    manifest_fields: Optional[Dict[str, Any]] = None,
 ) -> Dict[str, Any]:
-    """Script + save ``policy``'s parts into ``out``, then write the manifest (returned)."""
+    """Script + save ``policy``'s parts into ``out``, then write the manifest (returned).
+
+    ``manifest_fields`` (checkpoint_import: tokenizer, camera_sources, source) are merged
+    into the manifest before it is written, so no manifest ever names the wrong values.
+    """
     if fault not in FAULTS:
         raise ValueError(f"fault must be one of {FAULTS}, got {fault!r}")
+    if dtype not in WEIGHT_DTYPES:
+        raise ValueError(f"dtype must be one of {sorted(WEIGHT_DTYPES)}, got {dtype!r}")
     cfg = policy.cfg
     log = log or (lambda msg: print(msg, flush=True))
     stages = stages or _Stages(log)
     policy.eval()
     policy.requires_grad_(False)
+    if dtype != "float32":
+        stages.run(f"cast weights to {dtype} (norms stay float32)",
+                   lambda: cast_for_compute(policy, WEIGHT_DTYPES[dtype]))
     os.makedirs(out, exist_ok=True)
     stale_manifest = os.path.join(out, MANIFEST_NAME)
     if os.path.exists(stale_manifest):
@@ -144,8 +162,9 @@ def write_bundle(
         name = cfg.display_name if fault == "none" else f"{cfg.display_name}-fault-{fault}"
     manifest = build_manifest(
         cfg, seed, {"prefix": prefix_count, "expert": expert_count}, files, name=name,
-        normalization=normalization,
+        normalization=normalization, dtype=dtype,
     )
+    manifest.update(manifest_fields or {})
     write_manifest(out, manifest)
     sizes = {
         part: os.path.getsize(os.path.join(out, entry["path"]))
@@ -164,13 +183,15 @@ def _parse(argv: Optional[Sequence[str]]) -> argparse.Namespace:
     parser.add_argument("--out", required=True, help="bundle directory (created if missing)")
     parser.add_argument("--parts", default="all", choices=sorted(PARTS_CHOICES))
     parser.add_argument("--fault", default="none", choices=list(FAULTS))
+    parser.add_argument("--dtype", default="float32", choices=sorted(WEIGHT_DTYPES),
+                        help="stored weight dtype; bfloat16 keeps norms in float32 (for CUDA)")
     return parser.parse_args(argv)
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     args = _parse(argv)
     torch.set_num_threads(1)
-    export_bundle(args.config, args.seed, args.out, parts=args.parts, fault=args.fault)
+    export_bundle(args.config, args.seed, args.out, parts=args.parts, fault=args.fault, dtype=args.dtype)
     return 0
 
 

@@ -1,6 +1,7 @@
 """Gemma blocks: the prefix language model and the adaRMS-conditioned action expert.
 
-Contract (TorchScript-compatible; parameter names follow openpi's PyTorch layout)
+Contract (TorchScript-compatible; parameter names follow openpi's PyTorch layout; every
+projection is mixed_precision.Linear, so weights cast to bf16 by cast_for_compute just work)
 - ``RMSNorm``: ``x · rsqrt(mean(x²) + eps) · (1 + weight)``, computed in float32; ``weight``
   is initialised to 0.
 - ``AdaRMSNorm``: no ``weight``, only ``dense`` = Linear(width → 3·width, bias). With
@@ -11,7 +12,7 @@ Contract (TorchScript-compatible; parameter names follow openpi's PyTorch layout
 - Attention: ``self_attn.{q_proj, k_proj, v_proj, o_proj}``, one KV head, scale
   1/sqrt(head_dim), split-half RoPE on q and k (K is cached after RoPE).
 - ``GemmaLanguageModel.kv_cache(embeds [B, P, W], mask [B, P] bool)`` returns K, V of shape
-  [depth, B, P, head_dim]: positions = cumsum(mask) − 1, bidirectional attention over valid
+  [depth, B, P, head_dim], always float32 (also under bf16 weights): positions = cumsum(mask) − 1, bidirectional attention over valid
   tokens. The last layer only computes its K/V (its attention output and MLP are skipped,
   since nothing downstream reads them).
 - ``GemmaExpertModel.forward(x [B, H, W], cond [B, W], positions [B, H], K, V, prefix_mask)``
@@ -27,6 +28,7 @@ from torch import Tensor, nn
 
 from .attention import Rotary, apply_rope, mqa_attention, mqa_attention_cached
 from .config import GemmaConfig
+from .mixed_precision import Linear
 
 
 class RMSNorm(nn.Module):
@@ -46,7 +48,7 @@ class AdaRMSNorm(nn.Module):
         super().__init__()
         self.eps = eps
         self.width = width
-        self.dense = nn.Linear(width, 3 * width)
+        self.dense = Linear(width, 3 * width)
 
     def forward(self, x: Tensor, cond: Tensor) -> Tuple[Tensor, Tensor]:
         xf = x.to(torch.float32)
@@ -62,9 +64,9 @@ class AdaRMSNorm(nn.Module):
 class GemmaMLP(nn.Module):
     def __init__(self, width: int, mlp_dim: int):
         super().__init__()
-        self.gate_proj = nn.Linear(width, mlp_dim, bias=False)
-        self.up_proj = nn.Linear(width, mlp_dim, bias=False)
-        self.down_proj = nn.Linear(mlp_dim, width, bias=False)
+        self.gate_proj = Linear(width, mlp_dim, bias=False)
+        self.up_proj = Linear(width, mlp_dim, bias=False)
+        self.down_proj = Linear(mlp_dim, width, bias=False)
 
     def forward(self, x: Tensor) -> Tensor:
         return self.down_proj(F.gelu(self.gate_proj(x), approximate="tanh") * self.up_proj(x))
@@ -78,10 +80,10 @@ class GemmaAttention(nn.Module):
         self.num_heads = cfg.num_heads
         self.head_dim = cfg.head_dim
         self.scale = float(cfg.head_dim) ** -0.5
-        self.q_proj = nn.Linear(cfg.width, cfg.num_heads * cfg.head_dim, bias=False)
-        self.k_proj = nn.Linear(cfg.width, cfg.num_kv_heads * cfg.head_dim, bias=False)
-        self.v_proj = nn.Linear(cfg.width, cfg.num_kv_heads * cfg.head_dim, bias=False)
-        self.o_proj = nn.Linear(cfg.num_heads * cfg.head_dim, cfg.width, bias=False)
+        self.q_proj = Linear(cfg.width, cfg.num_heads * cfg.head_dim, bias=False)
+        self.k_proj = Linear(cfg.width, cfg.num_kv_heads * cfg.head_dim, bias=False)
+        self.v_proj = Linear(cfg.width, cfg.num_kv_heads * cfg.head_dim, bias=False)
+        self.o_proj = Linear(cfg.num_heads * cfg.head_dim, cfg.width, bias=False)
 
     def project_kv(self, h: Tensor, cos: Tensor, sin: Tensor) -> Tuple[Tensor, Tensor]:
         """k (after RoPE), v: [B, S, head_dim] for the single KV head."""
@@ -145,7 +147,8 @@ class GemmaLanguageModel(nn.Module):
                 k, v = layer.kv_only(x, cos, sin)
             keys.append(k)
             values.append(v)
-        return torch.stack(keys, dim=0), torch.stack(values, dim=0)
+        # The cache crosses the module boundary in float32 whatever the weights' dtype.
+        return torch.stack(keys, dim=0).to(torch.float32), torch.stack(values, dim=0).to(torch.float32)
 
 
 class ExpertDecoderLayer(nn.Module):

@@ -11,8 +11,12 @@ Contract (BUNDLE_FORMAT.md, "manifest.json")
 - ``write_manifest(bundle_dir, manifest)`` writes ``manifest.json`` (JSON, indent 2)
   atomically via a temporary file + rename; ``load_manifest(bundle_dir)`` reads it back.
 - ``validate_manifest(manifest, bundle_dir)`` raises ValueError naming the first missing or
-  bad field (normalization stats included: lengths, finite, q99 ≥ q01), or a checksum
-  mismatch; used by the tests and the parity fixture.
+  bad field (normalization stats included: lengths, finite, q99 ≥ q01 for ``quantile``,
+  std ≥ 0 for ``mean_std``; the optional ``tokenizer``: type, path, sha256), or a checksum
+  mismatch (module files, and a SentencePiece tokenizer file whose entry has a sha256);
+  used by the tests and the parity fixture.
+- Normalization modes: ``quantile`` (``{"q01", "q99"}`` per key) and ``mean_std``
+  (``{"mean", "std"}`` per key, written by checkpoint_import for ``--norm mean_std``).
 """
 
 import hashlib
@@ -25,6 +29,9 @@ from . import FORMAT_VERSION
 from .config import ModelConfig
 
 MANIFEST_NAME = "manifest.json"
+# normalization.mode -> the per-key stats it needs
+NORMALIZATION_STATS = {"quantile": ("q01", "q99"), "mean_std": ("mean", "std")}
+TOKENIZER_TYPES = ("byte", "sentencepiece")
 REQUIRED_FIELDS = (
     "format_version",
     "name",
@@ -78,6 +85,7 @@ def build_manifest(
     files: Dict[str, Optional[Dict[str, str]]],
     name: Optional[str] = None,
     normalization: Optional[Dict[str, Any]] = None,
+    dtype: str = "float32",
 ) -> Dict[str, Any]:
     if normalization is None:
         normalization = {
@@ -90,7 +98,7 @@ def build_manifest(
         "name": name or cfg.display_name,
         "config": cfg.name,
         "seed": int(seed),
-        "dtype": "float32",
+        "dtype": dtype,
         "param_count": {"prefix": int(param_count["prefix"]), "expert": int(param_count["expert"])},
         "horizon": cfg.horizon,
         "action_dim": cfg.action_dim,
@@ -130,27 +138,64 @@ def load_manifest(bundle_dir: str) -> Dict[str, Any]:
         return json.load(f)
 
 
+def _is_sha256_hex(value: Any) -> bool:
+    return isinstance(value, str) and len(value) == 64 and all(c in "0123456789abcdef" for c in value)
+
+
+def _validate_tokenizer(tokenizer: Any, bundle_dir: Optional[str]) -> None:
+    """The optional ``tokenizer`` object; absent or null means the byte tokenizer."""
+    if tokenizer is None:
+        return
+    if not isinstance(tokenizer, dict):
+        raise ValueError("manifest: tokenizer must be an object")
+    kind = tokenizer.get("type")
+    if kind not in TOKENIZER_TYPES:
+        raise ValueError(f"manifest: tokenizer.type must be one of {TOKENIZER_TYPES}, got {kind!r}")
+    if kind == "byte":
+        return
+    path = tokenizer.get("path")
+    if not isinstance(path, str) or not path or os.path.isabs(path) or ".." in path.split("/"):
+        raise ValueError("manifest: tokenizer.path must be a file name relative to the bundle")
+    digest = tokenizer.get("sha256")
+    if digest is not None and not _is_sha256_hex(digest):
+        raise ValueError("manifest: tokenizer.sha256 must be 64 lowercase hex digits")
+    if bundle_dir is None:
+        return
+    full = os.path.join(bundle_dir, path)
+    if not os.path.isfile(full):
+        raise ValueError(f"manifest: tokenizer.path {path!r} does not exist")
+    if digest is not None and sha256_file(full) != digest:
+        raise ValueError(f"manifest: tokenizer.sha256 does not match {path!r}")
+
+
 def validate_manifest(manifest: Dict[str, Any], bundle_dir: Optional[str] = None) -> None:
     for field in REQUIRED_FIELDS:
         if field not in manifest:
             raise ValueError(f"manifest: missing field {field!r}")
     if manifest["format_version"] != FORMAT_VERSION:
         raise ValueError(f"manifest: format_version {manifest['format_version']!r} != {FORMAT_VERSION}")
-    if manifest["dtype"] != "float32":
-        raise ValueError("manifest: dtype must be float32")
+    if manifest["dtype"] not in ("float32", "bfloat16"):
+        raise ValueError("manifest: dtype must be float32 or bfloat16")
     if not 1 <= manifest["real_action_dim"] <= manifest["action_dim"]:
         raise ValueError("manifest: need 1 <= real_action_dim <= action_dim")
     norm = manifest["normalization"]
-    if norm.get("mode") != "quantile":
-        raise ValueError("manifest: normalization.mode must be 'quantile'")
+    mode = norm.get("mode")
+    if mode not in NORMALIZATION_STATS:
+        raise ValueError(f"manifest: normalization.mode must be one of {sorted(NORMALIZATION_STATS)}, got {mode!r}")
     for key, n in (("state", manifest["state_dim"]), ("actions", manifest["real_action_dim"])):
-        for q in ("q01", "q99"):
-            if len(norm[key][q]) != n:
+        if not isinstance(norm.get(key), dict):
+            raise ValueError(f"manifest: normalization.{key} must be an object")
+        for q in NORMALIZATION_STATS[mode]:
+            values = norm[key].get(q)
+            if not isinstance(values, list) or len(values) != n:
                 raise ValueError(f"manifest: normalization.{key}.{q} must have {n} entries")
-            if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in norm[key][q]):
+            if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
                 raise ValueError(f"manifest: normalization.{key}.{q} must hold finite numbers")
-        if any(hi < lo for lo, hi in zip(norm[key]["q01"], norm[key]["q99"])):
+        if mode == "quantile" and any(hi < lo for lo, hi in zip(norm[key]["q01"], norm[key]["q99"])):
             raise ValueError(f"manifest: normalization.{key}.q99 must be >= q01 in every dim")
+        if mode == "mean_std" and any(v < 0 for v in norm[key]["std"]):
+            raise ValueError(f"manifest: normalization.{key}.std must be >= 0 in every dim")
+    _validate_tokenizer(manifest.get("tokenizer"), bundle_dir)
     files = manifest["files"]
     if "prefix" not in files or "expert" not in files or files["expert"] is None:
         raise ValueError("manifest: files needs 'prefix' (entry or null) and 'expert'")

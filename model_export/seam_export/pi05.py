@@ -29,6 +29,7 @@ import torch
 from torch import Tensor, nn
 
 from .config import ModelConfig
+from .mixed_precision import Linear
 from .gemma import AdaRMSNorm, GemmaExpert, GemmaLanguageModel, RMSNorm
 from .siglip import SiglipVisionTower
 
@@ -51,7 +52,7 @@ class SinusoidalTimeEmbedding(nn.Module):
 class MultiModalProjector(nn.Module):
     def __init__(self, vision_width: int, lm_width: int):
         super().__init__()
-        self.linear = nn.Linear(vision_width, lm_width)
+        self.linear = Linear(vision_width, lm_width)
 
     def forward(self, x: Tensor) -> Tensor:
         return self.linear(x)
@@ -95,10 +96,10 @@ class Pi05Policy(nn.Module):
         self.paligemma_with_expert = PaliGemmaWithExpert(cfg, parts)
         if "expert" in parts:
             w = cfg.expert.width
-            self.action_in_proj = nn.Linear(cfg.action_dim, w)
-            self.action_out_proj = nn.Linear(w, cfg.action_dim)
-            self.time_mlp_in = nn.Linear(w, w)
-            self.time_mlp_out = nn.Linear(w, w)
+            self.action_in_proj = Linear(cfg.action_dim, w)
+            self.action_out_proj = Linear(w, cfg.action_dim)
+            self.time_mlp_in = Linear(w, w)
+            self.time_mlp_out = Linear(w, w)
             self.time_embedding = SinusoidalTimeEmbedding(w)
 
     def has(self, part: str) -> bool:

@@ -162,6 +162,29 @@ QuantileStats ReadStats(FieldReader& parent, const json& object, const char* key
   return stats;
 }
 
+// mean/std stats as the equivalent quantile bounds: with q01 = mean − std − 1e-6 and
+// q99 = mean + std, the quantile map (x − q01)/(q99 − q01 + 1e-6)·2 − 1 is exactly
+// (x − mean)/(std + 1e-6), openpi's z-score, and its inverse is openpi's unnormalize; in
+// float32 the two agree up to the bounds' rounding, ulp(|mean| + std) relative to std + 1e-6
+// (so a dim with std far below its mean's ulp loses the 1e-6). One normalizer serves both.
+QuantileStats ReadMeanStdStats(FieldReader& parent, const json& object, const char* key, size_t dims) {
+  FieldReader reader(object, parent.FieldPath(key));
+  const std::vector<float> mean = reader.Floats("mean", dims);
+  const std::vector<float> stddev = reader.Floats("std", dims);
+  QuantileStats stats;
+  for (size_t i = 0; reader.status().ok() && i < mean.size(); ++i) {
+    if (!(stddev[i] >= 0.0f)) {
+      reader.Fail("std", "must be >= 0 in every dim (dim " + std::to_string(i) + ")");
+      break;
+    }
+    const double eps = static_cast<double>(QuantileStats::kEpsilon);
+    stats.q01.push_back(static_cast<float>(static_cast<double>(mean[i]) - stddev[i] - eps));
+    stats.q99.push_back(static_cast<float>(static_cast<double>(mean[i]) + stddev[i]));
+  }
+  parent.Adopt(reader.status());
+  return stats;
+}
+
 Status CheckActionDims(const BundleManifest& m) {
   if (m.real_action_dim > m.action_dim) {
     return InvalidArgumentError("manifest field 'real_action_dim' (" +
@@ -213,7 +236,7 @@ Result<BundleManifest> ParseBundleManifest(const std::string& json_text) {
   m.name = r.String("name");
   m.config = r.String("config");
   m.seed = r.Int64("seed");
-  m.dtype = r.String("dtype", {"float32"});
+  m.dtype = r.String("dtype", {"float32", "bfloat16"});
   if (const json* counts = r.Object("param_count")) {
     FieldReader c(*counts, "param_count");
     m.prefix_params = c.Int64("prefix");
@@ -269,12 +292,13 @@ Result<BundleManifest> ParseBundleManifest(const std::string& json_text) {
 
   if (const json* norm = r.Object("normalization")) {
     FieldReader n(*norm, "normalization");
-    m.normalization_mode = n.String("mode", {"quantile"});
+    m.normalization_mode = n.String("mode", {"quantile", "mean_std"});
+    const auto read = m.normalization_mode == "mean_std" ? ReadMeanStdStats : ReadStats;
     if (const json* state = n.Object("state")) {
-      m.state_stats = ReadStats(n, *state, "state", static_cast<size_t>(m.state_dim));
+      m.state_stats = read(n, *state, "state", static_cast<size_t>(m.state_dim));
     }
     if (const json* actions = n.Object("actions")) {
-      m.action_stats = ReadStats(n, *actions, "actions", static_cast<size_t>(m.real_action_dim));
+      m.action_stats = read(n, *actions, "actions", static_cast<size_t>(m.real_action_dim));
     }
     if (!n.status().ok()) return n.status();
   }

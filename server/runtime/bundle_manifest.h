@@ -30,6 +30,7 @@ struct ModuleFile {
 
 // Quantile normalization stats, one entry per dim: x_norm = (x − q01)/(q99 − q01 + 1e-6)·2 − 1.
 struct QuantileStats {
+  static constexpr float kEpsilon = 1e-6f;  // the 1e-6 of both formulas
   std::vector<float> q01;
   std::vector<float> q99;
 };
@@ -39,7 +40,7 @@ struct BundleManifest {
   std::string name;
   std::string config;
   int64_t seed = 0;
-  std::string dtype;
+  std::string dtype;  // stored weights: "float32" or "bfloat16" (norms kept float32); I/O is float32
   int64_t prefix_params = 0;
   int64_t expert_params = 0;
 
@@ -68,7 +69,8 @@ struct BundleManifest {
   std::string tokenizer_type = "byte";  // "byte" or "sentencepiece"
   std::string tokenizer_path;           // relative to the bundle; sentencepiece only
 
-  std::string normalization_mode;  // "quantile"
+  // "quantile", or "mean_std" (read into the equivalent q01/q99: see ReadMeanStdStats).
+  std::string normalization_mode;
   QuantileStats state_stats;
   QuantileStats action_stats;
 

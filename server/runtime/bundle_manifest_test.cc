@@ -1,5 +1,7 @@
 #include "server/runtime/bundle_manifest.h"
 
+#include <algorithm>
+#include <cmath>
 #include <functional>
 
 #include <gtest/gtest.h>
@@ -69,6 +71,48 @@ TEST(BundleManifestTest, TokenizerDefaultsToBytesAndReadsSentencePiece) {
   EXPECT_NE(ParseBundleManifest(j.dump()).status().message().find("'tokenizer.path' is missing"), std::string::npos);
   j["tokenizer"] = {{"type", "wordpiece"}};
   EXPECT_NE(ParseBundleManifest(j.dump()).status().message().find("'tokenizer.type'"), std::string::npos);
+}
+
+TEST(BundleManifestTest, ReadsBfloat16Weights) {
+  json j = ValidManifest();
+  j["dtype"] = "bfloat16";
+  auto m = ParseBundleManifest(j.dump());
+  ASSERT_TRUE(m.ok()) << m.status().ToString();
+  EXPECT_EQ(m->dtype, "bfloat16");
+}
+
+// mean/std stats become the quantile bounds whose map is the z-score (x − mean)/(std + 1e-6).
+TEST(BundleManifestTest, MeanStdStatsBecomeEquivalentQuantileBounds) {
+  json j = ValidManifest();
+  j["normalization"]["mode"] = "mean_std";
+  j["normalization"]["state"] = {{"mean", std::vector<float>(8, 0.5f)}, {"std", std::vector<float>(8, 2.f)}};
+  j["normalization"]["actions"] = {{"mean", {0.f, 1.f, -1.f, 0.f, 0.f, 0.f, 3.f}},
+                                   {"std", {1.f, 0.5f, 0.25f, 1.f, 1.f, 1.f, 0.f}}};
+  auto m = ParseBundleManifest(j.dump());
+  ASSERT_TRUE(m.ok()) << m.status().ToString();  // std = 0 (a constant dim) is allowed
+  EXPECT_EQ(m->normalization_mode, "mean_std");
+  ASSERT_EQ(m->action_stats.q01.size(), 7u);
+  const std::vector<double> mean{0, 1, -1, 0, 0, 0, 3}, stddev{1, 0.5, 0.25, 1, 1, 1, 1e-3};
+  j["normalization"]["actions"]["std"][6] = 1e-3f;
+  m = ParseBundleManifest(j.dump());
+  ASSERT_TRUE(m.ok()) << m.status().ToString();
+  for (size_t i = 0; i < 7; ++i) {
+    // The bounds are float32: the map is exact up to their rounding, ulp(|mean| + std)
+    // relative to std + 1e-6 (2e-4 for the last dim, 6e-8 for the others).
+    const double tolerance = 4 * std::ldexp(1.0, -24) * (std::abs(mean[i]) + stddev[i]) / (stddev[i] + 1e-6);
+    const double q01 = m->action_stats.q01[i], q99 = m->action_stats.q99[i];
+    for (const double x : {-2.0, 0.3, 4.0}) {
+      const double quantile = (x - q01) / (q99 - q01 + 1e-6) * 2 - 1;
+      const double zscore = (x - mean[i]) / (stddev[i] + 1e-6);
+      EXPECT_NEAR(quantile, zscore, tolerance * std::max(1.0, std::abs(zscore))) << "dim " << i << " x " << x;
+    }
+  }
+  j["normalization"]["actions"]["std"][2] = -0.1f;
+  auto bad = ParseBundleManifest(j.dump());
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("normalization.actions.std"), std::string::npos) << bad.status().message();
+  j["normalization"]["mode"] = "minmax";
+  EXPECT_FALSE(ParseBundleManifest(j.dump()).ok());
 }
 
 TEST(BundleManifestTest, ExpertOnlyBundleHasNoPrefixFile) {

@@ -55,6 +55,35 @@ TEST(BundleLoadingTest, LoadsTinyBundleAndEncodesAnObservation) {
   EXPECT_EQ(cache->keys.sizes(), (std::vector<int64_t>{m.num_layers, 2, m.prefix_len, m.head_dim}));
 }
 
+// A bf16 bundle (GPU weights, fp32 norms) keeps float32 inputs and outputs, so the runtime
+// serves it unchanged; on the same inputs it agrees with the fp32 bundle to bf16 precision
+// and is not simply the same numbers (the weights really are bf16).
+TEST(BundleLoadingTest, Bfloat16BundleMatchesFloat32ToBf16Precision) {
+  auto fp32 = ModelBundle::Load(TestDataPath("tiny"));
+  auto bf16 = ModelBundle::Load(TestDataPath("tiny_bf16"));
+  ASSERT_TRUE(fp32.ok() && bf16.ok()) << bf16.status().ToString();
+  EXPECT_EQ((*bf16)->manifest().dtype, "bfloat16");
+  torch::manual_seed(3);
+  ObservationBatch obs = (*fp32)->ZeroObservation(2);
+  obs.images = torch::rand_like(obs.images) * 2 - 1;
+  auto cache32 = (*fp32)->prefix_encoder()->Encode(obs);
+  auto cache16 = (*bf16)->prefix_encoder()->Encode(obs);
+  ASSERT_TRUE(cache32.ok() && cache16.ok()) << cache16.status().ToString();
+  EXPECT_EQ(cache16->keys.scalar_type(), at::kFloat);
+  const auto& m = (*fp32)->manifest();
+  const at::Tensor x = torch::randn({2, m.horizon, m.action_dim});
+  const at::Tensor t = torch::full({2}, 0.6f);
+  auto v32 = (*fp32)->expert().Velocity(x, t, *cache32);
+  auto v16 = (*bf16)->expert().Velocity(x, t, *cache16);
+  ASSERT_TRUE(v32.ok() && v16.ok()) << v16.status().ToString();
+  EXPECT_EQ(v16->scalar_type(), at::kFloat);
+  const double relative = ((*v16 - *v32).norm() / v32->norm()).item<double>();
+  EXPECT_LT(relative, 3e-2);  // bf16 keeps 8 mantissa bits: ~4e-3 per rounding
+  EXPECT_GT(relative, 0.0);
+  const double cache_relative = ((cache16->keys - cache32->keys).norm() / cache32->keys.norm()).item<double>();
+  EXPECT_LT(cache_relative, 3e-2);
+}
+
 TEST(BundleLoadingTest, MissingDirectoryOrManifestIsNotFound) {
   ExpectError(LoadStatus("/nonexistent/seam_bundle"), StatusCode::kNotFound, "manifest.json");
 }
