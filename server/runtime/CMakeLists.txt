@@ -7,6 +7,7 @@ target_link_libraries(seam_manifest PUBLIC seam_common seam_guidance
 
 add_library(seam_runtime
   action_expert.cc
+  device_loop.cc
   euler_sampler.cc
   model_bundle.cc
   row_noise.cc
@@ -16,10 +17,15 @@ add_library(seam_runtime
 seam_target_defaults(seam_runtime)
 target_link_libraries(seam_runtime PUBLIC seam_manifest seam_guidance seam_common torch
                       PRIVATE spdlog::spdlog ${CMAKE_DL_LIBS})
+if(SEAM_WITH_CUDA)
+  # CUDA graphs and pinned staging in DeviceLoopSampler (device_loop.cc).
+  target_compile_definitions(seam_runtime PRIVATE SEAM_WITH_CUDA=1)
+endif()
 
 if(SEAM_BUILD_TESTS)
   add_executable(seam_runtime_test
     bundle_manifest_test.cc
+    device_loop_test.cc
     euler_sampler_test.cc
     row_noise_test.cc
     torch_error_test.cc)

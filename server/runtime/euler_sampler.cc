@@ -136,7 +136,8 @@ Status ApplyVelocityGuidance(const std::vector<const Guidance*>& guidance, const
 
 Result<at::Tensor> EulerSampler::Sample(const PrefixCache& prefix, const at::Tensor& noise,
                                         const std::vector<const Guidance*>& guidance,
-                                        int num_steps, SamplerStats* stats) const {
+                                        int num_steps, SamplerStats* stats,
+                                        const std::function<Status()>& keep_going) const {
   const ExpertShape shape = expert_->shape();
   SEAM_RETURN_IF_ERROR(CheckInputs(shape, prefix, noise, guidance.size(), num_steps));
   const RowPlan plan = PlanRows(guidance);
@@ -192,6 +193,12 @@ Result<at::Tensor> EulerSampler::Sample(const PrefixCache& prefix, const at::Ten
     }
 
     for (int i = 0; i < num_steps; ++i) {
+      if (i > 0 && keep_going) {
+        if (Status wanted = keep_going(); !wanted.ok()) {
+          loop_status = wanted;
+          return;
+        }
+      }
       const StepContext ctx{i, num_steps, 1.0 - static_cast<double>(i) / num_steps,
                             1.0 - static_cast<double>(i + 1) / num_steps};
       const auto expert_start = Clock::now();

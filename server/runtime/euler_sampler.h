@@ -34,6 +34,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include <ATen/core/Tensor.h>
@@ -60,9 +61,13 @@ class EulerSampler {
 
   explicit EulerSampler(const ActionExpert* expert) : expert_(expert) {}
 
+  // `keep_going` (optional) is asked before every step after the first; a non-OK answer
+  // (the request's deadline passed, its caller went away) ends the loop there and is
+  // returned, so abandoned work frees the worker within one step.
   Result<at::Tensor> Sample(const PrefixCache& prefix, const at::Tensor& noise,
                             const std::vector<const Guidance*>& guidance, int num_steps,
-                            SamplerStats* stats = nullptr) const;
+                            SamplerStats* stats = nullptr,
+                            const std::function<Status()>& keep_going = {}) const;
 
  private:
   const ActionExpert* expert_;  // not owned
