@@ -13,12 +13,26 @@ add_library(seam_preprocess
   observation_preprocessor.cc
   prompt_builder.cc
   quantile_normalizer.cc
-  tokenizer.cc)
+  tokenizer.cc
+  isolated_sentencepiece_tokenizer.cc)
 seam_target_defaults(seam_preprocess)
 # seam_manifest is torch-free; only BundleManifest (PreprocessorConfig::FromManifest) is used.
 target_link_libraries(seam_preprocess
   PUBLIC seam_common seam_manifest
   PRIVATE PkgConfig::SEAM_PP_TURBOJPEG PkgConfig::SEAM_PP_PNG)
+
+# The gRPC server's SentencePiece: a plugin that alone links libsentencepiece, dlopened into
+# its own symbol scope by IsolatedSentencePieceTokenizer (see sentencepiece_plugin_abi.h).
+add_library(seam_sentencepiece_plugin MODULE sentencepiece_plugin.cc)
+seam_target_defaults(seam_sentencepiece_plugin)
+set_target_properties(seam_sentencepiece_plugin PROPERTIES PREFIX "lib"
+                      LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+target_link_libraries(seam_sentencepiece_plugin PRIVATE PkgConfig::SEAM_PP_SENTENCEPIECE)
+target_link_libraries(seam_preprocess PRIVATE ${CMAKE_DL_LIBS})
+target_compile_definitions(seam_preprocess PRIVATE
+  SEAM_SENTENCEPIECE_PLUGIN_BUILD_PATH="$<TARGET_FILE:seam_sentencepiece_plugin>")
+add_dependencies(seam_preprocess seam_sentencepiece_plugin)
+install(TARGETS seam_sentencepiece_plugin LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 
 # SentencePieceTokenizer lives apart, and the gRPC server must not link it: Debian 12's
 # libsentencepiece0 embeds protobuf 3.14 with exported google::protobuf symbols, and a process

@@ -11,6 +11,7 @@
 #include <unordered_map>
 #include <vector>
 
+#include "server/preprocess/isolated_sentencepiece_tokenizer.h"
 #include "server/preprocess/prompt_builder.h"
 
 namespace seam {
@@ -119,6 +120,32 @@ TEST_F(SentencePieceTokenizerTest, EncodeMatchesTheLibraryAndDecodesBack) {
     EXPECT_GE(id, 0);
     EXPECT_LT(id, 120);
   }
+}
+
+// The server's plugin-loaded tokenizer against the directly linked one, on prompts with
+// discretized states (the plugin's own process isolation is checked by the integration
+// test, in a process that also loads gRPC's protobuf).
+TEST_F(SentencePieceTokenizerTest, IsolatedPluginMatchesTheDirectTokenizer) {
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+  GTEST_SKIP() << "sanitizer runtimes refuse RTLD_DEEPBIND";
+#endif
+  auto direct = SentencePieceTokenizer::Load(*model_path_);
+  auto isolated = IsolatedSentencePieceTokenizer::Load(*model_path_);
+  ASSERT_TRUE(direct.ok());
+  ASSERT_TRUE(isolated.ok()) << isolated.status().ToString();
+  EXPECT_EQ((*isolated)->bos_id(), 2);
+  EXPECT_EQ((*isolated)->vocab_size(), 120);
+  for (const std::string text : {"Task: pick up the red cube, State: 12 255 0 128;\nAction: ",
+                                 "Task: open the drawer, State: ;\nAction: ", "", "ünïcode ≠ ascii"}) {
+    auto a = (*direct)->Encode(text, true);
+    auto b = (*isolated)->Encode(text, true);
+    ASSERT_TRUE(a.ok() && b.ok()) << text;
+    EXPECT_EQ(*a, *b) << text;
+  }
+  auto garbage = IsolatedSentencePieceTokenizer::Load("/proc/self/status");
+  EXPECT_EQ(garbage.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(garbage.status().message().find("/proc/self/status"), std::string::npos);
+  EXPECT_EQ(IsolatedSentencePieceTokenizer::Load("/nonexistent.model").status().code(), StatusCode::kNotFound);
 }
 
 TEST_F(SentencePieceTokenizerTest, DrivesThePromptBuilder) {

@@ -6,7 +6,8 @@
 //   length). pad_id() is the id written at padded positions (0 for π0.5, as openpi pads).
 // - Errors are a Status (e.g. the SentencePiece library refusing the input), never an
 //   exception.
-// - Implementations: ByteTokenizer (here) and SentencePieceTokenizer
+// - Implementations: ByteTokenizer (here), IsolatedSentencePieceTokenizer (the server's,
+//   through a dlopened plugin: isolated_sentencepiece_tokenizer.h) and SentencePieceTokenizer
 //   (sentencepiece_tokenizer.h, the PaliGemma model for real π0.5 checkpoints; a separate
 //   library, seam_sentencepiece, because Debian's libsentencepiece cannot be
 //   loaded into a process that also loads libprotobuf, i.e. the gRPC server).
