@@ -14,11 +14,22 @@ endif()
 
 option(SEAM_WERROR "Treat compiler warnings as errors" ON)
 option(SEAM_BUILD_TESTS "Build the unit and integration tests" ON)
+option(SEAM_FUZZ "Build the libFuzzer targets (clang, with SEAM_SANITIZE fuzzer-no-link,address)" OFF)
 set(SEAM_SANITIZE "" CACHE STRING "Sanitizers to build with: '', 'address,undefined' or 'thread'")
 set(SEAM_PYTHON "/usr/bin/python3" CACHE FILEPATH
     "Python interpreter with torch (Debian's python3-torch), used to export test bundles")
 
 find_package(Torch REQUIRED)
+# A CUDA LibTorch (PyTorch's bundled one, or the CUDA distribution) defines torch_cuda;
+# Debian's libtorch-dev is CPU-only and the build then targets the CPU alone.
+option(SEAM_DISABLE_CUDA "Build for CPU even against a CUDA LibTorch" OFF)
+if((TARGET torch_cuda OR TORCH_CUDA_LIBRARIES) AND NOT SEAM_DISABLE_CUDA)
+  set(SEAM_WITH_CUDA ON)
+  message(STATUS "SEAM: CUDA LibTorch: --device cuda, CUDA graphs and pinned staging are built in")
+else()
+  set(SEAM_WITH_CUDA OFF)
+  message(STATUS "SEAM: CPU LibTorch: building for the CPU (--device cuda is refused at startup)")
+endif()
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)

@@ -70,7 +70,19 @@ Result<int> MetricsHttpServer::Start(const std::string& host, int port) {
 
   // The callbacks copy the functions, not `this`, so a handler never touches members
   // that Start/Stop may be changing.
-  server.Get("/metrics", [render = render_](const httplib::Request&, httplib::Response& res) {
+  server.Get("/metrics", [render = render_, authorize = options_.authorize_metrics](const httplib::Request& req,
+                                                                                    httplib::Response& res) {
+    if (authorize) {
+      const std::string value = req.get_header_value("Authorization");  // owns the bytes the view reads
+      std::optional<std::string_view> header;
+      if (req.has_header("Authorization")) header = value;
+      if (!authorize(header)) {
+        res.status = 401;
+        res.set_header("WWW-Authenticate", "Bearer");
+        res.set_content("unauthenticated\n", "text/plain; charset=utf-8");
+        return;
+      }
+    }
     res.status = 200;
     res.set_content(render(), kMetricsContentType);
   });

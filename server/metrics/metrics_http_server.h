@@ -2,7 +2,7 @@
 // (GET /metrics) and liveness probes (GET /healthz).
 //
 // Contract
-// - GET /metrics answers 200 with the render callback's text, Content-Type
+// - GET /metrics answers 200 (after options.authorize_metrics, if set) with the render callback's text, Content-Type
 //   "text/plain; version=0.0.4; charset=utf-8" (compressed when the scraper sends
 //   Accept-Encoding, as Prometheus does). GET /healthz answers the health callback's HTTP
 //   status and body as text/plain; with no health callback it answers 200 "ok". HEAD works
@@ -33,7 +33,9 @@
 #include <functional>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
+#include <string_view>
 
 #include "server/common/status.h"
 
@@ -47,6 +49,10 @@ struct HealthResponse {
 struct MetricsHttpServerOptions {
   int worker_threads = 2;   // scrapes are rare and rendering is fast
   int timeout_seconds = 2;  // idle keep-alive, read and write timeouts
+  // Null: /metrics is open. Otherwise called with the request's Authorization header (absent:
+  // nullopt); false answers 401 with `WWW-Authenticate: Bearer` and no metrics. /healthz
+  // is never guarded: liveness probes carry no credentials.
+  std::function<bool(std::optional<std::string_view> authorization)> authorize_metrics;
 };
 
 class MetricsHttpServer {

@@ -76,6 +76,31 @@ TEST_F(MetricsHttpServerTest, ServesMetricsInExpositionFormat) {
   EXPECT_EQ(parsed->types.at("t_latency_seconds"), "histogram");
 }
 
+TEST_F(MetricsHttpServerTest, GuardedMetricsNeedTheCredentialButHealthzStaysOpen) {
+  MetricsHttpServerOptions options;
+  options.authorize_metrics = [](std::optional<std::string_view> header) {
+    return header.has_value() && *header == "Bearer s3cret";
+  };
+  MetricsHttpServer server(Render(), nullptr, options);
+  const int port = server.Start(kHost, 0).value();
+  httplib::Client client = ClientFor(port);
+  httplib::Result res = client.Get("/metrics");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 401);
+  EXPECT_EQ(res->get_header_value("WWW-Authenticate"), "Bearer");
+  EXPECT_EQ(res->body.find("t_requests_total"), std::string::npos);
+  res = client.Get("/metrics", {{"Authorization", "Bearer wrong"}});
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 401);
+  res = client.Get("/metrics", {{"Authorization", "Bearer s3cret"}});
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 200);
+  EXPECT_EQ(res->body, registry_.RenderPrometheusText());
+  res = client.Get("/healthz");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 200);
+}
+
 TEST_F(MetricsHttpServerTest, CompressesForScrapersThatAskAndStillParses) {
   MetricsHttpServer server(Render());
   const int port = server.Start(kHost, 0).value();

@@ -41,31 +41,17 @@ struct TjDestroyer {
   void operator()(void* handle) const { tjDestroy(handle); }
 };
 
-// One decompressor per thread: creating one costs an allocation of libjpeg's state, and a
-// handle must never be used by two threads at once. After any failure the handle is
-// discarded: libjpeg-turbo 2.1 leaves a handle that stopped mid-stream in a state where the
-// next, valid file fails ("Bogus DQT index"), which the tests caught.
-class ThreadDecompressor {
- public:
-  ThreadDecompressor() {
-    if (!Slot()) Slot().reset(tjInitDecompress());
-  }
-  ~ThreadDecompressor() {
-    if (!ok_) Slot().reset();
-  }
-  tjhandle get() const { return Slot().get(); }
-  void MarkOk() { ok_ = true; }
-
- private:
-  static std::unique_ptr<void, TjDestroyer>& Slot() {
-    thread_local std::unique_ptr<void, TjDestroyer> handle;
-    return handle;
-  }
-  bool ok_ = false;
-};
+// A fresh decompressor per file. libjpeg keeps the quantization and Huffman tables in the
+// decompress object from one image to the next (for JPEG's "abbreviated" streams), so a
+// reused handle decodes a file that lacks DQT/DHT segments with the tables of whatever that
+// thread decoded before: the same bytes were accepted or refused, and decoded differently,
+// depending on an earlier request (found by tests/fuzz/fuzz_image_decoder). A handle that
+// stopped mid-stream is also left unusable by libjpeg-turbo 2.1 ("Bogus DQT index"). The
+// allocation costs microseconds against milliseconds of decoding.
+using TjHandle = std::unique_ptr<void, TjDestroyer>;
 
 Status DecodeJpeg(const uint8_t* data, size_t size, RgbImage* out) {
-  ThreadDecompressor decompressor;
+  const TjHandle decompressor(tjInitDecompress());
   tjhandle handle = decompressor.get();
   if (handle == nullptr) {
     return InternalError(std::string("cannot create a TurboJPEG decompressor: ") +
@@ -94,7 +80,6 @@ Status DecodeJpeg(const uint8_t* data, size_t size, RgbImage* out) {
     return InvalidArgumentError(std::string("corrupt or truncated JPEG: ") +
                                 tjGetErrorStr2(handle));
   }
-  decompressor.MarkOk();
   return Status::Ok();
 }
 

@@ -15,8 +15,9 @@
 //   (libjpeg warnings such as "premature end of data" count as errors: a half-grey image
 //   is not a valid observation). Neither library can longjmp past us or read beyond
 //   `size` bytes; no exception is thrown.
-// Thread-safety: reentrant; concurrent calls are safe (each thread has its own decoder
-// handle).
+// - The result depends on the bytes alone, never on what the thread decoded before (each
+//   call has its own decoder handle; tables are never carried over between files).
+// Thread-safety: reentrant; concurrent calls are safe.
 #pragma once
 
 #include <cstddef>

@@ -274,5 +274,36 @@ TEST(DecodeImageTest, DecoderStaysUsableAfterAnError) {
   EXPECT_EQ(image.height, 10);
 }
 
+// The bytes of `jpeg` without its DQT (quantization table) segments: a valid "abbreviated"
+// stream that only decodes with tables left over from an earlier image.
+std::vector<uint8_t> WithoutQuantizationTables(const std::vector<uint8_t>& jpeg) {
+  std::vector<uint8_t> out(jpeg.begin(), jpeg.begin() + 2);  // SOI
+  size_t p = 2;
+  while (p + 4 <= jpeg.size() && jpeg[p] == 0xFF && jpeg[p + 1] != 0xDA) {
+    const size_t length = (size_t{jpeg[p + 2]} << 8) | jpeg[p + 3];
+    if (jpeg[p + 1] != 0xDB) out.insert(out.end(), jpeg.begin() + p, jpeg.begin() + p + 2 + length);
+    p += 2 + length;
+  }
+  out.insert(out.end(), jpeg.begin() + p, jpeg.end());  // SOS, the scan, EOI
+  return out;
+}
+
+// Regression (found by tests/fuzz/fuzz_image_decoder): a reused decoder handle kept the
+// previous file's tables, so a table-less JPEG was refused on a fresh thread but decoded with
+// another request's tables after it.
+TEST(DecodeImageTest, NoTablesCarryOverFromThePreviousFile) {
+  const auto rgb = TestPattern(24, 16, 3);
+  auto jpeg = EncodeJpeg(rgb.data(), 24, 16);
+  ASSERT_TRUE(jpeg.ok());
+  const std::vector<uint8_t> abbreviated = WithoutQuantizationTables(*jpeg);
+  ASSERT_LT(abbreviated.size(), jpeg->size()) << "the encoder wrote no DQT segment";
+  const Status alone = DecodeImage(abbreviated.data(), abbreviated.size()).status();
+  EXPECT_TRUE(IsInvalidWith(alone, {"JPEG"}));
+  ASSERT_TRUE(DecodeImage(jpeg->data(), jpeg->size()).ok());
+  const Status after_valid = DecodeImage(abbreviated.data(), abbreviated.size()).status();
+  EXPECT_TRUE(IsInvalidWith(after_valid, {"JPEG"}))
+      << "decoded with the tables of the file before it";
+}
+
 }  // namespace
 }  // namespace seam

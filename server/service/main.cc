@@ -11,6 +11,7 @@
 
 #include <CLI/CLI.hpp>
 #include <spdlog/pattern_formatter.h>
+#include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
 #include "server/service/seam_server.h"
@@ -54,11 +55,15 @@ void ConfigureLogging(const std::string& format, const std::string& level) {
 }
 
 int Run(int argc, char** argv) {
+  // Logs, startup errors included, go to stderr: stdout stays free for --port-file-less
+  // tooling, and a supervisor sees failures on the error stream.
+  spdlog::set_default_logger(spdlog::stderr_color_mt("seam-server"));
   CLI::App app{"seam-server: serves a π0.5 model bundle over gRPC, with cross-chunk joining (SEAM, RTC, BID)"};
   ServerOptions o;
   std::string log_format = "text", log_level = "info", default_method = "seam", rtc_schedule = "exp", port_file;
   int drain_ms = 10000, max_message_mb = 16;
   app.set_config("--config", "", "TOML or INI file with any of these flags (flag = value)");
+  app.allow_config_extras(false);  // a misspelt key in the file is an error, not a silent default
   app.add_option("--model", o.model_dir, "Model bundle directory")->required();
   app.add_option("--listen", o.listen, "gRPC address HOST:PORT (port 0 picks a free port)")->capture_default_str();
   app.add_option("--metrics", o.metrics_listen, "Prometheus /metrics address HOST:PORT; empty disables")->capture_default_str();
@@ -80,6 +85,14 @@ int Run(int argc, char** argv) {
   app.add_option("--max-prefix-batch", o.max_prefix_batch,
                  "Rows per prefix pass within a batch; 0 = automatic (1 on CPU, the whole batch on CUDA)")
       ->capture_default_str()->check(CLI::Range(0, 256));
+  app.add_flag("--metrics-require-token", o.metrics_require_token,
+               "/metrics asks for the same bearer token as the gRPC API (/healthz stays open)");
+  app.add_option("--device-loop", o.device_loop,
+                 "Baseline/SEAM loops on the device with VLS as tensor ops: auto (on for CUDA), on, off")
+      ->capture_default_str()->check(CLI::IsMember({"auto", "on", "off"}));
+  app.add_option("--cuda-graphs", o.cuda_graphs,
+                 "Capture each batch shape's device loop as one CUDA graph (CUDA builds)")
+      ->capture_default_str();
   app.add_option("--max-queue-delay-us", o.max_queue_delay_us,
                  "Longest a request waits for its batch to fill, microseconds (0 = take what is queued)")
       ->capture_default_str()->check(CLI::Range(int64_t{0}, int64_t{1000000}));
@@ -92,7 +105,7 @@ int Run(int argc, char** argv) {
                  "Guidance when a request leaves it unset: baseline, seam, rtc, rtc-nojac or bid")
       ->capture_default_str()->check(CLI::IsMember({"baseline", "seam", "rtc", "rtc-nojac", "bid"}));
   app.add_option("--lambda", o.defaults.lambda, "Default SEAM lambda")->capture_default_str()->check(CLI::Range(0.0, 0.5));
-  app.add_option("--window", o.defaults.window, "Default SEAM window M")->capture_default_str();
+  app.add_option("--window", o.defaults.window, "Default SEAM window M; 0 = the paper's 20, capped at the horizon")->capture_default_str();
   app.add_option("--dims", o.defaults.dims, "Default guided dims (SEAM, RTC) and scored dims (BID): all, a dim group, or 0,1,2")
       ->capture_default_str();
   app.add_option("--rtc-beta", o.defaults.beta, "Default RTC maximum guidance weight beta (> 0; the paper's 5)")

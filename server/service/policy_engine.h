@@ -15,8 +15,10 @@
 // - Workers call the engine concurrently only when the service runs several; the model's
 //   threads are the scarce resource, so parallelism comes from batching and replicas.
 // - A row's `keep_going` is polled before the prefix pass, between the prefix pass and
-//   the loop, and after the loop; a non-OK status (deadline passed, client cancelled)
-//   stops that row's work and is returned as is. No result is produced late.
+//   the loop, between Euler steps and after the loop; a non-OK status (deadline passed,
+//   client cancelled) stops that row's work and is returned as is. A loop shared by
+//   several rows stops at the first step where none of them is wanted, so an abandoned
+//   request frees the worker within one step. No result is produced late.
 // - `prior` is the previous chunk's unexecuted tail in the model's normalized space
 //   (from the request's tail or the session), row 0 at the new chunk's row 0; absent
 //   means no method has anything to join: every method but the baseline is skipped (the

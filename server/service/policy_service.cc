@@ -64,6 +64,7 @@ Status PolicyService::SetEngine(std::unique_ptr<PolicyEngine> engine) {
   SEAM_ASSIGN_OR_RETURN(QuantileNormalizer normalizer,
                         QuantileNormalizer::Create(m.action_stats.q01, m.action_stats.q99));
   action_normalizer_.emplace(std::move(normalizer));
+  options_.defaults.window = ResolveAutoWindow(options_.defaults.window, m.horizon);  // before any worker reads it
   engine_ = std::move(engine);
   for (int i = 0; i < std::max(1, options_.workers); ++i) workers_.emplace_back([this] { WorkerLoop(); });
   ready_.store(true, std::memory_order_release);
@@ -162,7 +163,7 @@ Status PolicyService::ResolvePrior(InferTask& task) {
     return Status::Ok();
   }
   Result<SessionLease> lease = sessions_->Acquire(r.session->session_id);
-  if (!lease.ok()) return lease.status();
+  if (!lease.ok()) return lease.status().WithContext("session.session_id");
   task.lease.emplace(std::move(lease).value());
   const std::optional<SessionChunk>& last = task.lease->last_chunk();
   const uint64_t expected_id = last ? last->chunk_id : 0;

@@ -12,6 +12,7 @@ namespace {
 constexpr int kMaxImageSide = 4096;
 constexpr size_t kMaxEncodedImageBytes = 32u << 20;
 constexpr size_t kMaxPromptBytes = 8192;
+constexpr size_t kMaxTensorElements = size_t{1} << 32;  // above any message's bytes (1 GiB max)
 
 std::string ShapeText(const seam::v1::Tensor& t) {
   std::string s = "[";
@@ -48,6 +49,12 @@ Status CheckTensor(const seam::v1::Tensor& t, const std::string& field, int rank
       return InvalidArgumentError(field + ": shape " + ShapeText(t) + " has an empty or huge dimension");
     }
     elements *= static_cast<size_t>(t.shape(i));
+    // Three dims of 2^24 would wrap size_t to a small product that an empty buffer
+    // matches; no tensor larger than a gRPC message can be real anyway.
+    if (elements > kMaxTensorElements) {
+      return InvalidArgumentError(field + ": shape " + ShapeText(t) + " declares more than " +
+                                  std::to_string(kMaxTensorElements) + " elements");
+    }
   }
   const size_t expected_bytes = elements * DtypeSize(t.dtype());
   if (t.data().size() != expected_bytes) {
@@ -124,6 +131,18 @@ Status ValidateImages(const seam::v1::Observation& obs, const BundleManifest& m,
   return Status::Ok();
 }
 
+// The guidance refuses a repeated dim too, but only once there is a tail to guide towards;
+// refusing it here gives the same answer with or without a tail, before any queueing.
+Status CheckDistinctDims(const std::vector<int>& dims, const std::string& spec, const std::string& field) {
+  std::set<int> seen;
+  for (int d : dims) {
+    if (!seen.insert(d).second) {
+      return InvalidArgumentError(field + " '" + spec + "' lists dim " + std::to_string(d) + " twice");
+    }
+  }
+  return Status::Ok();
+}
+
 Status CheckBeta(double beta, const std::string& field) {
   if (!std::isfinite(beta) || beta <= 0.0) {
     return InvalidArgumentError(field + " must be a finite number > 0, got " + std::to_string(beta));
@@ -156,7 +175,7 @@ Status ValidateGuidance(const seam::v1::GuidanceParams& g, const BundleManifest&
   if (!std::isfinite(out.lambda) || out.lambda < 0.0 || out.lambda > 0.5) {
     return InvalidArgumentError("guidance.lambda must be in [0, 0.5], got " + std::to_string(out.lambda));
   }
-  out.window = g.has_window() ? g.window() : defaults.window;
+  out.window = g.has_window() ? g.window() : ResolveAutoWindow(defaults.window, m.horizon);
   if (out.window < 1 || out.window > m.horizon) {
     return InvalidArgumentError("guidance.window must be in [1, " + std::to_string(m.horizon) + "], got " +
                                 std::to_string(out.window));
@@ -165,6 +184,7 @@ Status ValidateGuidance(const seam::v1::GuidanceParams& g, const BundleManifest&
   Result<std::vector<int>> dims = ResolveGuidedDims(m, out.dims_spec);
   if (!dims.ok()) return dims.status().WithContext("guidance.dims");
   out.dims = std::move(dims).value();
+  SEAM_RETURN_IF_ERROR(CheckDistinctDims(out.dims, out.dims_spec, "guidance.dims"));
   out.beta = g.has_beta() ? g.beta() : defaults.beta;
   SEAM_RETURN_IF_ERROR(CheckBeta(out.beta, "guidance.beta"));
   out.num_candidates = g.has_num_candidates() ? g.num_candidates() : defaults.num_candidates;
@@ -205,12 +225,12 @@ Status ValidateServiceDefaults(const ServiceDefaults& defaults, const BundleMani
   if (!std::isfinite(defaults.lambda) || defaults.lambda < 0.0 || defaults.lambda > 0.5) {
     return InvalidArgumentError("--lambda must be in [0, 0.5], got " + std::to_string(defaults.lambda));
   }
-  if (defaults.window < 1 || defaults.window > m.horizon) {
+  if (const int window = ResolveAutoWindow(defaults.window, m.horizon); window < 1 || window > m.horizon) {
     return InvalidArgumentError("--window must be in [1, " + std::to_string(m.horizon) + "]");
   }
-  if (Result<std::vector<int>> dims = ResolveGuidedDims(m, defaults.dims); !dims.ok()) {
-    return dims.status().WithContext("--dims");
-  }
+  Result<std::vector<int>> dims = ResolveGuidedDims(m, defaults.dims);
+  if (!dims.ok()) return dims.status().WithContext("--dims");
+  SEAM_RETURN_IF_ERROR(CheckDistinctDims(*dims, defaults.dims, "--dims"));
   SEAM_RETURN_IF_ERROR(CheckBeta(defaults.beta, "--rtc-beta"));
   SEAM_RETURN_IF_ERROR(CheckNumCandidates(defaults.num_candidates, "--bid-candidates"));
   return Status::Ok();

@@ -11,8 +11,12 @@
 //   N in [1, max_num_steps], inference_delay in [0, H] and, with a previous_tail, at most
 //   its rows. schedule: SEAM takes only "linear" (its default); RTC and BID take "exp"
 //   (default), "linear", "ones", "zeros"; the baseline accepts any of those names.
+//   guidance.dims may not name a dim twice. A tensor's dims are each in [1, 2^24] and
+//   its element count at most 2^32 (checked before any multiplication can wrap).
 // Thread-safety: pure function of its inputs.
 #pragma once
+
+#include <algorithm>
 
 #include <string>
 
@@ -26,13 +30,22 @@ namespace seam {
 struct ServiceDefaults {
   GuidanceKind method = GuidanceKind::kSeam;
   double lambda = 0.1;
-  int window = 20;
+  // M. kAutoWindow: the paper's 20, capped at the bundle's horizon (LIBERO bundles have
+  // H = 10), resolved by ResolveAutoWindow when the engine is attached.
+  static constexpr int kAutoWindow = 0;
+  static constexpr int kPaperWindow = 20;
+  int window = kAutoWindow;
   std::string dims = "all";
   double beta = 5.0;                                  // RTC β, the paper's setting
   PrefixSchedule schedule = PrefixSchedule::kExp;     // RTC / BID prefix weights
   int num_candidates = 16;                            // BID n
   int max_num_steps = 128;  // a request may not ask for more Euler steps than this
 };
+
+// The window to use for the bundle: `window` itself unless it is kAutoWindow.
+inline int ResolveAutoWindow(int window, int horizon) {
+  return window == ServiceDefaults::kAutoWindow ? std::min(ServiceDefaults::kPaperWindow, horizon) : window;
+}
 
 // The defaults themselves, checked once at startup against the bundle: errors name the
 // seam-server flag (--lambda, --window, --dims, --rtc-beta, --bid-candidates).

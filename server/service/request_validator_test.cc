@@ -164,6 +164,38 @@ TEST(RequestValidatorTest, InferenceDelayStaysWithinTheTailOrTheHorizon) {
   ExpectInvalid(no_tail, "inference_delay must be in [0, 50]");
 }
 
+TEST(RequestValidatorTest, DimsMayNotRepeatWithOrWithoutATail) {
+  for (int tail_rows : {0, 40}) {
+    for (const char* spec : {"0,0", "2,1,2"}) {
+      auto r = Request(seam::v1::GUIDANCE_METHOD_SEAM, tail_rows);
+      r.mutable_guidance()->set_dims(spec);
+      ExpectInvalid(r, "guidance.dims '" + std::string(spec) + "' lists dim");
+    }
+  }
+  auto distinct = Request(seam::v1::GUIDANCE_METHOD_SEAM, 40);
+  distinct.mutable_guidance()->set_dims("2,0,1");
+  auto v = Validate(distinct);
+  ASSERT_TRUE(v.ok()) << v.status().ToString();
+  EXPECT_EQ(v->guidance.dims, (std::vector<int>{2, 0, 1}));
+}
+
+TEST(RequestValidatorTest, TensorShapesThatWouldWrapTheByteCountAreRefused) {
+  // 2^24 · 2^24 · 2^16 elements wrap size_t to 0, which an empty buffer would match.
+  auto r = Request(seam::v1::GUIDANCE_METHOD_NONE);
+  auto* image = r.mutable_observation()->add_images();
+  image->set_camera("base_0_rgb");
+  auto* pixels = image->mutable_pixels();
+  pixels->set_dtype(seam::v1::DATA_TYPE_UINT8);
+  for (int64_t d : {int64_t{1} << 24, int64_t{1} << 24, int64_t{1} << 16}) pixels->add_shape(d);
+  ExpectInvalid(r, "observation.images[0].pixels: shape [16777216, 16777216, 65536] declares more than");
+  // A tail of 2^24 x 2^24 would not wrap but is as impossible; the same check names it.
+  auto tail = Request(seam::v1::GUIDANCE_METHOD_SEAM);
+  tail.mutable_previous_tail()->set_dtype(seam::v1::DATA_TYPE_FLOAT32);
+  tail.mutable_previous_tail()->add_shape(int64_t{1} << 24);
+  tail.mutable_previous_tail()->add_shape(int64_t{1} << 24);
+  ExpectInvalid(tail, "previous_tail: shape [16777216, 16777216] declares more than");
+}
+
 TEST(RequestValidatorTest, ServiceDefaultsNameTheFlag) {
   ServiceDefaults d;
   EXPECT_TRUE(ValidateServiceDefaults(d, Manifest()).ok());
@@ -178,6 +210,23 @@ TEST(RequestValidatorTest, ServiceDefaultsNameTheFlag) {
   d = ServiceDefaults{};
   d.dims = "elbow";
   EXPECT_NE(ValidateServiceDefaults(d, Manifest()).message().find("--dims"), std::string::npos);
+  d.dims = "1,1";
+  EXPECT_NE(ValidateServiceDefaults(d, Manifest()).message().find("--dims '1,1' lists dim 1 twice"), std::string::npos);
+}
+
+// The default window is the paper's M = 20 where the horizon allows it, else the horizon:
+// a LIBERO bundle (H = 10) starts without --window. An explicit --window is kept as given.
+TEST(ServiceDefaultsTest, AutoWindowIsThePapersCappedAtTheHorizon) {
+  EXPECT_EQ(ServiceDefaults{}.window, ServiceDefaults::kAutoWindow);
+  EXPECT_EQ(ResolveAutoWindow(ServiceDefaults::kAutoWindow, 50), 20);
+  EXPECT_EQ(ResolveAutoWindow(ServiceDefaults::kAutoWindow, 10), 10);
+  EXPECT_EQ(ResolveAutoWindow(7, 10), 7);
+  BundleManifest short_horizon = Manifest();
+  short_horizon.horizon = 10;
+  EXPECT_TRUE(ValidateServiceDefaults(ServiceDefaults{}, short_horizon).ok());
+  ServiceDefaults explicit_window;
+  explicit_window.window = 20;
+  EXPECT_NE(ValidateServiceDefaults(explicit_window, short_horizon).message().find("--window"), std::string::npos);
 }
 
 }  // namespace

@@ -106,11 +106,21 @@ Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& optio
   if (!options.metrics_listen.empty()) {
     SEAM_ASSIGN_OR_RETURN(auto host_port, SplitHostPort(options.metrics_listen));
     Impl* raw = impl.get();
+    MetricsHttpServerOptions http_options;
+    if (options.metrics_require_token) {
+      if (options.auth_token.empty()) {
+        return InvalidArgumentError("--metrics-require-token needs a token: --auth-token-file or $SEAM_AUTH_TOKEN");
+      }
+      http_options.authorize_metrics = [token = options.auth_token](std::optional<std::string_view> header) {
+        return CheckBearerToken(header, token).ok();
+      };
+    }
     impl->http = std::make_unique<MetricsHttpServer>(
         [raw] { return raw->metrics->RenderPrometheusText(); },
         [raw] {
           return raw->serving.load() ? HealthResponse{200, "SERVING\n"} : HealthResponse{503, "NOT_SERVING\n"};
-        });
+        },
+        http_options);
     Result<int> bound = impl->http->Start(host_port.first, host_port.second);
     if (!bound.ok()) return bound.status().WithContext("--metrics");
     spdlog::info("metrics on http://{}:{}/metrics", host_port.first, *bound);
@@ -126,7 +136,18 @@ Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& optio
   // Defaults that the bundle cannot honour are a configuration error, found now rather
   // than on every request that leaves the field unset.
   SEAM_RETURN_IF_ERROR(ValidateServiceDefaults(options.defaults, (*bundle)->manifest()));
-  SEAM_ASSIGN_OR_RETURN(std::unique_ptr<TorchPolicyEngine> engine, TorchPolicyEngine::Create(std::move(bundle).value(), EngineOptions{options.max_prefix_batch}));
+  EngineOptions engine_options;
+  engine_options.max_prefix_rows = options.max_prefix_batch;
+  if (options.device_loop == "on") {
+    engine_options.device_loop = EngineOptions::DeviceLoop::kOn;
+  } else if (options.device_loop == "off") {
+    engine_options.device_loop = EngineOptions::DeviceLoop::kOff;
+  } else if (options.device_loop != "auto") {
+    return InvalidArgumentError("--device-loop must be auto, on or off, got '" + options.device_loop + "'");
+  }
+  engine_options.cuda_graphs = options.cuda_graphs;
+  SEAM_ASSIGN_OR_RETURN(std::unique_ptr<TorchPolicyEngine> engine,
+                        TorchPolicyEngine::Create(std::move(bundle).value(), engine_options));
   // Two whole requests at batch 1, so the first robot does not pay for graph
   // specialisation (pi05-small on the 2-core CPU: the first pass costs ~10 % more than the
   // second). Larger batches are not warmed: measured there, a first batch of 8 was no

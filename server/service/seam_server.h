@@ -36,6 +36,11 @@ struct ServerOptions {
   int max_batch_size = 8;           // requests per batch; 1 disables batching
   int64_t max_queue_delay_us = 2000;  // longest a partial batch waits to fill
   int max_prefix_batch = 0;  // rows per prefix pass; 0 = automatic (torch_policy_engine.h)
+  // /metrics asks for the bearer token too (Prometheus: authorization.credentials_file);
+  // needs auth_token. /healthz and the gRPC health service stay open for probes.
+  bool metrics_require_token = false;
+  std::string device_loop = "auto";  // auto | on | off (EngineOptions::device_loop)
+  bool cuda_graphs = true;           // CUDA builds: graph-captured device loops
   int max_message_bytes = 16 << 20;
   size_t max_sessions = 4096;
   int session_idle_seconds = 600;

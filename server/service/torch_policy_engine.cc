@@ -1,6 +1,8 @@
 #include "server/service/torch_policy_engine.h"
 
+#include <algorithm>
 #include <chrono>
+#include <functional>
 #include <limits>
 #include <map>
 #include <random>
@@ -12,6 +14,7 @@
 #include "server/guidance/bid_selection.h"
 #include "server/guidance/rtc_guidance.h"
 #include "server/guidance/vls_guidance.h"
+#include "server/preprocess/isolated_sentencepiece_tokenizer.h"
 #include "server/preprocess/quantile_normalizer.h"
 #include "server/preprocess/tokenizer.h"
 #include "server/runtime/row_noise.h"
@@ -34,11 +37,11 @@ uint64_t DrawSeed() {
 Result<std::shared_ptr<const Tokenizer>> MakeTokenizer(const ModelBundle& bundle) {
   const BundleManifest& m = bundle.manifest();
   if (m.tokenizer_type == "sentencepiece") {
-    // See server/preprocess/CMakeLists.txt: Debian's libsentencepiece cannot share a
-    // process with gRPC's protobuf, so the server refuses such bundles clearly for now.
-    return UnimplementedError("bundle '" + bundle.directory() +
-                              "' uses a SentencePiece tokenizer, which this server build cannot load yet "
-                              "(Debian's libsentencepiece bundles a conflicting protobuf)");
+    SEAM_ASSIGN_OR_RETURN(std::unique_ptr<IsolatedSentencePieceTokenizer> tokenizer,
+                          IsolatedSentencePieceTokenizer::Load(bundle.directory() + "/" + m.tokenizer_path));
+    spdlog::info("tokenizer: SentencePiece {} ({} pieces, BOS {}), plugin {}", m.tokenizer_path,
+                 tokenizer->vocab_size(), tokenizer->bos_id(), IsolatedSentencePieceTokenizer::PluginPath());
+    return std::shared_ptr<const Tokenizer>(std::move(tokenizer));
   }
   return std::shared_ptr<const Tokenizer>(std::make_shared<ByteTokenizer>());
 }
@@ -159,8 +162,17 @@ Result<std::unique_ptr<TorchPolicyEngine>> TorchPolicyEngine::Create(std::unique
   }
   int max_prefix_rows = options.max_prefix_rows;
   if (max_prefix_rows == 0) max_prefix_rows = bundle->device().is_cuda() ? std::numeric_limits<int>::max() : 1;
-  return std::unique_ptr<TorchPolicyEngine>(
-      new TorchPolicyEngine(std::move(bundle), std::move(preprocessor), std::move(actions), max_prefix_rows));
+  const bool cuda = bundle->device().is_cuda();
+  const bool device_loop = options.device_loop == EngineOptions::DeviceLoop::kOn ||
+                           (options.device_loop == EngineOptions::DeviceLoop::kAuto && cuda);
+  spdlog::info("denoising loop: {}{}", device_loop ? "on the device (VLS as tensor ops)" : "EulerSampler",
+               device_loop && cuda ? (options.cuda_graphs && DeviceLoopSampler::CudaGraphsCompiledIn()
+                                          ? ", CUDA graphs per batch shape"
+                                          : ", no CUDA graphs")
+                                   : "");
+  return std::unique_ptr<TorchPolicyEngine>(new TorchPolicyEngine(std::move(bundle), std::move(preprocessor),
+                                                                  std::move(actions), max_prefix_rows, device_loop,
+                                                                  options.cuda_graphs));
 }
 
 namespace {
@@ -175,7 +187,22 @@ struct RowWork {
   int64_t cache_row = 0;  // this row's index in the batch's prefix cache
   at::Tensor chunk;   // [H, real_action_dim], CPU, contiguous, normalized units
   Status status;      // non-OK: the row failed and is not worked on further
+  const std::function<Status()>* keep_going = nullptr;  // the EngineRow's
 };
+
+// A loop over `group` goes on while any of its rows is still wanted; once none is (every
+// deadline passed, every caller gone) it stops, with the first row's reason.
+std::function<Status()> AnyRowWanted(const std::vector<RowWork*>& group) {
+  return [&group]() -> Status {
+    Status first;
+    for (RowWork* w : group) {
+      Status wanted = (*w->keep_going)();
+      if (wanted.ok()) return wanted;
+      if (first.ok()) first = std::move(wanted);
+    }
+    return first;
+  };
+}
 
 // The rows' observations as one batch on `device`. A single row is viewed without
 // copying (from_blob); several are gathered into one tensor per input, once.
@@ -191,9 +218,9 @@ ObservationBatch StackObservations(const std::vector<RowWork*>& rows, const Bund
     token_masks.push_back(torch::from_blob(o.token_mask.data(), {1, m.max_tokens}, torch::kUInt8));
   }
   auto join = [](std::vector<at::Tensor>& parts) { return parts.size() == 1 ? parts[0] : torch::cat(parts, 0); };
-  const auto on = torch::TensorOptions().device(device);
-  return ObservationBatch{join(images).to(on.dtype(torch::kFloat32)), join(image_masks).to(on.dtype(torch::kBool)),
-                          join(tokens).to(on.dtype(torch::kInt64)), join(token_masks).to(on.dtype(torch::kBool))};
+  // On CUDA the host tensors go through pinned memory (ToDeviceStaged); on CPU nothing moves.
+  return ObservationBatch{ToDeviceStaged(join(images), device), ToDeviceStaged(join(image_masks), device).to(torch::kBool),
+                          ToDeviceStaged(join(tokens), device), ToDeviceStaged(join(token_masks), device).to(torch::kBool)};
 }
 
 // The rows' prefix caches in passes of at most `max_rows` rows, joined along the batch
@@ -227,8 +254,8 @@ PrefixCache SelectCacheRows(const PrefixCache& cache, const std::vector<int64_t>
 
 // Runs the rows that need the plain loop (baseline, SEAM, RTC), grouped by N: rows with
 // the same num_steps share one loop.
-void SampleLoopRows(const EulerSampler& sampler, const BundleManifest& m, const PrefixCache& cache,
-                    const std::vector<RowWork*>& rows) {
+void SampleLoopRows(const EulerSampler& sampler, const DeviceLoopSampler* device_sampler, const BundleManifest& m,
+                    const PrefixCache& cache, const std::vector<RowWork*>& rows) {
   std::map<int, std::vector<RowWork*>> by_steps;
   for (RowWork* w : rows) by_steps[w->result.num_steps].push_back(w);
   for (auto& [steps, group] : by_steps) {
@@ -241,8 +268,11 @@ void SampleLoopRows(const EulerSampler& sampler, const BundleManifest& m, const 
       guidance.push_back(w->plan.guidance.get());
     }
     SamplerStats stats;
+    const PrefixCache rows_cache = SelectCacheRows(cache, cache_rows);
     Result<at::Tensor> sampled =
-        sampler.Sample(SelectCacheRows(cache, cache_rows), torch::stack(noise), guidance, steps, &stats);
+        device_sampler != nullptr && DeviceLoopSampler::Eligible(guidance)
+            ? device_sampler->Sample(rows_cache, torch::stack(noise), guidance, steps, &stats, AnyRowWanted(group))
+            : sampler.Sample(rows_cache, torch::stack(noise), guidance, steps, &stats, AnyRowWanted(group));
     for (size_t j = 0; j < group.size(); ++j) {
       RowWork& w = *group[j];
       w.result.timings.denoise_us = stats.loop_us;
@@ -305,6 +335,7 @@ std::vector<Result<EngineResult>> TorchPolicyEngine::RunBatch(const std::vector<
     const EngineRow& row = rows[i];
     RowWork w;
     w.index = i;
+    w.keep_going = &row.keep_going;
     w.result.num_steps = row.request->num_steps;
     const auto start = Clock::now();
     Result<PreprocessedObservation> obs = preprocessor_->Preprocess(row.request->observation);
@@ -358,7 +389,7 @@ std::vector<Result<EngineResult>> TorchPolicyEngine::RunBatch(const std::vector<
       }
       (w->plan.bid ? bid_rows : loop_rows).push_back(w);
     }
-    if (!loop_rows.empty()) SampleLoopRows(sampler_, m, *cache, loop_rows);
+    if (!loop_rows.empty()) SampleLoopRows(sampler_, device_sampler_.get(), m, *cache, loop_rows);
     for (RowWork* w : bid_rows) SampleBidRow(sampler_, m, *cache, *w);
   });
 
@@ -401,6 +432,7 @@ Status TorchPolicyEngine::WarmUp(const std::vector<int>& batch_sizes, int passes
   request.observation.state.assign(static_cast<size_t>(m.state_dim), 0.0);
   request.observation.prompt = "warm up";
   request.guidance.method = GuidanceKind::kSeam;
+  request.guidance.window = std::min(request.guidance.window, m.horizon);  // LIBERO: H = 10
   request.num_steps = m.default_num_steps;
   request.seed = 0;
   request.request_id = "warm-up";

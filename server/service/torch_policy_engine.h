@@ -30,6 +30,7 @@
 
 #include "server/preprocess/observation_preprocessor.h"
 #include "server/preprocess/quantile_normalizer.h"
+#include "server/runtime/device_loop.h"
 #include "server/runtime/euler_sampler.h"
 #include "server/runtime/model_bundle.h"
 #include "server/service/policy_engine.h"
@@ -43,6 +44,12 @@ struct EngineOptions {
   // against 2.25 s per row at batch 5; the large activations spill the caches), and the
   // whole batch on CUDA. The loop is always batched: that is where CPU batching pays.
   int max_prefix_rows = 0;
+  // Baseline and SEAM loops on the device with VLS as tensor ops (DeviceLoopSampler), so
+  // guided steps never stage the state through the host. kAuto: on for CUDA, off on CPU,
+  // where EulerSampler's in-place VLS is cheaper and bit-exact with the parity fixtures.
+  enum class DeviceLoop { kAuto, kOn, kOff };
+  DeviceLoop device_loop = DeviceLoop::kAuto;
+  bool cuda_graphs = true;  // capture the device loop per batch shape (CUDA builds only)
 };
 
 class TorchPolicyEngine final : public PolicyEngine {
@@ -65,18 +72,21 @@ class TorchPolicyEngine final : public PolicyEngine {
 
  private:
   TorchPolicyEngine(std::unique_ptr<ModelBundle> bundle, std::unique_ptr<ObservationPreprocessor> preprocessor,
-                    QuantileNormalizer action_normalizer, int max_prefix_rows)
+                    QuantileNormalizer action_normalizer, int max_prefix_rows, bool device_loop, bool cuda_graphs)
       : max_prefix_rows_(max_prefix_rows),
         bundle_(std::move(bundle)),
         preprocessor_(std::move(preprocessor)),
         action_normalizer_(std::move(action_normalizer)),
-        sampler_(&bundle_->expert()) {}
+        sampler_(&bundle_->expert()) {
+    if (device_loop) device_sampler_ = std::make_unique<DeviceLoopSampler>(&bundle_->expert(), DeviceLoopOptions{cuda_graphs});
+  }
 
   const int max_prefix_rows_;  // resolved: >= 1
   std::unique_ptr<ModelBundle> bundle_;
   std::unique_ptr<ObservationPreprocessor> preprocessor_;
   QuantileNormalizer action_normalizer_;
   EulerSampler sampler_;
+  std::unique_ptr<DeviceLoopSampler> device_sampler_;  // null: every loop runs in sampler_
 };
 
 }  // namespace seam

@@ -96,6 +96,51 @@ TEST(SessionStoreTest, FullTableEvictsIdleFirstThenRefuses) {
   EXPECT_TRUE(store.Start("c").ok());
 }
 
+// The table is bounded even when every session is past the idle timeout: a leased one
+// counts as live, so Start refuses rather than pull state from under a running request,
+// and the lease's chunk is committed intact afterwards.
+TEST(SessionStoreTest, FullTableNeverEvictsALeasedSession) {
+  FakeClock clock;
+  SessionStore store(OptionsWith(clock, 2));
+  ASSERT_TRUE(store.Start("busy").ok());
+  ASSERT_TRUE(store.Start("idle").ok());
+  auto lease = store.Acquire("busy");
+  ASSERT_TRUE(lease.ok());
+  clock.Advance(milliseconds(5000));
+  ASSERT_TRUE(store.Start("new").ok()) << "\"idle\" is evicted to make room";
+  EXPECT_EQ(store.Acquire("idle").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(store.size(), 2u);
+  clock.Advance(milliseconds(5000));
+  // "new" is idle past the timeout now and goes; "busy" stays although it is older.
+  ASSERT_TRUE(store.Start("newer").ok());
+  EXPECT_EQ(store.Acquire("new").status().code(), StatusCode::kNotFound);
+  const auto full = store.Start("one-too-many");
+  EXPECT_EQ(full.status().code(), StatusCode::kResourceExhausted) << "busy is leased, newer is fresh";
+  EXPECT_EQ(store.EvictIdle(), 0u);
+  lease->Commit(Chunk(9));
+  { SessionLease released = std::move(lease).value(); }
+  auto again = store.Acquire("busy");
+  ASSERT_TRUE(again.ok());
+  ASSERT_TRUE(again->last_chunk().has_value());
+  EXPECT_EQ(again->last_chunk()->chunk_id, 9u);
+}
+
+// Acquire also evicts lazily; it must not take the session being acquired, nor another
+// one that is leased.
+TEST(SessionStoreTest, LazyEvictionInAcquireSparesLeasedSessions) {
+  FakeClock clock;
+  SessionStore store(OptionsWith(clock));
+  ASSERT_TRUE(store.Start("a").ok());
+  ASSERT_TRUE(store.Start("b").ok());
+  ASSERT_TRUE(store.Start("c").ok());
+  auto a = store.Acquire("a");
+  ASSERT_TRUE(a.ok());
+  clock.Advance(milliseconds(3000));
+  EXPECT_EQ(store.Acquire("b").status().code(), StatusCode::kNotFound) << "b idled past the timeout";
+  EXPECT_EQ(store.size(), 1u) << "c went too; a is leased and stays";
+  EXPECT_EQ(store.Acquire("a").status().code(), StatusCode::kAborted);
+}
+
 TEST(SessionStoreTest, EndWhileLeasedRemovesAtRelease) {
   FakeClock clock;
   SessionStore store(OptionsWith(clock));

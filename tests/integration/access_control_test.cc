@@ -185,6 +185,22 @@ TEST(BearerTokenTest, PolicyCallsNeedTheTokenHealthDoesNot) {
       << "probes and load balancers need no secret";
 }
 
+// Guarding /metrics with no token to guard it with is a configuration error, found at start.
+TEST(BearerTokenTest, MetricsGuardWithoutATokenIsAStartupError) {
+  ServerOptions o;
+  o.model_dir = testing::TestDataPath("tiny");
+  o.listen = "127.0.0.1:0";
+  o.metrics_listen = "127.0.0.1:0";
+  o.metrics_require_token = true;
+  auto refused = SeamServer::Start(o);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(refused.status().message().find("--metrics-require-token"), std::string::npos);
+  o.auth_token = "s3cret-token";
+  auto started = SeamServer::Start(o);
+  EXPECT_TRUE(started.ok()) << started.status().ToString();
+}
+
 TEST(BearerTokenTest, TokenComesFromAFileOrTheEnvironmentAndIsChecked) {
   const fs::path file = fs::temp_directory_path() / ("seam_token_" + std::to_string(::getpid()));
   std::ofstream(file) << "  abc123\n";

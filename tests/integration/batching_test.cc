@@ -67,13 +67,17 @@ float MaxAbsDiff(const std::vector<float>& a, const std::vector<float>& b) {
 
 class EngineBatchingTest : public ::testing::Test {
  protected:
-  // Two engines: the CPU default (one prefix pass per row, the loop batched) and one
-  // that encodes the whole batch in one prefix pass (the CUDA default).
+  // Three engines: the CPU default (one prefix pass per row, the loop batched), one that
+  // encodes the whole batch in one prefix pass, and that one with the device loop (VLS as
+  // tensor ops), which together are the CUDA defaults, here on the CPU.
   static void SetUpTestSuite() {
-    for (int max_prefix_rows : {0, 64}) {
+    for (int variant = 0; variant < 3; ++variant) {
       auto bundle = ModelBundle::Load(TestDataPath("tiny"));
       ASSERT_TRUE(bundle.ok()) << bundle.status().ToString();
-      auto engine = TorchPolicyEngine::Create(std::move(bundle).value(), EngineOptions{max_prefix_rows});
+      EngineOptions options;
+      options.max_prefix_rows = variant == 0 ? 0 : 64;
+      options.device_loop = variant == 2 ? EngineOptions::DeviceLoop::kOn : EngineOptions::DeviceLoop::kOff;
+      auto engine = TorchPolicyEngine::Create(std::move(bundle).value(), options);
       ASSERT_TRUE(engine.ok()) << engine.status().ToString();
       engines_.push_back(std::move(engine).value().release());
     }
@@ -128,8 +132,9 @@ TEST_F(EngineBatchingTest, EachRowMatchesItsSoloRunInAMixedBatch) {
   same_seed.set_seed(1001);  // row 1's seed on another observation: rows must not mix
   rows.push_back(MakeRow(same_seed));
 
-  for (PolicyEngine* engine : engines_) {
-    SCOPED_TRACE(engine == engines_.front() ? "a prefix pass per row" : "one prefix pass for the batch");
+  for (size_t e = 0; e < engines_.size(); ++e) {
+    PolicyEngine* engine = engines_[e];
+    SCOPED_TRACE(e == 0 ? "a prefix pass per row" : e == 1 ? "one prefix pass for the batch" : "the device loop");
     std::vector<EngineResult> solo;
     for (const auto& row : rows) {
       auto r = engine->Run(row->request, row->prior, [] { return Status::Ok(); });
@@ -162,6 +167,33 @@ TEST_F(EngineBatchingTest, EachRowMatchesItsSoloRunInAMixedBatch) {
   ASSERT_TRUE(solo0.ok() && solo1.ok() && solo6.ok());
   EXPECT_GT(MaxAbsDiff(solo1->actions, solo6->actions), 1e-3f);
   EXPECT_GT(MaxAbsDiff(solo0->actions, solo1->actions), 1e-3f);
+}
+
+// The device loop (CUDA's default) gives what EulerSampler gives, row for row, on a batch
+// that mixes the rows it runs (baseline, SEAM at two N) with one it leaves to EulerSampler
+// (RTC); and its SEAM rows really are guided.
+TEST_F(EngineBatchingTest, DeviceLoopRowsMatchEulerSamplerRows) {
+  std::vector<std::unique_ptr<Row>> rows;
+  rows.push_back(MakeRow(RowRequest(0, seam::v1::GUIDANCE_METHOD_NONE)));
+  rows.push_back(MakeRow(RowRequest(1, seam::v1::GUIDANCE_METHOD_SEAM)));
+  InferRequest fewer_steps = RowRequest(2, seam::v1::GUIDANCE_METHOD_SEAM);
+  fewer_steps.set_num_steps(4);
+  rows.push_back(MakeRow(fewer_steps));
+  rows.push_back(MakeRow(RowRequest(3, seam::v1::GUIDANCE_METHOD_RTC)));
+  std::vector<EngineRow> batch;
+  for (const auto& row : rows) batch.push_back(Engine(*row));
+  std::vector<Result<EngineResult>> euler = engines_[1]->RunBatch(batch);
+  std::vector<Result<EngineResult>> device = engines_[2]->RunBatch(batch);
+  for (size_t i = 0; i < rows.size(); ++i) {
+    SCOPED_TRACE("row " + std::to_string(i));
+    ASSERT_TRUE(euler[i].ok() && device[i].ok()) << device[i].status().ToString();
+    EXPECT_LE(MaxAbsDiff(device[i]->actions, euler[i]->actions), kTolerance);
+  }
+  InferRequest unguided = RowRequest(1, seam::v1::GUIDANCE_METHOD_NONE);
+  auto plain_row = MakeRow(unguided);
+  auto plain = engines_[2]->Run(plain_row->request, plain_row->prior, [] { return Status::Ok(); });
+  ASSERT_TRUE(plain.ok());
+  EXPECT_GT(MaxAbsDiff(device[1]->actions, plain->actions), 1e-3f);
 }
 
 TEST_F(EngineBatchingTest, OneRowsFailureLeavesTheOthersUntouched) {

@@ -1,6 +1,7 @@
 // seam-server over loopback: the service, sessions, status codes, health, metrics, drain.
-// The server runs in-process on a free port with the tiny bundle; the drain-on-SIGTERM
-// test starts the real seam-server binary.
+// The server runs in-process on a free port with the tiny bundle (service_fixture.h); the
+// drain-on-SIGTERM test starts the real seam-server binary. The bad-request matrix lives in
+// bad_input_matrix_test.cc, overload, deadlines and startup faults in robustness_test.cc.
 #include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
@@ -20,84 +21,26 @@
 #include "server/preprocess/quantile_normalizer.h"
 #include "server/runtime/bundle_manifest.h"
 #include "server/service/seam_server.h"
-#include "tests/integration/test_data.h"
-#include "tests/testing/health_probe.h"
-#include "tests/testing/proto_tensors.h"
+#include "tests/integration/service_fixture.h"
 
 extern char** environ;
 
 namespace seam {
 namespace {
 
+using testing::Actions;
+using testing::BaseRequest;
+using testing::kActionDim;
+using testing::kHorizon;
+using testing::kRealDims;
+using testing::Ok;
+using testing::ServiceTest;
+using testing::SetTail;
 using testing::SetTensor;
+using testing::TestDataPath;
 
 using seam::v1::InferRequest;
 using seam::v1::InferResponse;
-using testing::TestDataPath;
-
-constexpr int kHorizon = 50, kRealDims = 7, kActionDim = 32;
-
-InferRequest BaseRequest(uint64_t seed) {
-  InferRequest r;
-  auto* obs = r.mutable_observation();
-  obs->set_prompt("pick up the red block");
-  std::vector<float> state(8, 0.25f);
-  SetTensor(obs->mutable_state(), seam::v1::DATA_TYPE_FLOAT32, {8}, state.data(), state.size() * 4);
-  std::vector<uint8_t> pixels(40 * 60 * 3);
-  for (size_t i = 0; i < pixels.size(); ++i) pixels[i] = static_cast<uint8_t>((i * 7) % 251);
-  auto* image = obs->add_images();
-  image->set_camera("base_0_rgb");
-  SetTensor(image->mutable_pixels(), seam::v1::DATA_TYPE_UINT8, {40, 60, 3}, pixels.data(), pixels.size());
-  r.set_seed(seed);
-  return r;
-}
-
-void SetTail(InferRequest& r, const std::vector<float>& tail, int rows) {
-  SetTensor(r.mutable_previous_tail(), seam::v1::DATA_TYPE_FLOAT32, {rows, kRealDims}, tail.data(), tail.size() * 4);
-}
-
-// Prints the gRPC error when a call that should succeed fails.
-::testing::AssertionResult Ok(const grpc::Status& s) {
-  if (s.ok()) return ::testing::AssertionSuccess();
-  return ::testing::AssertionFailure() << "code " << s.error_code() << ": " << s.error_message();
-}
-
-std::vector<float> Actions(const InferResponse& response) {
-  std::vector<float> out(response.actions().data().size() / 4);
-  std::memcpy(out.data(), response.actions().data().data(), out.size() * 4);
-  return out;
-}
-
-class ServiceTest : public ::testing::Test {
- protected:
-  void StartServer(size_t queue = 64, int workers = 1) {
-    ServerOptions o;
-    o.model_dir = TestDataPath("tiny");
-    o.listen = "127.0.0.1:0";
-    o.metrics_listen = "127.0.0.1:0";
-    o.queue_capacity = queue;
-    o.workers = workers;
-    auto server = SeamServer::Start(o);
-    ASSERT_TRUE(server.ok()) << server.status().ToString();
-    server_ = std::move(server).value();
-    auto channel = grpc::CreateChannel("127.0.0.1:" + std::to_string(server_->port()), grpc::InsecureChannelCredentials());
-    stub_ = seam::v1::PolicyService::NewStub(channel);
-    health_channel_ = channel;
-  }
-  void SetUp() override { StartServer(); }
-
-  grpc::Status Call(const InferRequest& request, InferResponse* response, int deadline_ms = 10000) {
-    grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(deadline_ms));
-    return stub_->Infer(&context, request, response);
-  }
-
-  std::string HealthStatus() { return testing::HealthStatus(health_channel_); }
-
-  std::unique_ptr<SeamServer> server_;
-  std::unique_ptr<seam::v1::PolicyService::Stub> stub_;
-  std::shared_ptr<grpc::Channel> health_channel_;
-};
 
 TEST_F(ServiceTest, MetadataDescribesTheBundle) {
   grpc::ClientContext context;
@@ -279,109 +222,6 @@ TEST_F(ServiceTest, SecondConcurrentRequestOnOneSessionIsAborted) {
   cv.wait(lock, [&] { return done; });
   EXPECT_TRUE(slow_status.ok()) << slow_status.error_message();
 }
-
-struct BadRequestCase {
-  const char* name;
-  void (*edit)(InferRequest&);
-  const char* field;
-};
-void PrintTo(const BadRequestCase& c, std::ostream* os) { *os << c.name; }
-
-class ServiceRejectsTest : public ServiceTest, public ::testing::WithParamInterface<BadRequestCase> {};
-
-TEST_P(ServiceRejectsTest, InvalidArgumentNamesTheFieldAndServerStaysUp) {
-  InferRequest request = BaseRequest(9);
-  GetParam().edit(request);
-  InferResponse response;
-  grpc::Status s = Call(request, &response);
-  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << s.error_message();
-  EXPECT_NE(s.error_message().find(GetParam().field), std::string::npos) << s.error_message();
-  InferResponse good;
-  EXPECT_TRUE(Ok(Call(BaseRequest(9), &good)));
-}
-
-INSTANTIATE_TEST_SUITE_P(
-    Matrix, ServiceRejectsTest,
-    ::testing::Values(
-        BadRequestCase{"NoObservation", [](InferRequest& r) { r.clear_observation(); }, "observation"},
-        BadRequestCase{"UnknownCamera", [](InferRequest& r) { r.mutable_observation()->mutable_images(0)->set_camera("top"); },
-                       "observation.images[0].camera"},
-        BadRequestCase{"TwoChannels",
-                       [](InferRequest& r) {
-                         auto* px = r.mutable_observation()->mutable_images(0)->mutable_pixels();
-                         px->set_shape(2, 2);
-                         px->mutable_data()->resize(40 * 60 * 2);
-                       },
-                       "observation.images[0].pixels"},
-        BadRequestCase{"BytesDoNotMatchShape",
-                       [](InferRequest& r) { r.mutable_observation()->mutable_images(0)->mutable_pixels()->mutable_data()->pop_back(); },
-                       "observation.images[0].pixels"},
-        BadRequestCase{"UndecodableJpeg",
-                       [](InferRequest& r) { r.mutable_observation()->mutable_images(0)->set_encoded("\xff\xd8\xff garbage"); },
-                       "observation.images[0]"},
-        BadRequestCase{"NanState",
-                       [](InferRequest& r) {
-                         float nan = std::nanf("");
-                         std::memcpy(r.mutable_observation()->mutable_state()->mutable_data()->data(), &nan, 4);
-                       },
-                       "observation.state"},
-        BadRequestCase{"StateWrongLength", [](InferRequest& r) { r.mutable_observation()->mutable_state()->set_shape(0, 7); },
-                       "observation.state"},
-        BadRequestCase{"TailWrongDims",
-                       [](InferRequest& r) {
-                         std::vector<float> rows(10 * 6, 0.f);
-                         SetTensor(r.mutable_previous_tail(), seam::v1::DATA_TYPE_FLOAT32, {10, 6}, rows.data(), rows.size() * 4);
-                       },
-                       "previous_tail"},
-        BadRequestCase{"TailLongerThanHorizon",
-                       [](InferRequest& r) {
-                         std::vector<float> rows(51 * 7, 0.f);
-                         SetTensor(r.mutable_previous_tail(), seam::v1::DATA_TYPE_FLOAT32, {51, 7}, rows.data(), rows.size() * 4);
-                       },
-                       "previous_tail"},
-        BadRequestCase{"LambdaOutOfRange", [](InferRequest& r) { r.mutable_guidance()->set_lambda(2.0); }, "guidance.lambda"},
-        BadRequestCase{"WindowOutOfRange", [](InferRequest& r) { r.mutable_guidance()->set_window(0); }, "guidance.window"},
-        BadRequestCase{"UnknownDims", [](InferRequest& r) { r.mutable_guidance()->set_dims("elbow"); }, "guidance.dims"},
-        BadRequestCase{"UnknownMethod",
-                       [](InferRequest& r) { r.mutable_guidance()->set_method(static_cast<seam::v1::GuidanceMethod>(42)); },
-                       "guidance.method"},
-        BadRequestCase{"TooManySteps", [](InferRequest& r) { r.set_num_steps(100000); }, "num_steps"},
-        BadRequestCase{"NegativeExecuted",
-                       [](InferRequest& r) {
-                         r.mutable_session()->set_session_id("x");
-                         r.mutable_session()->set_executed_actions(-1);
-                       },
-                       "session.executed_actions"},
-        BadRequestCase{"NoiseWrongShape",
-                       [](InferRequest& r) {
-                         std::vector<float> n(10, 0.f);
-                         SetTensor(r.mutable_initial_noise(), seam::v1::DATA_TYPE_FLOAT32, {2, 5}, n.data(), n.size() * 4);
-                       },
-                       "initial_noise"},
-        BadRequestCase{"ZeroBeta", [](InferRequest& r) { r.mutable_guidance()->set_beta(0.0); }, "guidance.beta"},
-        BadRequestCase{"TooManyCandidates", [](InferRequest& r) { r.mutable_guidance()->set_num_candidates(65); },
-                       "guidance.num_candidates"},
-        BadRequestCase{"UnknownSchedule",
-                       [](InferRequest& r) {
-                         r.mutable_guidance()->set_method(seam::v1::GUIDANCE_METHOD_RTC);
-                         r.mutable_guidance()->set_schedule("cosine");
-                       },
-                       "guidance.schedule"},
-        BadRequestCase{"SeamWithRtcSchedule", [](InferRequest& r) { r.mutable_guidance()->set_schedule("exp"); },
-                       "guidance.schedule"},
-        BadRequestCase{"NegativeInferenceDelay", [](InferRequest& r) { r.set_inference_delay(-1); }, "inference_delay"},
-        BadRequestCase{"InferenceDelayPastTail",
-                       [](InferRequest& r) {
-                         std::vector<float> rows(5 * 7, 0.f);
-                         SetTensor(r.mutable_previous_tail(), seam::v1::DATA_TYPE_FLOAT32, {5, 7}, rows.data(), rows.size() * 4);
-                         r.mutable_guidance()->set_method(seam::v1::GUIDANCE_METHOD_RTC);
-                         r.set_inference_delay(6);
-                       },
-                       "inference_delay"},
-        BadRequestCase{"PromptOverTokenBudget",
-                       [](InferRequest& r) { r.mutable_observation()->set_prompt(std::string(200, 'a')); },
-                       "observation.prompt"}),
-    [](const auto& p) { return std::string(p.param.name); });
 
 // RTC, RTC without the Jacobian and BID end to end, each against the baseline with the
 // same seed and the same 40-row tail (K = 10).
