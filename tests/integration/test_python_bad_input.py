@@ -9,13 +9,9 @@ request answered with the same actions as before: the server stayed up and nothi
 The C++ matrix is tests/integration/bad_input_matrix_test.cc.
 """
 import math
-import os
-import signal
 import struct
-import subprocess
 import sys
 import tempfile
-import time
 import zlib
 from pathlib import Path
 
@@ -25,6 +21,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "client" / "python"))
 import seam_client  # noqa: E402
+from seam_server_process import running_server  # noqa: E402
 
 HORIZON, REAL_DIMS, ACTION_DIM, STATE_DIM = 50, 7, 32, 8
 SERVER_MAX_MESSAGE = 16 << 20  # seam-server's default --max-message-mb
@@ -32,21 +29,8 @@ SERVER_MAX_MESSAGE = 16 << 20  # seam-server's default --max-message-mb
 
 @pytest.fixture(scope="module")
 def server():
-    binary = os.environ["SEAM_SERVER_BINARY"]
-    bundle = os.path.join(os.environ["SEAM_TEST_DATA_DIR"], "tiny")
-    with tempfile.TemporaryDirectory() as tmp:
-        port_file = os.path.join(tmp, "port")
-        proc = subprocess.Popen([binary, "--model", bundle, "--listen", "127.0.0.1:0", "--metrics", "",
-                                 "--port-file", port_file, "--log-level", "warn"])
-        deadline = time.monotonic() + 60
-        while not (os.path.exists(port_file) and open(port_file).read().strip()):
-            if proc.poll() is not None or time.monotonic() > deadline:
-                proc.kill()
-                pytest.fail("seam-server did not start")
-            time.sleep(0.05)
-        yield f"127.0.0.1:{int(open(port_file).read())}"
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=30) == 0
+    with running_server(startup_timeout_s=60) as target:
+        yield target
 
 
 class Env:

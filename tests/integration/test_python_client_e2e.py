@@ -3,12 +3,8 @@
 Run by CTest (it sets SEAM_SERVER_BINARY and SEAM_TEST_DATA_DIR); starts the server on a free
 loopback port with the tiny bundle and stops it with SIGTERM, expecting a clean exit.
 """
-import os
-import signal
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import grpc
@@ -17,26 +13,13 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "client" / "python"))
 import seam_client  # noqa: E402
+from seam_server_process import running_server  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def server():
-    binary = os.environ["SEAM_SERVER_BINARY"]
-    bundle = os.path.join(os.environ["SEAM_TEST_DATA_DIR"], "tiny")
-    with tempfile.TemporaryDirectory() as tmp:
-        port_file = os.path.join(tmp, "port")
-        proc = subprocess.Popen([binary, "--model", bundle, "--listen", "127.0.0.1:0", "--metrics", "",
-                                 "--port-file", port_file, "--log-level", "warn"])
-        deadline = time.monotonic() + 30
-        while not (os.path.exists(port_file) and open(port_file).read().strip()):
-            if proc.poll() is not None or time.monotonic() > deadline:
-                proc.kill()
-                pytest.fail("seam-server did not start")
-            time.sleep(0.05)
-        port = int(open(port_file).read())
-        yield f"127.0.0.1:{port}"
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=30) == 0
+    with running_server(startup_timeout_s=30) as target:
+        yield target
 
 
 @pytest.fixture(scope="module")
