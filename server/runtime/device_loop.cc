@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <chrono>
-#include <stdexcept>
 #include <list>
 #include <map>
 #include <mutex>
@@ -246,10 +245,11 @@ Result<at::Tensor> DeviceLoopSampler::Sample(const PrefixCache& prefix, const at
       }
       if (capture) {
         auto fresh = std::make_shared<CapturedLoop>();
-        Status captured = GuardTorch("CUDA graph capture", [&] {
-          Status s = CaptureLoop(*expert_, prefix, x, terms, num_steps, *fresh);
-          if (!s.ok()) throw std::runtime_error(s.message());
+        Status captured;  // CaptureLoop's own error, or GuardTorch's for an exception
+        const Status guarded = GuardTorch("CUDA graph capture", [&] {
+          captured = CaptureLoop(*expert_, prefix, x, terms, num_steps, *fresh);
         });
+        if (!guarded.ok()) captured = guarded;
         std::lock_guard<std::mutex> lock(graphs_->mutex);
         if (captured.ok()) {
           graphs_->loops[key] = fresh;
