@@ -222,9 +222,11 @@ grpc::ServerUnaryReactor* PolicyService::Infer(grpc::CallbackServerContext* cont
   if (Status prior = ResolvePrior(*task); !prior.ok()) return reject(prior, method);
 
   task->reactor = context->DefaultReactor();
+  if (metrics_) task->inflight = metrics_->TrackInflight();
   grpc::ServerUnaryReactor* reactor = task->reactor;
   if (Status pushed = scheduler_.TryPush(task, SteadyDeadline(context->deadline())); !pushed.ok()) {
     task->lease.reset();
+    task->inflight.Finish();
     if (metrics_) metrics_->RecordRequest(pushed.code(), method, RequestTimings{});
     reactor->Finish(ToGrpcStatus(pushed));
   }
@@ -336,6 +338,7 @@ void PolicyService::FinishInfer(InferTask& task, const Status& status, const Eng
     rt.total_us = total_us;
     metrics_->RecordRequest(status.code(), GuidanceKindName(task.request.guidance.method), rt);
   }
+  task.inflight.Finish();
   task.reactor->Finish(ToGrpcStatus(status));
 }
 

@@ -101,6 +101,8 @@ class PolicyService final : public seam::v1::PolicyService::CallbackService {
     int join_row = 0;
     Clock::time_point arrival;
     int64_t queue_us = 0;  // arrival until its batch was taken
+    // seam_inflight_requests counts a call from its acceptance into the queue to its reply.
+    ServerMetrics::InflightRequest inflight;
   };
 
   Status Authenticate(grpc::CallbackServerContext* context) const;

@@ -2,9 +2,13 @@
 // The server runs in-process on a free port with the tiny bundle (service_fixture.h); the
 // drain-on-SIGTERM test starts the real seam-server binary. The bad-request matrix lives in
 // bad_input_matrix_test.cc, overload, deadlines and startup faults in robustness_test.cc.
+#include <arpa/inet.h>
+#include <netinet/in.h>
 #include <signal.h>
 #include <spawn.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <chrono>
 #include <cmath>
@@ -413,7 +417,8 @@ TEST_F(ComparisonMethodsTest, SessionDelayMustFitTheUnexecutedRows) {
   EXPECT_EQ(r2.guidance().inference_delay(), 5);
 }
 
-// The value of the sample `name{...method="<method>"...}` on the metrics page, or NaN.
+// The value of the sample `name{...method="<method>"...}` on the metrics page, or of the
+// label-less sample `name` when `method` is empty; NaN when absent or unreachable.
 double MetricValue(int metrics_port, const std::string& name, const std::string& method) {
   httplib::Client http("127.0.0.1", metrics_port);
   auto page = http.Get("/metrics");
@@ -421,11 +426,29 @@ double MetricValue(int metrics_port, const std::string& name, const std::string&
   std::istringstream lines(page->body);
   std::string line;
   while (std::getline(lines, line)) {
-    if (line.rfind(name + "{", 0) == 0 && line.find("method=\"" + method + "\"") != std::string::npos) {
-      return std::stod(line.substr(line.rfind(' ') + 1));
-    }
+    const bool match = method.empty() ? line.rfind(name + " ", 0) == 0
+                                      : line.rfind(name + "{", 0) == 0 &&
+                                            line.find("method=\"" + method + "\"") != std::string::npos;
+    if (match) return std::stod(line.substr(line.rfind(' ') + 1));
   }
   return std::nan("");
+}
+
+// A loopback TCP port nothing listens on right now (the kernel's pick, released at once).
+int UnusedLoopbackPort() {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  if (fd < 0) return 0;
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t len = sizeof(addr);
+  int port = 0;
+  if (::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) == 0 &&
+      ::getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len) == 0) {
+    port = ntohs(addr.sin_port);
+  }
+  ::close(fd);
+  return port;
 }
 
 TEST_F(ComparisonMethodsTest, JoinTelemetryWithDelayJoinsWhereTheRobotSwitches) {
@@ -559,8 +582,11 @@ TEST_F(ServiceTest, PortInUseIsAStartupError) {
 TEST(ServerProcessTest, SigtermDrainsInFlightRequestAndExitsZero) {
   const std::string port_file = "/tmp/seam_port_" + std::to_string(::getpid());
   std::remove(port_file.c_str());
+  const int metrics_port = UnusedLoopbackPort();
+  ASSERT_GT(metrics_port, 0);
   std::vector<std::string> args = {SEAM_SERVER_BINARY, "--model", TestDataPath("tiny"), "--listen", "127.0.0.1:0",
-                                   "--metrics", "", "--port-file", port_file, "--log-level", "warn"};
+                                   "--metrics", "127.0.0.1:" + std::to_string(metrics_port),
+                                   "--port-file", port_file, "--log-level", "warn"};
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
@@ -589,13 +615,26 @@ TEST(ServerProcessTest, SigtermDrainsInFlightRequestAndExitsZero) {
     done = true;
     cv.notify_one();
   });
-  std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  // SIGTERM only once the server holds the call: a signal that wins the race against the
+  // request's arrival tests shutdown refusing new calls, not draining one in flight (a fixed
+  // sleep lost that race under ASan).
+  bool held = false;
+  for (int i = 0; i < 2000 && !held; ++i) {
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      ASSERT_FALSE(done) << "the slow request finished before SIGTERM: " << status.error_message();
+    }
+    held = MetricValue(metrics_port, "seam_inflight_requests", "") >= 1.0;
+    if (!held) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  ASSERT_TRUE(held) << "the server never reported the request in flight";
   ASSERT_EQ(kill(pid, SIGTERM), 0);
   {
     std::unique_lock<std::mutex> lock(mu);
     cv.wait(lock, [&] { return done; });
   }
-  EXPECT_TRUE(status.ok()) << status.error_message();
+  ASSERT_TRUE(status.ok()) << status.error_message();
+  ASSERT_EQ(response.actions().shape_size(), 2);
   EXPECT_EQ(response.actions().shape(0), kHorizon);
   int wstatus = 0;
   ASSERT_EQ(waitpid(pid, &wstatus, 0), pid);
