@@ -618,16 +618,19 @@ TEST(ServerProcessTest, SigtermDrainsInFlightRequestAndExitsZero) {
   // SIGTERM only once the server holds the call: a signal that wins the race against the
   // request's arrival tests shutdown refusing new calls, not draining one in flight (a fixed
   // sleep lost that race under ASan).
-  bool held = false;
-  for (int i = 0; i < 2000 && !held; ++i) {
+  // A failure here still signals and reaps the server below, so the call's callback never
+  // outlives this frame and no server process is left behind.
+  bool held = false, finished_early = false;
+  for (int i = 0; i < 2000 && !held && !finished_early; ++i) {
     {
       std::lock_guard<std::mutex> lock(mu);
-      ASSERT_FALSE(done) << "the slow request finished before SIGTERM: " << status.error_message();
+      finished_early = done;
     }
-    held = MetricValue(metrics_port, "seam_inflight_requests", "") >= 1.0;
+    held = !finished_early && MetricValue(metrics_port, "seam_inflight_requests", "") >= 1.0;
     if (!held) std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
-  ASSERT_TRUE(held) << "the server never reported the request in flight";
+  EXPECT_FALSE(finished_early) << "the slow request finished before SIGTERM: " << status.error_message();
+  EXPECT_TRUE(held) << "the server never reported the request in flight";
   ASSERT_EQ(kill(pid, SIGTERM), 0);
   {
     std::unique_lock<std::mutex> lock(mu);
