@@ -44,6 +44,7 @@ uint64_t SplitMix64(uint64_t x) {
 // The planner's stream is derived from the episode seed but is a different stream from the
 // Episode's start jitter, so the route coin is independent of where the episode starts.
 uint64_t PlannerStreamSeed(uint64_t seed) { return SplitMix64(seed ^ 0x5ea3b1fc0a7d2e19ULL); }
+uint64_t PerturbationStreamSeed(uint64_t seed) { return SplitMix64(seed ^ 0x9d1c4e7a3b5f6082ULL); }
 
 double BoxSignedDistance(const Box& box, Vec2 p) {
   const double dx = std::max(box.min.x - p.x, p.x - box.max.x);
@@ -449,12 +450,31 @@ Demonstration RunPlanner(const TaskSpec& task, uint64_t seed, const std::vector<
   const std::vector<Phase> phases = builder.Take();
 
   Episode episode(task, seed);
-  const double noise_innovation = options.action_noise * std::sqrt(1.0 - kNoiseCorrelation * kNoiseCorrelation);
+  const double innovation_scale = std::sqrt(1.0 - kNoiseCorrelation * kNoiseCorrelation);
+  const double noise_innovation = options.action_noise * innovation_scale;
   Vec2 noise;
-  auto step = [&](Action action) {
+  // The disturbance has its own stream so that it leaves the plan's draws untouched.
+  std::mt19937_64 perturbation_rng(PerturbationStreamSeed(seed));
+  const bool perturbed = options.perturbation > 0.0;
+  const double perturbation_innovation = options.perturbation * innovation_scale;
+  Vec2 push;
+  // Only moves are disturbed: a gripper ramp or the final hold has no tracking term to
+  // correct a push, so one there would only teach drift.
+  auto step = [&](Action action, bool move = false) {
     demo.states.push_back(episode.state());
     demo.actions.push_back(action);
-    return episode.Step(action) == EpisodeStatus::kRunning;
+    if (!perturbed) return episode.Step(action) == EpisodeStatus::kRunning;
+    if (!move) {
+      push = Vec2{};
+      demo.perturbations.push_back({0.0f, 0.0f, 0.0f});
+      return episode.Step(action) == EpisodeStatus::kRunning;
+    }
+    push.x = kNoiseCorrelation * push.x + perturbation_innovation * StandardNormal(perturbation_rng);
+    push.y = kNoiseCorrelation * push.y + perturbation_innovation * StandardNormal(perturbation_rng);
+    const Action disturbance{static_cast<float>(push.x), static_cast<float>(push.y), 0.0f};
+    demo.perturbations.push_back(disturbance);
+    return episode.Step({action[0] + disturbance[0], action[1] + disturbance[1], action[2]}) ==
+           EpisodeStatus::kRunning;
   };
 
   Vec2 reference = episode.position();
@@ -477,7 +497,7 @@ Demonstration RunPlanner(const TaskSpec& task, uint64_t seed, const std::vector<
       const double norm = Norm(command);
       if (norm > kMaxStep) command = (kMaxStep / norm) * command;
       reference = target;
-      running = step({static_cast<float>(command.x), static_cast<float>(command.y), 0.0f});
+      running = step({static_cast<float>(command.x), static_cast<float>(command.y), 0.0f}, true);
       if (!running) break;
     }
   }

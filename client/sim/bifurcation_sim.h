@@ -129,6 +129,11 @@ struct PlannerOptions {
   double clearance = 0.10;        // distance kept from obstacles' boundaries
   double clearance_jitter = 0.03; // per-waypoint clearance noise, uniform ±
   double action_noise = 0.002;    // std of the (smoothed) per-step action noise
+  // DART-style disturbance (Laskey et al., 2017): a smoothed per-step push with this
+  // stationary std is added to the executed move but not to the recorded action, so the
+  // demonstration visits states off its nominal path and records the tracking controller's
+  // correction from each of them. 0 (the default) records exactly what was executed.
+  double perturbation = 0.0;
 };
 
 struct Demonstration {
@@ -136,13 +141,19 @@ struct Demonstration {
   uint64_t seed = 0;
   std::vector<int> routes;       // the side chosen at each decision, 0 or 1
   std::vector<State> states;     // states[t] is observed before actions[t]
-  std::vector<Action> actions;
+  std::vector<Action> actions;   // the planner's commands (the labels a policy learns)
+  // Empty when options.perturbation is 0; else one per action, and the executed move t was
+  // actions[t] + perturbations[t] (dg always 0), so the two replay to the states.
+  std::vector<Action> perturbations;
   EpisodeStatus outcome = EpisodeStatus::kRunning;  // replayed through Episode
 };
 
 // A scripted, noisy demonstration: goes straight toward the first obstacle (so the route
 // stays ambiguous from the state for a while), picks a side with probability 1/2 at each
-// decision, and is replayed through Episode so that its outcome is the simulator's. The
+// decision, and is replayed through Episode so that its outcome is the simulator's. With
+// options.perturbation > 0 the executed moves are disturbed (see PlannerOptions); the
+// disturbance has its own random stream, so the plan (sides, speed, clearances, recorded
+// noise) of a seed is the same with and without it. The
 // episode's start jitter uses the same seed as Episode(task, seed). `task` must be one of
 // TaskSuite() (its index selects the plan); another index gives an empty demonstration.
 Demonstration PlanDemonstration(const TaskSpec& task, uint64_t seed,

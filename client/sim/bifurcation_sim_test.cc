@@ -295,6 +295,67 @@ TEST(SimPlannerTest, ReplayingTheActionsReproducesTheStatesAndOutcome) {
   }
 }
 
+// The distance from p to the nearest of the path's states (a polyline of dense samples).
+double DistanceToPath(const Demonstration& path, double x, double y) {
+  double best = std::numeric_limits<double>::infinity();
+  for (const State& s : path.states) best = std::min(best, std::hypot(s[0] - x, s[1] - y));
+  return best;
+}
+
+TEST(SimPlannerTest, DisturbedDemonstrationsReplayAndRecordTheCorrections) {
+  PlannerOptions disturbed;
+  disturbed.perturbation = 0.006;
+  for (const TaskSpec& task : TaskSuite()) {
+    const Demonstration plain = PlanDemonstration(task, 4321);
+    const Demonstration demo = PlanDemonstration(task, 4321, disturbed);
+    EXPECT_TRUE(plain.perturbations.empty());
+    ASSERT_EQ(demo.perturbations.size(), demo.actions.size()) << task.name;
+    // Its own random stream: the sides and the recorded noise's plan are the seed's.
+    EXPECT_EQ(demo.routes, plain.routes) << task.name;
+    // actions + perturbations is what ran, so it replays to the recorded states.
+    Episode episode(task, demo.seed);
+    double pushed = 0.0;
+    for (size_t t = 0; t < demo.actions.size(); ++t) {
+      ASSERT_EQ(episode.state(), demo.states[t]) << task.name << " t=" << t;
+      const Action& a = demo.actions[t];
+      const Action& p = demo.perturbations[t];
+      EXPECT_EQ(p[2], 0.0f);
+      pushed += std::hypot(p[0], p[1]);
+      episode.Step({a[0] + p[0], a[1] + p[1], a[2]});
+    }
+    EXPECT_EQ(episode.status(), demo.outcome) << task.name;
+    EXPECT_GT(pushed / demo.actions.size(), 0.002) << task.name;
+  }
+}
+
+TEST(SimPlannerTest, DisturbedDemonstrationsLeaveThePathAndSteerBackToIt) {
+  const TaskSpec& task = TaskSuite()[0];
+  PlannerOptions quiet;
+  quiet.action_noise = 0.0;
+  PlannerOptions disturbed = quiet;
+  disturbed.perturbation = 0.006;
+  double farthest = 0.0;
+  int corrections = 0, pushes = 0;
+  for (uint64_t seed = 1; seed <= 20; ++seed) {
+    const Demonstration path = PlanDemonstration(task, seed, quiet);
+    const Demonstration demo = PlanDemonstration(task, seed, disturbed);
+    for (size_t t = 0; t + 1 < demo.states.size() && t < 60; ++t) {
+      const double off = DistanceToPath(path, demo.states[t][0], demo.states[t][1]);
+      farthest = std::max(farthest, off);
+      if (off < 0.01) continue;
+      ++pushes;
+      // The recorded move alone would bring the effector closer to the path.
+      const double next = DistanceToPath(path, demo.states[t][0] + demo.actions[t][0],
+                                         demo.states[t][1] + demo.actions[t][1]);
+      corrections += next < off;
+    }
+  }
+  // Off by several times the undisturbed planner's spread, and recorded correcting back.
+  EXPECT_GT(farthest, 0.02);
+  ASSERT_GT(pushes, 50);
+  EXPECT_GT(static_cast<double>(corrections) / pushes, 0.8);
+}
+
 TEST(SimPlannerTest, PlannedDemonstrationsSucceedAndUseEverySideEvenly) {
   for (const TaskSpec& task : TaskSuite()) {
     int successes = 0;

@@ -44,16 +44,19 @@ nlohmann::ordered_json PlannerToJson(const PlannerOptions& o) {
           {"speed_jitter", o.speed_jitter},
           {"clearance", o.clearance},
           {"clearance_jitter", o.clearance_jitter},
-          {"action_noise", o.action_noise}};
+          {"action_noise", o.action_noise},
+          {"perturbation", o.perturbation}};
 }
 
 nlohmann::ordered_json EpisodeToJson(const Demonstration& demo) {
-  return {{"task", demo.task},
-          {"seed", demo.seed},
-          {"routes", demo.routes},
-          {"outcome", EpisodeStatusName(demo.outcome)},
-          {"states", RoundedRows(demo.states)},
-          {"actions", RoundedRows(demo.actions)}};
+  nlohmann::ordered_json out = {{"task", demo.task},
+                                {"seed", demo.seed},
+                                {"routes", demo.routes},
+                                {"outcome", EpisodeStatusName(demo.outcome)},
+                                {"states", RoundedRows(demo.states)},
+                                {"actions", RoundedRows(demo.actions)}};
+  if (!demo.perturbations.empty()) out["perturbations"] = RoundedRows(demo.perturbations);
+  return out;
 }
 
 Status Malformed(const std::string& where, const std::string& what) {
@@ -169,6 +172,14 @@ Result<Demonstration> EpisodeFromJson(const json& value, const std::string& wher
   if (demo.states.size() != demo.actions.size()) {
     return Malformed(where, "states has " + std::to_string(demo.states.size()) +
                                 " rows but actions has " + std::to_string(demo.actions.size()));
+  }
+  // Optional: only demonstrations planned with a disturbance carry it.
+  if (value.contains("perturbations")) {
+    SEAM_ASSIGN_OR_RETURN(demo.perturbations, RowsField<kActionDim>(value, where, "perturbations"));
+    if (demo.perturbations.size() != demo.actions.size()) {
+      return Malformed(where, "perturbations has " + std::to_string(demo.perturbations.size()) +
+                                  " rows but actions has " + std::to_string(demo.actions.size()));
+    }
   }
   return demo;
 }
@@ -289,6 +300,11 @@ Result<DemoSet> DemoSetFromJson(std::string_view text) {
                         NumberField(*planner, planner_where, "clearance_jitter"));
   SEAM_ASSIGN_OR_RETURN(demos.planner.action_noise,
                         NumberField(*planner, planner_where, "action_noise"));
+  // Files written before the disturbance existed have none.
+  if (planner->is_object() && planner->contains("perturbation")) {
+    SEAM_ASSIGN_OR_RETURN(demos.planner.perturbation,
+                          NumberField(*planner, planner_where, "perturbation"));
+  }
 
   SEAM_ASSIGN_OR_RETURN(const json* tasks, Field(root, "file", "tasks"));
   if (!tasks->is_array()) return Malformed("tasks", "expected an array");

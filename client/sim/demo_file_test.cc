@@ -156,6 +156,44 @@ TEST(SimDemoFileTest, WriteThenReadRoundTripsEveryField) {
   std::remove(path.c_str());
 }
 
+TEST(SimDemoFileTest, DisturbedDemonstrationsRoundTripTheirPerturbations) {
+  PlannerOptions planner;
+  planner.perturbation = 0.006;
+  const DemoSet demos = GenerateDemoSet(11, 2, Tasks({"T1", "T5"}), planner);
+  const json file = json::parse(DemoSetToJson(demos));
+  EXPECT_DOUBLE_EQ(file["generator"]["planner"]["perturbation"].get<double>(), 0.006);
+  Result<DemoSet> read = DemoSetFromJson(DemoSetToJson(demos));
+  ASSERT_TRUE(read.ok()) << read.status().ToString();
+  EXPECT_DOUBLE_EQ(read->planner.perturbation, 0.006);
+  ASSERT_EQ(read->episodes.size(), demos.episodes.size());
+  for (const Demonstration& got : read->episodes) {
+    ASSERT_EQ(got.perturbations.size(), got.actions.size());
+    // The rounded actions plus the rounded perturbations still replay to the outcome.
+    Episode episode(TaskSuite()[got.task], got.seed);
+    for (size_t t = 0; t < got.actions.size(); ++t) {
+      const Action& a = got.actions[t];
+      const Action& p = got.perturbations[t];
+      episode.Step({a[0] + p[0], a[1] + p[1], a[2]});
+    }
+    EXPECT_EQ(episode.status(), got.outcome);
+  }
+  // An undisturbed file has neither field on its episodes, and reads back with 0.
+  const json plain = json::parse(DemoSetToJson(GenerateDemoSet(3, 1, Tasks({"T1"}), PlannerOptions{})));
+  EXPECT_FALSE(plain["episodes"][0].contains("perturbations"));
+  json old = plain;
+  old["generator"]["planner"].erase("perturbation");
+  Result<DemoSet> old_read = DemoSetFromJson(old.dump());
+  ASSERT_TRUE(old_read.ok()) << old_read.status().ToString();
+  EXPECT_EQ(old_read->planner.perturbation, 0.0);
+  // A perturbations array of the wrong length is named.
+  json bad = json::parse(DemoSetToJson(demos));
+  bad["episodes"][0]["perturbations"].erase(0);
+  Result<DemoSet> bad_read = DemoSetFromJson(bad.dump());
+  ASSERT_FALSE(bad_read.ok());
+  EXPECT_NE(bad_read.status().message().find("perturbations"), std::string::npos)
+      << bad_read.status().message();
+}
+
 json SmallFile() { return json::parse(DemoSetToJson(GenerateDemoSet(3, 1, Tasks({"T1"}), PlannerOptions{}))); }
 
 void ExpectDataLoss(const json& document, const std::string& mentions) {

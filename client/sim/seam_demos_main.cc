@@ -142,6 +142,10 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--action-noise", planner.action_noise, "planner: std of the smoothed action noise")
       ->capture_default_str();
+  app.add_option("--perturbation", planner.perturbation,
+                 "planner: std of the smoothed disturbance added to executed moves but not to the "
+                 "recorded actions (DART); 0 records what was executed")
+      ->capture_default_str()->check(CLI::NonNegativeNumber);
   CLI11_PARSE(app, argc, argv);
 
   if (out_path.empty() == svg_path.empty()) {

@@ -95,11 +95,13 @@ def test_planned_demos_replay_to_success(lib, demos):
         handle = lib.seam_sim_episode_new(episode["task"], episode["seed"])
         try:
             status = 0
-            for t, (state, action) in enumerate(zip(episode["states"], episode["actions"])):
+            # A disturbed file (DEMO_FORMAT.md) executed each action plus its perturbation.
+            pushes = episode.get("perturbations", [[0.0, 0.0, 0.0]] * len(episode["actions"]))
+            for t, (state, action, push) in enumerate(zip(episode["states"], episode["actions"], pushes)):
                 assert status == 0, f"episode ended early at step {t}"
                 # The file rounds to 6 significant digits; the replay drifts no further.
                 assert state_of(lib, handle) == pytest.approx(state, abs=2e-5)
-                status = step(lib, handle, action)
+                status = step(lib, handle, [a + p for a, p in zip(action, push)])
             assert lib.seam_sim_status_name(status).decode() == "success"
             assert lib.seam_sim_episode_steps(handle) == len(episode["actions"])
             # A finished episode ignores further steps.
