@@ -463,18 +463,16 @@ Demonstration RunPlanner(const TaskSpec& task, uint64_t seed, const std::vector<
   auto step = [&](Action action, bool move = false) {
     demo.states.push_back(episode.state());
     demo.actions.push_back(action);
-    if (!perturbed) return episode.Step(action) == EpisodeStatus::kRunning;
-    if (!move) {
-      push = Vec2{};
-      demo.perturbations.push_back({0.0f, 0.0f, 0.0f});
-      return episode.Step(action) == EpisodeStatus::kRunning;
+    if (perturbed) {
+      if (move) {
+        push.x = kNoiseCorrelation * push.x + perturbation_innovation * StandardNormal(perturbation_rng);
+        push.y = kNoiseCorrelation * push.y + perturbation_innovation * StandardNormal(perturbation_rng);
+      } else {
+        push = Vec2{};
+      }
+      demo.perturbations.push_back({static_cast<float>(push.x), static_cast<float>(push.y), 0.0f});
     }
-    push.x = kNoiseCorrelation * push.x + perturbation_innovation * StandardNormal(perturbation_rng);
-    push.y = kNoiseCorrelation * push.y + perturbation_innovation * StandardNormal(perturbation_rng);
-    const Action disturbance{static_cast<float>(push.x), static_cast<float>(push.y), 0.0f};
-    demo.perturbations.push_back(disturbance);
-    return episode.Step({action[0] + disturbance[0], action[1] + disturbance[1], action[2]}) ==
-           EpisodeStatus::kRunning;
+    return episode.Step(ExecutedMove(demo, demo.actions.size() - 1)) == EpisodeStatus::kRunning;
   };
 
   Vec2 reference = episode.position();
@@ -622,6 +620,13 @@ EpisodeStatus Episode::Step(const Action& action) {
     status_ = EpisodeStatus::kTimeout;
   }
   return status_;
+}
+
+Action ExecutedMove(const Demonstration& demo, size_t t) {
+  const Action& a = demo.actions[t];
+  if (demo.perturbations.empty()) return a;
+  const Action& p = demo.perturbations[t];
+  return {a[0] + p[0], a[1] + p[1], a[2] + p[2]};
 }
 
 Demonstration PlanDemonstration(const TaskSpec& task, uint64_t seed, const PlannerOptions& options) {

@@ -148,6 +148,10 @@ struct Demonstration {
   EpisodeStatus outcome = EpisodeStatus::kRunning;  // replayed through Episode
 };
 
+// The move that was executed at step t: actions[t], plus perturbations[t] where the demo was
+// disturbed. Replaying these through Episode(task, seed) reproduces the states. t < size.
+Action ExecutedMove(const Demonstration& demo, size_t t);
+
 // A scripted, noisy demonstration: goes straight toward the first obstacle (so the route
 // stays ambiguous from the state for a while), picks a side with probability 1/2 at each
 // decision, and is replayed through Episode so that its outcome is the simulator's. With

@@ -317,11 +317,12 @@ TEST(SimPlannerTest, DisturbedDemonstrationsReplayAndRecordTheCorrections) {
     double pushed = 0.0;
     for (size_t t = 0; t < demo.actions.size(); ++t) {
       ASSERT_EQ(episode.state(), demo.states[t]) << task.name << " t=" << t;
-      const Action& a = demo.actions[t];
       const Action& p = demo.perturbations[t];
       EXPECT_EQ(p[2], 0.0f);
       pushed += std::hypot(p[0], p[1]);
-      episode.Step({a[0] + p[0], a[1] + p[1], a[2]});
+      const Action executed = ExecutedMove(demo, t);
+      EXPECT_EQ(executed[0], demo.actions[t][0] + p[0]);
+      episode.Step(executed);
     }
     EXPECT_EQ(episode.status(), demo.outcome) << task.name;
     EXPECT_GT(pushed / demo.actions.size(), 0.002) << task.name;

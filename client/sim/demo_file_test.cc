@@ -170,11 +170,7 @@ TEST(SimDemoFileTest, DisturbedDemonstrationsRoundTripTheirPerturbations) {
     ASSERT_EQ(got.perturbations.size(), got.actions.size());
     // The rounded actions plus the rounded perturbations still replay to the outcome.
     Episode episode(TaskSuite()[got.task], got.seed);
-    for (size_t t = 0; t < got.actions.size(); ++t) {
-      const Action& a = got.actions[t];
-      const Action& p = got.perturbations[t];
-      episode.Step({a[0] + p[0], a[1] + p[1], a[2]});
-    }
+    for (size_t t = 0; t < got.actions.size(); ++t) episode.Step(ExecutedMove(got, t));
     EXPECT_EQ(episode.status(), got.outcome);
   }
   // An undisturbed file has neither field on its episodes, and reads back with 0.

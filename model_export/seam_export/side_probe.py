@@ -77,7 +77,8 @@ def probe(bundle: str, lib: str, task: int, ys: Sequence[float], xs: Sequence[fl
     for y in ys:
         for x in xs:
             states = np.tile(np.array([x, y, 0.0, 0.0], dtype=np.float32), (samples, 1))
-            images = camera.render([task] * samples, states) if camera is not None else None
+            # Every row is the same state, so one picture serves them all.
+            images = np.repeat(camera.render([task], states[:1]), samples, axis=0) if camera is not None else None
             normalized = policy.chunks(prompt, states, seeds, None, 0.0, 0, images)
             actions = policy.action_norm.unnormalize(normalized[:, :, :r])
             points.append({"x": float(x), "y": float(y),
