@@ -29,8 +29,10 @@ EOS_ID = 2
 FIRST_BYTE_ID = 3
 BYTE_VOCAB_SIZE = FIRST_BYTE_ID + 256
 NUM_STATE_BINS = 256
+FIRST_STATE_TOKEN_ID = BYTE_VOCAB_SIZE  # "state_tokens": bin b of any state value is id 259 + b
+STATE_TOKEN_VOCAB_SIZE = FIRST_STATE_TOKEN_ID + NUM_STATE_BINS
 EPSILON = np.float32(1e-6)
-STATE_INPUTS = ("discrete_in_prompt", "none")
+STATE_INPUTS = ("discrete_in_prompt", "state_tokens", "none")
 
 
 class QuantileNormalizer:
@@ -114,6 +116,11 @@ class PromptEncoder:
         cleaned = clean_prompt(prompt)
         if self.state_input == "discrete_in_prompt":
             return byte_encode(prompt_text(cleaned, normalized_state), add_bos=True)
+        if self.state_input == "state_tokens":
+            bins = discretize_state(normalized_state)
+            return (byte_encode(f"Task: {cleaned}, State: ", add_bos=True)
+                    + [FIRST_STATE_TOKEN_ID + b for b in bins]
+                    + byte_encode(";\nAction: ", add_bos=False))
         return byte_encode(cleaned, add_bos=True) + byte_encode("\n", add_bos=False)
 
     def encode(self, prompt: str, normalized_state) -> Tuple[np.ndarray, np.ndarray, int]:
@@ -134,8 +141,9 @@ def worst_case_state_tokens(state_dim: int) -> int:
     return 3 * state_dim + max(state_dim - 1, 0)
 
 
-def longest_prompt_tokens(prompts: Sequence[str], state_dim: int) -> int:
+def longest_prompt_tokens(prompts: Sequence[str], state_dim: int,
+                          state_input: str = "discrete_in_prompt") -> int:
     """Tokens of the longest task prompt with the widest possible state (every bin >= 100)."""
     widest_state = np.full(state_dim, 0.999, dtype=np.float32)  # bin 255 for every value
-    encoder = PromptEncoder(max_tokens=1 << 30)
+    encoder = PromptEncoder(max_tokens=1 << 30, state_input=state_input)
     return max(len(encoder.token_ids(p, widest_state)) for p in prompts)

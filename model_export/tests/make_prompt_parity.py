@@ -123,6 +123,9 @@ def build_document() -> Dict[str, Any]:
     cases.append(_case(PROMPTS[1], 0, state, needed - 1, "discrete_in_prompt"))
     for prompt in PROMPTS[:4]:
         cases.append(_case(prompt, 0, state, 96, "none"))
+    # One token per bin (the bifurcation bundle's encoding), at the range ends and beyond.
+    for k, special in enumerate(_special_states(STATS[0])):
+        cases.append(_case(PROMPTS[k % len(PROMPTS)], 0, special, 128, "state_tokens"))
     return {"format": FORMAT, "generator": "model_export/tests/make_prompt_parity.py", "seed": SEED,
             "stats": STATS, "cases": cases}
 

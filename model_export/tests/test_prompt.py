@@ -5,7 +5,10 @@ import pytest
 
 from seam_export.prompt import (
     BOS_ID,
+    BYTE_VOCAB_SIZE,
+    FIRST_STATE_TOKEN_ID,
     PAD_ID,
+    STATE_TOKEN_VOCAB_SIZE,
     PromptEncoder,
     QuantileNormalizer,
     byte_encode,
@@ -63,6 +66,19 @@ def test_encoder_without_state():
     tokens, mask, n = PromptEncoder(16, "none").encode(" hi_there ", [0.5, 0.5])
     assert list(tokens[:n]) == byte_encode("hi there", add_bos=True) + [3 + 10]
     assert n == 10 and mask.sum() == n
+
+
+def test_encoder_with_one_token_per_state_bin():
+    tokens, mask, n = PromptEncoder(64, "state_tokens").encode(" go_on ", [-1.0, 0.0, 0.999, 0.3])
+    head = byte_encode("Task: go on, State: ", add_bos=True)
+    tail = byte_encode(";\nAction: ", add_bos=False)
+    bins = [FIRST_STATE_TOKEN_ID + b for b in (0, 128, 255, 166)]
+    assert list(tokens[:n]) == head + bins + tail and mask.sum() == n
+    # The state ids sit past the byte vocabulary and inside the model's 515.
+    assert FIRST_STATE_TOKEN_ID == BYTE_VOCAB_SIZE and max(bins) == STATE_TOKEN_VOCAB_SIZE - 1
+    assert all(t < BYTE_VOCAB_SIZE for t in head + tail)
+    # Four state values are four tokens, however many digits their bins have.
+    assert longest_prompt_tokens(["go on"], 4, "state_tokens") == n
 
 
 def test_normalizer_is_float32_in_the_server_order():

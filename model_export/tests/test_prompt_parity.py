@@ -25,7 +25,7 @@ def test_cases_cover_both_outcomes_and_bin_edges():
     cases = doc["cases"]
     assert sum("error" in c for c in cases) >= 1
     assert sum("tokens" in c for c in cases) >= 50
-    assert {c["state_input"] for c in cases} == {"discrete_in_prompt", "none"}
+    assert {c["state_input"] for c in cases} == {"discrete_in_prompt", "state_tokens", "none"}
     # Edge cases: some normalized value within 1e-6 of a bin edge -1 + i/128.
     near_edge = 0
     for c in cases:

@@ -77,9 +77,11 @@ const std::array<double, 256>& StateBins() {
 
 Result<StateInput> ParseStateInput(std::string_view name) {
   if (name == "discrete_in_prompt") return StateInput::kDiscreteInPrompt;
+  if (name == "state_tokens") return StateInput::kStateTokens;
   if (name == "none") return StateInput::kNone;
-  return InvalidArgumentError("state_input must be \"discrete_in_prompt\" or \"none\", got \"" +
-                              std::string(name) + "\"");
+  return InvalidArgumentError(
+      "state_input must be \"discrete_in_prompt\", \"state_tokens\" or \"none\", got \"" +
+      std::string(name) + "\"");
 }
 
 Result<std::string> CleanPrompt(std::string_view prompt) {
@@ -137,6 +139,12 @@ Result<PromptBuilder> PromptBuilder::Create(std::shared_ptr<const Tokenizer> tok
   if (max_tokens < 1) {
     return InvalidArgumentError("max_tokens must be >= 1, got " + std::to_string(max_tokens));
   }
+  if (state_input == StateInput::kStateTokens &&
+      dynamic_cast<const ByteTokenizer*>(tokenizer.get()) == nullptr) {
+    return InvalidArgumentError(
+        "state_input \"state_tokens\" needs the byte tokenizer: its state ids follow the byte "
+        "vocabulary");
+  }
   return PromptBuilder(std::move(tokenizer), state_input, max_tokens);
 }
 
@@ -148,6 +156,17 @@ Result<std::vector<int64_t>> PromptBuilder::Tokenize(std::string_view prompt,
     const std::string text = DiscreteStatePromptText(cleaned, normalized_state, state_size);
     auto tokens = tokenizer_->Encode(text, /*add_bos=*/true);
     if (!tokens.ok()) return tokens.status().WithContext(kPromptField);
+    return tokens;
+  }
+  if (state_input_ == StateInput::kStateTokens) {
+    auto tokens = tokenizer_->Encode("Task: " + cleaned + ", State: ", /*add_bos=*/true);
+    if (!tokens.ok()) return tokens.status().WithContext(kPromptField);
+    for (size_t i = 0; i < state_size; ++i) {
+      tokens->push_back(kFirstStateTokenId + DiscretizeStateValue(normalized_state[i]));
+    }
+    auto tail = tokenizer_->Encode(";\nAction: ", /*add_bos=*/false);
+    if (!tail.ok()) return tail.status().WithContext(kPromptField);
+    tokens->insert(tokens->end(), tail->begin(), tail->end());
     return tokens;
   }
   auto tokens = tokenizer_->Encode(cleaned, /*add_bos=*/true);

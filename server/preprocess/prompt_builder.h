@@ -10,6 +10,13 @@
 //   s < −1 gives −1 in numpy, clipped here to 0. Text:
 //     "Task: {cleaned}, State: {b0} {b1} ... {bn-1};\nAction: "
 //   (state_dim 0 gives "State: ;"), tokens = Encode(text, add_bos=true).
+// - StateInput::kStateTokens (toy bundles, byte tokenizer only): the same text, but each
+//   bin is one token, id kFirstStateTokenId + b, instead of its decimal digits:
+//     Encode("Task: {cleaned}, State: ", add_bos=true) ++ [259 + b0, ..., 259 + bn-1]
+//       ++ Encode(";\nAction: ", add_bos=false)
+//   Why: a small LM trained from scratch reads three digit bytes per value only to a few
+//   bins; one embedding per bin is read exactly. The model's vocabulary must hold
+//   kFirstStateTokenId + 256 ids.
 // - StateInput::kNone: tokens = Encode(cleaned, add_bos=true) ++ Encode("\n", add_bos=false);
 //   the state is ignored.
 // - Padding: tokens are padded with tokenizer.pad_id() to max_tokens; mask[i] = 1 for the
@@ -33,9 +40,13 @@
 
 namespace seam {
 
-enum class StateInput { kDiscreteInPrompt, kNone };
+enum class StateInput { kDiscreteInPrompt, kStateTokens, kNone };
 
-// "discrete_in_prompt" or "none", the manifest's spellings.
+// The id of state bin 0 under StateInput::kStateTokens: right after the byte vocabulary.
+inline constexpr int64_t kFirstStateTokenId = ByteTokenizer::kVocabSize;
+inline constexpr int kNumStateBins = 256;
+
+// "discrete_in_prompt", "state_tokens" or "none", the manifest's spellings.
 Result<StateInput> ParseStateInput(std::string_view name);
 
 // The cleaned prompt; INVALID_ARGUMENT naming observation.prompt for invalid UTF-8.
@@ -58,7 +69,8 @@ class PromptBuilder {
  public:
   static constexpr std::string_view kPromptField = "observation.prompt";
 
-  // INVALID_ARGUMENT for a null tokenizer or max_tokens < 1.
+  // INVALID_ARGUMENT for a null tokenizer, max_tokens < 1, or kStateTokens with a
+  // tokenizer other than ByteTokenizer (its ids would collide with the state tokens).
   static Result<PromptBuilder> Create(std::shared_ptr<const Tokenizer> tokenizer,
                                       StateInput state_input, int max_tokens);
 

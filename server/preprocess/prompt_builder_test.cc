@@ -138,6 +138,36 @@ TEST(PromptBuilderTest, DiscreteInPromptTokensAndPadding) {
   }
 }
 
+TEST(PromptBuilderTest, StateTokensPutOneIdPerBinBetweenTheTextPieces) {
+  auto builder = PromptBuilder::Create(std::make_shared<ByteTokenizer>(), StateInput::kStateTokens, 64);
+  ASSERT_TRUE(builder.ok()) << builder.status().ToString();
+  auto prompt = builder->Build(" pick_up ", {-1.0f, 0.0f, 1.0f, 0.3f});
+  ASSERT_TRUE(prompt.ok()) << prompt.status().ToString();
+
+  std::vector<int64_t> expected = Bytes("Task: pick up, State: ", true);
+  for (int64_t bin : {0, 128, 255, 166}) expected.push_back(kFirstStateTokenId + bin);
+  for (int64_t id : Bytes(";\nAction: ", false)) expected.push_back(id);
+  ASSERT_EQ(prompt->num_tokens, static_cast<int>(expected.size()));
+  EXPECT_EQ(std::vector<int64_t>(prompt->tokens.begin(), prompt->tokens.begin() + prompt->num_tokens),
+            expected);
+  EXPECT_EQ(prompt->tokens[expected.size()], ByteTokenizer::kPadId);
+  EXPECT_EQ(prompt->mask[expected.size() - 1], 1);
+  EXPECT_EQ(prompt->mask[expected.size()], 0);
+  // The state ids lie past every byte id, inside the 256-bin block.
+  EXPECT_EQ(kFirstStateTokenId, ByteTokenizer::kVocabSize);
+  EXPECT_EQ(prompt->tokens[23], kFirstStateTokenId);
+  EXPECT_EQ(prompt->tokens[25], kFirstStateTokenId + kNumStateBins - 1);
+}
+
+TEST(PromptBuilderTest, StateTokensNeedTheByteTokenizer) {
+  auto builder =
+      PromptBuilder::Create(std::make_shared<RecordingTokenizer>(), StateInput::kStateTokens, 64);
+  ASSERT_FALSE(builder.ok());
+  EXPECT_EQ(builder.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(builder.status().message().find("byte tokenizer"), std::string::npos)
+      << builder.status().message();
+}
+
 TEST(PromptBuilderTest, NoneEncodesTheNewlineSeparately) {
   auto recorder = std::make_shared<RecordingTokenizer>();
   auto builder = PromptBuilder::Create(recorder, StateInput::kNone, 16);
@@ -196,6 +226,7 @@ TEST(PromptBuilderTest, CreateValidates) {
 
 TEST(ParseStateInputTest, ManifestSpellings) {
   EXPECT_EQ(ParseStateInput("discrete_in_prompt").value(), StateInput::kDiscreteInPrompt);
+  EXPECT_EQ(ParseStateInput("state_tokens").value(), StateInput::kStateTokens);
   EXPECT_EQ(ParseStateInput("none").value(), StateInput::kNone);
   auto bad = ParseStateInput("continuous");
   ASSERT_FALSE(bad.ok());

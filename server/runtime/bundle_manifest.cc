@@ -267,7 +267,7 @@ Result<BundleManifest> ParseBundleManifest(const std::string& json_text) {
   m.image_size = r.Int("image_size", 1, kMaxDim);
   m.max_tokens = r.Int("max_tokens", 1, kMaxDim);
   m.state_dim = r.Int("state_dim", 0, kMaxDim);
-  m.state_input = r.String("state_input", {"discrete_in_prompt", "none"});
+  m.state_input = r.String("state_input", {"discrete_in_prompt", "state_tokens", "none"});
   m.num_layers = r.Int("num_layers", 1, 1024);
   m.num_kv_heads = r.Int("num_kv_heads", 1, 1);
   m.head_dim = r.Int("head_dim", 1, kMaxDim);
@@ -288,6 +288,11 @@ Result<BundleManifest> ParseBundleManifest(const std::string& json_text) {
     if (!t.status().ok()) return t.status();
   }
   if (!r.status().ok()) return r.status();
+  if (m.state_input == "state_tokens" && m.tokenizer_type != "byte") {
+    return InvalidArgumentError(
+        "manifest field 'state_input' \"state_tokens\" needs the byte tokenizer (its state ids "
+        "follow the byte vocabulary), but 'tokenizer.type' is \"" + m.tokenizer_type + "\"");
+  }
   SEAM_RETURN_IF_ERROR(CheckActionDims(m));  // the stats' sizes below depend on the dims
 
   if (const json* norm = r.Object("normalization")) {

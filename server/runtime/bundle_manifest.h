@@ -55,7 +55,7 @@ struct BundleManifest {
   int image_size = 0;
   int max_tokens = 0;
   int state_dim = 0;
-  std::string state_input;  // "discrete_in_prompt" or "none"
+  std::string state_input;  // "discrete_in_prompt", "state_tokens" (byte tokenizer only) or "none"
 
   int num_layers = 0;
   int num_kv_heads = 0;

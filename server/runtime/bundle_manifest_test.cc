@@ -73,6 +73,18 @@ TEST(BundleManifestTest, TokenizerDefaultsToBytesAndReadsSentencePiece) {
   EXPECT_NE(ParseBundleManifest(j.dump()).status().message().find("'tokenizer.type'"), std::string::npos);
 }
 
+TEST(BundleManifestTest, StateTokensNeedTheByteTokenizer) {
+  json j = ValidManifest();
+  j["state_input"] = "state_tokens";
+  auto bytes = ParseBundleManifest(j.dump());
+  ASSERT_TRUE(bytes.ok()) << bytes.status().ToString();
+  EXPECT_EQ(bytes->state_input, "state_tokens");
+  j["tokenizer"] = {{"type", "sentencepiece"}, {"path", "tokenizer.model"}};
+  auto sp = ParseBundleManifest(j.dump());
+  ASSERT_FALSE(sp.ok());
+  EXPECT_NE(sp.status().message().find("needs the byte tokenizer"), std::string::npos) << sp.status().message();
+}
+
 TEST(BundleManifestTest, ReadsBfloat16Weights) {
   json j = ValidManifest();
   j["dtype"] = "bfloat16";
