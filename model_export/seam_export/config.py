@@ -23,9 +23,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Dict, List, Tuple
 
-CAMERAS: Tuple[str, ...] = ("base_0_rgb", "left_wrist_0_rgb", "right_wrist_0_rgb")
-STATE_INPUTS = ("discrete_in_prompt", "none")
+from .prompt import STATE_INPUTS, STATE_TOKEN_VOCAB_SIZE
 
+CAMERAS: Tuple[str, ...] = ("base_0_rgb", "left_wrist_0_rgb", "right_wrist_0_rgb")
 
 @dataclass(frozen=True)
 class VisionConfig:
@@ -136,6 +136,9 @@ class ModelConfig:
             raise ValueError(f"{self.name}: default_num_steps must be >= 1")
         if self.state_input not in STATE_INPUTS:
             raise ValueError(f"{self.name}: state_input must be one of {STATE_INPUTS}")
+        if self.state_input == "state_tokens" and lm.vocab_size < STATE_TOKEN_VOCAB_SIZE:
+            raise ValueError(f"{self.name}: state_tokens needs an LM vocabulary of at least "
+                             f"{STATE_TOKEN_VOCAB_SIZE} (bytes, then 256 state bins)")
         for group, dims in self.dim_groups.items():
             if not dims or any(not 0 <= d < self.real_action_dim for d in dims):
                 raise ValueError(f"{self.name}: dim_groups[{group!r}] must index real dims")
@@ -176,17 +179,19 @@ def _pi05() -> ModelConfig:
 
 def _bifurcation() -> ModelConfig:
     # One camera, the simulator's 64-pixel top view (client/sim/top_view.h), in 4x4 patches
-    # of 16: it shows where the effector is to below a pixel (1/32 of the square), finer
-    # than the prompt's state bins as a small LM reads them. The prompt still carries the
-    # task and the discretized state, as π0.5's does; the byte vocabulary is exactly the
-    # byte tokenizer's 259 ids.
+    # of 16: it shows where the effector is to below a pixel (1/32 of the square). The
+    # prompt carries the task and the discretized state, as π0.5's does, but each state bin
+    # is one token ("state_tokens": ids 259–514 after the byte tokenizer's 259) instead of
+    # up to three digit bytes: an LM trained from scratch reads one embedding per bin far
+    # sooner than it learns to compose digits (README, run r15).
     return ModelConfig(
         name="bifurcation",
         display_name="pi05-bifurcation",
         vision=VisionConfig(width=64, depth=2, mlp_dim=128, num_heads=2, patch_size=16, image_size=64),
-        lm=GemmaConfig(width=128, depth=4, mlp_dim=256, num_heads=4, head_dim=32, vocab_size=259),
+        lm=GemmaConfig(width=128, depth=4, mlp_dim=256, num_heads=4, head_dim=32,
+                       vocab_size=STATE_TOKEN_VOCAB_SIZE),
         expert=GemmaConfig(width=128, depth=4, mlp_dim=256, num_heads=4, head_dim=32),
-        max_tokens=128,  # the longest task prompt with the widest state is 122 tokens
+        max_tokens=112,  # the longest task prompt with its 4 state tokens is 111 tokens
         horizon=50,
         action_dim=8,
         real_action_dim=3,
@@ -195,7 +200,7 @@ def _bifurcation() -> ModelConfig:
         default_execute_steps=10,
         cameras=("base_0_rgb",),
         dim_groups={"position": [0, 1], "gripper": [2]},
-        state_input="discrete_in_prompt",
+        state_input="state_tokens",
     )
 
 

@@ -81,9 +81,10 @@ from .config import CONFIGS, ModelConfig, count_params, get_config  # noqa: E402
 from .demos import ChunkSampler, DemoEpisode, DemoSet, TrainBatch, load_demos, norm_stats  # noqa: E402
 from .expert import ExpertModule  # noqa: E402
 from .export import write_bundle  # noqa: E402
-from .pi05 import Pi05Policy, init_weights  # noqa: E402
+from .pi05 import INIT_STD, Pi05Policy, init_weights  # noqa: E402
 from .prefix import PrefixModule  # noqa: E402
-from .prompt import PromptEncoder, discretize_state, longest_prompt_tokens  # noqa: E402
+from .prompt import (FIRST_STATE_TOKEN_ID, NUM_STATE_BINS, PromptEncoder, discretize_state,  # noqa: E402
+                     longest_prompt_tokens)
 from .sim_lib import SimLibrary, TopViewCamera, default_lib_path  # noqa: E402
 
 LOG_NAME = "train_log.jsonl"
@@ -181,12 +182,36 @@ def split_episodes(demos: DemoSet, holdout: float) -> Tuple[List[DemoEpisode], L
     return train, held
 
 
+@torch.no_grad()
+def init_state_token_embeddings(policy: Pi05Policy, seed: int) -> None:
+    """Give the 256 state-bin tokens an order before training starts.
+
+    A freshly drawn embedding row per bin carries no notion that bin 130 lies between 129
+    and 131; the LM would have to learn the order from the few samples that land in each
+    bin. Instead row b is a random Fourier feature of its bin centre v_b = −1 + (b + ½)/128:
+    sin and cos of f_k·v_b + φ_k, frequencies log-uniform in [0.5, 64] rad per normalized
+    unit (the highest turns half a radian per bin, so neighbours stay apart), scaled to the
+    table's INIT_STD. Only the initial values change; the table is trained and exported as
+    any other embedding."""
+    table = policy.paligemma_with_expert.paligemma.model.language_model.embed_tokens.weight
+    half = table.shape[1] // 2
+    gen = torch.Generator().manual_seed(seed * 1_000_003 + 97)
+    freqs = torch.exp(torch.empty(half).uniform_(math.log(0.5), math.log(64.0), generator=gen))
+    phases = torch.rand(half, generator=gen) * (2.0 * math.pi)
+    centres = -1.0 + (torch.arange(NUM_STATE_BINS, dtype=torch.float32) + 0.5) / 128.0
+    angles = centres[:, None] * freqs[None, :] + phases[None, :]
+    features = torch.cat([angles.sin(), angles.cos()], dim=1) * (INIT_STD * math.sqrt(2.0))
+    table[FIRST_STATE_TOKEN_ID:FIRST_STATE_TOKEN_ID + NUM_STATE_BINS, : 2 * half] = features
+
+
 class FlowMatchingTrainer:
     """Holds the policy, its two modules and the batch builder; one ``loss`` per batch."""
 
     def __init__(self, cfg: ModelConfig, seed: int):
         self.cfg = cfg
         self.policy = init_weights(Pi05Policy(cfg), seed)
+        if cfg.state_input == "state_tokens":
+            init_state_token_embeddings(self.policy, seed)
         self.policy.train()
         self.prefix = PrefixModule(self.policy)
         self.expert = ExpertModule(self.policy)
@@ -435,7 +460,7 @@ def train(args: TrainArgs, log: Optional[Callable[[str], None]] = None,
             f"demos have state_dim {demos.state_dim} / action dims {demos.action_dim}, config {cfg.name} expects "
             f"{cfg.state_dim} / {cfg.real_action_dim}"
         )
-    longest = longest_prompt_tokens([t.prompt for t in demos.tasks], cfg.state_dim)
+    longest = longest_prompt_tokens([t.prompt for t in demos.tasks], cfg.state_dim, cfg.state_input)
     if longest > cfg.max_tokens:
         raise ValueError(f"the longest task prompt needs {longest} tokens > max_tokens {cfg.max_tokens}")
     stats = norm_stats(demos)

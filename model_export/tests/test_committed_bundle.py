@@ -46,7 +46,7 @@ def test_training_record_matches_the_bundle():
     assert config["model_config"]["name"] == "bifurcation"
     # Every task prompt of the training data fits the token budget with the widest state.
     prompts = [t["prompt"] for t in config["demos"]["tasks"]]
-    assert longest_prompt_tokens(prompts, CFG.state_dim) <= CFG.max_tokens
+    assert longest_prompt_tokens(prompts, CFG.state_dim, CFG.state_input) <= CFG.max_tokens
     with open(os.path.join(BUNDLE, "train_log.jsonl")) as f:
         records = [json.loads(line) for line in f]
     assert records[-1]["step"] == config["args"]["steps"]

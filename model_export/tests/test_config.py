@@ -15,11 +15,11 @@ def test_registry_has_exactly_the_four_configs():
 def test_bifurcation_sizes():
     c = CONFIGS["bifurcation"]
     assert (c.horizon, c.default_num_steps, c.default_execute_steps) == (50, 10, 10)
-    assert (c.real_action_dim, c.state_dim, c.state_input) == (3, 4, "discrete_in_prompt")
+    assert (c.real_action_dim, c.state_dim, c.state_input) == (3, 4, "state_tokens")
     assert c.action_dim < 32 and c.real_action_dim <= c.action_dim
     assert c.cameras == ("base_0_rgb",) and c.vision.image_size == 64 and c.tokens_per_image == 16
     assert c.dim_groups == {"position": [0, 1], "gripper": [2]}
-    assert c.lm.vocab_size >= 259  # the byte tokenizer's ids
+    assert c.lm.vocab_size == 259 + 256  # the byte tokenizer's ids, then one per state bin
     assert c.prefix_len == 16 + c.max_tokens
     # Small enough to commit: a few MB of float32 weights.
     assert count_params(c)["total"] * 4 < 8 * 2**20

@@ -134,7 +134,8 @@ def test_observation_masks_the_camera(demo_file):
     s = CFG.vision.image_size
     assert images.shape == (1, 1, 3, s, s) and bool((images == -1).all())
     assert not image_mask.any()
-    assert tokens.shape == (1, CFG.max_tokens) and int(token_mask.sum()) == len("Task: go, State: 128 128 128 128;\nAction: ") + 1
+    # BOS, the text bytes and one token per state value.
+    assert tokens.shape == (1, CFG.max_tokens) and int(token_mask.sum()) == 1 + len("Task: go, State: ;\nAction: ") + 4
 
 
 def _sim_lib():
@@ -299,3 +300,34 @@ def test_cli_rejects_bad_demos_and_bad_arguments(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "seam_export.train", "--demos", str(bad)], cwd=ROOT,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
+
+
+def test_state_token_rows_start_ordered_and_the_rest_as_drawn():
+    import dataclasses
+    from seam_export.pi05 import Pi05Policy, init_weights
+    from seam_export.prompt import FIRST_STATE_TOKEN_ID, STATE_TOKEN_VOCAB_SIZE
+    from seam_export.train import init_state_token_embeddings
+
+    tiny = CONFIGS["tiny"]
+    cfg = dataclasses.replace(tiny, state_input="state_tokens",
+                              lm=dataclasses.replace(tiny.lm, vocab_size=STATE_TOKEN_VOCAB_SIZE))
+    cfg.validate()
+    drawn = init_weights(Pi05Policy(cfg), 3)
+    table = drawn.paligemma_with_expert.paligemma.model.language_model.embed_tokens.weight
+    before = table.detach().clone()
+    init_state_token_embeddings(drawn, 3)
+    after = table.detach()
+    assert torch.equal(after[:FIRST_STATE_TOKEN_ID], before[:FIRST_STATE_TOKEN_ID])
+    rows = torch.nn.functional.normalize(after[FIRST_STATE_TOKEN_ID:], dim=1)
+    assert rows.shape[0] == 256
+    neighbours = (rows[1:] * rows[:-1]).sum(1)
+    far = (rows[128:] * rows[:128]).sum(1)
+    # Adjacent bins start close but distinct; bins half the range apart start unrelated.
+    assert neighbours.min() > 0.8 and neighbours.max() < 0.999
+    assert far.abs().mean() < 0.3
+    # The scale matches the drawn rows', so no token starts louder than the text.
+    ratio = after[FIRST_STATE_TOKEN_ID:].std() / before[:FIRST_STATE_TOKEN_ID].std()
+    assert 0.8 < ratio < 1.25
+    # A config whose vocabulary cannot hold the bins is refused.
+    with pytest.raises(ValueError, match="state_tokens"):
+        dataclasses.replace(tiny, state_input="state_tokens").validate()
