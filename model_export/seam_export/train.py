@@ -33,6 +33,9 @@ Contract
   units), too coarse for the policy to see which side of an obstacle it has committed
   to; the picture's Gaussian effector is readable below a pixel. Prompts go through
   prompt.PromptEncoder, the Python twin of the server's preprocessing.
+- Initialisation: pi05.init_weights(seed); with state_input "state_tokens" the 256 state-bin
+  rows of the token embedding are then overwritten by ``init_state_token_embeddings`` (smooth
+  Fourier features of each bin's centre), so the LM starts out knowing their order.
 - Optimizer: AdamW (β = 0.9, 0.95; weight decay on matrices only), a fresh one per stage,
   linear warm-up then cosine decay to ``min_lr_ratio``·lr, gradient-norm clipping. A fixed number of steps, not
   a time limit, so a run is a function of its arguments: with the same seed, data, thread

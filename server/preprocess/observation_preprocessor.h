@@ -11,7 +11,8 @@
 //   height·width·3) or `encoded` (a JPEG or PNG file, image_decoder.h).
 // - State: exactly state_dim finite values in robot units (float32-representable);
 //   normalized with the bundle's quantile stats into `normalized_state`. With
-//   state_input "discrete_in_prompt" the normalized state is also written into the prompt.
+//   state_input "discrete_in_prompt" (as digits) or "state_tokens" (one token per bin) the
+//   normalized state is also written into the prompt.
 // - Prompt: prompt_builder.h; tokens padded to max_tokens with the tokenizer's pad id.
 // - Output shapes (all row-major, batch dimension left to the caller):
 //     images [C, 3, S, S] float32, image_mask [C] (0/1), tokens [T] int64,
@@ -48,7 +49,7 @@ struct PreprocessorConfig {
   int image_size = 0;                // S
   int max_tokens = 0;                // T
   int state_dim = 0;
-  std::string state_input;       // "discrete_in_prompt" or "none"
+  std::string state_input;       // "discrete_in_prompt", "state_tokens" or "none"
   std::vector<float> state_q01;  // [state_dim]
   std::vector<float> state_q99;  // [state_dim]
 
