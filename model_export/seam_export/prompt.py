@@ -15,7 +15,10 @@ prompt parity test checks it against the C++ code)
 - ``PromptEncoder(max_tokens, state_input)``: ``encode(prompt, normalized_state)`` returns
   (tokens [max_tokens] int64, mask [max_tokens] bool, num_tokens); a prompt needing more
   than max_tokens raises ValueError (never truncated, as in C++). ``state_input`` "none"
-  gives BOS + cleaned bytes + "\\n" and ignores the state.
+  gives BOS + cleaned bytes + "\\n" and ignores the state; "state_tokens" gives the
+  ``prompt_text`` bytes with the bins left out, and one id ``FIRST_STATE_TOKEN_ID + b`` (259 + b)
+  per state value in their place.
+- ``state_bin_centres(bins)``: −1 + (b + ½)/128 in float32, what a bin says about the value.
 - Pure numpy (no torch), so the parity data can be generated without loading a model.
 """
 
@@ -89,9 +92,22 @@ def discretize_state(normalized_state) -> List[int]:
     return [int(b) for b in np.clip(bins, 0, NUM_STATE_BINS - 1)]
 
 
+def state_bin_centres(bins) -> np.ndarray:
+    """The centre of each bin in normalized units: −1 + (b + ½)/128, float32."""
+    return (np.float32(-1.0) + (np.asarray(bins, dtype=np.float32) + np.float32(0.5)) / np.float32(128.0))
+
+
+# The text around the state in π0.5's prompt, for both ways of writing the bins.
+def _state_prompt_head(cleaned: str) -> str:
+    return f"Task: {cleaned}, State: "
+
+
+STATE_PROMPT_TAIL = ";\nAction: "
+
+
 def prompt_text(cleaned: str, normalized_state) -> str:
     bins = " ".join(str(b) for b in discretize_state(normalized_state))
-    return f"Task: {cleaned}, State: {bins};\nAction: "
+    return _state_prompt_head(cleaned) + bins + STATE_PROMPT_TAIL
 
 
 def byte_encode(text: str, add_bos: bool) -> List[int]:
@@ -118,9 +134,9 @@ class PromptEncoder:
             return byte_encode(prompt_text(cleaned, normalized_state), add_bos=True)
         if self.state_input == "state_tokens":
             bins = discretize_state(normalized_state)
-            return (byte_encode(f"Task: {cleaned}, State: ", add_bos=True)
+            return (byte_encode(_state_prompt_head(cleaned), add_bos=True)
                     + [FIRST_STATE_TOKEN_ID + b for b in bins]
-                    + byte_encode(";\nAction: ", add_bos=False))
+                    + byte_encode(STATE_PROMPT_TAIL, add_bos=False))
         return byte_encode(cleaned, add_bos=True) + byte_encode("\n", add_bos=False)
 
     def encode(self, prompt: str, normalized_state) -> Tuple[np.ndarray, np.ndarray, int]:
@@ -134,11 +150,6 @@ class PromptEncoder:
         mask = np.zeros(self.max_tokens, dtype=bool)
         mask[: len(ids)] = True
         return tokens, mask, len(ids)
-
-
-def worst_case_state_tokens(state_dim: int) -> int:
-    """Bytes the state can take in the prompt: three digits per value plus separators."""
-    return 3 * state_dim + max(state_dim - 1, 0)
 
 
 def longest_prompt_tokens(prompts: Sequence[str], state_dim: int,

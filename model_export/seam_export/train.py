@@ -87,7 +87,7 @@ from .export import write_bundle  # noqa: E402
 from .pi05 import INIT_STD, Pi05Policy, init_weights  # noqa: E402
 from .prefix import PrefixModule  # noqa: E402
 from .prompt import (FIRST_STATE_TOKEN_ID, NUM_STATE_BINS, PromptEncoder, discretize_state,  # noqa: E402
-                     longest_prompt_tokens)
+                     longest_prompt_tokens, state_bin_centres)
 from .sim_lib import SimLibrary, TopViewCamera, default_lib_path  # noqa: E402
 
 LOG_NAME = "train_log.jsonl"
@@ -201,7 +201,7 @@ def init_state_token_embeddings(policy: Pi05Policy, seed: int) -> None:
     gen = torch.Generator().manual_seed(seed * 1_000_003 + 97)
     freqs = torch.exp(torch.empty(half).uniform_(math.log(0.5), math.log(64.0), generator=gen))
     phases = torch.rand(half, generator=gen) * (2.0 * math.pi)
-    centres = -1.0 + (torch.arange(NUM_STATE_BINS, dtype=torch.float32) + 0.5) / 128.0
+    centres = torch.from_numpy(state_bin_centres(np.arange(NUM_STATE_BINS)))
     angles = centres[:, None] * freqs[None, :] + phases[None, :]
     features = torch.cat([angles.sin(), angles.cos()], dim=1) * (INIT_STD * math.sqrt(2.0))
     table[FIRST_STATE_TOKEN_ID:FIRST_STATE_TOKEN_ID + NUM_STATE_BINS, : 2 * half] = features
@@ -338,8 +338,7 @@ class PromptReadout(nn.Module):
 
 def prompt_state_targets(normalized_states: np.ndarray) -> torch.Tensor:
     """What the prompt says about the state: the centre of each value's bin, in [−1, 1]."""
-    bins = np.array([discretize_state(s) for s in normalized_states], dtype=np.float32)
-    return torch.from_numpy(-1.0 + (bins + 0.5) / 128.0)
+    return torch.from_numpy(state_bin_centres([discretize_state(s) for s in normalized_states]))
 
 
 class _StageLog:

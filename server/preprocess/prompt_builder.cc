@@ -73,6 +73,16 @@ const std::array<double, 256>& StateBins() {
   return bins;
 }
 
+// The text around the state, shared by both ways of writing the bins.
+constexpr std::string_view kStatePromptTail = ";\nAction: ";
+
+std::string StatePromptHead(std::string_view cleaned) {
+  std::string head = "Task: ";
+  head += cleaned;
+  head += ", State: ";
+  return head;
+}
+
 }  // namespace
 
 Result<StateInput> ParseStateInput(std::string_view name) {
@@ -120,16 +130,13 @@ int DiscretizeStateValue(float s) {
 
 std::string DiscreteStatePromptText(std::string_view cleaned, const float* normalized_state,
                                     size_t state_size) {
-  std::string text;
-  text.reserve(cleaned.size() + 4 * state_size + 32);
-  text += "Task: ";
-  text += cleaned;
-  text += ", State: ";
+  std::string text = StatePromptHead(cleaned);
+  text.reserve(text.size() + 4 * state_size + kStatePromptTail.size());
   for (size_t i = 0; i < state_size; ++i) {
     if (i > 0) text += ' ';
     text += std::to_string(DiscretizeStateValue(normalized_state[i]));
   }
-  text += ";\nAction: ";
+  text += kStatePromptTail;
   return text;
 }
 
@@ -159,12 +166,12 @@ Result<std::vector<int64_t>> PromptBuilder::Tokenize(std::string_view prompt,
     return tokens;
   }
   if (state_input_ == StateInput::kStateTokens) {
-    auto tokens = tokenizer_->Encode("Task: " + cleaned + ", State: ", /*add_bos=*/true);
+    auto tokens = tokenizer_->Encode(StatePromptHead(cleaned), /*add_bos=*/true);
     if (!tokens.ok()) return tokens.status().WithContext(kPromptField);
     for (size_t i = 0; i < state_size; ++i) {
       tokens->push_back(kFirstStateTokenId + DiscretizeStateValue(normalized_state[i]));
     }
-    auto tail = tokenizer_->Encode(";\nAction: ", /*add_bos=*/false);
+    auto tail = tokenizer_->Encode(kStatePromptTail, /*add_bos=*/false);
     if (!tail.ok()) return tail.status().WithContext(kPromptField);
     tokens->insert(tokens->end(), tail->begin(), tail->end());
     return tokens;
