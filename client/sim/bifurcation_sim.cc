@@ -4,6 +4,7 @@
 #include <cassert>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <random>
 #include <utility>
 
@@ -99,6 +100,7 @@ class RouteBuilder {
   // Three waypoints on the circle of radius r + clearance around the pillar: diagonally
   // before it, beside it and diagonally after it, on the chosen side of the travel axis.
   void PassCircle(const Circle& pillar, Vec2 travel, int side) {
+    MarkDecision();
     const Vec2 u = Normalized(travel);
     const Vec2 n = side == 0 ? LeftOf(u) : -1.0 * LeftOf(u);
     for (double angle : {-kPi / 4.0, 0.0, kPi / 4.0}) {
@@ -110,6 +112,7 @@ class RouteBuilder {
   // Two waypoints beside the box's face on the chosen side, just before its front face and
   // just after its back face. `travel` must be axis-aligned.
   void PassBox(const Box& box, Vec2 travel, int side) {
+    MarkDecision();
     const Vec2 u = Normalized(travel);
     const Vec2 n = side == 0 ? LeftOf(u) : -1.0 * LeftOf(u);
     const Vec2 center = 0.5 * (box.min + box.max);
@@ -125,10 +128,17 @@ class RouteBuilder {
   // Straight through a gap of a wall of half-thickness `half_depth` centred on
   // `gap_center`, entering and leaving at a clearance from the wall's faces.
   void ThroughGap(Vec2 gap_center, Vec2 travel, double half_depth) {
+    MarkDecision();
     const Vec2 u = Normalized(travel);
     MoveTo(gap_center - (half_depth + Clearance()) * u);
     MoveTo(gap_center + (half_depth + Clearance()) * u);
   }
+
+  // The first decision: the move phase it is in (-1 while there is none) and the waypoint
+  // it is taken at, the last one before the first obstacle is passed (none when the phase
+  // passes it from its start).
+  int decision_phase() const { return decision_phase_; }
+  std::optional<Vec2> decision_point() const { return decision_point_; }
 
   void CloseGripper() { phases_.push_back({PhaseKind::kClose, {}, true}); }
   void OpenGripper() { phases_.push_back({PhaseKind::kOpen, {}, true}); }
@@ -152,10 +162,18 @@ class RouteBuilder {
   double Clearance() {
     return options_.clearance + UniformSymmetric(*rng_, options_.clearance_jitter);
   }
+  void MarkDecision() {
+    if (decision_phase_ >= 0) return;
+    const Phase& move = CurrentMove();
+    decision_phase_ = static_cast<int>(phases_.size()) - 1;
+    if (!move.waypoints.empty()) decision_point_ = move.waypoints.back();
+  }
 
   const PlannerOptions& options_;
   std::mt19937_64* rng_;
   std::vector<Phase> phases_;
+  int decision_phase_ = -1;
+  std::optional<Vec2> decision_point_;
 };
 
 using PlanFunction = void (*)(const TaskSpec& task, const std::vector<int>& routes,
@@ -428,6 +446,52 @@ const std::vector<TaskDefinition>& Definitions() {
   return definitions;
 }
 
+// Every move phase's targets, chained from `start`: they depend on the plan only, so a
+// kick's step can be drawn over all the moves before any is executed. kick_starts are the
+// (0-based, over all moves) moves a kick may start at: those followed by kKickSteps - 1
+// more moves of their own phase, so a kick is never split by a gripper ramp, and with
+// `after_decision` none before the target nearest the first decision point.
+struct MovePlan {
+  std::vector<std::vector<Vec2>> targets;  // per phase; empty for a gripper phase
+  std::vector<int> kick_starts;
+};
+
+MovePlan PlanMoves(const std::vector<Phase>& phases, Vec2 start, double speed, bool after_decision,
+                   int decision_phase, const std::optional<Vec2>& decision_point) {
+  MovePlan plan;
+  plan.targets.resize(phases.size());
+  Vec2 from = start;
+  int moves = 0;
+  for (size_t p = 0; p < phases.size(); ++p) {
+    if (phases[p].kind != PhaseKind::kMove) continue;
+    std::vector<Vec2> polyline{from};
+    polyline.insert(polyline.end(), phases[p].waypoints.begin(), phases[p].waypoints.end());
+    const std::vector<Vec2>& targets = plan.targets[p] =
+        SampleAlongPath(SmoothPath(ResamplePolyline(polyline)), speed, phases[p].stop_at_end);
+    const int n = static_cast<int>(targets.size());
+    int first = 0;
+    if (after_decision) {
+      const int phase = static_cast<int>(p);
+      if (phase < decision_phase) {
+        first = n;
+      } else if (phase == decision_phase && decision_point.has_value()) {
+        double best = std::numeric_limits<double>::infinity();
+        for (int k = 0; k < n; ++k) {
+          const double d = Distance(targets[k], *decision_point);
+          if (d < best) {
+            best = d;
+            first = k;
+          }
+        }
+      }
+    }
+    for (int k = first; k + kKickSteps <= n; ++k) plan.kick_starts.push_back(moves + k);
+    moves += n;
+    if (n > 0) from = targets.back();
+  }
+  return plan;
+}
+
 Demonstration RunPlanner(const TaskSpec& task, uint64_t seed, const std::vector<int>* forced_routes,
                          const PlannerOptions& options) {
   Demonstration demo;
@@ -447,16 +511,33 @@ Demonstration RunPlanner(const TaskSpec& task, uint64_t seed, const std::vector<
   }
   RouteBuilder builder(options, &rng);
   definition.plan(task, demo.routes, builder);
+  const int decision_phase = builder.decision_phase();
+  const std::optional<Vec2> decision_point = builder.decision_point();
   const std::vector<Phase> phases = builder.Take();
 
   Episode episode(task, seed);
   const double innovation_scale = std::sqrt(1.0 - kNoiseCorrelation * kNoiseCorrelation);
   const double noise_innovation = options.action_noise * innovation_scale;
   Vec2 noise;
-  // The disturbance has its own stream so that it leaves the plan's draws untouched.
+  const MovePlan moves = PlanMoves(phases, episode.position(), speed, options.kick_after_decision,
+                                   decision_phase, decision_point);
+  const std::vector<int>& kick_starts = moves.kick_starts;
+
+  // The disturbances have their own stream so that they leave the plan's draws untouched.
   std::mt19937_64 perturbation_rng(PerturbationStreamSeed(seed));
-  const bool perturbed = options.perturbation > 0.0;
+  const bool smoothed_push = options.perturbation > 0.0;
+  const bool kicked = options.kick > 0.0 && !kick_starts.empty();
+  const bool perturbed = smoothed_push || kicked;
   const double perturbation_innovation = options.perturbation * innovation_scale;
+  int kick_start = -1;
+  Vec2 kick_step;
+  if (kicked) {
+    const auto pick = static_cast<size_t>(Uniform01(perturbation_rng) * kick_starts.size());
+    kick_start = kick_starts[std::min(pick, kick_starts.size() - 1)];
+    kick_step = (options.kick / kKickSteps) *
+                Vec2{StandardNormal(perturbation_rng), StandardNormal(perturbation_rng)};
+  }
+  int moves_done = 0;
   Vec2 push;
   // Only moves are disturbed: a gripper ramp or the final hold has no tracking term to
   // correct a push, so one there would only teach drift.
@@ -464,20 +545,27 @@ Demonstration RunPlanner(const TaskSpec& task, uint64_t seed, const std::vector<
     demo.states.push_back(episode.state());
     demo.actions.push_back(action);
     if (perturbed) {
-      if (move) {
+      Vec2 total;
+      if (move && smoothed_push) {
         push.x = kNoiseCorrelation * push.x + perturbation_innovation * StandardNormal(perturbation_rng);
         push.y = kNoiseCorrelation * push.y + perturbation_innovation * StandardNormal(perturbation_rng);
+        total = push;
       } else {
         push = Vec2{};
       }
-      demo.perturbations.push_back({static_cast<float>(push.x), static_cast<float>(push.y), 0.0f});
+      if (move && kicked && moves_done >= kick_start && moves_done < kick_start + kKickSteps) {
+        total = total + kick_step;
+      }
+      demo.perturbations.push_back({static_cast<float>(total.x), static_cast<float>(total.y), 0.0f});
     }
+    if (move) ++moves_done;
     return episode.Step(ExecutedMove(demo, demo.actions.size() - 1)) == EpisodeStatus::kRunning;
   };
 
   Vec2 reference = episode.position();
   bool running = true;
-  for (const Phase& phase : phases) {
+  for (size_t p = 0; p < phases.size(); ++p) {
+    const Phase& phase = phases[p];
     if (!running) break;
     if (phase.kind != PhaseKind::kMove) {
       const float delta = static_cast<float>(phase.kind == PhaseKind::kClose ? kGripperRampDelta
@@ -485,10 +573,7 @@ Demonstration RunPlanner(const TaskSpec& task, uint64_t seed, const std::vector<
       for (int k = 0; k < kGripperRampSteps && running; ++k) running = step({0.0f, 0.0f, delta});
       continue;
     }
-    std::vector<Vec2> polyline{reference};
-    polyline.insert(polyline.end(), phase.waypoints.begin(), phase.waypoints.end());
-    const std::vector<Vec2> path = SmoothPath(ResamplePolyline(polyline));
-    for (const Vec2& target : SampleAlongPath(path, speed, phase.stop_at_end)) {
+    for (const Vec2& target : moves.targets[p]) {
       noise.x = kNoiseCorrelation * noise.x + noise_innovation * StandardNormal(rng);
       noise.y = kNoiseCorrelation * noise.y + noise_innovation * StandardNormal(rng);
       Vec2 command = (target - reference) + kTrackingGain * (reference - episode.position()) + noise;

@@ -134,7 +134,21 @@ struct PlannerOptions {
   // demonstration visits states off its nominal path and records the tracking controller's
   // correction from each of them. 0 (the default) records exactly what was executed.
   double perturbation = 0.0;
+  // A single kick per episode (0 = none): a displacement drawn with this std per axis is
+  // pushed in, spread evenly over kKickSteps consecutive moves of one phase (the first drawn
+  // uniformly from the plan's moves that allow it), and recorded like the disturbance above. Unlike the
+  // smoothed push, nothing else disturbs the episode, so every chunk that starts after the
+  // kick (or ends before it) is the planner's undisturbed answer to its first state: from
+  // just after the kick, the recovery back onto the path.
+  double kick = 0.0;
+  // Kick only at or after the plan's first decision (the waypoint from which the first
+  // obstacle is passed). Before it, a state's offset from the axis says nothing of the side
+  // the plan will take, so a kick there teaches that an offset does not tell the side.
+  bool kick_after_decision = false;
 };
+
+// Moves over which one PlannerOptions::kick is spread.
+inline constexpr int kKickSteps = 4;
 
 struct Demonstration {
   int task = 0;                  // TaskSpec::index
@@ -142,7 +156,7 @@ struct Demonstration {
   std::vector<int> routes;       // the side chosen at each decision, 0 or 1
   std::vector<State> states;     // states[t] is observed before actions[t]
   std::vector<Action> actions;   // the planner's commands (the labels a policy learns)
-  // Empty when options.perturbation is 0; else one per action, and the executed move t was
+  // Empty when options.perturbation and options.kick are 0; else one per action, and the executed move t was
   // actions[t] + perturbations[t] (dg always 0), so the two replay to the states.
   std::vector<Action> perturbations;
   EpisodeStatus outcome = EpisodeStatus::kRunning;  // replayed through Episode
@@ -155,9 +169,9 @@ Action ExecutedMove(const Demonstration& demo, size_t t);
 // A scripted, noisy demonstration: goes straight toward the first obstacle (so the route
 // stays ambiguous from the state for a while), picks a side with probability 1/2 at each
 // decision, and is replayed through Episode so that its outcome is the simulator's. With
-// options.perturbation > 0 the executed moves are disturbed (see PlannerOptions); the
-// disturbance has its own random stream, so the plan (sides, speed, clearances, recorded
-// noise) of a seed is the same with and without it. The
+// options.perturbation > 0 or options.kick > 0 the executed moves are disturbed (see
+// PlannerOptions); the disturbances have their own random stream, so the plan (sides,
+// speed, clearances, recorded noise) of a seed is the same with and without them. The
 // episode's start jitter uses the same seed as Episode(task, seed). `task` must be one of
 // TaskSuite() (its index selects the plan); another index gives an empty demonstration.
 Demonstration PlanDemonstration(const TaskSpec& task, uint64_t seed,

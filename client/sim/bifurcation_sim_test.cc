@@ -357,6 +357,111 @@ TEST(SimPlannerTest, DisturbedDemonstrationsLeaveThePathAndSteerBackToIt) {
   EXPECT_GT(static_cast<double>(corrections) / pushes, 0.8);
 }
 
+// The step at which a demonstration's kick starts (its first pushed step).
+size_t KickStart(const Demonstration& demo) {
+  size_t t = 0;
+  while (t < demo.perturbations.size() && demo.perturbations[t][0] == 0.0f && demo.perturbations[t][1] == 0.0f) ++t;
+  return t;
+}
+
+TEST(SimPlannerTest, AKickIsOnePushOverKickStepsMovesAndTheRestIsUndisturbed) {
+  PlannerOptions kicked;
+  kicked.kick = 0.04;
+  for (const TaskSpec& task : TaskSuite()) {
+    for (uint64_t seed = 7; seed < 10; ++seed) {
+      const Demonstration plain = PlanDemonstration(task, seed);
+      const Demonstration demo = PlanDemonstration(task, seed, kicked);
+      ASSERT_EQ(demo.perturbations.size(), demo.actions.size()) << task.name;
+      EXPECT_EQ(demo.routes, plain.routes) << task.name;
+      std::vector<size_t> pushed;
+      for (size_t t = 0; t < demo.perturbations.size(); ++t) {
+        const Action& p = demo.perturbations[t];
+        EXPECT_EQ(p[2], 0.0f);
+        if (p[0] != 0.0f || p[1] != 0.0f) pushed.push_back(t);
+      }
+      // kKickSteps consecutive steps, one push vector, all of them moves (dg = 0).
+      ASSERT_EQ(static_cast<int>(pushed.size()), kKickSteps) << task.name << " seed " << seed;
+      for (size_t i = 0; i < pushed.size(); ++i) {
+        EXPECT_EQ(pushed[i], pushed[0] + i) << task.name;
+        EXPECT_EQ(demo.perturbations[pushed[i]], demo.perturbations[pushed[0]]) << task.name;
+        EXPECT_EQ(demo.actions[pushed[i]][2], 0.0f) << task.name;
+      }
+      // Before the kick nothing differs from the undisturbed plan, step for step.
+      for (size_t t = 0; t <= pushed[0]; ++t) {
+        ASSERT_EQ(demo.states[t], plain.states[t]) << task.name << " t=" << t;
+        ASSERT_EQ(demo.actions[t], plain.actions[t]) << task.name << " t=" << t;
+      }
+      // It replays: actions + perturbations is what ran.
+      Episode episode(task, demo.seed);
+      for (size_t t = 0; t < demo.actions.size(); ++t) {
+        ASSERT_EQ(episode.state(), demo.states[t]) << task.name << " t=" << t;
+        episode.Step(ExecutedMove(demo, t));
+      }
+      EXPECT_EQ(episode.status(), demo.outcome) << task.name;
+    }
+  }
+}
+
+TEST(SimPlannerTest, KicksLandAcrossTheWholePlanAndTheRecordedMovesSteerBack) {
+  const TaskSpec& task = TaskSuite()[7];  // carry_around_box: a pick, then a long carry
+  PlannerOptions quiet;
+  quiet.action_noise = 0.0;
+  PlannerOptions kicked = quiet;
+  kicked.kick = 0.04;
+  double earliest = 1.0, latest = 0.0, mean_size = 0.0;
+  int recovered = 0;
+  const int seeds = 60;
+  for (uint64_t seed = 1; seed <= seeds; ++seed) {
+    const Demonstration path = PlanDemonstration(task, seed, quiet);
+    const Demonstration demo = PlanDemonstration(task, seed, kicked);
+    const size_t start = KickStart(demo);
+    ASSERT_LT(start, demo.perturbations.size());
+    const double where = static_cast<double>(start) / demo.actions.size();
+    earliest = std::min(earliest, where);
+    latest = std::max(latest, where);
+    const size_t after = start + kKickSteps;
+    mean_size += kKickSteps * std::hypot(demo.perturbations[start][0], demo.perturbations[start][1]);
+    if (after + 12 >= demo.states.size()) continue;
+    // A dozen undisturbed steps later the tracking controller has brought it back.
+    const double off = DistanceToPath(path, demo.states[after][0], demo.states[after][1]);
+    const double later = DistanceToPath(path, demo.states[after + 12][0], demo.states[after + 12][1]);
+    recovered += off < 0.005 || later < 0.25 * off;
+  }
+  EXPECT_LT(earliest, 0.2);
+  EXPECT_GT(latest, 0.6);
+  // |N(0, σ² I₂)| has mean σ·sqrt(π/2) ≈ 1.25σ.
+  EXPECT_NEAR(mean_size / seeds, 1.25 * kicked.kick, 0.35 * kicked.kick);
+  EXPECT_GT(recovered, seeds * 3 / 4);
+}
+
+TEST(SimPlannerTest, KicksAfterTheDecisionLandOnlyFromTheFirstDecisionPointOn) {
+  PlannerOptions anywhere;
+  anywhere.kick = 0.04;
+  PlannerOptions after = anywhere;
+  after.kick_after_decision = true;
+  // T1 decides at (0, -0.2) on its straight approach from y = -0.9; T8 after its pick, at
+  // (0, -0.2) too, on the way from the object at y = -0.55.
+  for (int index : {0, 7}) {
+    const TaskSpec& task = TaskSuite()[index];
+    double lowest_after = 1.0, lowest_anywhere = 1.0;
+    for (uint64_t seed = 1; seed <= 40; ++seed) {
+      const Demonstration a = PlanDemonstration(task, seed, after);
+      const Demonstration b = PlanDemonstration(task, seed, anywhere);
+      const size_t ta = KickStart(a), tb = KickStart(b);
+      ASSERT_LT(ta, a.states.size()) << task.name;
+      ASSERT_LT(tb, b.states.size()) << task.name;
+      lowest_after = std::min(lowest_after, static_cast<double>(a.states[ta][1]));
+      lowest_anywhere = std::min(lowest_anywhere, static_cast<double>(b.states[tb][1]));
+      if (task.kind == TaskKind::kPickPlace) {
+        EXPECT_EQ(a.states[ta][3], 1.0f) << "kicked before the pick";
+      }
+    }
+    // Corner rounding starts the turn a little before the waypoint, so allow 0.05.
+    EXPECT_GT(lowest_after, -0.25) << task.name;
+    EXPECT_LT(lowest_anywhere, -0.4) << task.name;
+  }
+}
+
 TEST(SimPlannerTest, PlannedDemonstrationsSucceedAndUseEverySideEvenly) {
   for (const TaskSpec& task : TaskSuite()) {
     int successes = 0;

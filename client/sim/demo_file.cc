@@ -40,12 +40,19 @@ json RoundedRows(const std::vector<std::array<float, N>>& rows) {
 }
 
 nlohmann::ordered_json PlannerToJson(const PlannerOptions& o) {
-  return {{"speed", o.speed},
-          {"speed_jitter", o.speed_jitter},
-          {"clearance", o.clearance},
-          {"clearance_jitter", o.clearance_jitter},
-          {"action_noise", o.action_noise},
-          {"perturbation", o.perturbation}};
+  nlohmann::ordered_json out = {{"speed", o.speed},
+                                {"speed_jitter", o.speed_jitter},
+                                {"clearance", o.clearance},
+                                {"clearance_jitter", o.clearance_jitter},
+                                {"action_noise", o.action_noise},
+                                {"perturbation", o.perturbation}};
+  // Written only when used, so a file without kicks is byte for byte what it was before
+  // kicks existed (the committed bundle records its demos by SHA-256).
+  if (o.kick > 0.0) {
+    out["kick"] = o.kick;
+    out["kick_after_decision"] = o.kick_after_decision;
+  }
+  return out;
 }
 
 nlohmann::ordered_json EpisodeToJson(const Demonstration& demo) {
@@ -304,6 +311,14 @@ Result<DemoSet> DemoSetFromJson(std::string_view text) {
   if (planner->is_object() && planner->contains("perturbation")) {
     SEAM_ASSIGN_OR_RETURN(demos.planner.perturbation,
                           NumberField(*planner, planner_where, "perturbation"));
+  }
+  if (planner->is_object() && planner->contains("kick")) {
+    SEAM_ASSIGN_OR_RETURN(demos.planner.kick, NumberField(*planner, planner_where, "kick"));
+  }
+  if (planner->is_object() && planner->contains("kick_after_decision")) {
+    const json& flag = (*planner)["kick_after_decision"];
+    if (!flag.is_boolean()) return Malformed(planner_where + ".kick_after_decision", "expected true or false");
+    demos.planner.kick_after_decision = flag.get<bool>();
   }
 
   SEAM_ASSIGN_OR_RETURN(const json* tasks, Field(root, "file", "tasks"));

@@ -192,6 +192,42 @@ TEST(SimDemoFileTest, DisturbedDemonstrationsRoundTripTheirPerturbations) {
 
 json SmallFile() { return json::parse(DemoSetToJson(GenerateDemoSet(3, 1, Tasks({"T1"}), PlannerOptions{}))); }
 
+TEST(SimDemoFileTest, KickedDemonstrationsRecordTheKickOnlyWhenUsed) {
+  PlannerOptions planner;
+  planner.kick = 0.04;
+  planner.kick_after_decision = true;
+  const DemoSet demos = GenerateDemoSet(11, 2, Tasks({"T6", "T8"}), planner);
+  const json file = json::parse(DemoSetToJson(demos));
+  EXPECT_DOUBLE_EQ(file["generator"]["planner"]["kick"].get<double>(), 0.04);
+  EXPECT_TRUE(file["generator"]["planner"]["kick_after_decision"].get<bool>());
+  Result<DemoSet> read = DemoSetFromJson(DemoSetToJson(demos));
+  ASSERT_TRUE(read.ok()) << read.status().ToString();
+  EXPECT_DOUBLE_EQ(read->planner.kick, 0.04);
+  EXPECT_TRUE(read->planner.kick_after_decision);
+  json bad = file;
+  bad["generator"]["planner"]["kick_after_decision"] = 1;
+  Result<DemoSet> bad_read = DemoSetFromJson(bad.dump());
+  ASSERT_FALSE(bad_read.ok());
+  EXPECT_NE(bad_read.status().message().find("kick_after_decision"), std::string::npos)
+      << bad_read.status().message();
+  for (const Demonstration& got : read->episodes) {
+    ASSERT_EQ(got.perturbations.size(), got.actions.size());
+    Episode episode(TaskSuite()[got.task], got.seed);
+    for (size_t t = 0; t < got.actions.size(); ++t) episode.Step(ExecutedMove(got, t));
+    EXPECT_EQ(episode.status(), got.outcome);
+  }
+  // Without kicks the planner object has no "kick" key, as files written before it existed,
+  // which read back as no kick.
+  const json plain = SmallFile();
+  EXPECT_FALSE(plain["generator"]["planner"].contains("kick"));
+  EXPECT_FALSE(plain["generator"]["planner"].contains("kick_after_decision"));
+  Result<DemoSet> plain_read = DemoSetFromJson(plain.dump());
+  ASSERT_TRUE(plain_read.ok()) << plain_read.status().ToString();
+  EXPECT_EQ(plain_read->planner.kick, 0.0);
+  EXPECT_FALSE(plain_read->planner.kick_after_decision);
+}
+
+
 void ExpectDataLoss(const json& document, const std::string& mentions) {
   Result<DemoSet> read = DemoSetFromJson(document.dump());
   ASSERT_FALSE(read.ok()) << "accepted a file that should mention " << mentions;

@@ -146,6 +146,14 @@ int main(int argc, char** argv) {
                  "planner: std of the smoothed disturbance added to executed moves but not to the "
                  "recorded actions (DART); 0 records what was executed")
       ->capture_default_str()->check(CLI::NonNegativeNumber);
+  app.add_option("--kick", planner.kick,
+                 "planner: std per axis of one kick per episode, pushed in over " +
+                     std::to_string(seam::sim::kKickSteps) +
+                     " moves at a random move and not recorded in the actions; 0 for none")
+      ->capture_default_str()->check(CLI::NonNegativeNumber);
+  app.add_flag("--kick-after-decision", planner.kick_after_decision,
+               "planner: kick only at or after the first decision point (the waypoint from which "
+               "the first obstacle is passed)");
   CLI11_PARSE(app, argc, argv);
 
   if (out_path.empty() == svg_path.empty()) {
