@@ -10,7 +10,8 @@ Contract
      "episodes": [{"task", "seed", "routes", "outcome", "states", "actions"}, ...]}
   ``tasks[i].index`` must be i. ``states[t]`` is observed before ``actions[t]``; an episode
   has T ≥ 1 actions and T or T + 1 states (a trailing final state is accepted and unused).
-  Every number must be finite.
+  Every number must be finite. An episode may carry ``perturbations`` (T rows: the pushes
+  added to its executed moves, DEMO_FORMAT.md); they are kept on ``DemoEpisode``.
 - ``DemoSet.training_episodes()`` are the episodes whose outcome is "success" (a scripted
   demo that failed its own replay teaches nothing the policy should copy).
 - ``norm_stats(demos)`` gives the quantile statistics of the training episodes: q01 / q99
@@ -19,7 +20,10 @@ Contract
   gripper delta that is nonzero only at grasp and release) would normalize its rare values
   to about ±1e6, so it falls back to the dim's min / max, and a dim that is constant in the
   data to value ∓ 1 (``fallbacks`` records which dims did).
-- Training chunks (``ChunkSampler``): one sample per (episode, t), t < T. Its chunk is
+- Training chunks (``ChunkSampler``): one sample per (episode, t), t < T, except in a disturbed
+  episode the starts whose chunk holds a pushed step (``DemoEpisode.clean_starts``): so a
+  kicked demo teaches the planner's recovery from the state the kick left, never the kick.
+  A task left without samples is dropped; none at all raises ``ValueError``. Its chunk is
   ``actions[t : t + H]``; rows past the episode's end are zero deltas, i.e. the robot
   stands still with its gripper as it is, which is what a finished episode looks like to the
   robot. The chunk is normalized with the action stats (so a zero delta is generally not a
@@ -57,6 +61,23 @@ class DemoEpisode:
     outcome: str
     states: np.ndarray  # [T, state_dim] float32, states[t] observed before actions[t]
     actions: np.ndarray  # [T, action_dim] float32
+    # [T, action_dim] float32 pushes added to the executed moves (a disturbed demo), or None
+    perturbations: Optional[np.ndarray] = None
+
+    def clean_starts(self, horizon: int) -> np.ndarray:
+        """The steps t whose chunk actions[t : t + horizon] contains no pushed step. A chunk's
+        labels after a push answer a disturbance its first state cannot foresee, so they would
+        teach a spread of corrections rather than the planner's plan (README, runs r12–r13)."""
+        t_all = np.arange(self.length)
+        if self.perturbations is None:
+            return t_all
+        pushed = np.flatnonzero(np.any(self.perturbations != 0.0, axis=1))
+        if pushed.size == 0:
+            return t_all
+        # The first pushed step at or after t; the chunk is clean if it lies beyond the horizon.
+        nxt = np.searchsorted(pushed, t_all)
+        first_push = np.where(nxt < pushed.size, pushed[np.minimum(nxt, pushed.size - 1)], np.iinfo(np.int64).max)
+        return t_all[first_push >= t_all + horizon]
 
     @property
     def length(self) -> int:
@@ -206,7 +227,12 @@ def parse_demos(doc: Any) -> DemoSet:
             _fail(f"{where}.actions", "must hold at least one action")
         if states.shape[0] not in (n, n + 1):
             _fail(f"{where}.states", f"must hold {n} or {n + 1} rows for {n} actions, got {states.shape[0]}")
-        episodes.append(DemoEpisode(task, seed, list(routes), outcome, states[:n].copy(), actions))
+        perturbations = None
+        if "perturbations" in e:
+            perturbations = _matrix(e["perturbations"], len(action_names), f"{where}.perturbations")
+            if perturbations.shape[0] != n:
+                _fail(f"{where}.perturbations", f"must hold {n} rows, one per action, got {perturbations.shape[0]}")
+        episodes.append(DemoEpisode(task, seed, list(routes), outcome, states[:n].copy(), actions, perturbations))
     if not episodes:
         _fail("episodes", "must not be empty")
     return DemoSet(generator, state_names, action_names, dim_groups, tasks, episodes)
@@ -298,7 +324,8 @@ class ChunkSampler:
             self.normalized_actions.append(action_norm.normalize(padded))
         by_task: Dict[int, List[Tuple[int, int]]] = {}
         for i, e in enumerate(self.episodes):
-            by_task.setdefault(e.task, []).extend((i, t) for t in range(e.length))
+            by_task.setdefault(e.task, []).extend((i, int(t)) for t in e.clean_starts(horizon))
+        by_task = {task: pairs for task, pairs in by_task.items() if pairs}
         self.task_ids = sorted(by_task)
         self.index = {task: np.asarray(pairs, dtype=np.int64) for task, pairs in by_task.items()}
         if not self.task_ids:

@@ -127,3 +127,57 @@ def test_sampler_rejects_too_narrow_action_dim(doc):
     demos = parse_demos(doc)
     with pytest.raises(ValueError, match="action_dim"):
         ChunkSampler(demos, norm_stats(demos), horizon=50, action_dim=2)
+
+
+def _kicked(doc, episode: int, pushed_steps):
+    """A copy of ``doc`` whose episode ``episode`` records pushes at ``pushed_steps``."""
+    d = copy.deepcopy(doc)
+    e = d["episodes"][episode]
+    rows = [[0.0, 0.0, 0.0] for _ in e["actions"]]
+    for t in pushed_steps:
+        rows[t] = [0.01, -0.005, 0.0]
+    e["perturbations"] = rows
+    return d
+
+
+def test_chunks_holding_a_push_are_not_training_starts(doc):
+    d = _kicked(doc, 0, [60, 61, 62, 63])
+    demos = parse_demos(d)
+    e = demos.episodes[0]
+    assert e.perturbations is not None and e.perturbations.shape == e.actions.shape
+    starts = e.clean_starts(50)
+    # Every chunk that reaches step 60 starts at 11..63; those before and after are kept.
+    assert set(starts.tolist()) == set(range(11)) | set(range(64, e.length))
+    sampler = ChunkSampler(demos, norm_stats(demos), horizon=50, action_dim=8)
+    assert sampler.num_samples == sum(ep.length for ep in demos.episodes) - 53
+    kept = sampler.index[e.task]
+    assert {int(t) for ep, t in kept if ep == 0} == set(starts.tolist())
+    # An undisturbed episode, and a disturbed one whose pushes are all zero, keep every start.
+    assert demos.episodes[1].perturbations is None
+    np.testing.assert_array_equal(demos.episodes[1].clean_starts(50), np.arange(demos.episodes[1].length))
+    quiet = parse_demos(_kicked(doc, 0, [])).episodes[0]
+    np.testing.assert_array_equal(quiet.clean_starts(50), np.arange(quiet.length))
+
+
+def test_a_task_with_no_clean_start_is_dropped_and_none_at_all_is_refused(doc):
+    def pushed_throughout(d, tasks):
+        for i, e in enumerate(copy.deepcopy(d)["episodes"]):
+            if e["task"] in tasks:
+                # A push every 20 steps and at the last: every chunk holds one.
+                n = len(e["actions"])
+                d = _kicked(d, i, list(range(0, n, 20)) + [n - 1])
+        return parse_demos(d)
+
+    every = pushed_throughout(doc, {0, 1, 2})
+    with pytest.raises(ValueError, match="no training samples"):
+        ChunkSampler(every, norm_stats(every), horizon=50, action_dim=8)
+    some = pushed_throughout(doc, {1})
+    sampler = ChunkSampler(some, norm_stats(some), horizon=50, action_dim=8)
+    assert sampler.task_ids == [0, 2]
+
+
+def test_perturbations_must_match_the_actions(doc):
+    d = _kicked(doc, 2, [5])
+    d["episodes"][2]["perturbations"].pop()
+    with pytest.raises(ValueError, match=r"episodes\[2\]\.perturbations"):
+        parse_demos(d)
