@@ -135,11 +135,12 @@ struct PlannerOptions {
   // correction from each of them. 0 (the default) records exactly what was executed.
   double perturbation = 0.0;
   // A single kick per episode (0 = none): a displacement drawn with this std per axis is
-  // pushed in, spread evenly over kKickSteps consecutive moves of one phase (the first drawn
-  // uniformly from the plan's moves that allow it), and recorded like the disturbance above. Unlike the
-  // smoothed push, nothing else disturbs the episode, so every chunk that starts after the
-  // kick (or ends before it) is the planner's undisturbed answer to its first state: from
-  // just after the kick, the recovery back onto the path.
+  // pushed in, spread evenly over kKickSteps consecutive moves of one phase (the first
+  // drawn uniformly from the plan's moves that allow it), and recorded like the
+  // disturbance above. Unlike the smoothed push, nothing else disturbs the episode, so
+  // every chunk that starts after the kick (or ends before it) is the planner's
+  // undisturbed answer to its first state: from just after the kick, the recovery back
+  // onto the path.
   double kick = 0.0;
   // Kick only at or after the plan's first decision (the waypoint from which the first
   // obstacle is passed). Before it, a state's offset from the axis says nothing of the side
@@ -156,8 +157,9 @@ struct Demonstration {
   std::vector<int> routes;       // the side chosen at each decision, 0 or 1
   std::vector<State> states;     // states[t] is observed before actions[t]
   std::vector<Action> actions;   // the planner's commands (the labels a policy learns)
-  // Empty when options.perturbation and options.kick are 0; else one per action, and the executed move t was
-  // actions[t] + perturbations[t] (dg always 0), so the two replay to the states.
+  // Empty when options.perturbation and options.kick are 0; else one per action, and the
+  // executed move t was actions[t] + perturbations[t] (dg always 0), so the two replay to
+  // the states.
   std::vector<Action> perturbations;
   EpisodeStatus outcome = EpisodeStatus::kRunning;  // replayed through Episode
 };
