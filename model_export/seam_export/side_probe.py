@@ -3,7 +3,7 @@
 Usage (from model_export/):
     /usr/bin/python3 -m seam_export.side_probe --bundle bundles/bifurcation [--lib libseam_sim_c.so] \\
         [--task 0] [--ys -0.5,-0.25,-0.15,-0.1] [--xs 0,0.02,0.05,-0.02,-0.05] [--samples 64]
-        [--steps 30] [--json out.json]
+        [--steps 30] [--holding] [--json out.json]
 
 A diagnostic, not an evaluation: it asks how a policy decides, which closed-loop success alone
 cannot show. In the bifurcation suite the demonstrations share a straight approach to the
@@ -13,7 +13,9 @@ moved off the axis, the side it has moved to, nearly always. A policy that still
 there lets consecutive chunks disagree and drives into the obstacle.
 
 Contract
-- Each probe point is a state (x, y, gripper 0, holding 0) of task ``task`` (0-based). The
+- Each probe point is a state (x, y, gripper 0, holding 0) of task ``task`` (0-based), or with
+  ``holding`` (x, y, gripper 1, holding 1): the carry of a pick-place task, where the
+  gripper is closed on the object (T6, T8 and T9 carry around their only obstacle). The
   bundle samples ``samples`` chunks there with the baseline sampler (no guidance), chunk
   noise from seeds 1000 … 1000 + samples − 1, the same for every point, and its camera
   (closed_loop.BundlePolicy: the server's pre- and post-processing).
@@ -62,7 +64,7 @@ def lateral_summary(actions: np.ndarray, steps: int, execute_steps: int, lateral
 
 
 def probe(bundle: str, lib: str, task: int, ys: Sequence[float], xs: Sequence[float], samples: int = 64,
-          steps: int = 30, lateral_dim: int = 0) -> Dict[str, Any]:
+          steps: int = 30, lateral_dim: int = 0, holding: bool = False) -> Dict[str, Any]:
     policy = BundlePolicy(bundle)
     sim = SimLibrary(lib)
     if not 0 <= task < sim.num_tasks():
@@ -74,9 +76,10 @@ def probe(bundle: str, lib: str, task: int, ys: Sequence[float], xs: Sequence[fl
     seeds = list(range(FIRST_NOISE_SEED, FIRST_NOISE_SEED + samples))
     r = policy.real_action_dim
     points: List[Dict[str, Any]] = []
+    held = 1.0 if holding else 0.0
     for y in ys:
         for x in xs:
-            states = np.tile(np.array([x, y, 0.0, 0.0], dtype=np.float32), (samples, 1))
+            states = np.tile(np.array([x, y, held, held], dtype=np.float32), (samples, 1))
             # Every row is the same state, so one picture serves them all.
             images = np.repeat(camera.render([task], states[:1]), samples, axis=0) if camera is not None else None
             normalized = policy.chunks(prompt, states, seeds, None, 0.0, 0, images)
@@ -84,7 +87,7 @@ def probe(bundle: str, lib: str, task: int, ys: Sequence[float], xs: Sequence[fl
             points.append({"x": float(x), "y": float(y),
                            **lateral_summary(actions, steps, policy.execute_steps, lateral_dim)})
     return {"bundle": bundle, "task": task, "task_name": sim.task_name(task), "samples": samples, "steps": steps,
-            "lateral_dim": lateral_dim, "points": points}
+            "lateral_dim": lateral_dim, "holding": holding, "points": points}
 
 
 def _floats(text: str) -> List[float]:
@@ -101,6 +104,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--samples", type=int, default=64)
     parser.add_argument("--steps", type=int, default=30, help="actions summed for the side (default 30)")
     parser.add_argument("--lateral-dim", type=int, default=0)
+    parser.add_argument("--holding", action="store_true",
+                        help="probe with the gripper closed on the object (a pick-place task's carry)")
     parser.add_argument("--json", default=None)
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
@@ -109,7 +114,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print("side_probe: no simulator library (--lib or $SEAM_SIM_C_LIB)", file=sys.stderr)
         return 2
     report = probe(args.bundle, lib, args.task, _floats(args.ys), _floats(args.xs), args.samples, args.steps,
-                   args.lateral_dim)
+                   args.lateral_dim, args.holding)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(report, f, indent=1)

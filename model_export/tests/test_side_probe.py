@@ -42,6 +42,20 @@ def test_the_committed_policy_turns_the_way_it_has_moved_past_the_decision_point
 
 
 @pytest.mark.skipif(not HAVE_SIM, reason="libseam_sim_c.so not built (set SEAM_SIM_C_LIB)")
+def test_the_holding_probe_reaches_the_carry_policy():
+    # T8 (carry_around_box) just past its carry's decision point, object held: the chunks
+    # keep the side the effector is on (the committed r15: 100 % right at +0.06, 3 % at -0.06).
+    held = probe(BUNDLE, default_lib_path(), task=7, ys=[-0.18], xs=[0.06, -0.06], samples=16, holding=True)
+    assert held["holding"] is True
+    right_of = {p["x"]: p["right"] for p in held["points"]}
+    assert right_of[0.06] - right_of[-0.06] >= 0.5
+    empty = probe(BUNDLE, default_lib_path(), task=7, ys=[-0.18], xs=[0.06], samples=16)
+    assert empty["holding"] is False
+    # Different inputs reach the model: the chunks' lateral statistics differ.
+    assert empty["points"][0]["mean_lateral"] != held["points"][0]["mean_lateral"]
+
+
+@pytest.mark.skipif(not HAVE_SIM, reason="libseam_sim_c.so not built (set SEAM_SIM_C_LIB)")
 def test_probe_refuses_a_bad_task_or_step_count():
     with pytest.raises(ValueError, match="task"):
         probe(BUNDLE, default_lib_path(), task=99, ys=[0.0], xs=[0.0], samples=1)
