@@ -152,7 +152,13 @@ Result<PromptBuilder> PromptBuilder::Create(std::shared_ptr<const Tokenizer> tok
         "state_input \"state_tokens\" needs the byte tokenizer: its state ids follow the byte "
         "vocabulary");
   }
-  return PromptBuilder(std::move(tokenizer), state_input, max_tokens);
+  std::vector<int64_t> state_tail_tokens;
+  if (state_input == StateInput::kStateTokens) {
+    auto tail = tokenizer->Encode(kStatePromptTail, /*add_bos=*/false);
+    if (!tail.ok()) return tail.status().WithContext(kPromptField);
+    state_tail_tokens = std::move(*tail);
+  }
+  return PromptBuilder(std::move(tokenizer), state_input, max_tokens, std::move(state_tail_tokens));
 }
 
 Result<std::vector<int64_t>> PromptBuilder::Tokenize(std::string_view prompt,
@@ -171,9 +177,7 @@ Result<std::vector<int64_t>> PromptBuilder::Tokenize(std::string_view prompt,
     for (size_t i = 0; i < state_size; ++i) {
       tokens->push_back(kFirstStateTokenId + DiscretizeStateValue(normalized_state[i]));
     }
-    auto tail = tokenizer_->Encode(kStatePromptTail, /*add_bos=*/false);
-    if (!tail.ok()) return tail.status().WithContext(kPromptField);
-    tokens->insert(tokens->end(), tail->begin(), tail->end());
+    tokens->insert(tokens->end(), state_tail_tokens_.begin(), state_tail_tokens_.end());
     return tokens;
   }
   auto tokens = tokenizer_->Encode(cleaned, /*add_bos=*/true);

@@ -89,12 +89,19 @@ class PromptBuilder {
   int max_tokens() const { return max_tokens_; }
 
  private:
-  PromptBuilder(std::shared_ptr<const Tokenizer> tokenizer, StateInput state_input, int max_tokens)
-      : tokenizer_(std::move(tokenizer)), state_input_(state_input), max_tokens_(max_tokens) {}
+  PromptBuilder(std::shared_ptr<const Tokenizer> tokenizer, StateInput state_input, int max_tokens,
+                std::vector<int64_t> state_tail_tokens)
+      : tokenizer_(std::move(tokenizer)),
+        state_input_(state_input),
+        max_tokens_(max_tokens),
+        state_tail_tokens_(std::move(state_tail_tokens)) {}
 
   std::shared_ptr<const Tokenizer> tokenizer_;
   StateInput state_input_;
   int max_tokens_;
+  // kStateTokens: the tokens of the fixed text after the state, encoded once at Create
+  // rather than on every request.
+  std::vector<int64_t> state_tail_tokens_;
 };
 
 }  // namespace seam
