@@ -9,7 +9,9 @@
 # libseam_sim_c.so are built first), seed 1, 200 episodes per task, written to
 # $SEAM_DEMOS_DIR/demos.json (default $SEAM_BUILD_DIR/bifurcation). Training: the
 # `bifurcation` config, seed 0, the simulator's top-view camera, a fixed step count, on the
-# CPU with Debian's torch (about 27 minutes on the idle 2-core machine). With the same
+# CPU with Debian's torch (26.3 minutes for the committed bundle on the idle 2-core
+# machine, within the 30-minute budget; a step took 0.70-0.86 s on different days, which
+# put 2500 steps at 31-38 minutes: see README.md). With the same
 # demos, thread settings and torch build the weights are the same bit for bit;
 # train_config.json records all three (the demos by SHA-256). Then a short in-process
 # closed-loop check (seam_export.closed_loop, 10 episodes per task).
@@ -42,7 +44,7 @@ cd "$root/model_export"
 "$python" -m seam_export.train --demos "$demos" --out "$out" --config bifurcation --seed 0 \
   --camera top-view --sim-lib "$lib" \
   --prefix-steps 200 --prefix-batch 64 --prefix-lr 3e-3 --prefix-warmup 30 \
-  --steps 2500 --batch 32 --draws 2 --lr 2e-3 --warmup 100 --min-lr-ratio 0.05 \
+  --steps 2000 --batch 32 --draws 2 --lr 2e-3 --warmup 100 --min-lr-ratio 0.05 \
   --readout-weight 1.0 --ema-decay 0.995 --weight-decay 1e-4 --grad-clip 1.0 \
   --threads 1 --log-every 25 --eval-every 100 --holdout 0.05
 

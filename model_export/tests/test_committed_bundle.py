@@ -3,6 +3,7 @@
 import json
 import os
 
+import pytest
 import torch
 
 from seam_export.config import CONFIGS, count_params
@@ -51,6 +52,17 @@ def test_training_record_matches_the_bundle():
         records = [json.loads(line) for line in f]
     assert records[-1]["step"] == config["args"]["steps"]
     assert records[-1]["loss"] < records[0]["loss"]
+
+
+def test_the_committed_training_fit_the_30_minute_cpu_budget():
+    # The benchmark's rule: training runs on the 2-core CPU in at most 30 minutes. The record
+    # is the trainer's own wall clock over both stages and the export.
+    config = _train_config()
+    assert set(config["stage_seconds"]) == {"prefix", "flow"}
+    assert config["train_seconds"] == pytest.approx(sum(config["stage_seconds"].values()))
+    assert config["train_seconds"] <= config["total_seconds"]
+    assert config["total_seconds"] <= 30 * 60
+    assert config["threads"]["torch_num_threads"] == config["args"]["threads"]
 
 
 def test_committed_modules_load_and_agree_with_the_manifest():

@@ -44,7 +44,8 @@ def test_the_committed_policy_turns_the_way_it_has_moved_past_the_decision_point
 @pytest.mark.skipif(not HAVE_SIM, reason="libseam_sim_c.so not built (set SEAM_SIM_C_LIB)")
 def test_the_holding_probe_reaches_the_carry_policy():
     # T8 (carry_around_box) just past its carry's decision point, object held: the chunks
-    # keep the side the effector is on (the committed r15: 100 % right at +0.06, 3 % at -0.06).
+    # mostly keep the side the effector is on (the committed r18, 64 chunks: 100 % right at
+    # +0.06, 36 % at -0.06; r15 had 100 and 3 %).
     held = probe(BUNDLE, default_lib_path(), task=7, ys=[-0.18], xs=[0.06, -0.06], samples=16, holding=True)
     assert held["holding"] is True
     right_of = {p["x"]: p["right"] for p in held["points"]}
