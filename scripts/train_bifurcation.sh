@@ -3,12 +3,16 @@
 # (manifest.json, prefix.pt, expert.pt, train_log.jsonl, train_config.json,
 # training_curve.json), then the reference ceiling if asked.
 #
-#   scripts/train_bifurcation.sh [--config bifurcation-mlp|bifurcation] [--ceiling] [OUT_DIR]
+#   scripts/train_bifurcation.sh [--config bifurcation-label-mlp|bifurcation-mlp|bifurcation]
+#                                [--ceiling] [OUT_DIR]
 #
 # OUT_DIR defaults to model_export/bundles/bifurcation (the committed bundle). The configs
 # (docs/benchmark.md):
-#   bifurcation-mlp (default, committed): π0.5's bundle contract around a 4 x 512 flow MLP;
-#     56 000 steps of 256 samples, about 30 minutes on one core;
+#   bifurcation-label-mlp (default, committed): π0.5's bundle contract around a 4 x 512 flow
+#     MLP, the task keyed on the whole label; 80 000 steps of 256 samples, about 40 minutes
+#     on one core;
+#   bifurcation-mlp: the same MLP with the task as a mean of token embeddings; 56 000 steps
+#     of 256 samples, about 30 minutes;
 #   bifurcation: π0.5's layer structure at toy size (2-layer prefix LM, 2-layer adaRMS expert
 #     reading the chunk as one token, the 16-px top view); 28 000 steps of 128 x 8 samples,
 #     about 85 minutes on one core.
@@ -28,7 +32,7 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 root="$here/.."
 build="${SEAM_BUILD_DIR:-$root/build}"
 python="${SEAM_PYTHON:-/usr/bin/python3}"
-config="bifurcation-mlp"
+config="bifurcation-label-mlp"
 ceiling=0
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -43,13 +47,17 @@ demos_dir="${SEAM_DEMOS_DIR:-$build/bifurcation}"
 demos="$demos_dir/demos.json"
 train_dir="${SEAM_TRAIN_DIR:-$demos_dir/train-$config}"
 case "$config" in
+  bifurcation-label-mlp)
+    recipe=(--camera none --steps 80000 --batch 256 --draws 1 --log-every 500 --eval-every 2000
+            --checkpoint-every 4000 --snapshot-every 8000) ;;
   bifurcation-mlp)
     recipe=(--camera none --steps 56000 --batch 256 --draws 1 --log-every 500 --eval-every 2000
             --checkpoint-every 4000 --snapshot-every 4000) ;;
   bifurcation)
     recipe=(--camera top-view --sim-lib "$build/client/sim/libseam_sim_c.so" --steps 28000 --batch 128
             --draws 8 --log-every 100 --eval-every 500 --checkpoint-every 1000 --snapshot-every 2000) ;;
-  *) echo "train_bifurcation.sh: --config must be bifurcation-mlp or bifurcation, got '$config'" >&2; exit 2 ;;
+  *) echo "train_bifurcation.sh: --config must be bifurcation-label-mlp, bifurcation-mlp or bifurcation, got '$config'" >&2
+     exit 2 ;;
 esac
 
 seam_demos="$build/client/sim/seam-demos"

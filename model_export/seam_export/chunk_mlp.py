@@ -9,8 +9,13 @@ Contract (config ``architecture == "chunk_mlp"``; BUNDLE_FORMAT.md's programs un
 - ``ConditionPrefix`` is prefix.pt: ``forward(images [B, C, 3, S, S], image_mask [B, C], tokens
   [B, T] i64, token_mask [B, T]) -> (K, V [1, B, P, head_dim] f32, prefix_mask [B, P])`` with
   P = C·tokens_per_image + T. It reads the prompt only (the camera slots are kept for the
-  contract and never read): the task as the mean of learned embeddings of the prompt's text
-  tokens (valid ids below the state tokens'), the state as the bin centres
+  contract and never read): the task from the prompt's text tokens (valid ids below the state
+  tokens'), by ``cfg.chunk_mlp_task_encoding``: "mean_tokens", the mean of learned per-token
+  embeddings; "label_hash", the learned row h mod LABEL_HASH_ROWS of a table, where
+  h = Σ (id + 1)·w[j] over the text tokens, j the token's index among the text tokens and w a
+  fixed table of odd int64 weights below 2^20 (seeded, saved in the program), so that every
+  distinct text, the task label in it, gets a row of its own as a one-hot would. The state as
+  the bin centres
   −1 + (b + ½)/128 of the first ``state_dim`` state tokens (ids 259 + b) in prompt order.
   The condition c = [state (S), task (task_dim)] is written to K[0, :, 0, :S + task_dim]; every
   other entry of K and V is 0, and V = K. prefix_mask is the image mask expanded per image
@@ -27,7 +32,8 @@ Contract (config ``architecture == "chunk_mlp"``; BUNDLE_FORMAT.md's programs un
 - ``ChunkMLPPolicy(cfg)`` holds both (``prefix_module``, ``expert_module``) and is what the
   trainer optimises; ``init_chunk_mlp(policy, seed)`` initialises it deterministically
   (torch.manual_seed(seed), PyTorch's default Linear init, the task embedding N(0, 1): its
-  mean over the prompt is then of the state's scale, not 50 times smaller).
+  mean over the prompt is then of the state's scale, not 50 times smaller; the label rows are
+  drawn N(0, 1/task_dim), one unit long, as the state's scale).
 """
 
 from typing import List, Tuple
@@ -36,18 +42,28 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from .config import ModelConfig
+from .config import LABEL_HASH_ROWS, ModelConfig
 from .contract import check_expert_inputs, check_prefix_inputs, prefix_mask
 from .pi05 import SinusoidalTimeEmbedding
 from .prompt import FIRST_STATE_TOKEN_ID, NUM_STATE_BINS
 
 TIME_DIM = 64
+LABEL_HASH_SEED = 20261222  # the hash weights' generator seed: part of the program, never retrained
 
 
 class ConditionPrefix(nn.Module):
     def __init__(self, cfg: ModelConfig):
         super().__init__()
-        self.task_embedding = nn.Embedding(FIRST_STATE_TOKEN_ID, cfg.chunk_mlp_task_dim)
+        self.label_hash = cfg.chunk_mlp_task_encoding == "label_hash"
+        rows = LABEL_HASH_ROWS if self.label_hash else FIRST_STATE_TOKEN_ID
+        self.task_embedding = nn.Embedding(rows, cfg.chunk_mlp_task_dim)
+        self.hash_rows = rows
+        g = torch.Generator().manual_seed(LABEL_HASH_SEED)
+        # A buffer, not a parameter: the optimiser never moves it; non-persistent, so the
+        # state dicts of "mean_tokens" checkpoints keep their keys (the scripted program
+        # still carries it).
+        self.register_buffer("hash_weights", torch.randint(0, 1 << 19, (cfg.max_tokens,), generator=g) * 2 + 1,
+                             persistent=False)
         self.state_dim = cfg.state_dim
         self.cond_dim = cfg.state_dim + cfg.chunk_mlp_task_dim
         # Attributes, because TorchScript cannot read module-level ints.
@@ -67,9 +83,15 @@ class ConditionPrefix(nn.Module):
         is_text = valid & (tokens < self.first_state_token)
         is_state = valid & (tokens >= self.first_state_token)
         text_ids = torch.where(is_text, tokens, torch.zeros_like(tokens))
-        weights = is_text.to(torch.float32)
-        task = (self.task_embedding(text_ids) * weights[:, :, None]).sum(dim=1)
-        task = task / weights.sum(dim=1, keepdim=True).clamp(min=1.0)
+        if self.label_hash:
+            j = (torch.cumsum(is_text.to(torch.int64), dim=1) - 1).clamp(min=0)
+            terms = (text_ids.to(torch.int64) + 1) * self.hash_weights[j]
+            h = torch.where(is_text, terms, torch.zeros_like(terms)).sum(dim=1) % self.hash_rows
+            task = self.task_embedding(h)
+        else:
+            weights = is_text.to(torch.float32)
+            task = (self.task_embedding(text_ids) * weights[:, :, None]).sum(dim=1)
+            task = task / weights.sum(dim=1, keepdim=True).clamp(min=1.0)
         bins = (tokens - self.first_state_token).clamp(0, self.num_state_bins - 1).to(torch.float32)
         centres = -1.0 + (bins + 0.5) / 128.0
         order = torch.cumsum(is_state.to(torch.int64), dim=1) - 1  # k-th state token: order k
@@ -139,5 +161,6 @@ def init_chunk_mlp(policy: ChunkMLPPolicy, seed: int) -> ChunkMLPPolicy:
     for m in policy.expert_module.net:
         if isinstance(m, nn.Linear):
             m.reset_parameters()
-    policy.prefix_module.task_embedding.weight.normal_(0.0, 1.0)
+    prefix = policy.prefix_module
+    prefix.task_embedding.weight.normal_(0.0, 1.0 if not prefix.label_hash else prefix.task_embedding.weight.shape[1] ** -0.5)
     return policy

@@ -1,9 +1,10 @@
 """Model configurations, the registry, and analytic parameter / FLOP counts.
 
 Contract
-- ``CONFIGS`` maps exactly ``tiny``, ``pi05-small``, ``pi05``, ``bifurcation`` and
+- ``CONFIGS`` maps exactly ``tiny``, ``pi05-small``, ``pi05``, ``bifurcation``,
   ``bifurcation-mlp`` (the bifurcation policy as π0.5's contract around an MLP, chunk_mlp.py)
-  to a frozen ``ModelConfig``. ``tiny`` (< 1M params) is for tests, ``pi05-small`` (about 1/20 of the real
+  and ``bifurcation-label-mlp`` (the same with the task keyed on the whole label) to a frozen
+  ``ModelConfig``. ``tiny`` (< 1M params) is for tests, ``pi05-small`` (about 1/20 of the real
   compute) for CPU benchmarking, ``pi05`` has the real pi0.5 sizes (about 3.3B parameters),
   ``bifurcation`` is the policy trained on the bifurcation suite (train.py; client/sim):
   3 real action dims (dx, dy, dgrip), a 4-dim state in the prompt, one camera (the
@@ -33,6 +34,9 @@ ACTION_TOKENS: Tuple[str, ...] = ("per_step", "chunk")
 # prefix turns the prompt into a condition vector carried in K, the expert is an MLP; the
 # ``expert`` GemmaConfig's width and depth are the MLP's, ``lm.head_dim`` the K width.
 ARCHITECTURES: Tuple[str, ...] = ("pi05", "chunk_mlp")
+TASK_ENCODINGS: Tuple[str, ...] = ("mean_tokens", "label_hash")
+# Rows of the "label_hash" table: a prime, so the hash's residues spread evenly.
+LABEL_HASH_ROWS = 4093
 
 @dataclass(frozen=True)
 class VisionConfig:
@@ -102,6 +106,11 @@ class ModelConfig:
     action_tokens: str = "per_step"
     architecture: str = "pi05"
     chunk_mlp_task_dim: int = 32  # "chunk_mlp": width of the task embedding in the condition
+    # "chunk_mlp": how the prompt's text becomes the task embedding. "mean_tokens": the mean
+    # of per-token embeddings (order-blind: labels that share most bytes land close together);
+    # "label_hash": one learned row per distinct text, keyed by a fixed position-weighted hash
+    # of the text tokens (as a task one-hot; an unseen prompt reads an untrained row).
+    chunk_mlp_task_encoding: str = "mean_tokens"
 
     @property
     def action_token_count(self) -> int:
@@ -142,6 +151,8 @@ class ModelConfig:
             self._validate_common()
             if self.state_input != "state_tokens":
                 raise ValueError(f"{self.name}: chunk_mlp reads the state from state_tokens")
+            if self.chunk_mlp_task_encoding not in TASK_ENCODINGS:
+                raise ValueError(f"{self.name}: chunk_mlp_task_encoding must be one of {TASK_ENCODINGS}")
             if lm.depth != 1 or lm.head_dim < self.state_dim + self.chunk_mlp_task_dim:
                 raise ValueError(f"{self.name}: chunk_mlp needs lm.depth 1 and lm.head_dim >= state_dim + task_dim")
             return
@@ -271,8 +282,16 @@ def _bifurcation_mlp() -> ModelConfig:
     )
 
 
+def _bifurcation_label_mlp() -> ModelConfig:
+    # bifurcation-mlp with the task keyed on the whole label (a learned row per distinct
+    # prompt text) instead of a mean of token embeddings: what the reference ceiling's task
+    # one-hot gives, read through the prompt.
+    return replace(_bifurcation_mlp(), name="bifurcation-label-mlp", display_name="pi05-contract-bifurcation-label-mlp",
+                   chunk_mlp_task_encoding="label_hash")
+
+
 CONFIGS: Dict[str, ModelConfig] = {c.name: c for c in (_tiny(), _pi05_small(), _pi05(), _bifurcation(),
-                                                       _bifurcation_mlp())}
+                                                       _bifurcation_mlp(), _bifurcation_label_mlp())}
 for _cfg in CONFIGS.values():
     _cfg.validate()
 
@@ -334,7 +353,8 @@ def _expert_params(cfg: ModelConfig) -> int:
 
 
 def _chunk_mlp_params(cfg: ModelConfig) -> Dict[str, int]:
-    prefix = 259 * cfg.chunk_mlp_task_dim  # the text tokens' embedding (chunk_mlp.ConditionPrefix)
+    rows = 259 if cfg.chunk_mlp_task_encoding == "mean_tokens" else LABEL_HASH_ROWS
+    prefix = rows * cfg.chunk_mlp_task_dim  # the task embedding table (chunk_mlp.ConditionPrefix)
     n_in = cfg.horizon * cfg.real_action_dim + cfg.state_dim + cfg.chunk_mlp_task_dim + 64
     expert = 0
     for _ in range(cfg.expert.depth):

@@ -47,6 +47,27 @@ def test_the_prefix_reads_the_state_bins_and_the_task_from_the_prompt(policy):
     assert mask.shape == (3, CFG.prefix_len) and not mask[:, 0].any()  # the masked camera slot
 
 
+def test_the_label_hash_gives_each_task_label_its_own_row_whatever_the_state():
+    cfg = CONFIGS["bifurcation-label-mlp"]
+    label_policy = init_chunk_mlp(ChunkMLPPolicy(cfg), seed=0).eval()
+    # Labels that share most bytes, which the mean of token embeddings nearly merges.
+    prompts = ["reach past pillar", "reach past two pillars", "carry past pillar", "reach past pillar"]
+    states = np.array([[0.5, -0.25, 0.0, 1.0], [0.5, -0.25, 0.0, 1.0], [0.5, -0.25, 0.0, 1.0],
+                       [-0.9, 0.9, 1.0, 0.0]], np.float32)
+    with torch.no_grad():
+        K, _, _ = label_policy.prefix_module(*_inputs(prompts, states))
+    task = K[0, :, 0, 4:4 + cfg.chunk_mlp_task_dim]
+    assert torch.equal(task[0], task[3])  # the same label: the same row, the state aside
+    assert not torch.equal(task[0], task[1]) and not torch.equal(task[0], task[2])
+    rows = label_policy.prefix_module.task_embedding.weight
+    assert any(torch.equal(task[1], r) for r in rows)  # a row of the table, not a mix
+    norms = task.norm(dim=1)
+    assert torch.all((norms > 0.5) & (norms < 2.0))  # of the state's scale
+    scripted = torch.jit.script(label_policy.prefix_module)
+    with torch.no_grad():
+        assert torch.equal(scripted(*_inputs(prompts, states))[0], K)
+
+
 def test_the_expert_keeps_rows_apart_and_pads_the_unused_dims(policy):
     g = torch.Generator().manual_seed(1)
     with torch.no_grad():

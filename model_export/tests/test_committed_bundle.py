@@ -13,7 +13,7 @@ from seam_export.prompt import longest_prompt_tokens
 BUNDLE = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "bundles", "bifurcation")
 # The committed policy is one of the two bifurcation configs (docs/benchmark.md): π0.5's layer
 # structure at toy size, or π0.5's contract around an MLP. Both share the task contract.
-BIFURCATION_CONFIGS = ("bifurcation", "bifurcation-mlp")
+BIFURCATION_CONFIGS = ("bifurcation", "bifurcation-mlp", "bifurcation-label-mlp")
 CFG = CONFIGS[load_manifest(BUNDLE)["config"]]
 
 

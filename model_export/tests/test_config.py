@@ -8,8 +8,8 @@ from seam_export.config import CONFIGS, count_params, estimate_flops, get_config
 from seam_export.pi05 import split_counts
 
 
-def test_registry_has_exactly_the_five_configs():
-    assert set(CONFIGS) == {"tiny", "pi05-small", "pi05", "bifurcation", "bifurcation-mlp"}
+def test_registry_has_exactly_the_six_configs():
+    assert set(CONFIGS) == {"tiny", "pi05-small", "pi05", "bifurcation", "bifurcation-mlp", "bifurcation-label-mlp"}
 
 
 def test_the_chunk_mlp_config_shares_the_bifurcation_contract():
@@ -26,6 +26,12 @@ def test_the_chunk_mlp_config_shares_the_bifurcation_contract():
         dataclasses.replace(c, state_input="discrete_in_prompt").validate()
     with pytest.raises(ValueError, match="architecture"):
         dataclasses.replace(c, architecture="rnn").validate()
+    with pytest.raises(ValueError, match="chunk_mlp_task_encoding"):
+        dataclasses.replace(c, chunk_mlp_task_encoding="bag").validate()
+    label = CONFIGS["bifurcation-label-mlp"]
+    assert dataclasses.replace(label, name=c.name, display_name=c.display_name,
+                               chunk_mlp_task_encoding=c.chunk_mlp_task_encoding) == c  # only the task encoding differs
+    assert count_params(label)["expert"] == count_params(c)["expert"]
 
 
 def test_bifurcation_sizes():
