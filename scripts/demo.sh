@@ -42,4 +42,4 @@ for _ in $(seq 1 600); do
   kill -0 $server 2>/dev/null || { echo "seam-server failed to start"; exit 1; }
   sleep 0.1
 done
-/usr/bin/python3 "$root/client/python/seam_client.py" --target "127.0.0.1:$(cat "$port_file")" --requests 3
+PYTHONPATH="$root/client/python" /usr/bin/python3 -m seam_client --target "127.0.0.1:$(cat "$port_file")" --requests 3

@@ -2,7 +2,13 @@
 building, tensors, and one round trip against an in-process fake servicer."""
 
 import json
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
 from concurrent import futures
+from pathlib import Path
 
 import grpc
 import numpy as np
@@ -238,3 +244,39 @@ def test_only_seeded_infer_is_retried_on_unavailable(stubs):
             assert calls["n"] == 2
     finally:
         server.stop(None)
+
+
+def test_a_wheel_built_from_pyproject_carries_the_protos_and_works_without_the_checkout(tmp_path):
+    # PEP 517's build hook of setuptools, called directly: no pip and no network needed. It
+    # runs on a copy (links followed, as an sdist would), so the source tree stays clean.
+    here = Path(__file__).resolve().parent
+    src = tmp_path / "src"
+    src.mkdir()
+    shutil.copy(here / "pyproject.toml", src)
+    shutil.copy(here / "README.md", src)
+    shutil.copytree(here / "seam_client", src / "seam_client", ignore=shutil.ignore_patterns("__pycache__"))
+    dist = tmp_path / "dist"
+    env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1"}
+    build = subprocess.run([sys.executable, "-c", "import sys; from setuptools import build_meta as b; "
+                            "print(b.build_wheel(sys.argv[1]))", str(dist)],
+                           cwd=src, capture_output=True, text=True, timeout=240, env=env)
+    assert build.returncode == 0, build.stderr[-2000:]
+    wheel = dist / build.stdout.strip().splitlines()[-1]
+    with zipfile.ZipFile(wheel) as z:
+        names = set(z.namelist())
+        policy = z.read("seam_client/protos/seam/v1/policy.proto").decode()
+        z.extractall(tmp_path / "site")
+    assert "seam_client/protos/grpc/health/v1/health.proto" in names
+    assert "seam_client/__main__.py" in names
+    # The files themselves, not links: the wheel's proto is the contract's text.
+    assert policy == (here.parents[1] / "proto" / "seam" / "v1" / "policy.proto").read_text()
+    # From the unpacked wheel alone (no checkout on the path), stubs are generated and load.
+    probe = subprocess.run([sys.executable, "-c", "import sys, seam_client; "
+                            "print(seam_client.__file__); "
+                            "print(seam_client.load_stubs(sys.argv[1]).policy_pb2.InferRequest.DESCRIPTOR.full_name)",
+                            str(tmp_path / "stubs")],
+                           cwd=tmp_path, capture_output=True, text=True, timeout=120,
+                           env={**env, "PYTHONPATH": str(tmp_path / "site")})
+    assert probe.returncode == 0, probe.stderr[-2000:]
+    module_file, full_name = probe.stdout.strip().splitlines()[-2:]
+    assert module_file.startswith(str(tmp_path / "site")) and full_name == "seam.v1.InferRequest"

@@ -1,4 +1,4 @@
-"""The Python example client (client/python/seam_client.py) against the real C++ seam-server.
+"""The Python example client (client/python/seam_client) against the real C++ seam-server.
 
 Run by CTest (it sets SEAM_SERVER_BINARY and SEAM_TEST_DATA_DIR); starts the server on a free
 loopback port with the tiny bundle and stops it with SIGTERM, expecting a clean exit.

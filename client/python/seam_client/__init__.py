@@ -1,8 +1,9 @@
 """SEAM Server example client in Python.
 
-Generates the seam.v1 (and grpc.health.v1) Python stubs at run time from the repository's
-.proto files into a cache directory, so no generated code is committed, and offers a small
-PolicyClient:
+Generates the seam.v1 (and grpc.health.v1) Python stubs at run time from the .proto files in
+the package (seam_client/protos: links to the repository's proto/ in a checkout, copies in
+an installed wheel) into a cache directory, so no generated code is committed, and offers a
+small PolicyClient:
 
     client = PolicyClient("localhost:50051")
     meta = client.metadata()
@@ -20,7 +21,8 @@ GetMetadata, StartSession and EndSession by gRPC's retry policy, and Infer by Po
 itself when the request carries explicit noise (a seed or initial_noise). An unseeded Infer
 may have run before the error, and a repeat would be a new draw, so it is not sent again.
 
-Demo: /usr/bin/python3 client/python/seam_client.py --target HOST:PORT
+Demo: PYTHONPATH=client/python /usr/bin/python3 -m seam_client --target HOST:PORT
+Install: client/python/pyproject.toml (docs/serving.md#clients).
 
 Stub generation uses Debian's protoc + grpc_python_plugin (protobuf-compiler,
 protobuf-compiler-grpc). grpc_tools.protoc is tried as a fallback: Debian's python3-grpc-tools
@@ -48,9 +50,12 @@ from typing import Dict, Mapping, Optional, Sequence, Union
 
 import numpy as np
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
-POLICY_PROTO = REPO_ROOT / "proto" / "seam" / "v1" / "policy.proto"
-HEALTH_PROTO = REPO_ROOT / "client" / "client_lib" / "proto" / "grpc" / "health" / "v1" / "health.proto"
+# The package's own copies: in a checkout they are symbolic links to proto/seam/v1 (the
+# contract) and client/client_lib/proto, so there is one source of truth; a wheel holds
+# the files themselves.
+PROTO_DIR = Path(__file__).resolve().parent / "protos"
+POLICY_PROTO = PROTO_DIR / "seam" / "v1" / "policy.proto"
+HEALTH_PROTO = PROTO_DIR / "grpc" / "health" / "v1" / "health.proto"
 
 # Where each .proto goes in the staging tree, which fixes the Python module names. The health
 # proto keeps its package (grpc.health.v1, so the service path is the standard one) but not
@@ -478,6 +483,3 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 tail = result.actions[k:] if k < result.actions.shape[0] else None
     return 0
 
-
-if __name__ == "__main__":
-    sys.exit(main())
