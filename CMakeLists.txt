@@ -62,10 +62,19 @@ endif()
 include(GNUInstallDirs)
 function(seam_target_defaults target)
   target_compile_options(${target} PRIVATE ${SEAM_WARNING_FLAGS})
-  # Sources include by repository path ("server/common/status.h"); installed headers keep
-  # that layout under include/seam (see client/client_lib's package config).
-  target_include_directories(${target} PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>
-                             $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/seam>)
+  # Sources include by repository path ("common/status.h"); installed headers keep
+  # that layout under include/seam (see client/client_lib's package config). A library's
+  # headers include that way too, so its users need the root: PUBLIC. Executables, tests and
+  # plugins are linked by nothing, so theirs is PRIVATE. The root being visible everywhere
+  # means the compiler cannot enforce the layering; the layering_includes test
+  # (scripts/check_layering.py) does, by the #include lines.
+  get_target_property(_type ${target} TYPE)
+  if(_type STREQUAL "EXECUTABLE" OR _type STREQUAL "MODULE_LIBRARY")
+    target_include_directories(${target} PRIVATE ${PROJECT_SOURCE_DIR})
+  else()
+    target_include_directories(${target} PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>
+                               $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/seam>)
+  endif()
 endfunction()
 
 if(SEAM_BUILD_TESTS)
@@ -91,9 +100,32 @@ function(seam_add_gtest target)
   endif()
 endfunction()
 
+# seam_add_pytest(<name> FILES <test files> [WORKING_DIRECTORY <dir>] [ENVIRONMENT <VAR=value>...]
+#                 [PROPERTIES <ctest properties>])
+# One CTest entry running pytest (Debian's python3-pytest, under SEAM_PYTHON) on the files,
+# quiet and without a cache folder in the source tree; TIMEOUT defaults to 300 s. ENVIRONMENT
+# is its own keyword because its value is a list, which PROPERTIES would split.
+function(seam_add_pytest name)
+  if(NOT SEAM_BUILD_TESTS)
+    return()
+  endif()
+  cmake_parse_arguments(ARG "" "WORKING_DIRECTORY" "FILES;ENVIRONMENT;PROPERTIES" ${ARGN})
+  if(NOT ARG_WORKING_DIRECTORY)
+    set(ARG_WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
+  endif()
+  add_test(NAME ${name} COMMAND ${SEAM_PYTHON} -m pytest -q -p no:cacheprovider ${ARG_FILES}
+           WORKING_DIRECTORY ${ARG_WORKING_DIRECTORY})
+  set_tests_properties(${name} PROPERTIES TIMEOUT 300 ${ARG_PROPERTIES})
+  if(ARG_ENVIRONMENT)
+    set_tests_properties(${name} PROPERTIES ENVIRONMENT "${ARG_ENVIRONMENT}")
+  endif()
+endfunction()
+
+add_subdirectory(common)
 add_subdirectory(proto)
 add_subdirectory(server)
 add_subdirectory(client)
+add_subdirectory(tools)
 if(SEAM_BUILD_TESTS)
   add_subdirectory(tests)
 endif()

@@ -15,7 +15,7 @@ RUN apt-get update -qq && apt-get install -y -qq --no-install-recommends sudo ca
 FROM debian:bookworm-slim
 RUN apt-get update -qq && apt-get install -y -qq --no-install-recommends \
       libtorch1.13 libopenblas0-pthread libgrpc++1.51 libprotobuf32 libspdlog1.10 \
-      libturbojpeg0 libpng16-16 libssl3 libcpp-httplib0.11 libsentencepiece0 \
+      libturbojpeg0 libpng16-16 libssl3 libcpp-httplib0.11 libsentencepiece0 libprometheus-cpp-core1.0 \
     && rm -rf /var/lib/apt/lists/*
 COPY --from=build /src/build/server/service/seam-server /usr/local/bin/seam-server
 COPY --from=build /src/build/client/tools/seam-cli /usr/local/bin/seam-cli

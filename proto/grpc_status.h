@@ -10,7 +10,7 @@
 
 #include <grpcpp/support/status.h>
 
-#include "server/common/status.h"
+#include "common/status.h"
 
 namespace seam {
 

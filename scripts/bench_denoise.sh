@@ -2,11 +2,11 @@
 # Reproduces the denoise table of docs/performance.md: exports pi05-small and the full pi05 expert (if
 # not there yet), runs `seam-bench denoise` on each, then writes the Markdown table and the
 # plot. Takes ~10 minutes on 2 cores; needs ~4 GB of disk and ~3 GB of memory.
-#   scripts/bench_denoise.sh [OUT_DIR] (default client/tools/seam_bench/results)
+#   scripts/bench_denoise.sh [OUT_DIR] (default tools/seam_bench/results)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${SEAM_BUILD_DIR:-$root/build}"
-out="${1:-$root/client/tools/seam_bench/results}"
+out="${1:-$root/tools/seam_bench/results}"
 device="${SEAM_DEVICE:-cpu}"
 "$root/scripts/deps.sh"
 "$root/scripts/build.sh"
@@ -20,7 +20,7 @@ export_if_missing() {  # config dir [extra export flags]
 }
 export_if_missing pi05-small "$build/models/pi05-small"
 export_if_missing pi05 "$build/models/pi05-expert" --parts expert
-bench="$build/client/tools/seam-bench"
+bench="$build/tools/seam-bench"
 "$bench" denoise --model "$build/models/pi05-small" --methods baseline,seam --device "$device" \
   --warmup 3 --repeats 30 --json "$out/denoise_${device}_pi05-small.json"
 "$bench" denoise --model "$build/models/pi05-expert" --methods baseline,seam --device "$device" \

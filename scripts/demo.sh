@@ -29,7 +29,7 @@ if [ ! -f "$bundle/manifest.json" ]; then
 fi
 
 echo "== 1/2 in-process: seam-demo on $bundle"
-"$build/client/tools/seam-demo" --model "$bundle" "$@"
+"$build/tools/seam-demo" --model "$bundle" "$@"
 
 echo "== 2/2 over gRPC: seam-server + the Python example client"
 port_file="$(mktemp)"

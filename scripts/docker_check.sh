@@ -9,7 +9,8 @@
 # debootstrap --variant=minbase bookworm, imported as debian:bookworm-slim. dockerd runs
 # without a bridge network, so builds and containers use --network host (loopback only).
 # Environment: SEAM_DOCKER_TAG (default seam-server:cpu), SEAM_DOCKER_ROOTFS (default
-# /var/tmp/seam-bookworm-rootfs).
+# /var/tmp/seam-bookworm-rootfs), SEAM_DOCKER_BUILD_FLAGS (extra `docker build` flags, e.g.
+# --cpuset-cpus 1 to leave a core to other work).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 tag="${SEAM_DOCKER_TAG:-seam-server:cpu}"
@@ -39,7 +40,8 @@ if ! docker image inspect debian:bookworm-slim >/dev/null 2>&1; then
 fi
 stamp "base image debian:bookworm-slim ready"
 
-docker build --network host -f "$root/docker/Dockerfile" -t "$tag" "$root"
+# shellcheck disable=SC2086 # the flags are words on purpose
+docker build --network host ${SEAM_DOCKER_BUILD_FLAGS:-} -f "$root/docker/Dockerfile" -t "$tag" "$root"
 stamp "image $tag built ($(docker image inspect -f '{{.Size}}' "$tag" | awk '{printf "%.2f GB", $1 / 1e9}'))"
 
 port="$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')"

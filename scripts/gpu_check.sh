@@ -62,14 +62,14 @@ if pkg-config --exists grpc++ protobuf 2>/dev/null; then
   grep "SEAM:" "$out/cmake.log" | tee -a "$out/gpu_check.log" || true
   for model in pi05-small-bf16 pi05-bf16; do
     [ -f "$models/$model/manifest.json" ] || continue
-    timeout 180 "$build/client/tools/seam-bench" denoise --model "$models/$model" --methods baseline,seam \
+    timeout 180 "$build/tools/seam-bench" denoise --model "$models/$model" --methods baseline,seam \
       --device cuda --warmup 3 --repeats 20 --json "$out/denoise_cuda_$model.json" || log "denoise $model failed"
   done
   "$build/server/service/seam-server" --model "$models/pi05-bf16" --device cuda --listen 127.0.0.1:50051 \
     --metrics "" > "$out/server.log" 2>&1 &
   server=$!
   for _ in $(seq 1 120); do grep -q "SERVING" "$out/server.log" 2>/dev/null && break; sleep 1; done
-  timeout 150 "$build/client/tools/seam-bench" load --target 127.0.0.1:50051 --concurrency 1,8 --duration 20 \
+  timeout 150 "$build/tools/seam-bench" load --target 127.0.0.1:50051 --concurrency 1,8 --duration 20 \
     --json "$out/load_cuda_pi05.json" || log "load sweep failed"
   kill -TERM "$server" 2>/dev/null || true
   wait "$server" 2>/dev/null || true

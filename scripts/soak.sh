@@ -35,7 +35,7 @@ deadline_ms="${SEAM_SOAK_DEADLINE_MS:-60000}"
 sample_s="${SEAM_SOAK_SAMPLE_S:-5}"
 max_growth="${SEAM_SOAK_MAX_RSS_GROWTH_PCT:-5}"
 server_bin="$build/server/service/seam-server"
-bench_bin="$build/client/tools/seam-bench"
+bench_bin="$build/tools/seam-bench"
 source "$root/scripts/threads.sh"
 mkdir -p "$out"
 

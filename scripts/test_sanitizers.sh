@@ -2,7 +2,8 @@
 # The sanitizer stage of CI (docs/testing.md "Sanitizers", "Fuzzing"): three instrumented trees,
 # each built with only the targets its tests need, then run. Exits non-zero on any failure.
 #   asan  (build-asan, gcc, ASan + UBSan): the C++ unit and integration tests, seam-server
-#         included; the Python and package tests and the client tools' tests are left out.
+#         included; the Python and package tests and the tools' tests (tools/ and
+#         client/tools/) are left out.
 #   tsan  (build-tsan, gcc, TSan): the scheduler, session store and metrics tests, which run
 #         those classes from many threads at once.
 #   fuzz  (build-fuzz, clang-14, libFuzzer + ASan + UBSan): replays the seed corpora, then
@@ -25,8 +26,9 @@ source "$root/scripts/threads.sh"
 generator=()
 if command -v ninja >/dev/null 2>&1; then generator=(-G Ninja); fi
 
-# Every test binary under ASan except the client tools' (seam-bench, -cli, -eval, -demo:
-# the slowest to compile, and they drive the same server code the service tests do).
+# Every test binary under ASan except the tools' (seam-bench and -demo in tools/, -cli and
+# -eval in client/tools/: the slowest to compile, and they drive the same server code the
+# service tests do).
 asan_targets=(
   seam_common_test seam_guidance_test seam_runtime_test seam_scheduler_test seam_sessions_test
   seam_preprocess_test seam_sentencepiece_test seam_server_metrics_test seam_metrics_test
@@ -35,7 +37,7 @@ asan_targets=(
 )
 # Torch- and gRPC-free binaries, rerun with leak detection on (see the asan stage).
 asan_leak_checked=(
-  server/common/seam_common_test server/scheduler/seam_scheduler_test
+  common/seam_common_test server/scheduler/seam_scheduler_test
   server/sessions/seam_sessions_test server/preprocess/seam_preprocess_test
   server/metrics/seam_server_metrics_test client/metrics/seam_metrics_test
 )

@@ -1,3 +1,13 @@
+# The layering the folders promise, checked by their #include lines (docs/design.md,
+# Layering): every target sees the repository root, so the compiler alone would not refuse
+# a LibTorch header in the gRPC service or a server header in the client. The self-test
+# checks that the checker finds each kind of violation.
+add_test(NAME layering_includes COMMAND ${SEAM_PYTHON} ${PROJECT_SOURCE_DIR}/scripts/check_layering.py
+                                        ${PROJECT_SOURCE_DIR})
+add_test(NAME layering_includes_self_test
+         COMMAND ${SEAM_PYTHON} ${PROJECT_SOURCE_DIR}/scripts/check_layering.py --self-test)
+set_tests_properties(layering_includes layering_includes_self_test PROPERTIES TIMEOUT 60)
+
 # Test support shared by unit tests (beside their sources) and the integration tests here.
 add_library(seam_test_support INTERFACE)
 target_include_directories(seam_test_support INTERFACE ${PROJECT_SOURCE_DIR})
@@ -12,17 +22,11 @@ set_tests_properties(export_test_bundles PROPERTIES
                      FIXTURES_SETUP test_bundles TIMEOUT 600
                      ENVIRONMENT "SEAM_PYTHON=${SEAM_PYTHON}")
 
-add_executable(seam_integration_test
-  integration/bundle_loading_test.cc
-  integration/parity_test.cc
-  integration/rtc_sampler_test.cc)
-seam_target_defaults(seam_integration_test)
-target_link_libraries(seam_integration_test PRIVATE seam_runtime seam_test_support
-                      nlohmann_json::nlohmann_json GTest::gtest_main)
-target_compile_definitions(seam_integration_test PRIVATE
-                           SEAM_TEST_DATA_DIR="${SEAM_TEST_DATA_DIR}")
-gtest_discover_tests(seam_integration_test DISCOVERY_TIMEOUT 60
-                     PROPERTIES FIXTURES_REQUIRED test_bundles TIMEOUT 300)
+seam_add_gtest(seam_integration_test
+  SOURCES integration/bundle_loading_test.cc integration/parity_test.cc integration/rtc_sampler_test.cc
+  LIBS seam_runtime seam_test_support nlohmann_json::nlohmann_json
+  PROPERTIES FIXTURES_REQUIRED test_bundles TIMEOUT 300)
+target_compile_definitions(seam_integration_test PRIVATE SEAM_TEST_DATA_DIR="${SEAM_TEST_DATA_DIR}")
 
 # The trainer's prompt path (model_export/seam_export/prompt.py) against the server's
 # QuantileNormalizer + PromptBuilder, on the committed cases of prompt_parity.json.
@@ -31,57 +35,57 @@ seam_add_gtest(prompt_parity_test SOURCES integration/prompt_parity_test.cc
 target_compile_definitions(prompt_parity_test PRIVATE
   SEAM_PROMPT_PARITY_FILE="${PROJECT_SOURCE_DIR}/model_export/tests/data/prompt_parity.json")
 
-add_executable(seam_service_test integration/service_test.cc integration/batching_test.cc
-                                 integration/access_control_test.cc integration/bad_input_matrix_test.cc
-                                 integration/checkpoint_import_test.cc)
-seam_target_defaults(seam_service_test)
-target_link_libraries(seam_service_test PRIVATE seam_service seam_client seam_test_support
-                      seam_preprocess_test_images GTest::gtest_main)
+seam_add_gtest(seam_service_test
+  SOURCES integration/service_test.cc integration/batching_test.cc integration/access_control_test.cc
+          integration/bad_input_matrix_test.cc integration/checkpoint_import_test.cc
+          integration/unparsable_request_test.cc
+  LIBS seam_service seam_engine seam_client seam_test_support seam_preprocess_test_images
+  PROPERTIES FIXTURES_REQUIRED test_bundles TIMEOUT 300)
 target_compile_definitions(seam_service_test PRIVATE
                            SEAM_TEST_DATA_DIR="${SEAM_TEST_DATA_DIR}"
                            SEAM_SERVER_BINARY="$<TARGET_FILE:seam-server>")
 add_dependencies(seam_service_test seam-server)
-gtest_discover_tests(seam_service_test DISCOVERY_TIMEOUT 60
-                     PROPERTIES FIXTURES_REQUIRED test_bundles TIMEOUT 300)
 
 # The real seam-server binary under overload, expiring deadlines, faulty startups and a full
 # session table.
-add_executable(seam_robustness_test integration/robustness_test.cc)
-seam_target_defaults(seam_robustness_test)
-target_link_libraries(seam_robustness_test PRIVATE seam_service seam_test_support GTest::gtest_main)
+seam_add_gtest(seam_robustness_test SOURCES integration/robustness_test.cc LIBS seam_service seam_test_support
+               PROPERTIES FIXTURES_REQUIRED test_bundles TIMEOUT 300 RUN_SERIAL TRUE)
 target_compile_definitions(seam_robustness_test PRIVATE
                            SEAM_TEST_DATA_DIR="${SEAM_TEST_DATA_DIR}"
                            SEAM_SERVER_BINARY="$<TARGET_FILE:seam-server>")
 add_dependencies(seam_robustness_test seam-server)
-gtest_discover_tests(seam_robustness_test DISCOVERY_TIMEOUT 60
-                     PROPERTIES FIXTURES_REQUIRED test_bundles TIMEOUT 300 RUN_SERIAL TRUE)
 
 # Failover between two seam-server processes, one SIGKILLed mid-run, through PolicyClient.
-add_executable(seam_replica_failover_test integration/replica_failover_test.cc)
-seam_target_defaults(seam_replica_failover_test)
-target_link_libraries(seam_replica_failover_test PRIVATE seam_client GTest::gtest_main)
+seam_add_gtest(seam_replica_failover_test SOURCES integration/replica_failover_test.cc LIBS seam_client
+               PROPERTIES FIXTURES_REQUIRED test_bundles TIMEOUT 180)
 target_compile_definitions(seam_replica_failover_test PRIVATE
                            SEAM_TEST_DATA_DIR="${SEAM_TEST_DATA_DIR}"
                            SEAM_SERVER_BINARY="$<TARGET_FILE:seam-server>")
 add_dependencies(seam_replica_failover_test seam-server)
-gtest_discover_tests(seam_replica_failover_test DISCOVERY_TIMEOUT 60
-                     PROPERTIES FIXTURES_REQUIRED test_bundles TIMEOUT 180)
+
+# The real seam-eval binary (client/tools/seam_eval) against an in-process seam-server on the
+# committed bifurcation bundle, and against a fake server for the metadata checks.
+seam_add_gtest(seam_eval_end_to_end_test
+  SOURCES integration/seam_eval_end_to_end_test.cc
+  LIBS seam_eval_support seam_service seam_engine seam_client_testing
+  PROPERTIES TIMEOUT 600)
+if(TARGET seam_eval_end_to_end_test)
+  add_dependencies(seam_eval_end_to_end_test seam-eval)
+  target_compile_definitions(seam_eval_end_to_end_test PRIVATE
+    SEAM_EVAL_PATH="$<TARGET_FILE:seam-eval>"
+    SEAM_BIFURCATION_BUNDLE="${PROJECT_SOURCE_DIR}/model_export/bundles/bifurcation"
+    SEAM_EVAL_REPORT_SCRIPT="${PROJECT_SOURCE_DIR}/scripts/eval_report.py")
+endif()
 
 # The Python example client against the real server binary.
-add_test(NAME python_client_e2e
-         COMMAND ${SEAM_PYTHON} -m pytest -q -p no:cacheprovider
-                 ${CMAKE_CURRENT_SOURCE_DIR}/integration/test_python_client_e2e.py)
-set_tests_properties(python_client_e2e PROPERTIES
-                     FIXTURES_REQUIRED test_bundles TIMEOUT 300
-                     ENVIRONMENT "SEAM_SERVER_BINARY=$<TARGET_FILE:seam-server>;SEAM_TEST_DATA_DIR=${SEAM_TEST_DATA_DIR}")
+seam_add_pytest(python_client_e2e FILES ${CMAKE_CURRENT_SOURCE_DIR}/integration/test_python_client_e2e.py
+  ENVIRONMENT "SEAM_SERVER_BINARY=$<TARGET_FILE:seam-server>" "SEAM_TEST_DATA_DIR=${SEAM_TEST_DATA_DIR}"
+  PROPERTIES FIXTURES_REQUIRED test_bundles)
 
 # The bad-input matrix through the Python client's stubs, against the real server binary.
-add_test(NAME python_bad_input
-         COMMAND ${SEAM_PYTHON} -m pytest -q -p no:cacheprovider
-                 ${CMAKE_CURRENT_SOURCE_DIR}/integration/test_python_bad_input.py)
-set_tests_properties(python_bad_input PROPERTIES
-                     FIXTURES_REQUIRED test_bundles TIMEOUT 300
-                     ENVIRONMENT "SEAM_SERVER_BINARY=$<TARGET_FILE:seam-server>;SEAM_TEST_DATA_DIR=${SEAM_TEST_DATA_DIR}")
+seam_add_pytest(python_bad_input FILES ${CMAKE_CURRENT_SOURCE_DIR}/integration/test_python_bad_input.py
+  ENVIRONMENT "SEAM_SERVER_BINARY=$<TARGET_FILE:seam-server>" "SEAM_TEST_DATA_DIR=${SEAM_TEST_DATA_DIR}"
+  PROPERTIES FIXTURES_REQUIRED test_bundles)
 
 # The client library as an installed CMake package, used by a separate project.
 add_test(NAME client_package_config

@@ -41,16 +41,11 @@ if(SEAM_BUILD_TESTS)
   seam_target_defaults(seam_client_testing)
   target_link_libraries(seam_client_testing PUBLIC seam_client seam_proto gRPC::grpc++)
 
-  add_executable(seam_client_test
-    channel_config_test.cc
-    retry_policy_test.cc
-    tensor_codec_test.cc
-    policy_client_test.cc
-    chunk_executor_test.cc)
-  seam_target_defaults(seam_client_test)
-  target_link_libraries(seam_client_test PRIVATE seam_client seam_client_testing
-                        GTest::gtest_main)
-  gtest_discover_tests(seam_client_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+  seam_add_gtest(seam_client_test
+    SOURCES channel_config_test.cc retry_policy_test.cc tensor_codec_test.cc policy_client_test.cc
+            chunk_executor_test.cc
+    LIBS seam_client seam_client_testing
+    PROPERTIES TIMEOUT 120)
 endif()
 
 # Installed as a CMake package, so a robot stack links the client with
@@ -62,8 +57,8 @@ install(TARGETS seam_client seam_proto seam_grpc_status seam_common seam_health_
         ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(FILES channel_config.h chunk_executor.h policy_client.h retry_policy.h tensor_codec.h
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/seam/client/client_lib)
-install(FILES ${PROJECT_SOURCE_DIR}/server/common/status.h
-        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/seam/server/common)
+install(FILES ${PROJECT_SOURCE_DIR}/common/status.h
+        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/seam/common)
 install(FILES ${PROJECT_SOURCE_DIR}/proto/grpc_status.h
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/seam/proto)
 install(FILES ${PROJECT_BINARY_DIR}/proto/generated/seam/v1/policy.pb.h

@@ -4,61 +4,17 @@
 #include <netdb.h>
 #include <sys/socket.h>
 
-#include <cctype>
-#include <cstdio>
 #include <optional>
+#include <string>
+
+#include "common/host_port.h"
+#include "common/json_escape.h"
 
 namespace seam {
 namespace {
 
-struct HostPort {
-  std::string host;  // without brackets
-  std::string port;
-  bool bracketed = false;
-};
-
 std::string TargetName(size_t index, const std::string& target) {
   return "targets[" + std::to_string(index) + "] '" + target + "'";
-}
-
-Result<HostPort> SplitHostPort(const std::string& target, const std::string& name) {
-  HostPort hp;
-  std::string rest;
-  if (!target.empty() && target.front() == '[') {
-    const size_t close = target.find(']');
-    if (close == std::string::npos) {
-      return InvalidArgumentError(name + ": '[' without a closing ']'");
-    }
-    hp.host = target.substr(1, close - 1);
-    hp.bracketed = true;
-    rest = target.substr(close + 1);
-    if (rest.empty() || rest.front() != ':') {
-      return InvalidArgumentError(name + ": expected [address]:port");
-    }
-    hp.port = rest.substr(1);
-  } else {
-    const size_t colon = target.rfind(':');
-    if (colon == std::string::npos) {
-      return InvalidArgumentError(name + ": expected host:port");
-    }
-    hp.host = target.substr(0, colon);
-    hp.port = target.substr(colon + 1);
-    if (hp.host.find(':') != std::string::npos) {
-      return InvalidArgumentError(name +
-                                  ": with several targets each must be host:port or "
-                                  "[ipv6]:port (a URI scheme or a bare IPv6 address is not)");
-    }
-  }
-  if (hp.host.empty()) return InvalidArgumentError(name + ": empty host");
-  if (hp.host.find('/') != std::string::npos) {
-    return InvalidArgumentError(name + ": a host may not contain '/'");
-  }
-  bool digits = !hp.port.empty() && hp.port.size() <= 5;
-  for (char c : hp.port) digits = digits && std::isdigit(static_cast<unsigned char>(c));
-  if (!digits || std::stoi(hp.port) < 1 || std::stoi(hp.port) > 65535) {
-    return InvalidArgumentError(name + ": port '" + hp.port + "' is not in 1..65535");
-  }
-  return hp;
 }
 
 // A target's candidate addresses, one per family (as text, without brackets).
@@ -106,23 +62,6 @@ Result<Addresses> Resolve(const HostPort& hp, const std::string& name) {
   return out;
 }
 
-std::string JsonEscape(const std::string& text) {
-  std::string out;
-  for (char c : text) {
-    if (c == '"' || c == '\\') {
-      out += '\\';
-      out += c;
-    } else if (static_cast<unsigned char>(c) < 0x20) {
-      char hex[8];
-      std::snprintf(hex, sizeof(hex), "\\u%04x", static_cast<unsigned>(c));
-      out += hex;
-    } else {
-      out += c;
-    }
-  }
-  return out;
-}
-
 }  // namespace
 
 Result<ChannelPlan> PlanChannel(const std::vector<std::string>& targets) {
@@ -158,9 +97,9 @@ Result<ChannelPlan> PlanChannel(const std::vector<std::string>& targets) {
   for (size_t i = 0; i < parsed.size(); ++i) {
     if (i > 0) plan.target += ',';
     if (all_v4) {
-      plan.target += *resolved[i].v4 + ":" + parsed[i].port;
+      plan.target += *resolved[i].v4 + ":" + std::to_string(parsed[i].port);
     } else {
-      plan.target += "[" + *resolved[i].v6 + "]:" + parsed[i].port;
+      plan.target += "[" + *resolved[i].v6 + "]:" + std::to_string(parsed[i].port);
     }
   }
   return plan;
@@ -169,8 +108,7 @@ Result<ChannelPlan> PlanChannel(const std::vector<std::string>& targets) {
 std::string ServiceConfigJson(bool health_checking, const std::string& health_service_name) {
   std::string json = R"({"loadBalancingConfig":[{"round_robin":{}}])";
   if (health_checking) {
-    json += R"(,"healthCheckConfig":{"serviceName":")" + JsonEscape(health_service_name) +
-            R"("})";
+    json += R"(,"healthCheckConfig":{"serviceName":")" + JsonEscaped(health_service_name) + R"("})";
   }
   json += "}";
   return json;

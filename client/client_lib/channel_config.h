@@ -22,7 +22,7 @@
 #include <string>
 #include <vector>
 
-#include "server/common/status.h"
+#include "common/status.h"
 
 namespace seam {
 

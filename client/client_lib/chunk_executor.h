@@ -94,7 +94,7 @@
 
 #include "client/client_lib/policy_client.h"
 #include "seam/v1/policy.pb.h"
-#include "server/common/status.h"
+#include "common/status.h"
 
 namespace seam {
 

@@ -58,7 +58,7 @@
 #include "client/client_lib/retry_policy.h"
 #include "seam/v1/policy.grpc.pb.h"
 #include "seam/v1/policy.pb.h"
-#include "server/common/status.h"
+#include "common/status.h"
 
 namespace seam {
 

@@ -56,7 +56,7 @@
 #include <random>
 
 #include "seam/v1/policy.pb.h"
-#include "server/common/status.h"
+#include "common/status.h"
 
 namespace seam {
 

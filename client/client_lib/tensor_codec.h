@@ -19,7 +19,7 @@
 #include <vector>
 
 #include "seam/v1/policy.pb.h"
-#include "server/common/status.h"
+#include "common/status.h"
 
 namespace seam {
 

@@ -18,7 +18,7 @@ target_link_libraries(seam-demos PRIVATE seam_sim_demos CLI11::CLI11)
 # helpers it calls) itself, position-independent, rather than linking the static
 # libraries, which are built without -fPIC.
 add_library(seam_sim_c SHARED sim_c_api.cc bifurcation_sim.cc top_view.cc
-            ${PROJECT_SOURCE_DIR}/server/common/status.cc)
+            ${PROJECT_SOURCE_DIR}/common/status.cc)
 seam_target_defaults(seam_sim_c)
 set_target_properties(seam_sim_c PROPERTIES OUTPUT_NAME seam_sim_c CXX_VISIBILITY_PRESET hidden
                       VISIBILITY_INLINES_HIDDEN ON)
@@ -32,10 +32,8 @@ if(SEAM_BUILD_TESTS)
            COMMAND seam-demos --out ${CMAKE_CURRENT_BINARY_DIR}/c_api_test_demos.json
                    --episodes-per-task 4 --seed 11)
   set_tests_properties(seam_sim_c_api_demos PROPERTIES FIXTURES_SETUP seam_sim_c_api_demos)
-  add_test(NAME seam_sim_c_api_python_test
-           COMMAND ${SEAM_PYTHON} -m pytest -q -p no:cacheprovider
-                   ${CMAKE_CURRENT_SOURCE_DIR}/test_sim_c_api.py)
-  set_tests_properties(seam_sim_c_api_python_test PROPERTIES
-                       FIXTURES_REQUIRED seam_sim_c_api_demos TIMEOUT 120
-                       ENVIRONMENT "SEAM_SIM_C_LIB=$<TARGET_FILE:seam_sim_c>;SEAM_SIM_DEMOS=${CMAKE_CURRENT_BINARY_DIR}/c_api_test_demos.json")
+  seam_add_pytest(seam_sim_c_api_python_test FILES ${CMAKE_CURRENT_SOURCE_DIR}/test_sim_c_api.py
+    ENVIRONMENT "SEAM_SIM_C_LIB=$<TARGET_FILE:seam_sim_c>"
+                "SEAM_SIM_DEMOS=${CMAKE_CURRENT_BINARY_DIR}/c_api_test_demos.json"
+    PROPERTIES FIXTURES_REQUIRED seam_sim_c_api_demos TIMEOUT 120)
 endif()

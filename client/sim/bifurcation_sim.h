@@ -31,7 +31,7 @@
 #include <string_view>
 #include <vector>
 
-#include "server/common/status.h"
+#include "common/status.h"
 
 namespace seam::sim {
 

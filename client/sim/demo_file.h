@@ -22,7 +22,7 @@
 #include <vector>
 
 #include "client/sim/bifurcation_sim.h"
-#include "server/common/status.h"
+#include "common/status.h"
 
 namespace seam::sim {
 

@@ -6,7 +6,7 @@
 
 #include <vector>
 
-#include "server/common/status.h"
+#include "common/status.h"
 
 namespace seam {
 

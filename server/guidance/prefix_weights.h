@@ -27,7 +27,7 @@
 #include <string_view>
 #include <vector>
 
-#include "server/common/status.h"
+#include "common/status.h"
 #include "server/guidance/guidance_inputs.h"
 
 namespace seam {

@@ -26,7 +26,7 @@
 #include <string_view>
 #include <vector>
 
-#include "server/common/status.h"
+#include "common/status.h"
 #include "server/guidance/guidance.h"
 #include "server/guidance/guidance_inputs.h"
 #include "server/guidance/prefix_weights.h"

@@ -1,12 +1,13 @@
 // Test helper: a strict reader of the Prometheus text exposition format 0.0.4, so tests
-// can check that what a server serves parses line by line, independently of the code that
-// renders it, and look values up by name and labels.
+// can check that what the server serves (prometheus-cpp's TextSerializer output) parses
+// line by line, independently of the code that renders it, and look values up by name and
+// labels. prometheus-cpp has no parser of its own, so the tests keep this one.
 //
 // It accepts what the format allows for counters, gauges and histograms (HELP/TYPE and
-// other comments, labels with \\ \" \n escapes, Go float spellings, an optional
-// timestamp) and is stricter where our renderer promises more: no blank lines, every line
-// ends in '\n', a TYPE before its family's samples and at most once, histogram buckets
-// cumulative and ending in le="+Inf" equal to _count.
+// other comments, labels with \\ \" \n escapes, Go and prometheus-cpp float spellings, an
+// optional timestamp) and is stricter where the server promises more: no blank lines,
+// every line ends in '\n', a TYPE before its family's samples and at most once, histogram
+// buckets cumulative and ending in le="+Inf" equal to _count.
 // Thread-safety: plain functions on values.
 #pragma once
 
@@ -70,7 +71,7 @@ inline bool ParseFloat(std::string_view text, double* out) {
     *out = -std::numeric_limits<double>::infinity();
     return true;
   }
-  if (text == "NaN") {
+  if (text == "NaN" || text == "Nan") {  // Go's client spells it NaN, prometheus-cpp Nan
     *out = std::nan("");
     return true;
   }

@@ -37,7 +37,7 @@
 #include <string>
 #include <string_view>
 
-#include "server/common/status.h"
+#include "common/status.h"
 
 namespace seam {
 

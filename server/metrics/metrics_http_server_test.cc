@@ -31,17 +31,13 @@ httplib::Client ClientFor(int port) {
 class MetricsHttpServerTest : public ::testing::Test {
  protected:
   MetricsHttpServerTest() {
-    counter_ = &registry_.AddCounter("t_requests_total", "Requests.", {"code"})
-                    .value()
-                    ->WithLabels({"OK"});
+    counter_ = registry_.AddCounter("t_requests_total", "Requests.", {"code"}).value()->WithLabels({"OK"}).value();
     registry_.AddHistogram("t_latency_seconds", "Latency.", {}, {0.01, 0.1})
         .value()
         ->WithLabels({})
-        .Observe(0.05);
-    registry_.AddGauge("t_label_escapes", "Escapes.", {"v"})
         .value()
-        ->WithLabels({"a\"b\\c\nd"})
-        .Set(1);
+        ->Observe(0.05);
+    registry_.AddGauge("t_label_escapes", "Escapes.", {"v"}).value()->WithLabels({"a\"b\\c\nd"}).value()->Set(1);
   }
 
   MetricsHttpServer::RenderFn Render() {
@@ -49,7 +45,7 @@ class MetricsHttpServerTest : public ::testing::Test {
   }
 
   MetricsRegistry registry_;
-  Counter* counter_ = nullptr;
+  prometheus::Counter* counter_ = nullptr;
 };
 
 TEST_F(MetricsHttpServerTest, ServesMetricsInExpositionFormat) {

@@ -3,54 +3,71 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <cstdint>
 #include <limits>
 #include <string>
 #include <thread>
 #include <vector>
+
+#include "server/metrics/exposition_format_test_util.h"
 
 namespace seam {
 namespace {
 
 TEST(MetricsRegistryTest, RendersSmallRegistryExactly) {
   MetricsRegistry registry;
-  auto requests =
-      registry.AddCounter("app_requests_total", "Requests by code.", {"code", "method"});
+  auto requests = registry.AddCounter("app_requests_total", "Requests by code.", {"code", "method"});
   ASSERT_TRUE(requests.ok()) << requests.status().ToString();
-  auto temperature = registry.AddGauge("app_temperature_celsius", "Line one\\two\nline two.");
+  auto temperature = registry.AddGauge("app_temperature_celsius", "Temperature.");
   ASSERT_TRUE(temperature.ok()) << temperature.status().ToString();
   auto latency = registry.AddHistogram("app_latency_seconds", "Latency.", {"method"}, {0.1, 1});
   ASSERT_TRUE(latency.ok()) << latency.status().ToString();
 
-  requests.value()->WithLabels({"OK", "seam"}).Increment(3);
-  requests.value()->WithLabels({"INVALID_ARGUMENT", "base\"line\\\n"}).Increment();
-  temperature.value()->WithLabels({}).Set(-2.5);
-  Histogram& seam = latency.value()->WithLabels({"seam"});
-  seam.Observe(0.05);
-  seam.Observe(0.1);  // on a bound: "le" means less than or equal
-  seam.Observe(0.5);
-  seam.Observe(7);
+  requests.value()->WithLabels({"OK", "seam"}).value()->Increment(3);
+  requests.value()->WithLabels({"INVALID_ARGUMENT", "base\"line\\\n"}).value()->Increment();
+  temperature.value()->WithLabels({}).value()->Set(-2.5);
+  prometheus::Histogram* seam = latency.value()->WithLabels({"seam"}).value();
+  seam->Observe(0.05);
+  seam->Observe(0.1);  // on a bound: "le" means less than or equal
+  seam->Observe(0.5);
+  seam->Observe(7);
 
-  // Families by name, children by label values, buckets cumulative ending in +Inf.
+  // Families by name, children by label values, histograms as TextSerializer writes them:
+  // _count, _sum, then cumulative buckets ending in +Inf.
   const std::string expected =
       "# HELP app_latency_seconds Latency.\n"
       "# TYPE app_latency_seconds histogram\n"
+      "app_latency_seconds_count{method=\"seam\"} 4\n"
+      "app_latency_seconds_sum{method=\"seam\"} 7.65\n"
       "app_latency_seconds_bucket{method=\"seam\",le=\"0.1\"} 2\n"
       "app_latency_seconds_bucket{method=\"seam\",le=\"1\"} 3\n"
       "app_latency_seconds_bucket{method=\"seam\",le=\"+Inf\"} 4\n"
-      "app_latency_seconds_sum{method=\"seam\"} 7.65\n"
-      "app_latency_seconds_count{method=\"seam\"} 4\n"
       "# HELP app_requests_total Requests by code.\n"
       "# TYPE app_requests_total counter\n"
       "app_requests_total{code=\"INVALID_ARGUMENT\",method=\"base\\\"line\\\\\\n\"} 1\n"
       "app_requests_total{code=\"OK\",method=\"seam\"} 3\n"
-      "# HELP app_temperature_celsius Line one\\\\two\\nline two.\n"
+      "# HELP app_temperature_celsius Temperature.\n"
       "# TYPE app_temperature_celsius gauge\n"
       "app_temperature_celsius -2.5\n";
-  EXPECT_EQ(registry.RenderPrometheusText(), expected);
+  const std::string text = registry.RenderPrometheusText();
+  EXPECT_EQ(text, expected);
+  std::string error;
+  EXPECT_TRUE(metrics_test::ParseExposition(text, &error).has_value()) << error;
 }
 
-TEST(MetricsRegistryTest, UnlabelledFamiliesRenderZeroFromTheStart) {
+TEST(MetricsRegistryTest, LabelsKeepTheirDeclaredOrderAndChildrenSortByValue) {
+  MetricsRegistry registry;
+  GaugeFamily* family = registry.AddGauge("g", "g", {"zeta", "alpha"}).value();
+  family->WithLabels({"b", "1"}).value()->Set(1);
+  family->WithLabels({"a", "2"}).value()->Set(2);
+  family->WithLabels({"b", "0"}).value()->Set(3);
+  EXPECT_EQ(registry.RenderPrometheusText(),
+            "# HELP g g\n# TYPE g gauge\n"
+            "g{zeta=\"a\",alpha=\"2\"} 2\n"
+            "g{zeta=\"b\",alpha=\"0\"} 3\n"
+            "g{zeta=\"b\",alpha=\"1\"} 1\n");
+}
+
+TEST(MetricsRegistryTest, UnlabelledFamiliesRenderZeroFromTheStartAndEmptyOnesTheirHeader) {
   MetricsRegistry registry;
   ASSERT_TRUE(registry.AddCounter("c_total", "c").ok());
   ASSERT_TRUE(registry.AddHistogram("h_seconds", "h", {}, {}).ok());
@@ -59,158 +76,57 @@ TEST(MetricsRegistryTest, UnlabelledFamiliesRenderZeroFromTheStart) {
             "# HELP c_total c\n# TYPE c_total counter\nc_total 0\n"
             "# HELP g g\n# TYPE g gauge\n"
             "# HELP h_seconds h\n# TYPE h_seconds histogram\n"
-            "h_seconds_bucket{le=\"+Inf\"} 0\nh_seconds_sum 0\nh_seconds_count 0\n");
+            "h_seconds_count 0\nh_seconds_sum 0\nh_seconds_bucket{le=\"+Inf\"} 0\n");
 }
 
-TEST(MetricsRegistryTest, ValuesFormatExactlyAndSpecialValuesSpelledAsPrometheus) {
-  MetricsRegistry registry;
-  GaugeFamily* gauges = registry.AddGauge("g", "g", {"k"}).value();
-  gauges->WithLabels({"a"}).Set(std::numeric_limits<double>::infinity());
-  gauges->WithLabels({"b"}).Set(-std::numeric_limits<double>::infinity());
-  gauges->WithLabels({"c"}).Set(std::nan(""));
-  gauges->WithLabels({"d"}).Set(1e-7);
-  gauges->WithLabels({"e"}).Set(0.1 + 0.2);  // shortest round-trip, not 0.3
-  CounterFamily* counters = registry.AddCounter("c_total", "c", {"k"}).value();
-  counters->WithLabels({"big"}).Increment(uint64_t{1} << 60);  // exact beyond 2^53
-  Counter& mixed = counters->WithLabels({"mixed"});
-  mixed.Increment(2);
-  mixed.Add(0.5);
-  EXPECT_EQ(registry.RenderPrometheusText(),
-            "# HELP c_total c\n# TYPE c_total counter\n"
-            "c_total{k=\"big\"} 1152921504606846976\n"
-            "c_total{k=\"mixed\"} 2.5\n"
-            "# HELP g g\n# TYPE g gauge\n"
-            "g{k=\"a\"} +Inf\ng{k=\"b\"} -Inf\ng{k=\"c\"} NaN\ng{k=\"d\"} 1e-07\n"
-            "g{k=\"e\"} 0.30000000000000004\n");
-}
-
-TEST(MetricsRegistryTest, FloatsAreSpelledAsGoFormatsThem) {
-  // strconv.FormatFloat(v, 'g', -1, 64), as Prometheus' Go client prints values and `le`.
+TEST(MetricsRegistryTest, NumbersAndBucketBoundsPrintAsTextSerializerDoes) {
+  // std::ostream at precision 16; for bucket bounds like ours that is also how Go's
+  // strconv.FormatFloat(v, 'g', -1, 64) spells them, so `le` series match other clients'.
   const std::vector<std::pair<double, std::string>> cases = {
       {0.0, "0"},
-      {1.0, "1"},
       {-2.5, "-2.5"},
-      {0.0002, "0.0002"},
       {0.0001, "0.0001"},
       {1e-5, "1e-05"},
-      {0.00012, "0.00012"},
-      {123456, "123456"},
-      {100000, "100000"},
-      {1e6, "1e+06"},
-      {1.5e6, "1.5e+06"},
-      {1234567, "1.234567e+06"},
       {30, "30"},
-      {1e21, "1e+21"},
-      {1e-100, "1e-100"},
-      {12.375, "12.375"},
-      {-0.05, "-0.05"},
-      {5e-324, "5e-324"},
-      {1.7976931348623157e308, "1.7976931348623157e+308"},
+      {1234567, "1234567"},
+      {std::numeric_limits<double>::infinity(), "+Inf"},
+      {-std::numeric_limits<double>::infinity(), "-Inf"},
   };
-  for (const auto& [value, expected] : cases) {
+  for (const auto& [value, spelled] : cases) {
     MetricsRegistry registry;
-    registry.AddGauge("g", "g").value()->WithLabels({}).Set(value);
-    EXPECT_EQ(registry.RenderPrometheusText(), "# HELP g g\n# TYPE g gauge\ng " + expected + "\n")
-        << expected;
+    registry.AddGauge("g", "g").value()->WithLabels({}).value()->Set(value);
+    EXPECT_EQ(registry.RenderPrometheusText(), "# HELP g g\n# TYPE g gauge\ng " + spelled + "\n") << spelled;
   }
   MetricsRegistry registry;
-  ASSERT_TRUE(registry.AddHistogram("h2", "h", {}, {1e-5, 0.0001, 0.00025, 2.5, 1e6}).ok());
+  ASSERT_TRUE(registry.AddHistogram("h", "h", {}, {1e-5, 0.0001, 0.00025, 2.5, 256}).ok());
   const std::string text = registry.RenderPrometheusText();
-  for (const char* le :
-       {"le=\"1e-05\"", "le=\"0.0001\"", "le=\"0.00025\"", "le=\"2.5\"", "le=\"1e+06\""}) {
-    EXPECT_NE(text.find(le), std::string::npos) << le;
+  for (const char* le : {"le=\"1e-05\"", "le=\"0.0001\"", "le=\"0.00025\"", "le=\"2.5\"", "le=\"256\""}) {
+    EXPECT_NE(text.find(le), std::string::npos) << le << "\n" << text;
   }
 }
 
-TEST(MetricsRegistryTest, CounterIgnoresNegativeAndNaN) {
-  MetricsRegistry registry;
-  Counter& c = registry.AddCounter("c_total", "c").value()->WithLabels({});
-  c.Add(1.5);
-  c.Add(-1.0);
-  c.Add(std::nan(""));
-  c.Increment();
-  EXPECT_DOUBLE_EQ(c.Value(), 2.5);
-}
-
-TEST(MetricsRegistryTest, GaugeSetIncrementDecrement) {
-  MetricsRegistry registry;
-  Gauge& g = registry.AddGauge("g", "g").value()->WithLabels({});
-  g.Set(10);
-  g.Increment();
-  g.Increment(2.5);
-  g.Decrement(4);
-  EXPECT_DOUBLE_EQ(g.Value(), 9.5);
-}
-
-TEST(MetricsRegistryTest, HistogramSnapshotIsCumulativeAndIgnoresNaN) {
-  MetricsRegistry registry;
-  Histogram& h = registry.AddHistogram("h", "h", {}, {1, 2, 3}).value()->WithLabels({});
-  for (const double v : {0.5, 1.5, 1.7, 2.0, 99.0, -4.0}) h.Observe(v);
-  h.Observe(std::nan(""));
-  const Histogram::Snapshot s = h.Read();
-  EXPECT_EQ(s.cumulative_counts, (std::vector<uint64_t>{2, 5, 5, 6}));
-  EXPECT_EQ(s.count, 6u);
-  EXPECT_DOUBLE_EQ(s.sum, 0.5 + 1.5 + 1.7 + 2.0 + 99.0 - 4.0);
-}
-
-TEST(MetricsRegistryTest, ChildrenAreStableAcrossLookupsAndGrowth) {
-  MetricsRegistry registry;
-  CounterFamily* family = registry.AddCounter("c_total", "c", {"k"}).value();
-  Counter* first = &family->WithLabels({"a"});
-  for (int i = 0; i < 1000; ++i) family->WithLabels({std::to_string(i)});
-  EXPECT_EQ(first, &family->WithLabels({"a"}));
-  EXPECT_EQ(family->size(), 1001u);
-}
-
-TEST(MetricsRegistryTest, RemoveStopsRenderingButKeepsTheReferenceValid) {
+TEST(MetricsRegistryTest, ChildrenAreStableUntilRemovedAndArityIsChecked) {
   MetricsRegistry registry;
   GaugeFamily* family = registry.AddGauge("g", "g", {"k"}).value();
-  Gauge& old = family->WithLabels({"a"});
-  old.Set(1);
-  EXPECT_TRUE(family->Remove({"a"}));
-  EXPECT_FALSE(family->Remove({"a"}));
-  old.Set(5);  // still writable, not exported
-  EXPECT_EQ(registry.RenderPrometheusText(), "# HELP g g\n# TYPE g gauge\n");
-  Gauge& fresh = family->WithLabels({"a"});
-  EXPECT_NE(&fresh, &old);
-  EXPECT_DOUBLE_EQ(fresh.Value(), 0.0);
+  prometheus::Gauge* first = family->WithLabels({"a"}).value();
+  first->Set(1);
+  for (int i = 0; i < 1000; ++i) ASSERT_TRUE(family->WithLabels({std::to_string(i)}).ok());
+  EXPECT_EQ(family->WithLabels({"a"}).value(), first);
+
+  family->Remove(first);  // destroyed; no longer rendered
+  EXPECT_EQ(registry.RenderPrometheusText().find("g{k=\"a\"}"), std::string::npos);
+  EXPECT_DOUBLE_EQ(family->WithLabels({"a"}).value()->Value(), 0.0);  // a fresh child
+
+  const Result<prometheus::Gauge*> wrong = family->WithLabels({"a", "b"});
+  ASSERT_FALSE(wrong.ok());
+  EXPECT_EQ(wrong.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(wrong.status().message().find("'g'"), std::string::npos) << wrong.status().ToString();
+  EXPECT_FALSE(family->WithLabels({}).ok());
 }
 
-TEST(MetricsRegistryTest, TryWithLabelsRejectsWrongArityAndInvalidUtf8) {
+TEST(MetricsRegistryTest, RejectsBadNamesAndHelpWithTheNameInTheMessage) {
   MetricsRegistry registry;
-  CounterFamily* family = registry.AddCounter("c_total", "c", {"a", "b"}).value();
-  Result<Counter*> short_list = family->TryWithLabels({"x"});
-  ASSERT_FALSE(short_list.ok());
-  EXPECT_EQ(short_list.status().code(), StatusCode::kInvalidArgument);
-  EXPECT_NE(short_list.status().message().find("c_total"), std::string::npos);
-  Result<Counter*> bad_utf8 = family->TryWithLabels({"x", "\xC3\x28"});
-  ASSERT_FALSE(bad_utf8.ok());
-  EXPECT_NE(bad_utf8.status().message().find("'b'"), std::string::npos);
-  EXPECT_FALSE(family->TryWithLabels({"x", "\xED\xA0\x80"}).ok());  // a surrogate
-  EXPECT_FALSE(family->TryWithLabels({"x", "\xC0\xAF"}).ok());      // overlong '/'
-  EXPECT_FALSE(family->TryWithLabels({"x", "\xE2\x82"}).ok());      // truncated
-  EXPECT_TRUE(family->TryWithLabels({"x", "π0.5 \xF0\x9F\xA4\x96"}).ok());
-  EXPECT_TRUE(family->TryWithLabels({"", ""}).ok());
-  EXPECT_EQ(family->size(), 2u);
-}
-
-TEST(MetricsRegistryTest, WithLabelsMisuseIsAssertedOrGoesNowhere) {
-  MetricsRegistry registry;
-  CounterFamily* family = registry.AddCounter("c_total", "c", {"a"}).value();
-#ifdef NDEBUG
-  // Release: the updates land in a detached child that never renders.
-  family->WithLabels({"x", "y"}).Increment();
-  family->WithLabels({}).Increment();
-  EXPECT_EQ(family->size(), 0u);
-  EXPECT_EQ(registry.RenderPrometheusText(), "# HELP c_total c\n# TYPE c_total counter\n");
-#else
-  EXPECT_DEATH(family->WithLabels({"x", "y"}), "bad label values");
-#endif
-}
-
-TEST(MetricsRegistryTest, RejectsBadNamesWithTheNameInTheMessage) {
-  MetricsRegistry registry;
-  for (const char* bad : {"", "1abc", "a-b", "a b", "ä"}) {
+  for (const char* bad : {"", "1abc", "a-b", "a b", "\xC3\xA4", "__reserved"}) {
     Result<CounterFamily*> r = registry.AddCounter(bad, "x");
     ASSERT_FALSE(r.ok()) << bad;
     EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
@@ -222,6 +138,8 @@ TEST(MetricsRegistryTest, RejectsBadNamesWithTheNameInTheMessage) {
   }
   EXPECT_FALSE(registry.AddGauge("g_ok", "x", {"a", "a"}).ok());
   EXPECT_FALSE(registry.AddHistogram("h_ok", "x", {"le"}, {1}).ok());
+  EXPECT_FALSE(registry.AddGauge("g_ok", "two\nlines").ok());
+  EXPECT_FALSE(registry.AddGauge("g_ok", "back\\slash").ok());
   EXPECT_TRUE(registry.AddGauge("g_ok", "x", {"le", "_x"}).ok());  // "le" is fine off histograms
 }
 
@@ -230,9 +148,9 @@ TEST(MetricsRegistryTest, RejectsBadBuckets) {
   EXPECT_FALSE(registry.AddHistogram("h1", "x", {}, {1, 1}).ok());
   EXPECT_FALSE(registry.AddHistogram("h2", "x", {}, {2, 1}).ok());
   EXPECT_FALSE(registry.AddHistogram("h3", "x", {}, {1, std::nan("")}).ok());
-  EXPECT_FALSE(
-      registry.AddHistogram("h4", "x", {}, {1, std::numeric_limits<double>::infinity()}).ok());
+  EXPECT_FALSE(registry.AddHistogram("h4", "x", {}, {1, std::numeric_limits<double>::infinity()}).ok());
   EXPECT_TRUE(registry.AddHistogram("h5", "x", {}, {-1, 0, 1}).ok());
+  EXPECT_TRUE(registry.AddHistogram("h1", "x", {}, {1, 2}).ok());  // a failed registration claims nothing
 }
 
 TEST(MetricsRegistryTest, RejectsDuplicateAndCollidingNames) {
@@ -248,16 +166,14 @@ TEST(MetricsRegistryTest, RejectsDuplicateAndCollidingNames) {
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.status().code(), StatusCode::kAlreadyExists);
   EXPECT_NE(r.status().message().find("x_count"), std::string::npos);
-  // A failed registration claims nothing.
-  EXPECT_TRUE(registry.AddGauge("x_sum", "x").ok());
+  EXPECT_TRUE(registry.AddGauge("x_sum", "x").ok());  // a failed registration claims nothing
 }
 
-TEST(MetricsRegistryTest, ConcurrentUpdatesGiveExactTotals) {
+TEST(MetricsRegistryTest, ConcurrentUpdatesAndScrapesGiveExactTotals) {
   MetricsRegistry registry;
   CounterFamily* counters = registry.AddCounter("c_total", "c", {"k"}).value();
-  Gauge& gauge = registry.AddGauge("g", "g").value()->WithLabels({});
+  prometheus::Gauge* gauge = registry.AddGauge("g", "g").value()->WithLabels({}).value();
   HistogramFamily* histograms = registry.AddHistogram("h", "h", {"k"}, {0.5, 1.5}).value();
-  Counter& fractional = registry.AddCounter("f_total", "f").value()->WithLabels({});
 
   constexpr int kThreads = 8;
   constexpr int kIterations = 20000;
@@ -266,40 +182,40 @@ TEST(MetricsRegistryTest, ConcurrentUpdatesGiveExactTotals) {
     threads.emplace_back([&, t] {
       // Half the threads look their children up every time (racing on creation), half
       // resolve them once, as the hot path should.
-      Counter& shared = counters->WithLabels({"shared"});
+      prometheus::Counter* shared = counters->WithLabels({"shared"}).value();
+      prometheus::Histogram* histogram = histograms->WithLabels({"shared"}).value();
       for (int i = 0; i < kIterations; ++i) {
         if (t % 2 == 0) {
-          counters->WithLabels({"shared"}).Increment();
-          histograms->WithLabels({"shared"}).Observe(i % 3);
+          counters->WithLabels({"shared"}).value()->Increment();
+          histograms->WithLabels({"shared"}).value()->Observe(i % 3);
         } else {
-          shared.Increment();
-          histograms->WithLabels({"shared"}).Observe(i % 3);
+          shared->Increment();
+          histogram->Observe(i % 3);
         }
-        counters->WithLabels({"t" + std::to_string(t)}).Increment(2);
-        gauge.Increment();
-        gauge.Decrement(0.5);
-        fractional.Add(0.25);  // exact in binary, so the total is exact too
+        counters->WithLabels({"t" + std::to_string(t)}).value()->Increment(2);
+        gauge->Increment();
+        gauge->Decrement(0.5);
         if (i % 1000 == 0) (void)registry.RenderPrometheusText();  // scrape while writing
       }
     });
   }
   for (std::thread& thread : threads) thread.join();
 
-  const uint64_t total = uint64_t{kThreads} * kIterations;
-  EXPECT_DOUBLE_EQ(counters->WithLabels({"shared"}).Value(), static_cast<double>(total));
-  for (int t = 0; t < kThreads; ++t) {
-    EXPECT_DOUBLE_EQ(counters->WithLabels({"t" + std::to_string(t)}).Value(), 2.0 * kIterations);
-  }
-  EXPECT_DOUBLE_EQ(gauge.Value(), 0.5 * static_cast<double>(total));
-  EXPECT_DOUBLE_EQ(fractional.Value(), 0.25 * static_cast<double>(total));
-  const Histogram::Snapshot s = histograms->WithLabels({"shared"}).Read();
-  EXPECT_EQ(s.count, total);
-  // i % 3 cycles 0, 1, 2: buckets le=0.5 gets the 0s, le=1.5 adds the 1s.
-  uint64_t zeros = 0, ones = 0, twos = 0;
-  for (int i = 0; i < kIterations; ++i) (i % 3 == 0 ? zeros : i % 3 == 1 ? ones : twos)++;
-  EXPECT_EQ(s.cumulative_counts,
-            (std::vector<uint64_t>{kThreads * zeros, kThreads * (zeros + ones), total}));
-  EXPECT_DOUBLE_EQ(s.sum, kThreads * (ones * 1.0 + twos * 2.0));
+  const double total = double{kThreads} * kIterations;
+  std::string error;
+  const auto p = metrics_test::ParseExposition(registry.RenderPrometheusText(), &error);
+  ASSERT_TRUE(p.has_value()) << error;
+  EXPECT_EQ(p->Value("c_total", {{"k", "shared"}}), total);
+  for (int t = 0; t < kThreads; ++t)
+    EXPECT_EQ(p->Value("c_total", {{"k", "t" + std::to_string(t)}}), 2.0 * kIterations);
+  EXPECT_EQ(p->Value("g"), 0.5 * total);
+  EXPECT_EQ(p->Value("h_count", {{"k", "shared"}}), total);
+  // i % 3 cycles 0, 1, 2: bucket le=0.5 gets the 0s, le=1.5 adds the 1s.
+  double zeros = 0, ones = 0, twos = 0;
+  for (int i = 0; i < kIterations; ++i) (i % 3 == 0 ? zeros : i % 3 == 1 ? ones : twos) += 1;
+  EXPECT_EQ(p->Value("h_bucket", {{"k", "shared"}, {"le", "0.5"}}), kThreads * zeros);
+  EXPECT_EQ(p->Value("h_bucket", {{"k", "shared"}, {"le", "1.5"}}), kThreads * (zeros + ones));
+  EXPECT_EQ(p->Value("h_sum", {{"k", "shared"}}), kThreads * (ones * 1.0 + twos * 2.0));
 }
 
 }  // namespace

@@ -22,16 +22,15 @@ bool IsMethodToken(std::string_view method) {
 }
 
 // gRPC's canonical names; anything else would be an unbounded label value.
-std::string_view BoundedCodeName(std::string_view code_name) {
+StatusCode BoundedCode(std::string_view code_name) {
   for (int code = 0; code <= static_cast<int>(StatusCode::kUnauthenticated); ++code) {
-    const std::string_view name = StatusCodeName(static_cast<StatusCode>(code));
-    if (name == code_name) return name;
+    if (StatusCodeName(static_cast<StatusCode>(code)) == code_name) return static_cast<StatusCode>(code);
   }
-  return StatusCodeName(StatusCode::kUnknown);
+  return StatusCode::kUnknown;
 }
 
-void ObserveMicros(Histogram* histogram, int64_t micros) {
-  if (micros < 0) return;  // kNotRun, or nonsense that must not skew the buckets
+void ObserveMicros(prometheus::Histogram* histogram, int64_t micros) {
+  if (histogram == nullptr || micros < 0) return;  // kNotRun, or nonsense that must not skew the buckets
   // Dividing (not multiplying by 1e-6) gives the double nearest the exact quotient, so
   // e.g. 250 µs lands exactly on the 0.00025 bound's side Prometheus expects.
   histogram->Observe(static_cast<double>(micros) / 1e6);
@@ -83,17 +82,17 @@ Result<std::unique_ptr<ServerMetrics>> ServerMetrics::Create(ServerMetricsOption
   SEAM_ASSIGN_OR_RETURN(batch_family,
                         r.AddHistogram("seam_batch_size", "Requests computed together in one batch.", {},
                                        {1, 2, 4, 8, 16, 32, 64, 128, 256}));
-  m->batch_size_ = &batch_family->WithLabels({});
+  SEAM_ASSIGN_OR_RETURN(m->batch_size_, batch_family->WithLabels({}));
 
   GaugeFamily* family = nullptr;
   SEAM_ASSIGN_OR_RETURN(family, r.AddGauge("seam_active_sessions", "Open robot sessions."));
-  m->active_sessions_ = &family->WithLabels({});
+  SEAM_ASSIGN_OR_RETURN(m->active_sessions_, family->WithLabels({}));
   SEAM_ASSIGN_OR_RETURN(family,
                         r.AddGauge("seam_queue_depth", "Requests waiting in the worker queue."));
-  m->queue_depth_ = &family->WithLabels({});
+  SEAM_ASSIGN_OR_RETURN(m->queue_depth_, family->WithLabels({}));
   SEAM_ASSIGN_OR_RETURN(
       family, r.AddGauge("seam_inflight_requests", "Requests received and not yet answered."));
-  m->inflight_ = &family->WithLabels({});
+  SEAM_ASSIGN_OR_RETURN(m->inflight_, family->WithLabels({}));
   SEAM_ASSIGN_OR_RETURN(m->build_info_,
                         r.AddGauge("seam_build_info",
                                    "Always 1; the labels name the server version and the "
@@ -108,38 +107,53 @@ Result<std::unique_ptr<ServerMetrics>> ServerMetrics::Create(ServerMetricsOption
   return m;
 }
 
-const ServerMetrics::MethodSeries& ServerMetrics::SeriesForLabel(const std::string& label,
-                                                                 bool counts_toward_cap) {
+ServerMetrics::MethodSeries& ServerMetrics::SeriesForLabel(const std::string& label, bool counts_toward_cap) {
   {
     std::shared_lock<std::shared_mutex> lock(methods_mu_);
     const auto it = methods_.find(label);
-    if (it != methods_.end()) return it->second;
+    if (it != methods_.end()) return *it->second;
   }
   std::unique_lock<std::shared_mutex> lock(methods_mu_);
   const auto it = methods_.find(label);
-  if (it != methods_.end()) return it->second;
+  if (it != methods_.end()) return *it->second;
   std::string bounded = label;
   if (counts_toward_cap) {
     if (capped_methods_ >= max_methods_) {
       bounded = "other";
       const auto other = methods_.find(bounded);
-      if (other != methods_.end()) return other->second;
+      if (other != methods_.end()) return *other->second;
     } else {
       ++capped_methods_;
     }
   }
-  // Labels reaching here are tokens, so WithLabels cannot fail.
-  MethodSeries series;
-  series.label = bounded;
-  series.queue = &queue_seconds_->WithLabels({bounded});
-  series.preprocess = &preprocess_seconds_->WithLabels({bounded});
-  series.prefix = &prefix_seconds_->WithLabels({bounded});
-  series.denoise = &denoise_seconds_->WithLabels({bounded});
-  series.request = &request_seconds_->WithLabels({bounded});
-  return methods_.emplace(bounded, std::move(series)).first->second;
+  // One label value per family, as declared, so WithLabels fails only if prometheus-cpp
+  // cannot allocate; a null histogram is then skipped by ObserveMicros.
+  const auto child = [&bounded](HistogramFamily* family) -> prometheus::Histogram* {
+    Result<prometheus::Histogram*> histogram = family->WithLabels({bounded});
+    return histogram.ok() ? histogram.value() : nullptr;
+  };
+  auto series = std::make_unique<MethodSeries>();
+  series->label = bounded;
+  series->queue = child(queue_seconds_);
+  series->preprocess = child(preprocess_seconds_);
+  series->prefix = child(prefix_seconds_);
+  series->denoise = child(denoise_seconds_);
+  series->request = child(request_seconds_);
+  return *methods_.emplace(bounded, std::move(series)).first->second;
 }
 
-const ServerMetrics::MethodSeries& ServerMetrics::SeriesFor(std::string_view method) {
+prometheus::Counter* ServerMetrics::RequestCounter(MethodSeries& series, StatusCode code) {
+  std::atomic<prometheus::Counter*>& slot = series.requests[static_cast<size_t>(code)];
+  prometheus::Counter* counter = slot.load(std::memory_order_acquire);
+  if (counter != nullptr) return counter;
+  // Racing first requests both get the family's one child for these labels.
+  Result<prometheus::Counter*> created = requests_->WithLabels({StatusCodeName(code), series.label});
+  if (!created.ok()) return nullptr;
+  slot.store(created.value(), std::memory_order_release);
+  return created.value();
+}
+
+ServerMetrics::MethodSeries& ServerMetrics::SeriesFor(std::string_view method) {
   if (method.empty()) return SeriesForLabel("unknown", /*counts_toward_cap=*/false);
   if (!IsMethodToken(method)) return SeriesForLabel("invalid", /*counts_toward_cap=*/false);
   return SeriesForLabel(std::string(method), /*counts_toward_cap=*/true);
@@ -147,8 +161,9 @@ const ServerMetrics::MethodSeries& ServerMetrics::SeriesFor(std::string_view met
 
 void ServerMetrics::RecordRequest(std::string_view code_name, std::string_view method,
                                   const RequestTimings& timings) {
-  const MethodSeries& series = SeriesFor(method);
-  requests_->WithLabels({BoundedCodeName(code_name), series.label}).Increment();
+  MethodSeries& series = SeriesFor(method);
+  prometheus::Counter* requests = RequestCounter(series, BoundedCode(code_name));
+  if (requests != nullptr) requests->Increment();
   ObserveMicros(series.queue, timings.queue_us);
   ObserveMicros(series.preprocess, timings.preprocess_us);
   ObserveMicros(series.prefix, timings.prefix_us);
@@ -171,7 +186,7 @@ void ServerMetrics::RecordBatch(int rows) {
   if (rows > 0) batch_size_->Observe(static_cast<double>(rows));
 }
 
-ServerMetrics::InflightRequest::InflightRequest(Gauge* gauge) : gauge_(gauge) {
+ServerMetrics::InflightRequest::InflightRequest(prometheus::Gauge* gauge) : gauge_(gauge) {
   if (gauge_ != nullptr) gauge_->Increment();
 }
 
@@ -200,11 +215,12 @@ void ServerMetrics::SetBuildInfo(std::string_view version, std::string_view mode
   std::lock_guard<std::mutex> lock(build_mu_);
   std::string new_version = version.empty() ? build_version_ : std::string(version);
   // Drop the old series first so a scrape never shows two build_info lines at 1.
-  build_info_->Remove({build_version_, build_model_});
+  if (build_info_series_ != nullptr) build_info_->Remove(build_info_series_);
   build_version_ = std::move(new_version);
   build_model_ = std::string(model);
-  Result<Gauge*> gauge = build_info_->TryWithLabels({build_version_, build_model_});
-  if (gauge.ok()) gauge.value()->Set(1.0);
+  Result<prometheus::Gauge*> gauge = build_info_->WithLabels({build_version_, build_model_});
+  build_info_series_ = gauge.ok() ? gauge.value() : nullptr;
+  if (build_info_series_ != nullptr) build_info_series_->Set(1.0);
 }
 
 Result<JoinSample> ServerMetrics::RecordJoin(std::string_view method, const float* previous_last,

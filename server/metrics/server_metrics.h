@@ -32,10 +32,18 @@
 //   so failed requests do not drag the stage histograms toward zero. A negative value
 //   other than kNotRun is treated the same way.
 // - Joins: RecordJoin as in smoothness_telemetry.h, with the method bounded as above.
-// Thread-safety: every method may be called concurrently from any thread. Updates are
-// atomics; looking up a (code, method) pair takes shared locks only.
+// - The metrics are prometheus-cpp's (metrics_registry.h); RenderPrometheusText is
+//   prometheus::TextSerializer's output, ordered as metrics_registry.h says. Every value
+//   observed here is finite (microseconds / 1e6, batch sizes, validated joins).
+// Thread-safety: every method may be called concurrently from any thread. Counter and
+// gauge updates are atomics; each histogram observation takes that histogram's own mutex
+// (prometheus-cpp), five per request, each held for a few adds. Finding a method's series
+// takes a shared lock; a (code, method) pair's counter is resolved once, under the
+// family's mutex, and then read through an atomic pointer.
 #pragma once
 
+#include <array>
+#include <atomic>
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -45,7 +53,7 @@
 #include <string_view>
 #include <vector>
 
-#include "server/common/status.h"
+#include "common/status.h"
 #include "server/metrics/metrics_registry.h"
 #include "server/metrics/smoothness_telemetry.h"
 
@@ -94,7 +102,7 @@ class ServerMetrics {
   class InflightRequest {
    public:
     InflightRequest() = default;
-    explicit InflightRequest(Gauge* gauge);
+    explicit InflightRequest(prometheus::Gauge* gauge);
     InflightRequest(InflightRequest&& other) noexcept;
     InflightRequest& operator=(InflightRequest&& other) noexcept;
     InflightRequest(const InflightRequest&) = delete;
@@ -103,7 +111,7 @@ class ServerMetrics {
     void Finish();  // ends the count early; idempotent
 
    private:
-    Gauge* gauge_ = nullptr;
+    prometheus::Gauge* gauge_ = nullptr;
   };
   [[nodiscard]] InflightRequest TrackInflight();
 
@@ -124,20 +132,27 @@ class ServerMetrics {
   std::string RenderPrometheusText() const { return registry_.RenderPrometheusText(); }
 
  private:
+  static constexpr size_t kCodes = static_cast<size_t>(StatusCode::kUnauthenticated) + 1;
+
   // The series of one method label, resolved once so a request does one lookup.
   struct MethodSeries {
     std::string label;
-    Histogram* queue = nullptr;
-    Histogram* preprocess = nullptr;
-    Histogram* prefix = nullptr;
-    Histogram* denoise = nullptr;
-    Histogram* request = nullptr;
+    prometheus::Histogram* queue = nullptr;
+    prometheus::Histogram* preprocess = nullptr;
+    prometheus::Histogram* prefix = nullptr;
+    prometheus::Histogram* denoise = nullptr;
+    prometheus::Histogram* request = nullptr;
+    // seam_requests_total{code, method=label} by code, created when a code is first seen
+    // (so only codes that happened render); null until then.
+    std::array<std::atomic<prometheus::Counter*>, kCodes> requests{};
   };
 
   explicit ServerMetrics(int max_methods) : max_methods_(max_methods) {}
   // The series for a requested method, its label bounded as the contract says.
-  const MethodSeries& SeriesFor(std::string_view method);
-  const MethodSeries& SeriesForLabel(const std::string& label, bool counts_toward_cap);
+  MethodSeries& SeriesFor(std::string_view method);
+  MethodSeries& SeriesForLabel(const std::string& label, bool counts_toward_cap);
+  // seam_requests_total{code, method}; null only if prometheus-cpp failed to create it.
+  prometheus::Counter* RequestCounter(MethodSeries& series, StatusCode code);
 
   MetricsRegistry registry_;
   CounterFamily* requests_ = nullptr;
@@ -146,22 +161,23 @@ class ServerMetrics {
   HistogramFamily* prefix_seconds_ = nullptr;
   HistogramFamily* denoise_seconds_ = nullptr;
   HistogramFamily* request_seconds_ = nullptr;
-  Gauge* active_sessions_ = nullptr;
-  Gauge* queue_depth_ = nullptr;
-  Histogram* batch_size_ = nullptr;
-  Gauge* inflight_ = nullptr;
+  prometheus::Gauge* active_sessions_ = nullptr;
+  prometheus::Gauge* queue_depth_ = nullptr;
+  prometheus::Histogram* batch_size_ = nullptr;
+  prometheus::Gauge* inflight_ = nullptr;
   GaugeFamily* build_info_ = nullptr;
   std::unique_ptr<SmoothnessTelemetry> smoothness_;
 
   const int max_methods_;
   std::shared_mutex methods_mu_;
-  // std::map: references to values stay valid as it grows.
-  std::map<std::string, MethodSeries, std::less<>> methods_;  // guarded by methods_mu_
+  // Pointers, so a series stays at one address as the map grows.
+  std::map<std::string, std::unique_ptr<MethodSeries>, std::less<>> methods_;  // guarded by methods_mu_
   int capped_methods_ = 0;  // guarded by methods_mu_: methods counted toward max_methods
 
   std::mutex build_mu_;
-  std::string build_version_;  // guarded by build_mu_
-  std::string build_model_;    // guarded by build_mu_
+  std::string build_version_;                       // guarded by build_mu_
+  std::string build_model_;                         // guarded by build_mu_
+  prometheus::Gauge* build_info_series_ = nullptr;  // guarded by build_mu_; the one rendered series
 };
 
 }  // namespace seam

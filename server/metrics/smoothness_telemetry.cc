@@ -78,12 +78,11 @@ Result<SmoothnessTelemetry::MethodState*> SmoothnessTelemetry::StateFor(std::str
   }
   // Resolve the children before taking our own lock; the families lock internally.
   auto state = std::make_unique<MethodState>();
-  SEAM_ASSIGN_OR_RETURN(state->joins_total, joins_total_->TryWithLabels({method}));
-  SEAM_ASSIGN_OR_RETURN(state->jerk_mean, jerk_mean_->TryWithLabels({method}));
-  SEAM_ASSIGN_OR_RETURN(state->discontinuity_mean, discontinuity_mean_->TryWithLabels({method}));
-  SEAM_ASSIGN_OR_RETURN(state->jerk_histogram, jerk_histogram_->TryWithLabels({method}));
-  SEAM_ASSIGN_OR_RETURN(state->discontinuity_histogram,
-                        discontinuity_histogram_->TryWithLabels({method}));
+  SEAM_ASSIGN_OR_RETURN(state->joins_total, joins_total_->WithLabels({method}));
+  SEAM_ASSIGN_OR_RETURN(state->jerk_mean, jerk_mean_->WithLabels({method}));
+  SEAM_ASSIGN_OR_RETURN(state->discontinuity_mean, discontinuity_mean_->WithLabels({method}));
+  SEAM_ASSIGN_OR_RETURN(state->jerk_histogram, jerk_histogram_->WithLabels({method}));
+  SEAM_ASSIGN_OR_RETURN(state->discontinuity_histogram, discontinuity_histogram_->WithLabels({method}));
   std::unique_lock<std::shared_mutex> lock(mu_);
   // A racing thread may have inserted it first; emplace keeps that one, and both point at
   // the same children anyway.

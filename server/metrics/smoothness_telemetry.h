@@ -24,12 +24,14 @@
 //   rate(seam_join_boundary_jerk_sum[5m]) / rate(seam_join_boundary_jerk_count[5m]).
 // - A join with dim < 1, a null pointer or a non-finite value is INVALID_ARGUMENT and is
 //   not recorded.
-// - The method label is used as given (it must be valid UTF-8, else INVALID_ARGUMENT):
-//   callers bound its cardinality, as ServerMetrics does.
+// - The method label is used as given, bytes unchecked (prometheus-cpp writes label values
+//   as they are, escaping only backslash, quote and newline): callers bound its cardinality and keep
+//   it valid UTF-8, as ServerMetrics does (its labels are [A-Za-z0-9_.-] tokens).
 // Thread-safety: RecordJoin and Summary may be called concurrently from any thread. Per
 // method, a small mutex keeps the sums, the count and the two mean gauges consistent with
 // one another; joins arrive once per chunk (tens per second), so it is never hot, and
-// different methods only share the lookup of their state (a shared lock).
+// different methods only share the lookup of their state (a shared lock). Each histogram
+// observation also takes that histogram's own mutex (prometheus-cpp).
 #pragma once
 
 #include <cstdint>
@@ -42,7 +44,7 @@
 #include <string_view>
 #include <vector>
 
-#include "server/common/status.h"
+#include "common/status.h"
 #include "server/metrics/metrics_registry.h"
 
 namespace seam {
@@ -90,11 +92,11 @@ class SmoothnessTelemetry {
     double jerk_sum = 0.0;           // guarded by mu
     double discontinuity_sum = 0.0;  // guarded by mu
     uint64_t joins = 0;              // guarded by mu
-    Counter* joins_total = nullptr;
-    Gauge* jerk_mean = nullptr;
-    Gauge* discontinuity_mean = nullptr;
-    Histogram* jerk_histogram = nullptr;
-    Histogram* discontinuity_histogram = nullptr;
+    prometheus::Counter* joins_total = nullptr;
+    prometheus::Gauge* jerk_mean = nullptr;
+    prometheus::Gauge* discontinuity_mean = nullptr;
+    prometheus::Histogram* jerk_histogram = nullptr;
+    prometheus::Histogram* discontinuity_histogram = nullptr;
   };
 
   SmoothnessTelemetry() = default;

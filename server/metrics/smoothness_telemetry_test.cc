@@ -80,16 +80,16 @@ TEST(SmoothnessTelemetryTest, RunningMeansPerMethodAndRenderedSeries) {
             "# HELP seam_join_boundary_jerk Boundary jerk |a[t+1] - 2a[t] + a[t-1]| per chunk "
             "join, robot units.\n"
             "# TYPE seam_join_boundary_jerk histogram\n"
+            "seam_join_boundary_jerk_count{method=\"baseline\"} 2\n"
+            "seam_join_boundary_jerk_sum{method=\"baseline\"} 4\n"
             "seam_join_boundary_jerk_bucket{method=\"baseline\",le=\"0.5\"} 0\n"
             "seam_join_boundary_jerk_bucket{method=\"baseline\",le=\"2\"} 1\n"
             "seam_join_boundary_jerk_bucket{method=\"baseline\",le=\"+Inf\"} 2\n"
-            "seam_join_boundary_jerk_sum{method=\"baseline\"} 4\n"
-            "seam_join_boundary_jerk_count{method=\"baseline\"} 2\n"
+            "seam_join_boundary_jerk_count{method=\"seam\"} 1\n"
+            "seam_join_boundary_jerk_sum{method=\"seam\"} 0\n"
             "seam_join_boundary_jerk_bucket{method=\"seam\",le=\"0.5\"} 1\n"
             "seam_join_boundary_jerk_bucket{method=\"seam\",le=\"2\"} 1\n"
             "seam_join_boundary_jerk_bucket{method=\"seam\",le=\"+Inf\"} 1\n"
-            "seam_join_boundary_jerk_sum{method=\"seam\"} 0\n"
-            "seam_join_boundary_jerk_count{method=\"seam\"} 1\n"
             "# HELP seam_join_boundary_jerk_mean Mean boundary jerk |a[t+1] - 2a[t] + a[t-1]| "
             "over all joins since start (the paper's BJ), robot units.\n"
             "# TYPE seam_join_boundary_jerk_mean gauge\n"
@@ -98,16 +98,16 @@ TEST(SmoothnessTelemetryTest, RunningMeansPerMethodAndRenderedSeries) {
             "# HELP seam_join_discontinuity Chunk discontinuity |a[t] - a[t-1]| per chunk join, "
             "robot units.\n"
             "# TYPE seam_join_discontinuity histogram\n"
+            "seam_join_discontinuity_count{method=\"baseline\"} 2\n"
+            "seam_join_discontinuity_sum{method=\"baseline\"} 4\n"
             "seam_join_discontinuity_bucket{method=\"baseline\",le=\"0.5\"} 0\n"
             "seam_join_discontinuity_bucket{method=\"baseline\",le=\"2\"} 1\n"
             "seam_join_discontinuity_bucket{method=\"baseline\",le=\"+Inf\"} 2\n"
-            "seam_join_discontinuity_sum{method=\"baseline\"} 4\n"
-            "seam_join_discontinuity_count{method=\"baseline\"} 2\n"
+            "seam_join_discontinuity_count{method=\"seam\"} 1\n"
+            "seam_join_discontinuity_sum{method=\"seam\"} 1\n"
             "seam_join_discontinuity_bucket{method=\"seam\",le=\"0.5\"} 0\n"
             "seam_join_discontinuity_bucket{method=\"seam\",le=\"2\"} 1\n"
             "seam_join_discontinuity_bucket{method=\"seam\",le=\"+Inf\"} 1\n"
-            "seam_join_discontinuity_sum{method=\"seam\"} 1\n"
-            "seam_join_discontinuity_count{method=\"seam\"} 1\n"
             "# HELP seam_join_discontinuity_mean Mean chunk discontinuity |a[t] - a[t-1]| over "
             "all joins since start (the paper's CD), robot units.\n"
             "# TYPE seam_join_discontinuity_mean gauge\n"
@@ -131,13 +131,9 @@ TEST(SmoothnessTelemetryTest, NewHeadMayPointIntoAChunk) {
   EXPECT_DOUBLE_EQ(join.discontinuity, 0.5);
 }
 
-TEST(SmoothnessTelemetryTest, RejectsInvalidMethodLabelAndTakenNames) {
+TEST(SmoothnessTelemetryTest, RejectsTakenNamesAndBadBuckets) {
   MetricsRegistry registry;
   auto telemetry = SmoothnessTelemetry::Create(&registry).value();
-  const float zero[] = {0.0f};
-  const float step[] = {1.0f, 1.0f};
-  EXPECT_EQ(telemetry->RecordJoin("\xFF", zero, step, 1).status().code(),
-            StatusCode::kInvalidArgument);
   EXPECT_EQ(SmoothnessTelemetry::Create(&registry).status().code(), StatusCode::kAlreadyExists);
   EXPECT_FALSE(SmoothnessTelemetry::Create(nullptr).ok());
   MetricsRegistry other;

@@ -34,17 +34,6 @@ target_compile_definitions(seam_preprocess PRIVATE
 add_dependencies(seam_preprocess seam_sentencepiece_plugin)
 install(TARGETS seam_sentencepiece_plugin LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 
-# SentencePieceTokenizer lives apart, and the gRPC server must not link it: Debian 12's
-# libsentencepiece0 embeds protobuf 3.14 with exported google::protobuf symbols, and a process
-# that also loads the system libprotobuf 3.21 (gRPC's) aborts at start-up with protobuf's
-# version check, or crashes, before any tokenizer code runs (checked with a two-line program
-# linking both). Tests and gRPC-free tools may link it.
-add_library(seam_sentencepiece sentencepiece_tokenizer.cc)
-seam_target_defaults(seam_sentencepiece)
-target_link_libraries(seam_sentencepiece
-  PUBLIC seam_preprocess
-  PRIVATE PkgConfig::SEAM_PP_SENTENCEPIECE)
-
 # Encoders for tests and the benchmark: real JPEG/PNG bytes made with the same libraries.
 add_library(seam_preprocess_test_images STATIC test_images.cc)
 seam_target_defaults(seam_preprocess_test_images)
@@ -53,26 +42,20 @@ target_link_libraries(seam_preprocess_test_images
   PRIVATE PkgConfig::SEAM_PP_TURBOJPEG PkgConfig::SEAM_PP_PNG)
 
 if(SEAM_BUILD_TESTS)
-  add_executable(seam_preprocess_test
-    image_decoder_test.cc
-    image_resize_test.cc
-    observation_preprocessor_test.cc
-    prompt_builder_test.cc
-    quantile_normalizer_test.cc
-    tokenizer_test.cc)
-  seam_target_defaults(seam_preprocess_test)
-  target_link_libraries(seam_preprocess_test PRIVATE seam_preprocess seam_preprocess_test_images
-                        GTest::gtest_main)
-  gtest_discover_tests(seam_preprocess_test DISCOVERY_TIMEOUT 60)
+  seam_add_gtest(seam_preprocess_test
+    SOURCES image_decoder_test.cc image_resize_test.cc observation_preprocessor_test.cc prompt_builder_test.cc
+            quantile_normalizer_test.cc tokenizer_test.cc
+    LIBS seam_preprocess seam_preprocess_test_images)
 
   # The SentencePiece test trains a tiny model in-process (libsentencepiece_train, part of
-  # libsentencepiece-dev), so it needs no model file and no Python. Its own executable keeps
-  # libsentencepiece out of every other test process.
-  add_executable(seam_sentencepiece_test sentencepiece_tokenizer_test.cc)
-  seam_target_defaults(seam_sentencepiece_test)
-  target_link_libraries(seam_sentencepiece_test PRIVATE seam_sentencepiece
-                        PkgConfig::SEAM_PP_SENTENCEPIECE GTest::gtest_main)
-  gtest_discover_tests(seam_sentencepiece_test DISCOVERY_TIMEOUT 60)
+  # libsentencepiece-dev), so it needs no model file and no Python, and checks the server's
+  # IsolatedSentencePieceTokenizer (through the built plugin) and the plugin's C ABI (its
+  # source compiled in, so the sanitizer builds, which cannot dlopen it, still run it)
+  # against libsentencepiece. Its own executable keeps libsentencepiece out of every other
+  # test process: Debian's libsentencepiece must not share a process with gRPC's protobuf.
+  seam_add_gtest(seam_sentencepiece_test SOURCES isolated_sentencepiece_tokenizer_test.cc sentencepiece_plugin.cc
+                 LIBS seam_preprocess PkgConfig::SEAM_PP_SENTENCEPIECE)
+  add_dependencies(seam_sentencepiece_test seam_sentencepiece_plugin)
 endif()
 
 find_package(benchmark QUIET)

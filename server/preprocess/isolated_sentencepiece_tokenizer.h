@@ -9,9 +9,10 @@
 //   with AddressSanitizer/ThreadSanitizer (their runtimes refuse RTLD_DEEPBIND);
 //   INVALID_ARGUMENT for a file that is not a SentencePiece model or has no BOS piece. Every
 //   message names the path.
-// - Encode(text, add_bos) equals Python's `sp.encode(text)` with BOS prepended when asked,
-//   i.e. the same ids as SentencePieceTokenizer (the directly linked class, for processes
-//   without gRPC). pad_id() is 0, as openpi pads.
+// - Encode(text, add_bos) equals Python's `sp.encode(text)` with BOS prepended when asked
+//   (default options: no sampling, no EOS; the model's own normalization applies), i.e.
+//   libsentencepiece's own ids (isolated_sentencepiece_tokenizer_test.cc checks them against
+//   the library). pad_id() is 0, as openpi pads (PaliGemma's <pad> is also 0).
 // - PluginPath(): $SEAM_SENTENCEPIECE_PLUGIN if set; else the build tree's plugin (a path
 //   compiled in); else libseam_sentencepiece_plugin.so beside the running executable or in
 //   ../lib/ from it. The first that exists wins.

@@ -38,7 +38,7 @@
 #include <string>
 #include <vector>
 
-#include "server/common/status.h"
+#include "common/status.h"
 #include "server/preprocess/prompt_builder.h"
 #include "server/preprocess/quantile_normalizer.h"
 #include "server/preprocess/tokenizer.h"

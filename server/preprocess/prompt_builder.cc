@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <array>
 
+#include "common/utf8.h"
+
 namespace seam {
 namespace {
 
@@ -23,44 +25,6 @@ bool IsPythonWhitespace(uint32_t cp) {
     default:
       return cp >= 0x2000 && cp <= 0x200A;
   }
-}
-
-// Decodes the UTF-8 sequence at text[i]; returns its length, or 0 when it is not a valid,
-// shortest-form encoding of a Unicode scalar value.
-size_t DecodeUtf8(std::string_view text, size_t i, uint32_t* cp) {
-  const auto byte = [&](size_t k) { return static_cast<uint8_t>(text[k]); };
-  const uint8_t b0 = byte(i);
-  if (b0 < 0x80) {
-    *cp = b0;
-    return 1;
-  }
-  size_t len = 0;
-  uint32_t value = 0;
-  uint32_t min_value = 0;
-  if ((b0 & 0xE0) == 0xC0) {
-    len = 2;
-    value = b0 & 0x1Fu;
-    min_value = 0x80;
-  } else if ((b0 & 0xF0) == 0xE0) {
-    len = 3;
-    value = b0 & 0x0Fu;
-    min_value = 0x800;
-  } else if ((b0 & 0xF8) == 0xF0) {
-    len = 4;
-    value = b0 & 0x07u;
-    min_value = 0x10000;
-  } else {
-    return 0;  // a continuation byte or 0xF8..0xFF cannot start a sequence
-  }
-  if (i + len > text.size()) return 0;
-  for (size_t k = 1; k < len; ++k) {
-    const uint8_t b = byte(i + k);
-    if ((b & 0xC0) != 0x80) return 0;
-    value = (value << 6) | (b & 0x3Fu);
-  }
-  if (value < min_value || value > 0x10FFFF || (value >= 0xD800 && value <= 0xDFFF)) return 0;
-  *cp = value;
-  return len;
 }
 
 // numpy.linspace(-1, 1, 257)[:-1]: every entry is −1 + i/128, exact in binary.

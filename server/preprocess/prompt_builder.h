@@ -35,7 +35,7 @@
 #include <utility>
 #include <vector>
 
-#include "server/common/status.h"
+#include "common/status.h"
 #include "server/preprocess/tokenizer.h"
 
 namespace seam {

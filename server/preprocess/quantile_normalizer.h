@@ -26,7 +26,7 @@
 #include <utility>
 #include <vector>
 
-#include "server/common/status.h"
+#include "common/status.h"
 
 namespace seam {
 

@@ -9,7 +9,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "server/common/status.h"
+#include "common/status.h"
 
 namespace seam::test_images {
 

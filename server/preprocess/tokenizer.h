@@ -6,11 +6,10 @@
 //   length). pad_id() is the id written at padded positions (0 for π0.5, as openpi pads).
 // - Errors are a Status (e.g. the SentencePiece library refusing the input), never an
 //   exception.
-// - Implementations: ByteTokenizer (here), IsolatedSentencePieceTokenizer (the server's,
-//   through a dlopened plugin: isolated_sentencepiece_tokenizer.h) and SentencePieceTokenizer
-//   (sentencepiece_tokenizer.h, the PaliGemma model for real π0.5 checkpoints; a separate
-//   library, seam_sentencepiece, because Debian's libsentencepiece cannot be
-//   loaded into a process that also loads libprotobuf, i.e. the gRPC server).
+// - Implementations: ByteTokenizer (here) and IsolatedSentencePieceTokenizer (the PaliGemma
+//   model for real π0.5 checkpoints: isolated_sentencepiece_tokenizer.h), which reaches
+//   libsentencepiece only through a dlopened plugin, because Debian's libsentencepiece
+//   cannot be loaded into a process that also loads libprotobuf, i.e. the gRPC server.
 // Thread-safety: every implementation is immutable after construction; Encode is safe to
 // call concurrently.
 #pragma once
@@ -19,7 +18,7 @@
 #include <string_view>
 #include <vector>
 
-#include "server/common/status.h"
+#include "common/status.h"
 
 namespace seam {
 

@@ -23,14 +23,7 @@ if(SEAM_WITH_CUDA)
 endif()
 
 if(SEAM_BUILD_TESTS)
-  add_executable(seam_runtime_test
-    bundle_manifest_test.cc
-    device_loop_test.cc
-    euler_sampler_test.cc
-    row_noise_test.cc
-    torch_error_test.cc)
-  seam_target_defaults(seam_runtime_test)
-  target_link_libraries(seam_runtime_test PRIVATE seam_runtime seam_test_support
-                        nlohmann_json::nlohmann_json GTest::gtest_main)
-  gtest_discover_tests(seam_runtime_test DISCOVERY_TIMEOUT 60)
+  seam_add_gtest(seam_runtime_test
+    SOURCES bundle_manifest_test.cc device_loop_test.cc euler_sampler_test.cc row_noise_test.cc torch_error_test.cc
+    LIBS seam_runtime seam_test_support nlohmann_json::nlohmann_json)
 endif()

@@ -16,8 +16,8 @@
 #include <string>
 #include <vector>
 
-#include "server/common/status.h"
-#include "server/guidance/vls_guidance.h"
+#include "common/status.h"
+#include "server/guidance/guidance_inputs.h"
 
 namespace seam {
 

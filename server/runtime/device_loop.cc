@@ -221,9 +221,7 @@ Result<at::Tensor> DeviceLoopSampler::Sample(const PrefixCache& prefix, const at
   const auto loop_start = Clock::now();
   Clock::duration expert_time{}, guidance_time{};
   bool replayed = false;
-  at::Tensor result;
-  Status loop_status;
-  Status status = GuardTorch("device denoising loop", [&] {
+  Result<at::Tensor> result = GuardTorch("device denoising loop", [&]() -> Result<at::Tensor> {
     c10::InferenceMode inference_mode;
     const c10::Device device = expert_->device();
     const std::optional<DeviceVlsTerms> terms = BuildDeviceVlsTerms(guidance, shape, device);
@@ -245,11 +243,9 @@ Result<at::Tensor> DeviceLoopSampler::Sample(const PrefixCache& prefix, const at
       }
       if (capture) {
         auto fresh = std::make_shared<CapturedLoop>();
-        Status captured;  // CaptureLoop's own error, or GuardTorch's for an exception
-        const Status guarded = GuardTorch("CUDA graph capture", [&] {
-          captured = CaptureLoop(*expert_, prefix, x, terms, num_steps, *fresh);
-        });
-        if (!guarded.ok()) captured = guarded;
+        // CaptureLoop's own error, or GuardTorch's for an exception.
+        const Status captured = GuardTorch("CUDA graph capture",
+                                           [&] { return CaptureLoop(*expert_, prefix, x, terms, num_steps, *fresh); });
         std::lock_guard<std::mutex> lock(graphs_->mutex);
         if (captured.ok()) {
           graphs_->loops[key] = fresh;
@@ -266,10 +262,7 @@ Result<at::Tensor> DeviceLoopSampler::Sample(const PrefixCache& prefix, const at
         }
       }
       if (loop) {
-        if (keep_going) {
-          loop_status = keep_going();
-          if (!loop_status.ok()) return;
-        }
+        if (keep_going) SEAM_RETURN_IF_ERROR(keep_going());
         std::lock_guard<std::mutex> lock(loop->mutex);
         loop->x_in.copy_(x, /*non_blocking=*/true);
         loop->keys.copy_(prefix.keys, true);
@@ -280,27 +273,25 @@ Result<at::Tensor> DeviceLoopSampler::Sample(const PrefixCache& prefix, const at
           loop->target.copy_(terms->target, true);
         }
         loop->graph.replay();
-        result = loop->x_out.to(torch::kCPU);  // synchronizes: the buffers are free again
+        at::Tensor replay_result = loop->x_out.to(torch::kCPU);  // synchronizes: the buffers are free again
         replayed = true;
-        return;
+        return replay_result;
       }
     }
 #endif
-    loop_status = RunSteps(*expert_, x, prefix, StepTimes(num_steps, batch, device), terms, expert_time,
-                           guidance_time, keep_going);
-    if (loop_status.ok()) result = x.to(torch::kCPU);
+    SEAM_RETURN_IF_ERROR(RunSteps(*expert_, x, prefix, StepTimes(num_steps, batch, device), terms, expert_time,
+                                  guidance_time, keep_going));
+    return x.to(torch::kCPU);
   });
-  if (status.ok() && !loop_status.ok()) status = loop_status;
   if (stats != nullptr) {
     SamplerStats local;
     local.loop_us = MicrosOf(Clock::now() - loop_start);
     // A replayed graph cannot be split into expert and guidance time: it is one launch.
     local.expert_us = replayed ? local.loop_us : MicrosOf(expert_time);
     local.guidance_us = replayed ? 0 : MicrosOf(guidance_time);
-    local.steps = status.ok() ? num_steps : 0;
+    local.steps = result.ok() ? num_steps : 0;
     *stats = local;
   }
-  if (!status.ok()) return status;
   return result;
 }
 

@@ -35,7 +35,7 @@
 
 #include <ATen/core/Tensor.h>
 
-#include "server/common/status.h"
+#include "common/status.h"
 #include "server/guidance/guidance.h"
 #include "server/runtime/action_expert.h"
 #include "server/runtime/euler_sampler.h"

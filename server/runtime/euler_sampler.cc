@@ -134,140 +134,192 @@ Status ApplyVelocityGuidance(const std::vector<const Guidance*>& guidance, const
 
 }  // namespace
 
-Result<at::Tensor> EulerSampler::Sample(const PrefixCache& prefix, const at::Tensor& noise,
-                                        const std::vector<const Guidance*>& guidance,
-                                        int num_steps, SamplerStats* stats,
-                                        const std::function<Status()>& keep_going) const {
-  const ExpertShape shape = expert_->shape();
-  SEAM_RETURN_IF_ERROR(CheckInputs(shape, prefix, noise, guidance.size(), num_steps));
-  const RowPlan plan = PlanRows(guidance);
+// One Sample call: the batch's Euler state, its split into the inference-mode and the
+// autograd sub-batch, the step times and the clocks. Built before the guard; Run() does all
+// the LibTorch work, so any exception it throws is caught by Sample's GuardTorch.
+class EulerSampler::Loop {
+ public:
+  using Pullback = std::function<Result<at::Tensor>(const at::Tensor&)>;
 
-  const auto loop_start = Clock::now();
-  SamplerStats local;
+  Loop(const ActionExpert& expert, const ExpertShape& shape, const PrefixCache& prefix, const at::Tensor& noise,
+       const std::vector<const Guidance*>& guidance, int num_steps, const std::function<Status()>& keep_going)
+      : expert_(expert),
+        shape_(shape),
+        prefix_(prefix),
+        noise_(noise),
+        guidance_(guidance),
+        plan_(PlanRows(guidance)),
+        num_steps_(num_steps),
+        keep_going_(keep_going) {}
+
+  // The N steps under inference mode; the chunk [B, H, D] on CPU.
+  Result<at::Tensor> Run();
+  // What the loop did (so far, after an error), with its wall time since `start`.
+  SamplerStats Stats(Clock::time_point start) const;
+
+ private:
+  // With gradient rows: their index tensors and autograd-safe cache copy, and the plain
+  // rows' own cache. Without, the whole batch is one inference-mode sub-batch.
+  void SplitBatch();
+  // One t tensor per step and sub-batch, made before the loop so the loop only calls the expert.
+  void MakeStepTimes();
+  // Step i: asks keep_going, takes the Euler step, lets the guidance correct it, x ← x̃_{i+1}.
+  Status Step(int i);
+  // v(x_i, t_i) for the whole batch: one expert call, or one per sub-batch, in which case
+  // `pullback` is set for the gradient rows.
+  Result<at::Tensor> Velocity(int i, Pullback& pullback);
+  // Every row's guidance on `candidate` (x̃_{i+1}), staged through host memory off the CPU.
+  Status Guide(const StepContext& ctx, const at::Tensor& velocity, const Pullback& pullback, at::Tensor& candidate);
+
+  const ActionExpert& expert_;
+  const ExpertShape shape_;
+  const PrefixCache& prefix_;
+  const at::Tensor& noise_;
+  const std::vector<const Guidance*>& guidance_;
+  const RowPlan plan_;
+  const int num_steps_;
+  const std::function<Status()>& keep_going_;
+
+  // Set by Run().
+  c10::Device device_ = c10::Device(c10::kCPU);
+  bool on_cpu_ = true;
+  int64_t batch_ = 0;
+  torch::TensorOptions float_options_;
+  at::Tensor x_;  // x_i [B, H, D] on the device
+  bool split_ = false;
+  int64_t plain_count_ = 0, gradient_count_ = 0;
+  at::Tensor plain_index_, gradient_index_, gradient_index_host_;
+  PrefixCache plain_prefix_, gradient_prefix_;
+  std::vector<at::Tensor> times_, gradient_times_;
+  at::Tensor residual_;  // host [B, H, D]: the velocity hook's residuals
+
   // Summed at clock resolution and converted once: truncating each sub-microsecond
   // guidance call to whole microseconds would report VLS as free.
-  Clock::duration expert_time{}, guidance_time{}, vjp_time{};
-  at::Tensor result;
-  Status loop_status;  // an expert error inside the loop; exceptions are caught by GuardTorch
-  Status status = GuardTorch("denoising loop", [&] {
-    c10::InferenceMode inference_mode;
-    const c10::Device device = expert_->device();
-    const bool on_cpu = device.is_cpu();
-    const int64_t batch = noise.size(0);
-    const auto float_options = torch::TensorOptions().dtype(torch::kFloat32).device(device);
+  Clock::duration expert_time_{}, guidance_time_{}, vjp_time_{};
+  int steps_ = 0;
+};
 
-    at::Tensor x = noise.to(device, torch::kFloat32).contiguous();
-    // With no gradient rows the whole batch is one inference-mode expert call per step;
-    // otherwise the gradient rows get their own sub-batch over an autograd-safe cache copy.
-    const bool split = !plan.gradient_rows.empty();
-    const int64_t plain_count = static_cast<int64_t>(plan.plain_rows.size());
-    const int64_t gradient_count = static_cast<int64_t>(plan.gradient_rows.size());
-    const auto index_options = torch::TensorOptions().dtype(torch::kInt64);
-    at::Tensor plain_index, gradient_index, gradient_index_host;
-    PrefixCache plain_prefix, gradient_prefix;
-    if (split) {
-      gradient_index_host = torch::tensor(plan.gradient_rows, index_options);
-      gradient_index = gradient_index_host.to(device);
-      gradient_prefix = PrefixForAutograd(prefix, gradient_index);
-      if (plain_count > 0) {
-        plain_index = torch::tensor(plan.plain_rows, index_options).to(device);
-        plain_prefix = PrefixCache{prefix.keys.index_select(1, plain_index),
-                                   prefix.values.index_select(1, plain_index),
-                                   prefix.mask.index_select(0, plain_index)};
-      }
-    }
-    // One t tensor per step and sub-batch, made before the loop so the loop only calls
-    // the expert.
-    std::vector<at::Tensor> times, gradient_times;
-    for (int i = 0; i < num_steps; ++i) {
-      const double t = 1.0 - static_cast<double>(i) / num_steps;
-      if (!split || plain_count > 0) times.push_back(torch::full({split ? plain_count : batch}, t, float_options));
-      if (split) {
-        c10::InferenceMode autograd_allowed(false);
-        gradient_times.push_back(torch::full({gradient_count}, t, float_options));
-      }
-    }
-    at::Tensor residual;  // host [B, H, D]: the velocity hook's residuals
-    if (!plan.velocity_rows.empty()) {
-      residual = torch::zeros({batch, shape.horizon, shape.action_dim}, torch::dtype(torch::kFloat32));
-    }
+Result<at::Tensor> EulerSampler::Loop::Run() {
+  c10::InferenceMode inference_mode;
+  device_ = expert_.device();
+  on_cpu_ = device_.is_cpu();
+  batch_ = noise_.size(0);
+  float_options_ = torch::TensorOptions().dtype(torch::kFloat32).device(device_);
+  x_ = noise_.to(device_, torch::kFloat32).contiguous();
+  SplitBatch();
+  MakeStepTimes();
+  if (!plan_.velocity_rows.empty()) {
+    residual_ = torch::zeros({batch_, shape_.horizon, shape_.action_dim}, torch::dtype(torch::kFloat32));
+  }
+  for (int i = 0; i < num_steps_; ++i) SEAM_RETURN_IF_ERROR(Step(i));
+  return x_.cpu();
+}
 
-    for (int i = 0; i < num_steps; ++i) {
-      if (i > 0 && keep_going) {
-        if (Status wanted = keep_going(); !wanted.ok()) {
-          loop_status = wanted;
-          return;
-        }
-      }
-      const StepContext ctx{i, num_steps, 1.0 - static_cast<double>(i) / num_steps,
-                            1.0 - static_cast<double>(i + 1) / num_steps};
-      const auto expert_start = Clock::now();
-      at::Tensor velocity;
-      std::function<Result<at::Tensor>(const at::Tensor&)> pullback;
-      if (!split) {
-        Result<at::Tensor> v = expert_->Velocity(x, times[static_cast<size_t>(i)], prefix);
-        if (!v.ok()) {
-          loop_status = v.status().WithContext("step " + std::to_string(i));
-          return;
-        }
-        velocity = std::move(v).value();
-      } else {
-        velocity = at::empty({batch, shape.horizon, shape.action_dim}, float_options);
-        if (plain_count > 0) {
-          Result<at::Tensor> v =
-              expert_->Velocity(x.index_select(0, plain_index), times[static_cast<size_t>(i)], plain_prefix);
-          if (!v.ok()) {
-            loop_status = v.status().WithContext("step " + std::to_string(i));
-            return;
-          }
-          velocity.index_copy_(0, plain_index, *v);
-        }
-        Result<VelocityPullback> recorded = [&]() -> Result<VelocityPullback> {
-          c10::InferenceMode autograd_allowed(false);
-          return expert_->VelocityWithPullback(x.index_select(0, gradient_index),
-                                               gradient_times[static_cast<size_t>(i)], gradient_prefix);
-        }();
-        if (!recorded.ok()) {
-          loop_status = recorded.status().WithContext("step " + std::to_string(i));
-          return;
-        }
-        velocity.index_copy_(0, gradient_index, recorded->velocity);
-        pullback = std::move(recorded->pullback);
-      }
-      expert_time += Clock::now() - expert_start;
-      at::Tensor candidate = torch::add(x, velocity, ctx.t_next - ctx.t_now).contiguous();
-      if (plan.any_guidance) {
-        const auto guidance_start = Clock::now();
-        at::Tensor host_x = x, host_v = velocity.contiguous(), host_c = candidate;
-        if (!on_cpu) {
-          host_x = x.cpu();
-          host_v = host_v.cpu();
-          host_c = candidate.cpu();
-        }
-        if (!plan.velocity_rows.empty()) {
-          Status corrected = ApplyVelocityGuidance(guidance, plan, ctx, host_x, host_v, host_c, residual,
-                                                   gradient_index_host, pullback, device, vjp_time);
-          if (!corrected.ok()) {
-            loop_status = corrected.WithContext("step " + std::to_string(i));
-            return;
-          }
-        }
-        ApplyAfterEulerStep(guidance, plan, ctx, host_x, host_v, host_c);
-        if (!on_cpu) candidate.copy_(host_c);
-        guidance_time += Clock::now() - guidance_start;
-      }
-      x = std::move(candidate);
-      ++local.steps;
+void EulerSampler::Loop::SplitBatch() {
+  split_ = !plan_.gradient_rows.empty();
+  plain_count_ = static_cast<int64_t>(plan_.plain_rows.size());
+  gradient_count_ = static_cast<int64_t>(plan_.gradient_rows.size());
+  if (!split_) return;
+  const auto index_options = torch::TensorOptions().dtype(torch::kInt64);
+  gradient_index_host_ = torch::tensor(plan_.gradient_rows, index_options);
+  gradient_index_ = gradient_index_host_.to(device_);
+  gradient_prefix_ = PrefixForAutograd(prefix_, gradient_index_);
+  if (plain_count_ > 0) {
+    plain_index_ = torch::tensor(plan_.plain_rows, index_options).to(device_);
+    plain_prefix_ =
+        PrefixCache{prefix_.keys.index_select(1, plain_index_), prefix_.values.index_select(1, plain_index_),
+                    prefix_.mask.index_select(0, plain_index_)};
+  }
+}
+
+void EulerSampler::Loop::MakeStepTimes() {
+  for (int i = 0; i < num_steps_; ++i) {
+    const double t = 1.0 - static_cast<double>(i) / num_steps_;
+    if (!split_ || plain_count_ > 0) times_.push_back(torch::full({split_ ? plain_count_ : batch_}, t, float_options_));
+    if (split_) {
+      c10::InferenceMode autograd_allowed(false);
+      gradient_times_.push_back(torch::full({gradient_count_}, t, float_options_));
     }
-    result = x.cpu();
-  });
-  if (status.ok() && !loop_status.ok()) status = loop_status;
-  local.loop_us = MicrosSince(loop_start);
-  local.expert_us = std::chrono::duration_cast<std::chrono::microseconds>(expert_time).count();
-  local.guidance_us = std::chrono::duration_cast<std::chrono::microseconds>(guidance_time).count();
-  local.vjp_us = std::chrono::duration_cast<std::chrono::microseconds>(vjp_time).count();
-  if (stats) *stats = local;
-  if (!status.ok()) return status;
+  }
+}
+
+Status EulerSampler::Loop::Step(int i) {
+  if (i > 0 && keep_going_) SEAM_RETURN_IF_ERROR(keep_going_());
+  const StepContext ctx{i, num_steps_, 1.0 - static_cast<double>(i) / num_steps_,
+                        1.0 - static_cast<double>(i + 1) / num_steps_};
+  const auto expert_start = Clock::now();
+  Pullback pullback;
+  Result<at::Tensor> velocity = Velocity(i, pullback);
+  if (!velocity.ok()) return velocity.status().WithContext("step " + std::to_string(i));
+  expert_time_ += Clock::now() - expert_start;
+  at::Tensor candidate = torch::add(x_, *velocity, ctx.t_next - ctx.t_now).contiguous();
+  if (plan_.any_guidance) {
+    if (Status guided = Guide(ctx, *velocity, pullback, candidate); !guided.ok()) {
+      return guided.WithContext("step " + std::to_string(i));
+    }
+  }
+  x_ = std::move(candidate);
+  ++steps_;
+  return Status::Ok();
+}
+
+Result<at::Tensor> EulerSampler::Loop::Velocity(int i, Pullback& pullback) {
+  const size_t step = static_cast<size_t>(i);
+  if (!split_) return expert_.Velocity(x_, times_[step], prefix_);
+  at::Tensor velocity = at::empty({batch_, shape_.horizon, shape_.action_dim}, float_options_);
+  if (plain_count_ > 0) {
+    Result<at::Tensor> v = expert_.Velocity(x_.index_select(0, plain_index_), times_[step], plain_prefix_);
+    if (!v.ok()) return v.status();
+    velocity.index_copy_(0, plain_index_, *v);
+  }
+  Result<VelocityPullback> recorded = [&]() -> Result<VelocityPullback> {
+    c10::InferenceMode autograd_allowed(false);
+    return expert_.VelocityWithPullback(x_.index_select(0, gradient_index_), gradient_times_[step], gradient_prefix_);
+  }();
+  if (!recorded.ok()) return recorded.status();
+  velocity.index_copy_(0, gradient_index_, recorded->velocity);
+  pullback = std::move(recorded->pullback);
+  return velocity;
+}
+
+Status EulerSampler::Loop::Guide(const StepContext& ctx, const at::Tensor& velocity, const Pullback& pullback,
+                                 at::Tensor& candidate) {
+  const auto guidance_start = Clock::now();
+  at::Tensor host_x = x_, host_v = velocity.contiguous(), host_c = candidate;
+  if (!on_cpu_) {
+    host_x = x_.cpu();
+    host_v = host_v.cpu();
+    host_c = candidate.cpu();
+  }
+  if (!plan_.velocity_rows.empty()) {
+    SEAM_RETURN_IF_ERROR(ApplyVelocityGuidance(guidance_, plan_, ctx, host_x, host_v, host_c, residual_,
+                                               gradient_index_host_, pullback, device_, vjp_time_));
+  }
+  ApplyAfterEulerStep(guidance_, plan_, ctx, host_x, host_v, host_c);
+  if (!on_cpu_) candidate.copy_(host_c);
+  guidance_time_ += Clock::now() - guidance_start;
+  return Status::Ok();
+}
+
+SamplerStats EulerSampler::Loop::Stats(Clock::time_point start) const {
+  SamplerStats stats;
+  stats.loop_us = MicrosSince(start);
+  stats.expert_us = std::chrono::duration_cast<std::chrono::microseconds>(expert_time_).count();
+  stats.guidance_us = std::chrono::duration_cast<std::chrono::microseconds>(guidance_time_).count();
+  stats.vjp_us = std::chrono::duration_cast<std::chrono::microseconds>(vjp_time_).count();
+  stats.steps = steps_;
+  return stats;
+}
+
+Result<at::Tensor> EulerSampler::Sample(const PrefixCache& prefix, const at::Tensor& noise,
+                                        const std::vector<const Guidance*>& guidance, int num_steps,
+                                        SamplerStats* stats, const std::function<Status()>& keep_going) const {
+  const ExpertShape shape = expert_->shape();
+  SEAM_RETURN_IF_ERROR(CheckInputs(shape, prefix, noise, guidance.size(), num_steps));
+  Loop loop(*expert_, shape, prefix, noise, guidance, num_steps, keep_going);
+  const auto loop_start = Clock::now();
+  Result<at::Tensor> result = GuardTorch("denoising loop", [&] { return loop.Run(); });
+  if (stats) *stats = loop.Stats(loop_start);
   return result;
 }
 

@@ -39,7 +39,7 @@
 
 #include <ATen/core/Tensor.h>
 
-#include "server/common/status.h"
+#include "common/status.h"
 #include "server/guidance/guidance.h"
 #include "server/runtime/action_expert.h"
 
@@ -70,6 +70,8 @@ class EulerSampler {
                             const std::function<Status()>& keep_going = {}) const;
 
  private:
+  class Loop;  // one call's state and steps (euler_sampler.cc)
+
   const ActionExpert* expert_;  // not owned
 };
 

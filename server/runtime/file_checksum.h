@@ -5,7 +5,7 @@
 
 #include <string>
 
-#include "server/common/status.h"
+#include "common/status.h"
 
 namespace seam {
 

@@ -18,7 +18,7 @@
 
 #include <c10/core/Device.h>
 
-#include "server/common/status.h"
+#include "common/status.h"
 #include "server/runtime/bundle_manifest.h"
 #include "server/runtime/torchscript_modules.h"
 

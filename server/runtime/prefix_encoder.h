@@ -11,7 +11,7 @@
 #include <ATen/core/Tensor.h>
 #include <c10/core/Device.h>
 
-#include "server/common/status.h"
+#include "common/status.h"
 #include "server/runtime/prefix_cache.h"
 
 namespace seam {

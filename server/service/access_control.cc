@@ -6,6 +6,8 @@
 
 #include <grpcpp/security/server_credentials.h>
 
+#include "common/strings.h"
+
 namespace seam {
 namespace {
 
@@ -21,15 +23,8 @@ Result<std::string> ReadPem(const std::string& path, const char* flag) {
   return content.str();
 }
 
-std::string Trim(const std::string& s) {
-  const size_t first = s.find_first_not_of(" \t\r\n");
-  if (first == std::string::npos) return "";
-  const size_t last = s.find_last_not_of(" \t\r\n");
-  return s.substr(first, last - first + 1);
-}
-
 Result<std::string> ValidToken(std::string token, const std::string& source) {
-  token = Trim(token);
+  token = std::string(Trim(token));
   if (token.empty()) return InvalidArgumentError(source + ": the token is empty");
   if (token.find_first_of(" \t\r\n") != std::string::npos) {
     return InvalidArgumentError(source + ": the token contains whitespace");

@@ -28,7 +28,7 @@
 
 #include <grpcpp/security/server_credentials.h>
 
-#include "server/common/status.h"
+#include "common/status.h"
 
 namespace seam {
 

@@ -2,6 +2,8 @@
 //   seam-server --model DIR [--listen 0.0.0.0:50051] [--metrics 0.0.0.0:9464] [--config FILE]
 // Every flag can also come from a TOML/INI config file (--config). SIGTERM or SIGINT
 // drains gracefully and exits 0; startup failures exit 1 with the reason.
+// The composition root: the only server/service file that sees server/engine (through its
+// torch-free engine_loader.h) and the runtime's thread settings.
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
@@ -14,32 +16,22 @@
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
+#include "common/json_escape.h"
+#include "server/engine/engine_loader.h"
+#include "server/runtime/thread_config.h"
 #include "server/service/seam_server.h"
 
 namespace seam {
 namespace {
 
 // %* in a pattern: the log message as a JSON string body (quotes, backslashes and
-// control characters escaped), so --log-format json emits one valid object per line.
+// control characters escaped, invalid UTF-8 replaced), so --log-format json emits one valid
+// object per line.
 class JsonEscapedMessage final : public spdlog::custom_flag_formatter {
  public:
   void format(const spdlog::details::log_msg& msg, const std::tm&, spdlog::memory_buf_t& dest) override {
-    for (char c : std::string_view(msg.payload.data(), msg.payload.size())) {
-      switch (c) {
-        case '"': dest.append(std::string_view("\\\"")); break;
-        case '\\': dest.append(std::string_view("\\\\")); break;
-        case '\n': dest.append(std::string_view("\\n")); break;
-        case '\t': dest.append(std::string_view("\\t")); break;
-        default:
-          if (static_cast<unsigned char>(c) < 0x20) {
-            char code[8];
-            std::snprintf(code, sizeof(code), "\\u%04x", c);
-            dest.append(std::string_view(code));
-          } else {
-            dest.push_back(c);
-          }
-      }
-    }
+    const std::string escaped = JsonEscaped(std::string_view(msg.payload.data(), msg.payload.size()));
+    dest.append(escaped.data(), escaped.data() + escaped.size());
   }
   std::unique_ptr<custom_flag_formatter> clone() const override { return std::make_unique<JsonEscapedMessage>(); }
 };
@@ -60,6 +52,7 @@ int Run(int argc, char** argv) {
   spdlog::set_default_logger(spdlog::stderr_color_mt("seam-server"));
   CLI::App app{"seam-server: serves a π0.5 model bundle over gRPC, with cross-chunk joining (SEAM, RTC, BID)"};
   ServerOptions o;
+  ThreadSettings threads;
   std::string log_format = "text", log_level = "info", default_method = "seam", rtc_schedule = "exp", port_file;
   int drain_ms = 10000, max_message_mb = 16;
   app.set_config("--config", "", "TOML or INI file with any of these flags (flag = value)");
@@ -99,10 +92,10 @@ int Run(int argc, char** argv) {
   app.add_option("--max-message-mb", max_message_mb, "Largest request or reply, MiB")->capture_default_str()->check(CLI::Range(1, 1024));
   app.add_option("--max-sessions", o.max_sessions, "Session table size")->capture_default_str();
   app.add_option("--session-idle-seconds", o.session_idle_seconds, "Evict sessions idle this long")->capture_default_str();
-  app.add_option("--threads", o.threads.intra_op_threads,
+  app.add_option("--threads", threads.intra_op_threads,
                  "LibTorch intra-op threads (see docs/performance.md, Thread settings)")
       ->capture_default_str();
-  app.add_option("--blas-threads", o.threads.blas_threads, "OpenBLAS threads, 0 = one per core")->capture_default_str();
+  app.add_option("--blas-threads", threads.blas_threads, "OpenBLAS threads, 0 = one per core")->capture_default_str();
   app.add_option("--default-method", default_method,
                  "Guidance when a request leaves it unset: baseline, seam, rtc, rtc-nojac or bid")
       ->capture_default_str()->check(CLI::IsMember({"baseline", "seam", "rtc", "rtc-nojac", "bid"}));
@@ -142,8 +135,8 @@ int Run(int argc, char** argv) {
   sigaddset(&signals, SIGINT);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
-  spdlog::info("threads: {}", ApplyThreadSettings(o.threads).ToString());
-  Result<std::unique_ptr<SeamServer>> server = SeamServer::Start(o);
+  spdlog::info("threads: {}", ApplyThreadSettings(threads).ToString());
+  Result<std::unique_ptr<SeamServer>> server = SeamServer::Start(o, LoadTorchPolicyEngine);
   if (!server.ok()) {
     spdlog::error("startup failed: {}", server.status().ToString());
     return 1;

@@ -1,6 +1,8 @@
 // PolicyEngine: runs one validated request through the model: preprocess, prefix pass,
 // guided Euler loop, unnormalize. The service's workers call it; the gRPC layer never
-// touches tensors.
+// touches tensors. This header is the service's side of the boundary: it is torch-free, and
+// the LibTorch implementation (TorchPolicyEngine) lives in server/engine (seam_engine),
+// which only the seam-server executable, the tools and the tests link.
 //
 // Contract
 // - RunBatch() runs several requests as one batch: one prefix pass over all their
@@ -31,6 +33,11 @@
 //   naming inference_delay); the outcome reports the d a method applied (0 otherwise).
 // - Errors: INVALID_ARGUMENT for observation content that only decoding reveals (bad
 //   JPEG, prompt over the token budget), INTERNAL for model failures; never throws.
+// - WarmUp(batch_sizes) runs whole synthetic requests at those batch sizes so the first
+//   real ones cost what later ones do; an engine with nothing to warm returns OK.
+// - An EngineFactory builds the engine from an EngineConfig (SeamServer::Start calls it
+//   once the ports are bound): it loads the bundle and refuses what it cannot serve, with
+//   the loader's message. server/engine/engine_loader.h has the LibTorch one.
 #pragma once
 
 #include <cstdint>
@@ -40,7 +47,7 @@
 #include <string>
 #include <vector>
 
-#include "server/common/status.h"
+#include "common/status.h"
 #include "server/runtime/bundle_manifest.h"
 #include "server/service/inference_request.h"
 
@@ -94,6 +101,7 @@ class PolicyEngine {
   virtual ~PolicyEngine() = default;
   virtual const BundleManifest& manifest() const = 0;
   virtual std::vector<Result<EngineResult>> RunBatch(const std::vector<EngineRow>& rows) = 0;
+  virtual Status WarmUp(const std::vector<int>& /*batch_sizes*/) { return Status::Ok(); }
 
   Result<EngineResult> Run(const InferenceRequest& request, const std::optional<TailPrior>& prior,
                            std::function<Status()> keep_going) {
@@ -101,5 +109,17 @@ class PolicyEngine {
     return std::move(results.front());
   }
 };
+
+// What the server asks of its engine: plain values from seam-server's flags.
+struct EngineConfig {
+  std::string model_dir;
+  std::string device = "cpu";  // cpu, cuda or cuda:N
+  bool verify_checksums = true;
+  int max_prefix_rows = 0;           // rows per prefix pass; 0 = automatic
+  std::string device_loop = "auto";  // auto | on | off
+  bool cuda_graphs = true;           // CUDA builds: graph-captured device loops
+};
+
+using EngineFactory = std::function<Result<std::unique_ptr<PolicyEngine>>(const EngineConfig&)>;
 
 }  // namespace seam

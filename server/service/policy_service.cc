@@ -30,10 +30,10 @@ seam::v1::GuidanceMethod ToProto(GuidanceKind kind) {
 }
 
 // Replies at once from a handler thread.
-grpc::ServerUnaryReactor* FinishNow(grpc::CallbackServerContext* context, const Status& status) {
-  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
-  reactor->Finish(ToGrpcStatus(status));
-  return reactor;
+template <typename Call>
+grpc::ServerUnaryReactor* FinishNow(Call* call, const Status& status) {
+  call->Reply(status);
+  return call;
 }
 
 // gRPC deadlines are system_clock; the scheduler runs on steady_clock. "No deadline" is
@@ -82,10 +82,12 @@ void PolicyService::StopWorkers() {
 }
 
 grpc::ServerUnaryReactor* PolicyService::GetMetadata(grpc::CallbackServerContext* context,
-                                                     const seam::v1::GetMetadataRequest*,
-                                                     seam::v1::ModelMetadata* response) {
-  if (Status auth = Authenticate(context); !auth.ok()) return FinishNow(context, auth);
-  if (!ready()) return FinishNow(context, UnavailableError("the model is still loading"));
+                                                     const grpc::ByteBuffer* request, grpc::ByteBuffer* reply) {
+  auto* call = new MetadataCall(reply);
+  if (Status auth = Authenticate(context); !auth.ok()) return FinishNow(call, auth);
+  if (Status parsed = call->Parse(request); !parsed.ok()) return FinishNow(call, parsed);
+  if (!ready()) return FinishNow(call, UnavailableError("the model is still loading"));
+  seam::v1::ModelMetadata* response = &call->response;
   const BundleManifest& m = engine_->manifest();
   response->set_model_name(m.name);
   response->set_model_config(m.config);
@@ -131,7 +133,7 @@ grpc::ServerUnaryReactor* PolicyService::GetMetadata(grpc::CallbackServerContext
   }
   response->set_default_guidance(ToProto(d.method));
   response->set_server_version(options_.server_version);
-  return FinishNow(context, Status::Ok());
+  return FinishNow(call, Status::Ok());
 }
 
 Status PolicyService::Authenticate(grpc::CallbackServerContext* context) const {
@@ -148,13 +150,7 @@ Status PolicyService::ResolvePrior(InferTask& task) {
   if (!r.tail.empty()) {
     TailPrior prior;
     prior.rows = r.tail_rows;
-    prior.normalized = r.tail;
-    // Row by row: the normalizer maps one action vector and passes extra entries through.
-    const size_t dims = prior.normalized.size() / static_cast<size_t>(std::max(prior.rows, 1));
-    for (size_t row = 0; dims > 0 && row + dims <= prior.normalized.size(); row += dims) {
-      SEAM_RETURN_IF_ERROR(
-          action_normalizer_->Normalize(prior.normalized.data() + row, dims, "previous_tail"));
-    }
+    SEAM_ASSIGN_OR_RETURN(prior.normalized, NormalizePreviousTail(r.tail, r.tail_rows, *action_normalizer_));
     task.prior = std::move(prior);
     return Status::Ok();
   }
@@ -199,39 +195,38 @@ Status PolicyService::ResolvePrior(InferTask& task) {
   return Status::Ok();
 }
 
-grpc::ServerUnaryReactor* PolicyService::Infer(grpc::CallbackServerContext* context,
-                                               const seam::v1::InferRequest* request,
-                                               seam::v1::InferResponse* response) {
+grpc::ServerUnaryReactor* PolicyService::Infer(grpc::CallbackServerContext* context, const grpc::ByteBuffer* request,
+                                               grpc::ByteBuffer* reply) {
   const auto arrival = Clock::now();
+  auto* call = new InferCall(reply);
   auto reject = [&](const Status& status, const char* method) {
     if (metrics_) metrics_->RecordRequest(status.code(), method, RequestTimings{});
-    return FinishNow(context, status);
+    return FinishNow(call, status);
   };
   if (Status auth = Authenticate(context); !auth.ok()) return reject(auth, "unknown");
+  if (Status parsed = call->Parse(request); !parsed.ok()) return reject(parsed, "unknown");
   if (!ready()) return reject(UnavailableError("the model is still loading; retry shortly"), "unknown");
   if (draining_.load()) return reject(UnavailableError("the server is draining for shutdown; retry on another replica"), "unknown");
 
-  Result<InferenceRequest> validated = ValidateInferRequest(*request, engine_->manifest(), options_.defaults);
+  Result<InferenceRequest> validated = ValidateInferRequest(call->request, engine_->manifest(), options_.defaults);
   if (!validated.ok()) return reject(validated.status(), "unknown");
   auto task = std::make_unique<InferTask>();
   task->context = context;
-  task->response = response;
+  task->call = call;
   task->request = std::move(validated).value();
   task->arrival = arrival;
   const char* method = GuidanceKindName(task->request.guidance.method);
   if (Status prior = ResolvePrior(*task); !prior.ok()) return reject(prior, method);
 
-  task->reactor = context->DefaultReactor();
   if (metrics_) task->inflight = metrics_->TrackInflight();
-  grpc::ServerUnaryReactor* reactor = task->reactor;
   if (Status pushed = scheduler_.TryPush(task, SteadyDeadline(context->deadline())); !pushed.ok()) {
     task->lease.reset();
     task->inflight.Finish();
     if (metrics_) metrics_->RecordRequest(pushed.code(), method, RequestTimings{});
-    reactor->Finish(ToGrpcStatus(pushed));
+    call->Reply(pushed);
   }
   if (metrics_) metrics_->SetQueueDepth(static_cast<int>(scheduler_.size()));
-  return reactor;
+  return call;
 }
 
 void PolicyService::WorkerLoop() {
@@ -276,7 +271,7 @@ void PolicyService::ProcessBatch(std::vector<std::unique_ptr<InferTask>>& batch)
 void PolicyService::Respond(InferTask& task, EngineResult& r) {
   const BundleManifest& m = engine_->manifest();
   const uint64_t chunk_id = next_chunk_id_.fetch_add(1);
-  seam::v1::InferResponse* out = task.response;
+  seam::v1::InferResponse* out = &task.call->response;
   auto* actions = out->mutable_actions();
   actions->set_dtype(seam::v1::DATA_TYPE_FLOAT32);
   actions->add_shape(m.horizon);
@@ -318,7 +313,7 @@ void PolicyService::FinishInfer(InferTask& task, const Status& status, const Eng
   task.lease.reset();  // before the reply: the robot's next request must find the session free
   const int64_t total_us = MicrosBetween(task.arrival, Clock::now());
   if (status.ok()) {
-    auto* t = task.response->mutable_timing();
+    auto* t = task.call->response.mutable_timing();
     t->set_queue_us(queue_us);
     t->set_preprocess_us(timings.preprocess_us);
     t->set_prefix_us(timings.prefix_us);
@@ -339,29 +334,31 @@ void PolicyService::FinishInfer(InferTask& task, const Status& status, const Eng
     metrics_->RecordRequest(status.code(), GuidanceKindName(task.request.guidance.method), rt);
   }
   task.inflight.Finish();
-  task.reactor->Finish(ToGrpcStatus(status));
+  task.call->Reply(status);
 }
 
 grpc::ServerUnaryReactor* PolicyService::StartSession(grpc::CallbackServerContext* context,
-                                                      const seam::v1::StartSessionRequest* request,
-                                                      seam::v1::StartSessionResponse* response) {
-  if (Status auth = Authenticate(context); !auth.ok()) return FinishNow(context, auth);
-  if (!ready() || draining_.load()) return FinishNow(context, UnavailableError("the server is not serving"));
-  Result<std::string> id = sessions_->Start(request->session_id());
-  if (!id.ok()) return FinishNow(context, id.status());
-  response->set_session_id(*id);
-  response->set_idle_timeout_ms(sessions_->idle_timeout().count());
+                                                      const grpc::ByteBuffer* request, grpc::ByteBuffer* reply) {
+  auto* call = new StartSessionCall(reply);
+  if (Status auth = Authenticate(context); !auth.ok()) return FinishNow(call, auth);
+  if (Status parsed = call->Parse(request); !parsed.ok()) return FinishNow(call, parsed);
+  if (!ready() || draining_.load()) return FinishNow(call, UnavailableError("the server is not serving"));
+  Result<std::string> id = sessions_->Start(call->request.session_id());
+  if (!id.ok()) return FinishNow(call, id.status());
+  call->response.set_session_id(*id);
+  call->response.set_idle_timeout_ms(sessions_->idle_timeout().count());
   if (metrics_) metrics_->SetActiveSessions(static_cast<int>(sessions_->size()));
-  return FinishNow(context, Status::Ok());
+  return FinishNow(call, Status::Ok());
 }
 
 grpc::ServerUnaryReactor* PolicyService::EndSession(grpc::CallbackServerContext* context,
-                                                    const seam::v1::EndSessionRequest* request,
-                                                    seam::v1::EndSessionResponse*) {
-  if (Status auth = Authenticate(context); !auth.ok()) return FinishNow(context, auth);
-  Status ended = sessions_->End(request->session_id());
+                                                    const grpc::ByteBuffer* request, grpc::ByteBuffer* reply) {
+  auto* call = new EndSessionCall(reply);
+  if (Status auth = Authenticate(context); !auth.ok()) return FinishNow(call, auth);
+  if (Status parsed = call->Parse(request); !parsed.ok()) return FinishNow(call, parsed);
+  Status ended = sessions_->End(call->request.session_id());
   if (metrics_) metrics_->SetActiveSessions(static_cast<int>(sessions_->size()));
-  return FinishNow(context, ended);
+  return FinishNow(call, ended);
 }
 
 }  // namespace seam

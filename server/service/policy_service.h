@@ -26,6 +26,12 @@
 //   server's defaults for it.
 // - inference_delay in session mode must not exceed the session's unexecuted rows
 //   (INVALID_ARGUMENT), checked when the session is resolved.
+// - Every method is registered raw and parses its own request (raw_unary_call.h), after
+//   the bearer token is checked: bytes that are not the method's request (garbage, a
+//   truncated message, a proto3 string that is not UTF-8) are INVALID_ARGUMENT saying the
+//   request could not be parsed and why, naming the field where it can (Infer counts them
+//   in seam_requests_total as method "unknown", as other refusals before validation).
+//   Everything else behaves as a typed callback method would.
 // Thread-safety: gRPC calls the handlers from many threads; all state is synchronized.
 #pragma once
 
@@ -44,6 +50,7 @@
 #include "server/preprocess/quantile_normalizer.h"
 #include "server/scheduler/batch_scheduler.h"
 #include "server/service/policy_engine.h"
+#include "server/service/raw_unary_call.h"
 #include "server/service/request_validator.h"
 #include "server/sessions/session_store.h"
 
@@ -59,7 +66,12 @@ struct PolicyServiceOptions {
   std::string auth_token;
 };
 
-class PolicyService final : public seam::v1::PolicyService::CallbackService {
+// seam.v1.PolicyService with every method a raw callback method (ByteBuffer in and out).
+using RawCallbackPolicyService = seam::v1::PolicyService::WithRawCallbackMethod_GetMetadata<
+    seam::v1::PolicyService::WithRawCallbackMethod_Infer<seam::v1::PolicyService::WithRawCallbackMethod_StartSession<
+        seam::v1::PolicyService::WithRawCallbackMethod_EndSession<seam::v1::PolicyService::Service>>>>;
+
+class PolicyService final : public RawCallbackPolicyService {
  public:
   // `sessions` and `metrics` are not owned and must outlive the service; metrics may be null.
   PolicyService(PolicyServiceOptions options, SessionStore* sessions, ServerMetrics* metrics);
@@ -73,24 +85,25 @@ class PolicyService final : public seam::v1::PolicyService::CallbackService {
   void StopWorkers();
   bool ready() const { return ready_.load(std::memory_order_acquire); }
 
-  grpc::ServerUnaryReactor* GetMetadata(grpc::CallbackServerContext* context,
-                                        const seam::v1::GetMetadataRequest* request,
-                                        seam::v1::ModelMetadata* response) override;
-  grpc::ServerUnaryReactor* Infer(grpc::CallbackServerContext* context, const seam::v1::InferRequest* request,
-                                  seam::v1::InferResponse* response) override;
-  grpc::ServerUnaryReactor* StartSession(grpc::CallbackServerContext* context,
-                                         const seam::v1::StartSessionRequest* request,
-                                         seam::v1::StartSessionResponse* response) override;
-  grpc::ServerUnaryReactor* EndSession(grpc::CallbackServerContext* context,
-                                       const seam::v1::EndSessionRequest* request,
-                                       seam::v1::EndSessionResponse* response) override;
+  // `request`: the serialized request; `reply`: where the serialized response goes.
+  grpc::ServerUnaryReactor* GetMetadata(grpc::CallbackServerContext* context, const grpc::ByteBuffer* request,
+                                        grpc::ByteBuffer* reply) override;
+  grpc::ServerUnaryReactor* Infer(grpc::CallbackServerContext* context, const grpc::ByteBuffer* request,
+                                  grpc::ByteBuffer* reply) override;
+  grpc::ServerUnaryReactor* StartSession(grpc::CallbackServerContext* context, const grpc::ByteBuffer* request,
+                                         grpc::ByteBuffer* reply) override;
+  grpc::ServerUnaryReactor* EndSession(grpc::CallbackServerContext* context, const grpc::ByteBuffer* request,
+                                       grpc::ByteBuffer* reply) override;
 
  private:
   using Clock = std::chrono::steady_clock;
+  using MetadataCall = RawUnaryCall<seam::v1::GetMetadataRequest, seam::v1::ModelMetadata>;
+  using InferCall = RawUnaryCall<seam::v1::InferRequest, seam::v1::InferResponse>;
+  using StartSessionCall = RawUnaryCall<seam::v1::StartSessionRequest, seam::v1::StartSessionResponse>;
+  using EndSessionCall = RawUnaryCall<seam::v1::EndSessionRequest, seam::v1::EndSessionResponse>;
   struct InferTask {
     grpc::CallbackServerContext* context = nullptr;
-    grpc::ServerUnaryReactor* reactor = nullptr;
-    seam::v1::InferResponse* response = nullptr;
+    InferCall* call = nullptr;  // holds the request (which `request` views) and the response
     InferenceRequest request;
     std::optional<SessionLease> lease;
     std::optional<TailPrior> prior;

@@ -1,6 +1,7 @@
 #include "server/service/request_validator.h"
 
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <set>
 
@@ -64,6 +65,18 @@ Status CheckTensor(const seam::v1::Tensor& t, const std::string& field, int rank
                                 std::to_string(expected_bytes));
   }
   return Status::Ok();
+}
+
+// A float as the errors quote it: enough digits to tell 3e+38 from the float32 limit.
+std::string FloatText(double v) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%.6g", v);
+  return text;
+}
+
+// "[-1e+06, 1e+06]", the range the errors name.
+std::string NormalizedRangeText() {
+  return "[-" + FloatText(kMaxNormalizedMagnitude) + ", " + FloatText(kMaxNormalizedMagnitude) + "]";
 }
 
 // float32 or float64 data as doubles, refusing NaN and Inf (and naming the index).
@@ -301,6 +314,13 @@ Result<InferenceRequest> ValidateInferRequest(const seam::v1::InferRequest& requ
       return InvalidArgumentError("initial_noise: shape " + ShapeText(noise) + "; expected " + expected);
     }
     SEAM_ASSIGN_OR_RETURN(std::vector<double> values, FiniteValues(noise, "initial_noise"));
+    for (size_t i = 0; i < values.size(); ++i) {
+      if (std::fabs(values[i]) > kMaxNormalizedMagnitude) {
+        return InvalidArgumentError("initial_noise: element " + std::to_string(i) + " = " + FloatText(values[i]) +
+                                    " is outside " + NormalizedRangeText() +
+                                    "; the initial noise is in the model's normalized space (standard normal)");
+      }
+    }
     out.initial_noise.assign(values.begin(), values.end());
   } else if (request.noise_case() == seam::v1::InferRequest::kSeed) {
     out.seed = request.seed();
@@ -312,6 +332,30 @@ Result<InferenceRequest> ValidateInferRequest(const seam::v1::InferRequest& requ
                                 std::to_string(out.num_steps));
   }
   return out;
+}
+
+Result<std::vector<float>> NormalizePreviousTail(const std::vector<float>& tail, int rows,
+                                                 const QuantileNormalizer& actions) {
+  std::vector<float> normalized = tail;
+  // Row by row: the normalizer maps one action vector and passes extra entries through.
+  const size_t dims = normalized.size() / static_cast<size_t>(std::max(rows, 1));
+  for (size_t start = 0, row = 0; dims > 0 && start + dims <= normalized.size(); start += dims, ++row) {
+    const std::string field = "previous_tail[" + std::to_string(row) + "]";
+    SEAM_RETURN_IF_ERROR(actions.Normalize(normalized.data() + start, dims, field));
+    for (size_t d = 0; d < dims; ++d) {
+      const float y = normalized[start + d];
+      if (std::fabs(y) <= kMaxNormalizedMagnitude) continue;
+      std::string stats;
+      if (d < actions.dims()) {
+        stats = " (the bundle maps this dim's q01 " + FloatText(actions.q01()[d]) + " .. q99 " +
+                FloatText(actions.q99()[d]) + " to [-1, 1])";
+      }
+      return InvalidArgumentError(field + "[" + std::to_string(d) + "] = " + FloatText(tail[start + d]) +
+                                  " normalizes to " + FloatText(y) + ", outside " + NormalizedRangeText() +
+                                  ", the range the model accepts" + stats + "; previous_tail is in robot units");
+    }
+  }
+  return normalized;
 }
 
 }  // namespace seam

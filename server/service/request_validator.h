@@ -13,14 +13,21 @@
 //   (default), "linear", "ones", "zeros"; the baseline accepts any of those names.
 //   guidance.dims may not name a dim twice. A tensor's dims are each in [1, 2^24] and
 //   its element count at most 2^32 (checked before any multiplication can wrap).
+//   initial_noise is in the model's normalized space: each value within
+//   ±kMaxNormalizedMagnitude.
+// - NormalizePreviousTail: the tail into the model's space, row by row, and the same bound
+//   on every normalized value, so a finite but absurd tail (3e38 with identity stats) is
+//   refused naming previous_tail[row][dim] instead of failing later on the chunk.
 // Thread-safety: pure function of its inputs.
 #pragma once
 
 #include <algorithm>
 
 #include <string>
+#include <vector>
 
-#include "server/common/status.h"
+#include "common/status.h"
+#include "server/preprocess/quantile_normalizer.h"
 #include "server/runtime/bundle_manifest.h"
 #include "server/service/inference_request.h"
 #include "seam/v1/policy.pb.h"
@@ -54,5 +61,18 @@ Status ValidateServiceDefaults(const ServiceDefaults& defaults, const BundleMani
 Result<InferenceRequest> ValidateInferRequest(const seam::v1::InferRequest& request,
                                               const BundleManifest& manifest,
                                               const ServiceDefaults& defaults);
+
+// The largest magnitude an input may have in the model's normalized space, where the
+// bundle's q01..q99 is [-1, 1] and the initial noise is standard normal. No robot comes
+// near it; a value far beyond it (up to the float32 limit) overflows the model's float32
+// arithmetic, and the request is refused naming the input instead.
+inline constexpr float kMaxNormalizedMagnitude = 1e6f;
+
+// A validated previous_tail, `rows` x actions.dims() in robot units, in the model's
+// normalized space (QuantileNormalizer::Normalize row by row). INVALID_ARGUMENT naming
+// previous_tail[row][dim] when a value normalizes to a non-finite value or beyond
+// ±kMaxNormalizedMagnitude.
+Result<std::vector<float>> NormalizePreviousTail(const std::vector<float>& tail, int rows,
+                                                 const QuantileNormalizer& actions);
 
 }  // namespace seam

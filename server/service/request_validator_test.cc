@@ -4,6 +4,8 @@
 
 #include <cmath>
 #include <limits>
+#include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -227,6 +229,56 @@ TEST(ServiceDefaultsTest, AutoWindowIsThePapersCappedAtTheHorizon) {
   ServiceDefaults explicit_window;
   explicit_window.window = 20;
   EXPECT_NE(ValidateServiceDefaults(explicit_window, short_horizon).message().find("--window"), std::string::npos);
+}
+
+// The previous_tail in the model's space: the normalizer's result, row by row, and the
+// bound on it. Identity stats (q01 = -1, q99 = 1, as random-weight bundles have) keep 3e38
+// at 3e38, which the model cannot take: refused naming the row and dim it came from.
+TEST(NormalizePreviousTailTest, NormalizesRowByRowAndRefusesValuesBeyondTheModelsRange) {
+  const QuantileNormalizer identity =
+      QuantileNormalizer::Create(std::vector<float>(3, -1.0f), std::vector<float>(3, 1.0f)).value();
+  const std::vector<float> tail = {0.5f, -1.0f, 1.0f, 1e5f, 0.0f, -0.25f};
+  Result<std::vector<float>> normalized = NormalizePreviousTail(tail, 2, identity);
+  ASSERT_TRUE(normalized.ok()) << normalized.status().ToString();
+  std::vector<float> expected = tail;
+  ASSERT_TRUE(identity.Normalize(expected.data(), 3, "row").ok());
+  ASSERT_TRUE(identity.Normalize(expected.data() + 3, 3, "row").ok());
+  EXPECT_EQ(*normalized, expected);  // exactly the normalizer's values, the second row too
+
+  std::vector<float> huge = tail;
+  huge[4] = 3e38f;
+  Result<std::vector<float>> refused = NormalizePreviousTail(huge, 2, identity);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(refused.status().message(),
+            "previous_tail[1][1] = 3e+38 normalizes to 3e+38, outside [-1e+06, 1e+06], the range the model accepts "
+            "(the bundle maps this dim's q01 -1 .. q99 1 to [-1, 1]); previous_tail is in robot units");
+  huge[4] = -1.5e6f;
+  EXPECT_NE(NormalizePreviousTail(huge, 2, identity).status().message().find("previous_tail[1][1] = -1.5e+06"),
+            std::string::npos);
+
+  // A result that overflows float is the normalizer's refusal, with the row in the name.
+  const QuantileNormalizer constant = QuantileNormalizer::Create({0.0f, 0.0f, 0.0f}, {1.0f, 0.0f, 1.0f}).value();
+  Result<std::vector<float>> overflow = NormalizePreviousTail({0.0f, 0.0f, 0.0f, 0.0f, 3e38f, 0.0f}, 2, constant);
+  ASSERT_FALSE(overflow.ok());
+  EXPECT_EQ(overflow.status().message().rfind("previous_tail[1][1] = ", 0), 0u) << overflow.status().message();
+  EXPECT_NE(overflow.status().message().find("normalizes to a non-finite value"), std::string::npos)
+      << overflow.status().message();
+}
+
+TEST(RequestValidatorTest, InitialNoiseMustLieWithinTheModelsRange) {
+  seam::v1::InferRequest r = Request(seam::v1::GUIDANCE_METHOD_NONE);
+  auto* noise = r.mutable_initial_noise();
+  noise->set_dtype(seam::v1::DATA_TYPE_FLOAT32);
+  noise->add_shape(50);
+  noise->add_shape(32);
+  std::vector<float> values(50 * 32, 0.5f);
+  values[3] = -9e5f;  // far out, still accepted
+  noise->set_data(std::string(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(float)));
+  ASSERT_TRUE(Validate(r).ok()) << Validate(r).status().ToString();
+  values[40] = 3e38f;
+  noise->set_data(std::string(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(float)));
+  ExpectInvalid(r, "initial_noise: element 40 = 3e+38 is outside [-1e+06, 1e+06]");
 }
 
 }  // namespace

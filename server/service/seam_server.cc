@@ -5,27 +5,15 @@
 #include <grpcpp/health_check_service_interface.h>
 #include <spdlog/spdlog.h>
 
+#include "common/host_port.h"
 #include "server/metrics/metrics_http_server.h"
 #include "server/metrics/server_metrics.h"
-#include "server/runtime/model_bundle.h"
 #include "server/service/policy_service.h"
-#include "server/service/torch_policy_engine.h"
 
 namespace seam {
 namespace {
 
 constexpr const char* kServiceName = "seam.v1.PolicyService";
-
-// "host:port" -> (host, port) for the metrics listener.
-Result<std::pair<std::string, int>> SplitHostPort(const std::string& address) {
-  const size_t colon = address.rfind(':');
-  if (colon == std::string::npos) return InvalidArgumentError("--metrics '" + address + "' is not HOST:PORT");
-  try {
-    return std::make_pair(address.substr(0, colon), std::stoi(address.substr(colon + 1)));
-  } catch (...) {
-    return InvalidArgumentError("--metrics '" + address + "' has no valid port");
-  }
-}
 
 }  // namespace
 
@@ -57,7 +45,8 @@ SeamServer::~SeamServer() { Drain(std::chrono::milliseconds(0)); }
 int SeamServer::port() const { return impl_->port; }
 int SeamServer::metrics_port() const { return impl_->http ? impl_->http->port() : 0; }
 
-Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& options) {
+Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& options, const EngineFactory& make_engine) {
+  if (!make_engine) return InvalidArgumentError("SeamServer::Start needs an engine factory");
   auto impl = std::make_unique<Impl>();
   impl->options = options;
   SEAM_ASSIGN_OR_RETURN(impl->metrics, ServerMetrics::Create());
@@ -104,7 +93,10 @@ Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& optio
   }
 
   if (!options.metrics_listen.empty()) {
-    SEAM_ASSIGN_OR_RETURN(auto host_port, SplitHostPort(options.metrics_listen));
+    // Port 0 asks for a free port (the tests' choice).
+    SEAM_ASSIGN_OR_RETURN(
+        const HostPort host_port,
+        SplitHostPort(options.metrics_listen, "--metrics '" + options.metrics_listen + "' is not HOST:PORT", 0));
     Impl* raw = impl.get();
     MetricsHttpServerOptions http_options;
     if (options.metrics_require_token) {
@@ -121,33 +113,24 @@ Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& optio
           return raw->serving.load() ? HealthResponse{200, "SERVING\n"} : HealthResponse{503, "NOT_SERVING\n"};
         },
         http_options);
-    Result<int> bound = impl->http->Start(host_port.first, host_port.second);
+    Result<int> bound = impl->http->Start(host_port.host, host_port.port);
     if (!bound.ok()) return bound.status().WithContext("--metrics");
-    spdlog::info("metrics on http://{}:{}/metrics", host_port.first, *bound);
+    spdlog::info("metrics on http://{}:{}/metrics", host_port.host, *bound);
   }
 
   const auto load_start = std::chrono::steady_clock::now();
-  BundleLoadOptions load;
-  load.device = options.device;
-  load.verify_checksums = options.verify_checksums;
-  Result<std::unique_ptr<ModelBundle>> bundle = ModelBundle::Load(options.model_dir, load);
-  if (!bundle.ok()) return bundle.status();
-  const std::string model_name = (*bundle)->manifest().name;
+  EngineConfig engine_config;
+  engine_config.model_dir = options.model_dir;
+  engine_config.device = options.device;
+  engine_config.verify_checksums = options.verify_checksums;
+  engine_config.max_prefix_rows = options.max_prefix_batch;
+  engine_config.device_loop = options.device_loop;
+  engine_config.cuda_graphs = options.cuda_graphs;
+  SEAM_ASSIGN_OR_RETURN(std::unique_ptr<PolicyEngine> engine, make_engine(engine_config));
+  const std::string model_name = engine->manifest().name;
   // Defaults that the bundle cannot honour are a configuration error, found now rather
   // than on every request that leaves the field unset.
-  SEAM_RETURN_IF_ERROR(ValidateServiceDefaults(options.defaults, (*bundle)->manifest()));
-  EngineOptions engine_options;
-  engine_options.max_prefix_rows = options.max_prefix_batch;
-  if (options.device_loop == "on") {
-    engine_options.device_loop = EngineOptions::DeviceLoop::kOn;
-  } else if (options.device_loop == "off") {
-    engine_options.device_loop = EngineOptions::DeviceLoop::kOff;
-  } else if (options.device_loop != "auto") {
-    return InvalidArgumentError("--device-loop must be auto, on or off, got '" + options.device_loop + "'");
-  }
-  engine_options.cuda_graphs = options.cuda_graphs;
-  SEAM_ASSIGN_OR_RETURN(std::unique_ptr<TorchPolicyEngine> engine,
-                        TorchPolicyEngine::Create(std::move(bundle).value(), engine_options));
+  SEAM_RETURN_IF_ERROR(ValidateServiceDefaults(options.defaults, engine->manifest()));
   // Two whole requests at batch 1, so the first robot does not pay for graph
   // specialisation (pi05-small on the 2-core CPU: the first pass costs ~10 % more than the
   // second). Larger batches are not warmed: measured there, a first batch of 8 was no

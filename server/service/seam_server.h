@@ -3,9 +3,11 @@
 //
 // Contract
 // - Start() binds the gRPC and metrics ports first (a port in use fails here, with the
-//   address named), reports NOT_SERVING on health while it loads and warms up the
-//   bundle, then SERVING. A missing or corrupt bundle fails Start with the loader's
-//   message; the caller exits non-zero.
+//   address named), reports NOT_SERVING on health while `make_engine` loads the bundle
+//   and the engine warms up, then SERVING. A missing or corrupt bundle fails Start with
+//   the loader's message; the caller exits non-zero. The service library knows no LibTorch:
+//   seam-server passes LoadTorchPolicyEngine (server/engine/engine_loader.h), tests may
+//   pass any EngineFactory.
 // - Drain(timeout): health NOT_SERVING, new Infer calls UNAVAILABLE, in-flight and queued
 //   calls finish (those still running at the deadline are cancelled), workers stop.
 //   Idempotent. The destructor drains with a zero timeout.
@@ -16,9 +18,9 @@
 #include <memory>
 #include <string>
 
-#include "server/common/status.h"
-#include "server/runtime/thread_config.h"
+#include "common/status.h"
 #include "server/service/access_control.h"
+#include "server/service/policy_engine.h"
 #include "server/service/request_validator.h"
 
 namespace seam {
@@ -35,7 +37,7 @@ struct ServerOptions {
   size_t queue_capacity = 64;
   int max_batch_size = 8;           // requests per batch; 1 disables batching
   int64_t max_queue_delay_us = 2000;  // longest a partial batch waits to fill
-  int max_prefix_batch = 0;  // rows per prefix pass; 0 = automatic (torch_policy_engine.h)
+  int max_prefix_batch = 0;           // rows per prefix pass; 0 = automatic (server/engine/torch_policy_engine.h)
   // /metrics asks for the bearer token too (Prometheus: authorization.credentials_file);
   // needs auth_token. /healthz and the gRPC health service stay open for probes.
   bool metrics_require_token = false;
@@ -45,13 +47,12 @@ struct ServerOptions {
   size_t max_sessions = 4096;
   int session_idle_seconds = 600;
   bool verify_checksums = true;
-  ThreadSettings threads;
   ServiceDefaults defaults;
 };
 
 class SeamServer {
  public:
-  static Result<std::unique_ptr<SeamServer>> Start(const ServerOptions& options);
+  static Result<std::unique_ptr<SeamServer>> Start(const ServerOptions& options, const EngineFactory& make_engine);
   ~SeamServer();
 
   void Drain(std::chrono::milliseconds timeout);

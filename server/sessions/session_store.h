@@ -27,7 +27,7 @@
 #include <unordered_map>
 #include <vector>
 
-#include "server/common/status.h"
+#include "common/status.h"
 
 namespace seam {
 

@@ -42,10 +42,12 @@ function(seam_fuzz_target name)
   set_tests_properties(${name}_seeds PROPERTIES TIMEOUT 120 ENVIRONMENT SEAM_FUZZ_REQUIRE_ACCEPT=1)
 endfunction()
 
-# request_validator.cc is compiled in directly: its library, seam_service, also holds the
-# gRPC server and the LibTorch engine, which the fuzzer must not link.
+# request_validator.cc and request_parsing.cc are compiled in directly: their library,
+# seam_service, also holds the gRPC server, which the fuzzer must not link (and seam_service
+# links no LibTorch).
 seam_fuzz_target(fuzz_infer_request
   SOURCES fuzz_infer_request.cc ${PROJECT_SOURCE_DIR}/server/service/request_validator.cc
+          ${PROJECT_SOURCE_DIR}/server/service/request_parsing.cc
   LIBS seam_proto seam_preprocess seam_manifest seam_guidance seam_common)
 seam_fuzz_target(fuzz_image_decoder
   SOURCES fuzz_image_decoder.cc

@@ -1,9 +1,11 @@
 // fuzz_infer_request: libFuzzer target over the server's request path up to the model.
 //
 // Input: arbitrary bytes, parsed as a serialized seam.v1.InferRequest (what gRPC hands the
-// service). Each parsed request goes through the same steps, in the same order, as
-// PolicyService::Infer and TorchPolicyEngine::RunBatch run before any tensor exists:
-//   ValidateInferRequest -> previous_tail normalization (PolicyService::ResolvePrior) ->
+// service). Bytes protobuf refuses get the service's diagnosis (UnparsableRequestError, as
+// RawUnaryCall::Parse answers them); bytes it parses must have no wire problem by
+// FindWireProblem's account. Each parsed request goes through the same steps, in the same
+// order, as PolicyService::Infer and TorchPolicyEngine::RunBatch run before any tensor exists:
+//   ValidateInferRequest -> NormalizePreviousTail (PolicyService::ResolvePrior) ->
 //   ObservationPreprocessor::Preprocess (image decode of raw / JPEG / PNG, resize with pad,
 //   state normalization, prompt building and tokenization).
 // The bundle is described by an in-memory manifest shaped like the tiny test bundle (three
@@ -13,7 +15,8 @@
 // Besides the sanitizers (ASan, UBSan, LSan), the target checks the contracts callers rely
 // on and aborts if one is broken: every refusal is INVALID_ARGUMENT with a message, and an
 // accepted observation has the documented shapes, values in [-1, 1], 0/1 masks, finite
-// normalized values and tokens within the byte tokenizer's vocabulary.
+// normalized values (the tail's within ±kMaxNormalizedMagnitude) and tokens within the byte
+// tokenizer's vocabulary.
 #include <google/protobuf/stubs/logging.h>
 
 #include <cmath>
@@ -22,6 +25,7 @@
 #include <cstdlib>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "seam/v1/policy.pb.h"
@@ -29,6 +33,7 @@
 #include "server/preprocess/quantile_normalizer.h"
 #include "server/preprocess/tokenizer.h"
 #include "server/runtime/bundle_manifest.h"
+#include "server/service/request_parsing.h"
 #include "server/service/request_validator.h"
 
 namespace seam {
@@ -108,20 +113,28 @@ const ServicePath& Path() {
 // PolicyService::ResolvePrior's tail normalization, row by row.
 void NormalizeTail(const ServicePath& path, const InferenceRequest& request) {
   if (request.tail.empty()) return;
-  std::vector<float> tail = request.tail;
-  const size_t dims = tail.size() / static_cast<size_t>(request.tail_rows);
-  if (dims * static_cast<size_t>(request.tail_rows) != tail.size()) {
+  const size_t dims = request.tail.size() / static_cast<size_t>(request.tail_rows);
+  if (dims * static_cast<size_t>(request.tail_rows) != request.tail.size()) {
     ContractBroken("validated tail is not tail_rows x real_action_dim");
   }
-  for (size_t row = 0; row + dims <= tail.size(); row += dims) {
-    Status s = path.action_normalizer->Normalize(tail.data() + row, dims, "previous_tail");
-    if (!s.ok()) {
-      ExpectInvalidArgument(s, "previous_tail normalization");
-      return;
-    }
+  Result<std::vector<float>> tail = NormalizePreviousTail(request.tail, request.tail_rows, *path.action_normalizer);
+  if (!tail.ok()) {
+    ExpectInvalidArgument(tail.status(), "NormalizePreviousTail");
+    return;
   }
-  for (float v : tail) {
+  if (tail->size() != request.tail.size()) ContractBroken("NormalizePreviousTail changed the tail's size");
+  for (float v : *tail) {
     if (!std::isfinite(v)) ContractBroken("normalized previous_tail holds a non-finite value");
+    if (std::fabs(v) > kMaxNormalizedMagnitude) ContractBroken("normalized previous_tail exceeds the model's range");
+  }
+}
+
+// Bytes protobuf refused: the diagnosis the service sends back.
+void CheckUnparsable(const uint8_t* data, size_t size) {
+  const std::string_view bytes(reinterpret_cast<const char*>(data), size);
+  const Status status = UnparsableRequestError(bytes, *seam::v1::InferRequest::descriptor());
+  if (status.code() != StatusCode::kInvalidArgument || status.message().empty()) {
+    ContractBroken("UnparsableRequestError gave " + status.ToString());
   }
 }
 
@@ -182,7 +195,14 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (size == 0) return 0;  // an empty request has no observation: nothing to explore
   seam::v1::InferRequest request;
-  if (!request.ParseFromArray(data, static_cast<int>(size))) return 0;
+  if (!request.ParseFromArray(data, static_cast<int>(size))) {
+    seam::CheckUnparsable(data, size);
+    return 0;
+  }
+  const std::string_view bytes(reinterpret_cast<const char*>(data), size);
+  if (auto problem = seam::FindWireProblem(bytes, *seam::v1::InferRequest::descriptor())) {
+    seam::ContractBroken("FindWireProblem found a problem in bytes protobuf parses: " + *problem);
+  }
   const seam::ServicePath& path = seam::Path();
   seam::Result<seam::InferenceRequest> validated =
       seam::ValidateInferRequest(request, path.manifest, path.defaults);

@@ -12,6 +12,7 @@
 
 #include "client/client_lib/policy_client.h"
 #include "seam/v1/policy.grpc.pb.h"
+#include "server/engine/engine_loader.h"
 #include "server/service/access_control.h"
 #include "server/service/seam_server.h"
 #include "tests/integration/test_data.h"
@@ -68,7 +69,7 @@ std::unique_ptr<SeamServer> Start(const TlsFiles& tls, const std::string& token 
   o.metrics_listen = "";
   o.tls = tls;
   o.auth_token = token;
-  auto server = SeamServer::Start(o);
+  auto server = SeamServer::Start(o, LoadTorchPolicyEngine);
   EXPECT_TRUE(server.ok()) << server.status().ToString();
   return server.ok() ? std::move(server).value() : nullptr;
 }
@@ -129,15 +130,15 @@ TEST_F(TlsTest, BadTlsConfigurationIsAStartupErrorNamingTheFlag) {
   o.listen = "127.0.0.1:0";
   o.metrics_listen = "";
   o.tls = TlsFiles{certs_->path("server.pem"), "", ""};
-  auto no_key = SeamServer::Start(o);
+  auto no_key = SeamServer::Start(o, LoadTorchPolicyEngine);
   ASSERT_FALSE(no_key.ok());
   EXPECT_NE(no_key.status().message().find("--tls-key"), std::string::npos) << no_key.status().ToString();
   o.tls = TlsFiles{certs_->path("missing.pem"), certs_->path("server.key"), ""};
-  auto missing = SeamServer::Start(o);
+  auto missing = SeamServer::Start(o, LoadTorchPolicyEngine);
   ASSERT_FALSE(missing.ok());
   EXPECT_NE(missing.status().message().find("--tls-cert"), std::string::npos) << missing.status().ToString();
   o.tls = TlsFiles{certs_->path("san.ext"), certs_->path("server.key"), ""};  // not PEM
-  auto not_pem = SeamServer::Start(o);
+  auto not_pem = SeamServer::Start(o, LoadTorchPolicyEngine);
   ASSERT_FALSE(not_pem.ok());
   EXPECT_NE(not_pem.status().message().find("not a PEM file"), std::string::npos) << not_pem.status().ToString();
 }
@@ -192,12 +193,12 @@ TEST(BearerTokenTest, MetricsGuardWithoutATokenIsAStartupError) {
   o.listen = "127.0.0.1:0";
   o.metrics_listen = "127.0.0.1:0";
   o.metrics_require_token = true;
-  auto refused = SeamServer::Start(o);
+  auto refused = SeamServer::Start(o, LoadTorchPolicyEngine);
   ASSERT_FALSE(refused.ok());
   EXPECT_EQ(refused.status().code(), StatusCode::kInvalidArgument);
   EXPECT_NE(refused.status().message().find("--metrics-require-token"), std::string::npos);
   o.auth_token = "s3cret-token";
-  auto started = SeamServer::Start(o);
+  auto started = SeamServer::Start(o, LoadTorchPolicyEngine);
   EXPECT_TRUE(started.ok()) << started.status().ToString();
 }
 

@@ -387,6 +387,35 @@ INSTANTIATE_TEST_SUITE_P(
                 "larger than max")),
     [](const auto& p) { return std::string(p.param.name); });
 
+// Finite values that leave the model's range once in its normalized space. 3e38 stays 3e38
+// under the tiny bundle's identity stats (q01 = -1, q99 = 1): refused as the input it came
+// from, not later as a non-finite chunk ("actions[0]"), whichever method would use it.
+INSTANTIATE_TEST_SUITE_P(
+    OutsideTheModelsRange, BadInputMatrixTest,
+    ::testing::Values(Invalid(
+                          "HugeFiniteTail",
+                          [](InferRequest& r) {
+                            SetTailOf(r, seam::v1::DATA_TYPE_FLOAT32, {kTailRows, kRealDims}, kTailBytes);
+                            SetFloat(r.mutable_previous_tail(), 0, 3e38f);
+                          },
+                          "previous_tail[0][0] = 3e+38 normalizes to"),
+                      Invalid(
+                          "HugeFiniteTailInALaterRowWithRtc",
+                          [](InferRequest& r) {
+                            SetTailOf(r, seam::v1::DATA_TYPE_FLOAT32, {kTailRows, kRealDims}, kTailBytes);
+                            SetFloat(r.mutable_previous_tail(), kRealDims + 5, -2e7f);
+                            r.mutable_guidance()->set_method(seam::v1::GUIDANCE_METHOD_RTC);
+                          },
+                          "previous_tail[1][5] = -2e+07"),
+                      Invalid(
+                          "HugeFiniteNoise",
+                          [](InferRequest& r) {
+                            SetNoiseOf(r, seam::v1::DATA_TYPE_FLOAT32, {kHorizon, kActionDim}, kNoiseBytes);
+                            SetFloat(r.mutable_initial_noise(), 7, 3e38f);
+                          },
+                          "initial_noise: element 7 = 3e+38")),
+    [](const auto& p) { return std::string(p.param.name); });
+
 // A second request while one is in flight on a session is ABORTED (service_test.cc). A
 // session id over 128 characters is refused by StartSession itself.
 class SessionStartTest : public testing::ServiceTest {};

@@ -12,10 +12,11 @@
 #include <gtest/gtest.h>
 
 #include "seam/v1/policy.grpc.pb.h"
+#include "server/engine/engine_loader.h"
+#include "server/engine/torch_policy_engine.h"
 #include "server/runtime/model_bundle.h"
 #include "server/service/request_validator.h"
 #include "server/service/seam_server.h"
-#include "server/service/torch_policy_engine.h"
 #include "tests/integration/test_data.h"
 #include "tests/testing/proto_tensors.h"
 
@@ -238,7 +239,7 @@ TEST(ServiceBatchingTest, ConcurrentCallsShareABatchAndGetTheirSoloChunks) {
     o.max_batch_size = max_batch;
     // Long enough that the four calls always meet; a full batch goes at once anyway.
     o.max_queue_delay_us = 10 * 1000 * 1000;
-    auto server = SeamServer::Start(o);
+    auto server = SeamServer::Start(o, LoadTorchPolicyEngine);
     EXPECT_TRUE(server.ok()) << server.status().ToString();
     return std::move(server).value();
   };

@@ -27,6 +27,7 @@
 #include <nlohmann/json.hpp>
 
 #include "seam/v1/policy.grpc.pb.h"
+#include "server/engine/engine_loader.h"
 #include "server/preprocess/isolated_sentencepiece_tokenizer.h"
 #include "server/preprocess/prompt_builder.h"
 #include "server/preprocess/quantile_normalizer.h"
@@ -138,7 +139,7 @@ TEST_P(CheckpointImportTest, ServedBundleAnswersThePythonReferenceInRobotUnits) 
   options.model_dir = bundle_;
   options.listen = "127.0.0.1:0";
   options.metrics_listen = "";
-  auto server = SeamServer::Start(options);
+  auto server = SeamServer::Start(options, LoadTorchPolicyEngine);
   ASSERT_TRUE(server.ok()) << server.status().ToString();
   auto stub = seam::v1::PolicyService::NewStub(
       grpc::CreateChannel("127.0.0.1:" + std::to_string((*server)->port()), grpc::InsecureChannelCredentials()));

@@ -23,6 +23,7 @@
 #include <gtest/gtest.h>
 
 #include "seam/v1/policy.grpc.pb.h"
+#include "server/engine/engine_loader.h"
 #include "server/service/seam_server.h"
 #include "tests/integration/test_data.h"
 #include "tests/testing/health_probe.h"
@@ -73,7 +74,7 @@ class ServiceTest : public ::testing::Test {
     o.metrics_listen = "127.0.0.1:0";
     o.queue_capacity = queue;
     o.workers = workers;
-    auto server = SeamServer::Start(o);
+    auto server = SeamServer::Start(o, LoadTorchPolicyEngine);
     ASSERT_TRUE(server.ok()) << server.status().ToString();
     server_ = std::move(server).value();
     auto channel = grpc::CreateChannel("127.0.0.1:" + std::to_string(server_->port()), grpc::InsecureChannelCredentials());

@@ -21,6 +21,7 @@
 #include <httplib.h>
 
 #include "seam/v1/policy.grpc.pb.h"
+#include "server/engine/engine_loader.h"
 #include "server/guidance/bid_selection.h"
 #include "server/preprocess/quantile_normalizer.h"
 #include "server/runtime/bundle_manifest.h"
@@ -572,7 +573,7 @@ TEST_F(ServiceTest, PortInUseIsAStartupError) {
   o.model_dir = TestDataPath("tiny");
   o.listen = "127.0.0.1:" + std::to_string(server_->port());
   o.metrics_listen = "";
-  auto second = SeamServer::Start(o);
+  auto second = SeamServer::Start(o, LoadTorchPolicyEngine);
   ASSERT_FALSE(second.ok());
   EXPECT_EQ(second.status().code(), StatusCode::kUnavailable);
   EXPECT_NE(second.status().message().find("cannot listen on " + o.listen), std::string::npos);

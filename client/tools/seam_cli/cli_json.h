@@ -24,7 +24,7 @@
 #include <nlohmann/json.hpp>
 
 #include "seam/v1/policy.pb.h"
-#include "server/common/status.h"
+#include "common/status.h"
 
 namespace seam {
 

@@ -17,27 +17,12 @@ seam_add_gtest(seam_eval_test
   SOURCES method_spec_test.cc eval_summary_test.cc eval_json_test.cc rollout_runner_test.cc
   LIBS seam_eval_support)
 
-# The real seam-eval binary against an in-process seam-server on the committed bifurcation
-# bundle, and against a fake server for the metadata checks.
-seam_add_gtest(seam_eval_end_to_end_test
-  SOURCES seam_eval_end_to_end_test.cc
-  LIBS seam_eval_support seam_service seam_client_testing
-  PROPERTIES TIMEOUT 600)
-if(TARGET seam_eval_end_to_end_test)
-  add_dependencies(seam_eval_end_to_end_test seam-eval)
-  target_compile_definitions(seam_eval_end_to_end_test PRIVATE
-    SEAM_EVAL_PATH="$<TARGET_FILE:seam-eval>"
-    SEAM_BIFURCATION_BUNDLE="${PROJECT_SOURCE_DIR}/model_export/bundles/bifurcation"
-    SEAM_EVAL_REPORT_SCRIPT="${PROJECT_SOURCE_DIR}/scripts/eval_report.py")
-endif()
+# Its end-to-end test starts a real seam-server, so it lives in tests/integration
+# (seam_eval_end_to_end_test.cc).
 
 # scripts/eval_report.py and paired_stats.py on small constructed JSON: table rows, the
 # paired statistics and written PNGs.
 if(SEAM_BUILD_TESTS)
-  add_test(NAME seam_eval_report_python_test
-           COMMAND ${SEAM_PYTHON} -m pytest -q -p no:cacheprovider
-                   ${CMAKE_CURRENT_SOURCE_DIR}/test_eval_report.py
-                   ${CMAKE_CURRENT_SOURCE_DIR}/test_paired_stats.py
-           WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
-  set_tests_properties(seam_eval_report_python_test PROPERTIES TIMEOUT 300)
+  seam_add_pytest(seam_eval_report_python_test
+    FILES ${CMAKE_CURRENT_SOURCE_DIR}/test_eval_report.py ${CMAKE_CURRENT_SOURCE_DIR}/test_paired_stats.py)
 endif()

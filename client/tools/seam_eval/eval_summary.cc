@@ -4,6 +4,8 @@
 #include <cstdio>
 #include <map>
 
+#include "common/median.h"
+
 namespace seam::eval {
 namespace {
 
@@ -46,17 +48,6 @@ std::string RenderTable(const std::vector<std::vector<std::string>>& rows) {
 std::string TaskLabel(int task) { return "T" + std::to_string(task + 1); }
 
 }  // namespace
-
-double Median(std::vector<double> values) {
-  if (values.empty()) return 0.0;
-  const size_t mid = values.size() / 2;
-  std::nth_element(values.begin(), values.begin() + static_cast<std::ptrdiff_t>(mid), values.end());
-  const double upper = values[mid];
-  if (values.size() % 2 == 1) return upper;
-  const double lower =
-      *std::max_element(values.begin(), values.begin() + static_cast<std::ptrdiff_t>(mid));
-  return 0.5 * (lower + upper);
-}
 
 MethodSummary SummarizeMethod(const std::string& key, seam::v1::GuidanceMethod requested,
                               const std::vector<const EpisodeRecord*>& episodes,

@@ -69,9 +69,6 @@ struct MethodSummary {
   TimingSummary timing;
 };
 
-// The median of `values` (the mean of the middle two for an even count); 0 for none.
-double Median(std::vector<double> values);
-
 // `episodes` are the method's (any order); tasks without episodes get a zero row.
 MethodSummary SummarizeMethod(const std::string& key, seam::v1::GuidanceMethod requested,
                               const std::vector<const EpisodeRecord*>& episodes,

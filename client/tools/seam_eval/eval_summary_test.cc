@@ -30,12 +30,6 @@ QueryRecord Query(int64_t denoise_us, int64_t guidance_us, seam::v1::GuidanceMet
   return q;
 }
 
-TEST(EvalSummaryTest, MedianOfOddAndEvenCounts) {
-  EXPECT_DOUBLE_EQ(Median({3.0, 1.0, 2.0}), 2.0);
-  EXPECT_DOUBLE_EQ(Median({4.0, 1.0, 3.0, 2.0}), 2.5);
-  EXPECT_DOUBLE_EQ(Median({}), 0.0);
-}
-
 // K = 2, so the boundaries of a 5-step episode are t = 2 only; interior centres t = 1, 3.
 TEST(EvalSummaryTest, PoolsEpisodesPerTaskThenAveragesTasks) {
   using sim::EpisodeStatus;

@@ -7,19 +7,14 @@
 #include <cstdlib>
 #include <utility>
 
+#include "common/strings.h"
+
 namespace seam::eval {
 namespace {
 
 constexpr MethodKind kAllKinds[] = {MethodKind::kBaseline, MethodKind::kSeam,
                                     MethodKind::kRtc,      MethodKind::kRtcNoJacobian,
                                     MethodKind::kBid,      MethodKind::kActTe};
-
-std::string_view Trim(std::string_view text) {
-  const size_t begin = text.find_first_not_of(" \t");
-  if (begin == std::string_view::npos) return {};
-  const size_t end = text.find_last_not_of(" \t");
-  return text.substr(begin, end - begin + 1);
-}
 
 std::string KnownMethodNames() {
   std::string names;

@@ -38,7 +38,7 @@
 #include <vector>
 
 #include "seam/v1/policy.pb.h"
-#include "server/common/status.h"
+#include "common/status.h"
 
 namespace seam::eval {
 

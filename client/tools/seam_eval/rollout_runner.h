@@ -40,7 +40,7 @@
 #include "client/sim/bifurcation_sim.h"
 #include "client/tools/seam_eval/method_spec.h"
 #include "seam/v1/policy.pb.h"
-#include "server/common/status.h"
+#include "common/status.h"
 
 namespace seam::eval {
 

@@ -1,0 +1,639 @@
+#include "tools/seam_bench/load_generator.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cerrno>
+#include <cmath>
+#include <condition_variable>
+#include <cstdio>
+#include <cstdlib>
+#include <mutex>
+#include <optional>
+#include <random>
+#include <thread>
+#include <utility>
+
+#include "client/client_lib/tensor_codec.h"
+#include "common/strings.h"
+
+namespace seam::load {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+constexpr LoadMethod kAllMethods[] = {LoadMethod::kBaseline, LoadMethod::kSeam, LoadMethod::kRtc,
+                                      LoadMethod::kRtcNoJacobian, LoadMethod::kBid};
+constexpr int kMaxCameras = 3;
+constexpr double kMixTolerance = 1e-6;
+
+std::vector<std::string_view> SplitCommas(std::string_view text) {
+  std::vector<std::string_view> out;
+  size_t start = 0;
+  while (true) {
+    const size_t comma = text.find(',', start);
+    out.push_back(Trim(text.substr(start, comma == std::string_view::npos ? std::string_view::npos : comma - start)));
+    if (comma == std::string_view::npos) break;
+    start = comma + 1;
+  }
+  return out;
+}
+
+std::string KnownMethodNames() {
+  std::string names;
+  for (LoadMethod m : kAllMethods) {
+    if (!names.empty()) names += ", ";
+    names += LoadMethodName(m);
+  }
+  return names;
+}
+
+std::optional<LoadMethod> MethodByName(std::string_view name) {
+  for (LoadMethod m : kAllMethods) {
+    if (LoadMethodName(m) == name) return m;
+  }
+  return std::nullopt;
+}
+
+// SplitMix64's finalizer: decorrelates the per-robot seeds drawn from one --seed.
+uint64_t Mix64(uint64_t x) {
+  x += 0x9e3779b97f4a7c15ULL;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
+  return x ^ (x >> 31);
+}
+
+// A uniform double in [0, 1) from 53 random bits: the same on every standard library.
+double UnitDouble(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * (1.0 / 9007199254740992.0); }
+
+double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
+
+// What all robots of one level share. Counters are atomics; the window fields are
+// guarded by `mutex`.
+struct LevelState {
+  LevelState(PolicyClient& c, const seam::v1::ModelMetadata& m, const LoadOptions& o, int level, int robot_count)
+      : client(c), metadata(m), options(o), level_index(level), robots(robot_count) {}
+
+  PolicyClient& client;
+  const seam::v1::ModelMetadata& metadata;
+  const LoadOptions& options;
+  const int level_index;
+  const int robots;
+
+  std::mutex mutex;
+  std::condition_variable window_cv;
+  int warmed = 0;
+  bool window_open = false;
+  Clock::time_point window_start;
+  Clock::time_point window_end;  // duration mode
+
+  std::condition_variable finished_cv;
+  int finished = 0;
+
+  std::atomic<int64_t> claimed{0};
+  std::atomic<int64_t> warmup_done{0};
+  std::atomic<int64_t> warmup_errors{0};
+  std::atomic<int64_t> measured_done{0};
+  std::atomic<int64_t> ok{0};
+  std::atomic<int64_t> errors{0};
+
+  // Waits until every robot has warmed up; the last to arrive opens the window.
+  void ArriveAndWait() {
+    std::unique_lock<std::mutex> lock(mutex);
+    if (++warmed == robots) {
+      window_open = true;
+      window_start = Clock::now();
+      window_end =
+          window_start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(options.duration_s));
+      window_cv.notify_all();
+      return;
+    }
+    window_cv.wait(lock, [&] { return window_open; });
+  }
+
+  void MarkFinished() {
+    std::lock_guard<std::mutex> lock(mutex);
+    ++finished;
+    finished_cv.notify_all();
+  }
+};
+
+struct RobotResult {
+  Status status;
+  std::vector<RequestSample> samples;
+  Clock::time_point stop;
+};
+
+class Robot {
+ public:
+  Robot(LevelState& level, int index)
+      : level_(level),
+        options_(level.options),
+        index_(index),
+        horizon_(level.metadata.horizon()),
+        real_dims_(level.metadata.real_action_dim()),
+        execute_steps_(EffectiveExecuteSteps(level.options, level.metadata)),
+        rng_(Mix64(Mix64(Mix64(options_.seed) + static_cast<uint64_t>(level.level_index)) +
+                   static_cast<uint64_t>(index))) {}
+
+  RobotResult Run() {
+    RobotResult result;
+    result.status = Prepare();
+    if (result.status.ok()) {
+      for (int i = 0; i < options_.warmup && result.status.ok(); ++i) {
+        result.status = Step(/*measured=*/false, nullptr);
+      }
+    }
+    level_.ArriveAndWait();  // even after a failure, so the other robots are not stuck
+    if (result.status.ok()) result.status = MeasuredLoop(result);
+    result.stop = stop_;
+    if (options_.mode == ChainMode::kSession && !session_id_.empty()) {
+      (void)level_.client.EndSession(session_id_, options_.deadline);
+    }
+    level_.MarkFinished();
+    return result;
+  }
+
+ private:
+  Status Prepare() {
+    auto* obs = request_.mutable_observation();
+    obs->set_prompt(options_.prompt);
+    const int size = options_.image_size;
+    const int cameras = std::min(kMaxCameras, level_.metadata.cameras_size());
+    std::vector<uint8_t> pixels(static_cast<size_t>(size) * static_cast<size_t>(size) * 3);
+    for (int c = 0; c < cameras; ++c) {
+      for (size_t i = 0; i < pixels.size(); ++i) {
+        pixels[i] =
+            static_cast<uint8_t>((i * 31 + static_cast<size_t>(c) * 71 + static_cast<size_t>(index_) * 17) % 253);
+      }
+      auto* image = obs->add_images();
+      image->set_camera(level_.metadata.cameras(c));
+      SEAM_ASSIGN_OR_RETURN(*image->mutable_pixels(), MakeImageTensor(pixels, size, size, "observation.images"));
+    }
+    state_.assign(static_cast<size_t>(std::max(0, level_.metadata.state_dim())), 0.0f);
+    if (options_.mode == ChainMode::kSession) return StartNewSession();
+    return Status::Ok();
+  }
+
+  Status StartNewSession() {
+    if (!session_id_.empty()) (void)level_.client.EndSession(session_id_, options_.deadline);
+    session_id_.clear();
+    Result<seam::v1::StartSessionResponse> session = level_.client.StartSession("", options_.deadline);
+    if (!session.ok()) {
+      return session.status().WithContext("robot " + std::to_string(index_) + ": StartSession");
+    }
+    session_id_ = session->session_id();
+    last_chunk_id_ = 0;
+    has_chunk_ = false;
+    return Status::Ok();
+  }
+
+  // Changes a few pixels of every image and the state, so no two requests are equal.
+  Status VaryObservation() {
+    const uint64_t n = request_counter_;
+    auto* obs = request_.mutable_observation();
+    const size_t size = static_cast<size_t>(options_.image_size);
+    const size_t row = n % size;
+    const size_t pixels_changed = std::min<size_t>(size, 8);
+    for (int c = 0; c < obs->images_size(); ++c) {
+      std::string* data = obs->mutable_images(c)->mutable_pixels()->mutable_data();
+      for (size_t k = 0; k < pixels_changed * 3; ++k) {
+        (*data)[row * size * 3 + k] =
+            static_cast<char>(static_cast<uint8_t>(n * 37 + static_cast<uint64_t>(c) * 11 + k));
+      }
+    }
+    for (size_t i = 0; i < state_.size(); ++i) {
+      state_[i] = 0.1f + 0.05f * static_cast<float>(std::sin(0.3 * static_cast<double>(n) + static_cast<double>(i)));
+    }
+    SEAM_ASSIGN_OR_RETURN(*obs->mutable_state(),
+                          MakeFloatTensor(state_, {static_cast<int64_t>(state_.size())}, "observation.state"));
+    return Status::Ok();
+  }
+
+  void SetPrior() {
+    if (options_.mode == ChainMode::kTail) {
+      if (tail_.has_value()) {
+        *request_.mutable_previous_tail() = *tail_;
+      } else {
+        request_.clear_prior();
+      }
+      return;
+    }
+    seam::v1::SessionProgress* s = request_.mutable_session();
+    s->set_session_id(session_id_);
+    s->set_chunk_id(has_chunk_ ? last_chunk_id_ : 0);
+    s->set_executed_actions(has_chunk_ ? execute_steps_ : 0);
+  }
+
+  // Keeps what the next request sends about this reply's chunk.
+  Status TakeChunk(const seam::v1::InferResponse& response) {
+    if (options_.mode == ChainMode::kSession) {
+      last_chunk_id_ = response.chunk_id();
+      has_chunk_ = true;
+      return Status::Ok();
+    }
+    const int rows = horizon_ - execute_steps_;
+    if (rows <= 0) {
+      tail_.reset();
+      return Status::Ok();
+    }
+    SEAM_ASSIGN_OR_RETURN(std::vector<float> actions,
+                          ReadFloatTensor(response.actions(), "InferResponse.actions", {horizon_, real_dims_}));
+    const size_t offset = static_cast<size_t>(execute_steps_) * static_cast<size_t>(real_dims_);
+    SEAM_ASSIGN_OR_RETURN(seam::v1::Tensor tail, MakeFloatTensor(actions.data() + offset, actions.size() - offset,
+                                                                 {rows, real_dims_}, "previous_tail"));
+    tail_ = std::move(tail);
+    return Status::Ok();
+  }
+
+  // When the next request may go out: K / control_hz after the last reply.
+  std::optional<Clock::time_point> PacedSend() const {
+    if (options_.control_hz <= 0 || !last_reply_.has_value()) return std::nullopt;
+    return *last_reply_ + std::chrono::duration_cast<Clock::duration>(
+                              std::chrono::duration<double>(static_cast<double>(execute_steps_) / options_.control_hz));
+  }
+
+  // One request and reply, recorded in `samples` when measured.
+  Status Step(bool measured, std::vector<RequestSample>* samples) {
+    if (std::optional<Clock::time_point> send = PacedSend()) std::this_thread::sleep_until(*send);
+    const LoadMethod method = DrawMethod(options_.mix, UnitDouble(rng_));
+    const seam::v1::GuidanceMethod guidance = ToGuidanceMethod(method);
+    request_.mutable_guidance()->set_method(guidance);
+    request_.set_seed(rng_());
+    request_.set_request_id("load-l" + std::to_string(level_.level_index) + "-r" + std::to_string(index_) + "-" +
+                            std::to_string(request_counter_));
+    SEAM_RETURN_IF_ERROR(VaryObservation());
+    ++request_counter_;
+    RequestSample sample;
+    sample.method = std::string(LoadMethodName(method));
+
+    // A robot whose session could not be started again tries once more per request; while
+    // it has none, its requests fail with StartSession's code.
+    if (options_.mode == ChainMode::kSession && session_id_.empty()) {
+      const Clock::time_point start = Clock::now();
+      const Status started = StartNewSession();
+      if (!started.ok()) {
+        last_reply_ = Clock::now();
+        sample.code = started.code();
+        sample.latency_ms = std::chrono::duration<double, std::milli>(*last_reply_ - start).count();
+        Record(measured, samples, std::move(sample));
+        return Status::Ok();
+      }
+    }
+    SetPrior();
+
+    const Clock::time_point start = Clock::now();
+    Result<seam::v1::InferResponse> response = level_.client.Infer(request_, options_.deadline);
+    const Clock::time_point end = Clock::now();
+    last_reply_ = end;
+
+    sample.latency_ms = std::chrono::duration<double, std::milli>(end - start).count();
+    if (response.ok()) {
+      const seam::v1::ServerTiming& t = response->timing();
+      sample.server = ServerTimingUs{t.queue_us(),    t.preprocess_us(), t.prefix_us(), t.denoise_us(),
+                                     t.guidance_us(), t.total_us(),      t.batch_size()};
+      sample.guidance_skipped =
+          response->guidance().applied() != guidance || !response->guidance().skipped_reason().empty();
+      SEAM_RETURN_IF_ERROR(TakeChunk(*response).WithContext("robot " + std::to_string(index_)));
+    } else {
+      sample.code = response.status().code();
+      // The server no longer has the chunk this robot reports against (the session was
+      // evicted, another replica answered, or a reply the client gave up on moved it on):
+      // start over with a new session, as a robot would.
+      if (options_.mode == ChainMode::kSession &&
+          (sample.code == StatusCode::kNotFound || sample.code == StatusCode::kFailedPrecondition)) {
+        (void)StartNewSession();
+      }
+    }
+    Record(measured, samples, std::move(sample));
+    return Status::Ok();
+  }
+
+  void Record(bool measured, std::vector<RequestSample>* samples, RequestSample sample) {
+    const bool ok = sample.code == StatusCode::kOk;
+    if (measured) {
+      level_.measured_done.fetch_add(1);
+      (ok ? level_.ok : level_.errors).fetch_add(1);
+      samples->push_back(std::move(sample));
+    } else {
+      level_.warmup_done.fetch_add(1);
+      if (!ok) level_.warmup_errors.fetch_add(1);
+    }
+  }
+
+  Status MeasuredLoop(RobotResult& result) {
+    const bool by_count = options_.requests_per_level > 0;
+    Clock::time_point window_end;
+    {
+      std::lock_guard<std::mutex> lock(level_.mutex);
+      window_end = level_.window_end;
+    }
+    while (true) {
+      if (by_count) {
+        if (level_.claimed.fetch_add(1) >= options_.requests_per_level) break;
+      } else {
+        const std::optional<Clock::time_point> send = PacedSend();
+        if (send.has_value() && *send >= window_end) {
+          std::this_thread::sleep_until(window_end);
+          break;
+        }
+        if (Clock::now() >= window_end) break;
+      }
+      SEAM_RETURN_IF_ERROR(Step(/*measured=*/true, &result.samples));
+    }
+    stop_ = Clock::now();
+    return Status::Ok();
+  }
+
+  LevelState& level_;
+  const LoadOptions& options_;
+  const int index_;
+  const int horizon_;
+  const int real_dims_;
+  const int execute_steps_;
+  std::mt19937_64 rng_;
+
+  seam::v1::InferRequest request_;
+  std::vector<float> state_;
+  uint64_t request_counter_ = 0;
+  std::optional<Clock::time_point> last_reply_;
+  Clock::time_point stop_ = Clock::now();
+  // Tail mode.
+  std::optional<seam::v1::Tensor> tail_;
+  // Session mode.
+  std::string session_id_;
+  uint64_t last_chunk_id_ = 0;
+  bool has_chunk_ = false;
+};
+
+}  // namespace
+
+std::string_view LoadMethodName(LoadMethod method) {
+  switch (method) {
+    case LoadMethod::kBaseline: return "baseline";
+    case LoadMethod::kSeam: return "seam";
+    case LoadMethod::kRtc: return "rtc";
+    case LoadMethod::kRtcNoJacobian: return "rtc-nojac";
+    case LoadMethod::kBid: return "bid";
+  }
+  return "baseline";
+}
+
+seam::v1::GuidanceMethod ToGuidanceMethod(LoadMethod method) {
+  switch (method) {
+    case LoadMethod::kBaseline: return seam::v1::GUIDANCE_METHOD_NONE;
+    case LoadMethod::kSeam: return seam::v1::GUIDANCE_METHOD_SEAM;
+    case LoadMethod::kRtc: return seam::v1::GUIDANCE_METHOD_RTC;
+    case LoadMethod::kRtcNoJacobian: return seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN;
+    case LoadMethod::kBid: return seam::v1::GUIDANCE_METHOD_BID;
+  }
+  return seam::v1::GUIDANCE_METHOD_NONE;
+}
+
+Result<std::vector<MixEntry>> ParseMix(std::string_view text) {
+  const std::string whole(text);
+  const auto error = [&](std::string_view token, const std::string& why) {
+    return InvalidArgumentError("--mix '" + whole + "': '" + std::string(token) + "': " + why);
+  };
+  if (Trim(text).empty()) return InvalidArgumentError("--mix is empty");
+  std::vector<MixEntry> mix;
+  double sum = 0.0;
+  for (std::string_view token : SplitCommas(text)) {
+    if (token.empty()) return InvalidArgumentError("--mix '" + whole + "': empty entry");
+    const size_t eq = token.find('=');
+    const std::string_view name = Trim(token.substr(0, eq));
+    const std::optional<LoadMethod> method = MethodByName(name);
+    if (!method.has_value()) {
+      return error(token, "unknown method '" + std::string(name) + "' (known: " + KnownMethodNames() + ")");
+    }
+    for (const MixEntry& earlier : mix) {
+      if (earlier.method == *method) return error(token, "method listed twice");
+    }
+    double fraction = 1.0;
+    if (eq != std::string_view::npos) {
+      const std::string value(Trim(token.substr(eq + 1)));
+      char* end = nullptr;
+      errno = 0;
+      fraction = std::strtod(value.c_str(), &end);
+      if (value.empty() || end != value.c_str() + value.size() || errno != 0 || !std::isfinite(fraction)) {
+        return error(token, "'" + value + "' is not a number");
+      }
+      if (fraction < 0.0 || fraction > 1.0) return error(token, "fraction must be in [0, 1]");
+    }
+    sum += fraction;
+    mix.push_back(MixEntry{*method, fraction});
+  }
+  if (std::abs(sum - 1.0) > kMixTolerance) {
+    return InvalidArgumentError("--mix '" + whole + "': fractions sum to " + std::to_string(sum) + ", not 1");
+  }
+  return mix;
+}
+
+std::string MixString(const std::vector<MixEntry>& mix) {
+  std::string out;
+  for (const MixEntry& e : mix) {
+    if (!out.empty()) out += ',';
+    char fraction[32];
+    std::snprintf(fraction, sizeof(fraction), "%g", e.fraction);
+    out += std::string(LoadMethodName(e.method)) + "=" + fraction;
+  }
+  return out;
+}
+
+LoadMethod DrawMethod(const std::vector<MixEntry>& mix, double u) {
+  double cumulative = 0.0;
+  const MixEntry* last_positive = nullptr;
+  for (const MixEntry& e : mix) {
+    if (e.fraction <= 0.0) continue;
+    last_positive = &e;
+    cumulative += e.fraction;
+    if (u < cumulative) return e.method;
+  }
+  if (last_positive != nullptr) return last_positive->method;
+  return mix.empty() ? LoadMethod::kBaseline : mix.front().method;
+}
+
+Result<std::vector<int>> ParseConcurrencyList(std::string_view text) {
+  const std::string whole(text);
+  std::vector<int> levels;
+  for (std::string_view token : SplitCommas(text)) {
+    const std::string value(token);
+    char* end = nullptr;
+    errno = 0;
+    const long parsed = std::strtol(value.c_str(), &end, 10);
+    if (value.empty() || end != value.c_str() + value.size() || errno != 0 || parsed < 1 || parsed > kMaxConcurrency) {
+      return InvalidArgumentError("--concurrency '" + whole + "': '" + value + "' is not an integer in [1, " +
+                                  std::to_string(kMaxConcurrency) + "]");
+    }
+    levels.push_back(static_cast<int>(parsed));
+  }
+  return levels;
+}
+
+std::string_view ChainModeName(ChainMode mode) { return mode == ChainMode::kSession ? "session" : "tail"; }
+
+Result<ChainMode> ParseChainMode(std::string_view text) {
+  if (text == "session") return ChainMode::kSession;
+  if (text == "tail") return ChainMode::kTail;
+  return InvalidArgumentError("--mode '" + std::string(text) + "': expected session or tail");
+}
+
+int EffectiveExecuteSteps(const LoadOptions& options, const seam::v1::ModelMetadata& metadata) {
+  return options.execute_steps > 0 ? options.execute_steps : metadata.default_execute_steps();
+}
+
+Status ValidateLoadOptions(const LoadOptions& o, const seam::v1::ModelMetadata& m) {
+  if (o.concurrency.empty()) return InvalidArgumentError("no concurrency levels");
+  for (int c : o.concurrency) {
+    if (c < 1 || c > kMaxConcurrency) {
+      return InvalidArgumentError("concurrency " + std::to_string(c) + " is outside [1, " +
+                                  std::to_string(kMaxConcurrency) + "]");
+    }
+  }
+  if (o.requests_per_level < 0) return InvalidArgumentError("--requests must be >= 0");
+  if (o.requests_per_level == 0 && !(o.duration_s > 0 && std::isfinite(o.duration_s))) {
+    return InvalidArgumentError("--duration must be a positive number of seconds");
+  }
+  if (o.warmup < 0) return InvalidArgumentError("--warmup must be >= 0");
+  if (!(o.control_hz >= 0 && std::isfinite(o.control_hz))) {
+    return InvalidArgumentError("--control-hz must be >= 0 (0 = as fast as possible)");
+  }
+  if (o.image_size < 1 || o.image_size > 4096) {
+    return InvalidArgumentError("--image-size must be in [1, 4096]");
+  }
+  if (o.deadline.count() <= 0) return InvalidArgumentError("--deadline-ms must be positive");
+  if (o.mix.empty()) return InvalidArgumentError("--mix is empty");
+  const int k = EffectiveExecuteSteps(o, m);
+  if (k < 1 || k > m.horizon()) {
+    return InvalidArgumentError("--execute-steps K = " + std::to_string(k) + " must be in [1, H = " +
+                                std::to_string(m.horizon()) + "] for model '" + m.model_name() + "'");
+  }
+  if (m.guidance_methods_size() > 0) {
+    std::string offered;
+    for (const auto& g : m.guidance_methods()) offered += (offered.empty() ? "" : ", ") + g.name();
+    for (const MixEntry& e : o.mix) {
+      const std::string_view name = LoadMethodName(e.method);
+      const bool listed = std::any_of(m.guidance_methods().begin(), m.guidance_methods().end(),
+                                      [&](const auto& g) { return g.name() == name; });
+      if (!listed) {
+        return FailedPreconditionError("--mix: the server does not offer '" + std::string(name) + "' (it offers " +
+                                       offered + ")");
+      }
+    }
+  }
+  return Status::Ok();
+}
+
+nlohmann::ordered_json SettingsJson(const LoadOptions& o, const seam::v1::ModelMetadata& m,
+                                    const std::vector<std::string>& targets) {
+  nlohmann::ordered_json mix = nlohmann::ordered_json::object();
+  for (const MixEntry& e : o.mix) mix[std::string(LoadMethodName(e.method))] = e.fraction;
+  nlohmann::ordered_json cameras = nlohmann::ordered_json::array();
+  for (int c = 0; c < std::min(kMaxCameras, m.cameras_size()); ++c) cameras.push_back(m.cameras(c));
+  return {{"targets", targets},
+          {"mode", std::string(ChainModeName(o.mode))},
+          {"concurrency", o.concurrency},
+          {"duration_s", o.requests_per_level > 0 ? nlohmann::ordered_json() : nlohmann::ordered_json(o.duration_s)},
+          {"requests_per_level",
+           o.requests_per_level > 0 ? nlohmann::ordered_json(o.requests_per_level) : nlohmann::ordered_json()},
+          {"warmup_per_robot", o.warmup},
+          {"control_hz", o.control_hz},
+          {"execute_steps", EffectiveExecuteSteps(o, m)},
+          {"mix", mix},
+          {"deadline_ms", o.deadline.count()},
+          {"seed", o.seed},
+          {"image_size", o.image_size},
+          {"cameras", cameras},
+          {"prompt", o.prompt},
+          {"percentiles", "linear interpolation (numpy 'linear'), over OK requests"}};
+}
+
+nlohmann::ordered_json ModelJson(const seam::v1::ModelMetadata& m) {
+  nlohmann::ordered_json cameras = nlohmann::ordered_json::array();
+  for (const std::string& c : m.cameras()) cameras.push_back(c);
+  return {{"name", m.model_name()},
+          {"config", m.model_config()},
+          {"version", m.model_version()},
+          {"horizon", m.horizon()},
+          {"real_action_dim", m.real_action_dim()},
+          {"state_dim", m.state_dim()},
+          {"default_num_steps", m.default_num_steps()},
+          {"default_execute_steps", m.default_execute_steps()},
+          {"image_size", m.image_size()},
+          {"cameras", cameras},
+          {"server_version", m.server_version()}};
+}
+
+Result<LevelStats> RunLevel(PolicyClient& client, const seam::v1::ModelMetadata& metadata, const LoadOptions& options,
+                            int level_index, const RunHooks& hooks) {
+  SEAM_RETURN_IF_ERROR(ValidateLoadOptions(options, metadata));
+  if (level_index < 0 || level_index >= static_cast<int>(options.concurrency.size())) {
+    return InvalidArgumentError("level " + std::to_string(level_index) + " is not in --concurrency");
+  }
+  const int robots = options.concurrency[static_cast<size_t>(level_index)];
+  LevelState level(client, metadata, options, level_index, robots);
+  std::vector<RobotResult> results(static_cast<size_t>(robots));
+  std::vector<std::thread> threads;
+  threads.reserve(static_cast<size_t>(robots));
+  for (int r = 0; r < robots; ++r) {
+    threads.emplace_back([&level, &results, r] {
+      Robot robot(level, r);
+      results[static_cast<size_t>(r)] = robot.Run();
+    });
+  }
+
+  const auto snapshot = [&]() {
+    LevelProgress p;
+    p.level_index = level_index;
+    p.concurrency = robots;
+    {
+      std::lock_guard<std::mutex> lock(level.mutex);
+      p.warming_up = !level.window_open;
+      if (level.window_open) p.measured_s = Seconds(Clock::now() - level.window_start);
+    }
+    p.warmup_done = level.warmup_done.load();
+    p.measured_done = level.measured_done.load();
+    p.ok = level.ok.load();
+    p.errors = level.errors.load();
+    return p;
+  };
+  {
+    std::unique_lock<std::mutex> lock(level.mutex);
+    while (level.finished < robots) {
+      level.finished_cv.wait_for(lock, hooks.progress_interval, [&] { return level.finished == robots; });
+      if (hooks.progress && level.finished < robots) {
+        lock.unlock();
+        hooks.progress(snapshot());
+        lock.lock();
+      }
+    }
+  }
+  for (std::thread& t : threads) t.join();
+  if (hooks.progress) hooks.progress(snapshot());
+
+  std::vector<RequestSample> samples;
+  Clock::time_point stop = level.window_start;
+  for (RobotResult& r : results) {
+    if (!r.status.ok()) return r.status.WithContext("concurrency " + std::to_string(robots));
+    stop = std::max(stop, r.stop);
+    samples.insert(samples.end(), std::make_move_iterator(r.samples.begin()), std::make_move_iterator(r.samples.end()));
+  }
+  std::vector<std::string> method_order;
+  for (const MixEntry& e : options.mix) method_order.emplace_back(LoadMethodName(e.method));
+  LevelStats stats = SummarizeLevel(robots, samples, Seconds(stop - level.window_start), method_order);
+  stats.warmup_requests = level.warmup_done.load();
+  stats.warmup_errors = level.warmup_errors.load();
+  return stats;
+}
+
+Result<std::vector<LevelStats>> RunLoad(PolicyClient& client, const seam::v1::ModelMetadata& metadata,
+                                        const LoadOptions& options, const RunHooks& hooks) {
+  SEAM_RETURN_IF_ERROR(ValidateLoadOptions(options, metadata));
+  std::vector<LevelStats> levels;
+  for (int i = 0; i < static_cast<int>(options.concurrency.size()); ++i) {
+    SEAM_ASSIGN_OR_RETURN(LevelStats level, RunLevel(client, metadata, options, i, hooks));
+    levels.push_back(std::move(level));
+  }
+  return levels;
+}
+
+}  // namespace seam::load

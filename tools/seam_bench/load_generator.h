@@ -1,0 +1,146 @@
+// The load generator of `seam-bench load`: virtual robots that run a realistic chunk loop
+// against seam-server through PolicyClient, swept over concurrency levels like
+// perf_analyzer's --concurrency-range.
+//
+// Contract
+// - A level of concurrency C runs C virtual robots, each on its own thread, each with one
+//   blocking PolicyClient::Infer in flight at a time. A robot's request is what a robot
+//   sends: one uint8 RGB image of image_size × image_size per camera the metadata lists
+//   (up to 3), a few pixels changed on every request so nothing upstream can cache it; the
+//   state (metadata state_dim floats, drifting a little per request); the prompt; a seed
+//   from the robot's RNG; and the previous chunk:
+//     tail mode:    previous_tail = rows [K, H) of the robot's last chunk (robot units), none
+//                   before the first reply or when K = H. Stateless: any replica can answer.
+//     session mode: the robot calls StartSession once per level and sends
+//                   session {session_id, chunk_id, executed_actions = K} (chunk_id 0 and
+//                   executed_actions 0 before its first reply); EndSession at the level's
+//                   end. A NOT_FOUND reply (session evicted, or another replica answered)
+//                   or FAILED_PRECONDITION (stale chunk id: a reply the client gave up on
+//                   moved the session on) starts a new session; while none can be started,
+//                   the robot's requests count as failed with StartSession's code. Needs
+//                   one server or affinity between replicas.
+//   K = execute_steps (0 = the metadata's default_execute_steps), in [1, H].
+//   After a failed request the robot resends with the same previous chunk.
+// - Control rate: with control_hz > 0, a robot sends its next request K / control_hz
+//   seconds after the previous reply (it executes K actions meanwhile); 0 = as fast as
+//   possible (closed loop, back to back).
+// - A/B traffic: each request's method is drawn from the mix with the robot's own RNG,
+//   std::mt19937_64 seeded from (seed, level index, robot index), so a run is reproducible
+//   in which methods are asked for (not in timing). The method's parameters are the
+//   server's defaults.
+// - Per level: every robot first sends `warmup` requests (not measured); when all robots
+//   are done warming up, the measured window opens. It ends after `duration_s` (no request
+//   starts later; the ones in flight finish and count) or, with requests_per_level > 0,
+//   after that many measured requests over all robots together. wall_s runs from the
+//   window's opening to the last robot's stop (its last reply, or the end of the duration
+//   for a robot waiting out its control period).
+// - Errors: RunLevel / RunLoad return INVALID_ARGUMENT for options that cannot run on the
+//   model (ValidateLoadOptions), and a robot's failed StartSession as its error. Failed
+//   requests are never errors of the run: they are counted by status code.
+// Thread-safety: ParseMix and friends are pure. RunLevel / RunLoad block the calling thread
+// until the level(s) end; they use `client` from several threads (PolicyClient is
+// thread-safe) and call `progress` on the calling thread only.
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "client/client_lib/policy_client.h"
+#include "common/status.h"
+#include "seam/v1/policy.pb.h"
+#include "tools/seam_bench/load_report.h"
+
+namespace seam::load {
+
+enum class LoadMethod { kBaseline, kSeam, kRtc, kRtcNoJacobian, kBid };
+
+// "baseline", "seam", "rtc", "rtc-nojac", "bid", as ModelMetadata.guidance_methods names them.
+std::string_view LoadMethodName(LoadMethod method);
+seam::v1::GuidanceMethod ToGuidanceMethod(LoadMethod method);
+
+struct MixEntry {
+  LoadMethod method = LoadMethod::kSeam;
+  double fraction = 1.0;
+};
+
+// "seam=0.5,baseline=0.5": NAME=FRACTION pairs (whitespace ignored); a lone NAME means
+// NAME=1. Names are the five above, each at most once; fractions are finite, in [0, 1],
+// and sum to 1 within 1e-6. Entries with fraction 0 are kept (reported with no requests).
+// INVALID_ARGUMENT naming the token and the whole mix otherwise.
+Result<std::vector<MixEntry>> ParseMix(std::string_view text);
+// "seam=0.5,baseline=0.5".
+std::string MixString(const std::vector<MixEntry>& mix);
+// The entry for u in [0, 1): the first whose cumulative fraction exceeds u (rounding at the
+// top goes to the last entry with a positive fraction).
+LoadMethod DrawMethod(const std::vector<MixEntry>& mix, double u);
+
+// "1,2,4,8": positive integers up to kMaxConcurrency, in the order given.
+inline constexpr int kMaxConcurrency = 4096;
+Result<std::vector<int>> ParseConcurrencyList(std::string_view text);
+
+enum class ChainMode { kSession, kTail };
+std::string_view ChainModeName(ChainMode mode);  // "session", "tail"
+Result<ChainMode> ParseChainMode(std::string_view text);
+
+struct LoadOptions {
+  std::vector<int> concurrency = {1};
+  double duration_s = 10.0;        // per level, when requests_per_level == 0
+  int64_t requests_per_level = 0;  // measured requests per level, all robots together
+  int warmup = 2;                  // per robot and level
+  double control_hz = 0.0;         // 0 = as fast as possible
+  int execute_steps = 0;           // K; 0 = the metadata's default_execute_steps
+  std::vector<MixEntry> mix = {{LoadMethod::kSeam, 1.0}};
+  ChainMode mode = ChainMode::kTail;
+  std::chrono::milliseconds deadline{30000};
+  uint64_t seed = 0;
+  int image_size = 224;
+  std::string prompt = "pick up the red block and place it in the bowl";
+};
+
+// INVALID_ARGUMENT for options out of range (no levels, non-positive duration, negative
+// warm-up or rate, an image size outside [1, 4096], K outside [1, H], an empty mix) and
+// FAILED_PRECONDITION for a mix method the server does not list in guidance_methods
+// (unchecked when the server lists none).
+Status ValidateLoadOptions(const LoadOptions& options, const seam::v1::ModelMetadata& metadata);
+
+// K after the default: options.execute_steps, or the metadata's.
+int EffectiveExecuteSteps(const LoadOptions& options, const seam::v1::ModelMetadata& metadata);
+
+// The settings block of the JSON report: every option, with K resolved.
+nlohmann::ordered_json SettingsJson(const LoadOptions& options, const seam::v1::ModelMetadata& metadata,
+                                    const std::vector<std::string>& targets);
+// The model block: name, config, version, horizon, dims, cameras, server version.
+nlohmann::ordered_json ModelJson(const seam::v1::ModelMetadata& metadata);
+
+// A snapshot for a progress line, taken on the calling thread every progress interval.
+struct LevelProgress {
+  int level_index = 0;
+  int concurrency = 0;
+  bool warming_up = true;
+  int64_t warmup_done = 0;    // warm-up requests answered, all robots
+  int64_t measured_done = 0;  // measured requests answered, all robots
+  int64_t ok = 0;
+  int64_t errors = 0;
+  double measured_s = 0;  // time since the measured window opened
+};
+using ProgressFn = std::function<void(const LevelProgress&)>;
+
+struct RunHooks {
+  ProgressFn progress;  // may be empty
+  std::chrono::milliseconds progress_interval{250};
+};
+
+Result<LevelStats> RunLevel(PolicyClient& client, const seam::v1::ModelMetadata& metadata, const LoadOptions& options,
+                            int level_index, const RunHooks& hooks = {});
+
+// Every level of options.concurrency in order; stops at the first level that fails.
+Result<std::vector<LevelStats>> RunLoad(PolicyClient& client, const seam::v1::ModelMetadata& metadata,
+                                        const LoadOptions& options, const RunHooks& hooks = {});
+
+}  // namespace seam::load

@@ -1,0 +1,303 @@
+// seam-bench: SEAM Server's benchmarks.
+//   seam-bench denoise --model DIR --methods baseline,seam,rtc,rtc-nojac,bid --json FILE
+// times the cached-prefix denoising loop with the seed paper's columns (Extra, Step,
+// Chunk, D-Cost). `scripts/bench_report.py` turns the JSON into Markdown and a plot.
+//   seam-bench load --target HOST:PORT --concurrency 1,8 --duration SECONDS --json FILE
+// load-tests a running seam-server with virtual robots (load_command.h);
+// `scripts/load_report.py` turns the JSON into Markdown and a latency-throughput plot.
+// Bad usage exits 2 (CLI11's parse errors included).
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+#include <spdlog/spdlog.h>
+
+#include "client/tools/common/machine_info.h"
+#include "client/tools/common/progress.h"
+#include "server/runtime/model_bundle.h"
+#include "server/runtime/thread_config.h"
+#include "tools/common/tool_model.h"
+#include "tools/seam_bench/denoise_benchmark.h"
+#include "tools/seam_bench/load_command.h"
+#include "tools/seam_bench/service_overhead.h"
+
+namespace seam {
+namespace {
+
+struct DenoiseFlags {
+  std::string model;
+  std::string methods = "baseline,seam";
+  std::string json_path;
+  std::string device = "cpu";
+  std::string dims = "all";
+  std::string schedule = "exp";
+  int steps = 0;  // 0 = manifest default
+  int execute_steps = 0;
+  bool skip_prefix = false;
+  bool no_verify = false;
+  ThreadSettings threads;
+  DenoiseBenchmarkOptions bench;
+};
+
+std::vector<std::string> SplitCommas(const std::string& text) {
+  std::vector<std::string> out;
+  std::stringstream in(text);
+  std::string item;
+  while (std::getline(in, item, ',')) {
+    if (!item.empty()) out.push_back(item);
+  }
+  return out;
+}
+
+nlohmann::ordered_json ReportJson(const DenoiseBenchmarkReport& report, const ModelBundle& bundle,
+                                  const DenoiseFlags& flags, const AppliedThreadSettings& threads) {
+  const BundleManifest& m = bundle.manifest();
+  const MachineInfo machine = ReadMachineInfo();
+  // Ordered: methods appear in the order they were requested, as the report tables show them.
+  nlohmann::ordered_json methods = nlohmann::ordered_json::object();
+  for (const auto& t : report.methods) {
+    methods[t.name] = {
+        {"extra_ms_per_step", t.extra_ms_per_step},
+        {"ms_per_step", t.ms_per_step},
+        {"ms_per_chunk", t.ms_per_chunk},
+        {"d_cost", t.d_cost},
+        {"guidance_us_per_step", t.guidance_us_per_step},
+        {"expert_ms_per_chunk", t.expert_ms_per_chunk},
+        {"d_cost_in_loop", t.d_cost_in_loop},
+        {"host_overhead_pct", t.host_overhead_pct},
+        {"vjp_us_per_step", t.vjp_us_per_step},
+        {"rows", t.rows},
+        {"chunk_ms_samples", t.chunk_ms},
+    };
+  }
+  const auto& o = report.options;
+  return {
+      {"benchmark", "denoise"},
+      {"model",
+       {{"dir", bundle.directory()},
+        {"name", m.name},
+        {"config", m.config},
+        {"expert_params", m.expert_params},
+        {"horizon", m.horizon},
+        {"action_dim", m.action_dim},
+        {"prefix_len", m.prefix_len},
+        {"num_layers", m.num_layers}}},
+      {"machine",
+       {{"cpu", machine.cpu_model},
+        {"hardware_threads", machine.hardware_threads},
+        {"device", flags.device},
+        {"threads", threads.ToString()}}},
+      {"num_steps", o.num_steps},
+      {"batch", o.batch},
+      {"warmup", o.warmup},
+      {"repeats", o.repeats},
+      {"execute_steps", o.execute_steps},
+      {"guidance",
+       {{"lambda", o.vls.lambda},
+        {"window", o.vls.window},
+        {"dims", flags.dims},
+        {"beta", o.rtc.beta},
+        {"schedule", std::string(PrefixScheduleName(o.rtc.schedule))},
+        {"inference_delay", o.rtc.inference_delay},
+        {"bid_candidates", o.bid_candidates}}},
+      {"prefix",
+       flags.skip_prefix || !bundle.prefix_encoder() ? "synthetic K/V cache" : "prefix.pt on a zero observation"},
+      {"raw_expert_ms_per_chunk", report.raw_expert_ms_per_chunk},
+      {"host_loop_overhead_pct", report.host_loop_overhead_pct},
+      {"methods", methods},
+  };
+}
+
+void PrintTable(const DenoiseBenchmarkReport& report) {
+  std::printf("\n%-10s %5s %12s %10s %11s %8s %14s %13s %10s %12s\n", "method", "rows", "Extra ms/st", "Step ms",
+              "Chunk ms", "D-Cost", "guidance us/st", "in-loop cost", "host loop", "vjp us/st");
+  for (const auto& t : report.methods) {
+    std::printf("%-10s %5d %12.4f %10.3f %11.2f %7.4fx %14.2f %12.5fx %9.3f%% %12.1f\n", t.name.c_str(), t.rows,
+                t.extra_ms_per_step, t.ms_per_step, t.ms_per_chunk, t.d_cost, t.guidance_us_per_step, t.d_cost_in_loop,
+                t.host_overhead_pct, t.vjp_us_per_step);
+  }
+  std::printf("raw expert calls: %.2f ms per chunk; host loop overhead %.2f%%\n", report.raw_expert_ms_per_chunk,
+              report.host_loop_overhead_pct);
+}
+
+int RunDenoise(DenoiseFlags& flags) {
+  const AppliedThreadSettings threads = ApplyThreadSettings(flags.threads);
+  spdlog::info("threads: {}", threads.ToString());
+  BundleLoadOptions load;
+  load.device = flags.device;
+  load.verify_checksums = !flags.no_verify;
+  load.require_prefix = false;
+  Result<ToolModel> model = LoadToolModel(flags.model, load, flags.dims);
+  if (!model.ok()) {
+    spdlog::error("{}", model.status().ToString());
+    return 2;
+  }
+  std::unique_ptr<ModelBundle>& bundle = model->bundle;
+  const BundleManifest& m = bundle->manifest();
+  DenoiseBenchmarkOptions& o = flags.bench;
+  o.methods = SplitCommas(flags.methods);
+  o.vls.dims = model->guided_dims;
+  o.rtc.dims = model->guided_dims;
+  Result<PrefixSchedule> schedule = ParsePrefixSchedule(flags.schedule);
+  if (!schedule.ok()) {
+    spdlog::error("--schedule: {}", schedule.status().ToString());
+    return 2;
+  }
+  o.rtc.schedule = *schedule;
+  o.vls.inference_delay = o.rtc.inference_delay;
+  o.num_steps = flags.steps > 0 ? flags.steps : m.default_num_steps;
+  o.execute_steps = flags.execute_steps > 0 ? flags.execute_steps : m.default_execute_steps;
+
+  PrefixCache cache = bundle->SyntheticPrefixCache(o.batch, o.seed);
+  if (bundle->prefix_encoder() && !flags.skip_prefix) {
+    auto encoded = bundle->prefix_encoder()->Encode(bundle->ZeroObservation(o.batch));
+    if (!encoded.ok()) {
+      spdlog::error("{}", encoded.status().ToString());
+      return 1;
+    }
+    cache = *encoded;
+  }
+  spdlog::info("model {} ({}), N={}, batch={}, {} warm-up + {} measured rounds", m.name, m.config, o.num_steps, o.batch,
+               o.warmup, o.repeats);
+  ProgressLine progress("denoise", o.warmup + o.repeats);
+  auto report = RunDenoiseBenchmark(bundle->expert(), cache, m.geometry(), o,
+                                    [&](int done, int, const std::string& note) { progress.Update(done, note); });
+  progress.Finish();
+  if (!report.ok()) {
+    spdlog::error("{}", report.status().ToString());
+    return 1;
+  }
+  PrintTable(*report);
+  if (!flags.json_path.empty()) {
+    std::ofstream out(flags.json_path);
+    out << ReportJson(*report, *bundle, flags, threads).dump(2) << "\n";
+    if (!out) {
+      spdlog::error("cannot write {}", flags.json_path);
+      return 1;
+    }
+    spdlog::info("wrote {}", flags.json_path);
+  }
+  return 0;
+}
+
+int RunService(const ServiceOverheadOptions& options, const std::string& json_path, const ThreadSettings& threads) {
+  const AppliedThreadSettings applied = ApplyThreadSettings(threads);
+  auto report = RunServiceOverheadBenchmark(options);
+  if (!report.ok()) {
+    spdlog::error("{}", report.status().ToString());
+    return 1;
+  }
+  const ServiceOverheadReport& r = *report;
+  std::printf("\nin-process engine   %9.2f ms   (preprocess + prefix + loop, no gRPC)\n", r.in_process_ms);
+  std::printf(
+      "server total        %9.2f ms   %.4fx in-process (queue %.3f, preprocess %.3f, prefix %.2f, denoise %.2f)\n",
+      r.server_total_ms, r.server_vs_in_process, r.server_queue_ms, r.server_preprocess_ms, r.server_prefix_ms,
+      r.server_denoise_ms);
+  std::printf("client round trip   %9.2f ms   wire (serialization + loopback) %.3f ms, request %d bytes\n",
+              r.round_trip_ms, r.wire_ms, r.request_bytes);
+  std::printf(
+      "service overhead    %9.3f ms   (server total - prefix - denoise: queue, validation, preprocess, reply)\n",
+      r.service_overhead_ms);
+  if (!json_path.empty()) {
+    const MachineInfo machine = ReadMachineInfo();
+    nlohmann::json j = {
+        {"benchmark", "service"},
+        {"model_dir", options.model_dir},
+        {"method", options.method},
+        {"machine",
+         {{"cpu", machine.cpu_model}, {"hardware_threads", machine.hardware_threads}, {"threads", applied.ToString()}}},
+        {"warmup", options.warmup},
+        {"repeats", options.repeats},
+        {"request_bytes", r.request_bytes},
+        {"in_process_ms", r.in_process_ms},
+        {"server_total_ms", r.server_total_ms},
+        {"round_trip_ms", r.round_trip_ms},
+        {"server_vs_in_process", r.server_vs_in_process},
+        {"service_overhead_ms", r.service_overhead_ms},
+        {"wire_ms", r.wire_ms},
+        {"server_breakdown_ms",
+         {{"queue", r.server_queue_ms},
+          {"preprocess", r.server_preprocess_ms},
+          {"prefix", r.server_prefix_ms},
+          {"denoise", r.server_denoise_ms}}},
+        {"in_process_samples_ms", r.in_process_samples},
+        {"server_samples_ms", r.server_samples},
+    };
+    std::ofstream(json_path) << j.dump(2) << "\n";
+    spdlog::info("wrote {}", json_path);
+  }
+  return 0;
+}
+
+}  // namespace
+}  // namespace seam
+
+int main(int argc, char** argv) {
+  CLI::App app{"seam-bench: SEAM Server benchmarks"};
+  app.require_subcommand(1);
+  seam::DenoiseFlags flags;
+  CLI::App* denoise = app.add_subcommand(
+      "denoise", "Time the cached-prefix denoising loop of each method side by side (the paper's columns)");
+  denoise->add_option("--model", flags.model, "Model bundle directory")->required()->check(CLI::ExistingDirectory);
+  denoise->add_option("--methods", flags.methods, "Comma-separated methods: baseline, seam, rtc, rtc-nojac, bid")
+      ->capture_default_str();
+  denoise->add_option("--json", flags.json_path, "Write the figures as JSON to this file");
+  denoise->add_option("--device", flags.device, "cpu, cuda or cuda:N")->capture_default_str();
+  denoise->add_option("--steps", flags.steps, "Euler steps N (default: the manifest's)");
+  denoise->add_option("--execute-steps", flags.execute_steps,
+                      "K, actions executed per chunk (default: the manifest's)");
+  denoise->add_option("--batch", flags.bench.batch, "Rows per chunk query")->capture_default_str();
+  denoise->add_option("--warmup", flags.bench.warmup, "Discarded warm-up rounds")->capture_default_str();
+  denoise->add_option("--repeats", flags.bench.repeats, "Measured rounds (medians are reported)")
+      ->capture_default_str();
+  denoise->add_option("--lambda", flags.bench.vls.lambda, "SEAM lambda")->capture_default_str();
+  denoise->add_option("--window", flags.bench.vls.window, "SEAM window M")->capture_default_str();
+  denoise->add_option("--dims", flags.dims, "Guided dims: all, a manifest dim group, or indices 0,1,2")
+      ->capture_default_str();
+  denoise->add_option("--beta", flags.bench.rtc.beta, "RTC maximum guidance weight beta")->capture_default_str();
+  denoise->add_option("--schedule", flags.schedule, "RTC and BID prefix weights: exp, linear, ones, zeros")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"exp", "linear", "ones", "zeros"}));
+  denoise
+      ->add_option("--inference-delay", flags.bench.rtc.inference_delay,
+                   "d, rows frozen by RTC / BID (SEAM's window grows by d)")
+      ->capture_default_str();
+  denoise->add_option("--bid-candidates", flags.bench.bid_candidates, "BID candidates n per query (one batch)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 64));
+  denoise->add_option("--seed", flags.bench.seed, "Noise seed")->capture_default_str();
+  denoise->add_flag("--skip-prefix", flags.skip_prefix, "Use a synthetic K/V cache even if prefix.pt exists");
+  denoise->add_flag("--no-verify", flags.no_verify, "Skip the bundle's SHA-256 checks (faster start for huge bundles)");
+  denoise->add_option("--intra-op-threads", flags.threads.intra_op_threads, "LibTorch intra-op threads")
+      ->capture_default_str();
+  denoise->add_option("--blas-threads", flags.threads.blas_threads, "OpenBLAS threads (0 = all cores)")
+      ->capture_default_str();
+  seam::ServiceOverheadOptions service_options;
+  std::string service_json;
+  seam::ThreadSettings service_threads;
+  CLI::App* service = app.add_subcommand(
+      "service", "Server-side total vs the in-process engine for the same request (three 224x224 images)");
+  service->add_option("--model", service_options.model_dir, "Model bundle directory")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  service->add_option("--method", service_options.method, "seam or baseline")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"seam", "baseline"}));
+  service->add_option("--warmup", service_options.warmup, "Discarded warm-up rounds")->capture_default_str();
+  service->add_option("--repeats", service_options.repeats, "Measured rounds")->capture_default_str();
+  service->add_option("--json", service_json, "Write the figures as JSON to this file");
+  seam::load::LoadFlags load_flags;
+  CLI::App* load = seam::load::AddLoadCommand(app, load_flags);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? 0 : 2;
+  }
+  if (denoise->parsed()) return seam::RunDenoise(flags);
+  if (service->parsed()) return seam::RunService(service_options, service_json, service_threads);
+  if (load->parsed()) return seam::load::RunLoadCommand(load_flags);
+  return 0;
+}
