@@ -2,7 +2,8 @@
 # test command builds it, serving the pi05-small bundle exported at build time.
 #   docker build -f docker/Dockerfile -t seam-server:cpu .
 #   docker run --rm -p 50051:50051 -p 9464:9464 seam-server:cpu
-# Not run in this project's CI: its machines have no Docker engine (see README).
+# Not run in CI (it takes long); scripts/docker_check.sh builds and runs it on a machine
+# without a registry (docs/deployment.md).
 FROM debian:bookworm-slim AS build
 WORKDIR /src
 COPY . .

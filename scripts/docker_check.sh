@@ -4,6 +4,8 @@
 # its timings go to docs/deployment.md.
 #
 #   scripts/docker_check.sh            (as root on Debian 12; installs what is missing)
+#   scripts/docker_check.sh --no-build (run the image already tagged, e.g. after a fix to
+#                                       this script)
 #
 # With no registry reachable, the base image is made from Debian's own packages:
 # debootstrap --variant=minbase bookworm, imported as debian:bookworm-slim. dockerd runs
@@ -15,6 +17,8 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 tag="${SEAM_DOCKER_TAG:-seam-server:cpu}"
 rootfs="${SEAM_DOCKER_ROOTFS:-/var/tmp/seam-bookworm-rootfs}"
+build=1
+if [ "${1:-}" = "--no-build" ]; then build=0; shift; fi
 t0=$SECONDS
 stamp() { echo "== docker_check: $1 ($((SECONDS - t0)) s)"; }
 
@@ -40,8 +44,10 @@ if ! docker image inspect debian:bookworm-slim >/dev/null 2>&1; then
 fi
 stamp "base image debian:bookworm-slim ready"
 
-# shellcheck disable=SC2086 # the flags are words on purpose
-docker build --network host ${SEAM_DOCKER_BUILD_FLAGS:-} -f "$root/docker/Dockerfile" -t "$tag" "$root"
+if [ $build -eq 1 ]; then
+  # shellcheck disable=SC2086 # the flags are words on purpose
+  docker build --network host ${SEAM_DOCKER_BUILD_FLAGS:-} -f "$root/docker/Dockerfile" -t "$tag" "$root"
+fi
 stamp "image $tag built ($(docker image inspect -f '{{.Size}}' "$tag" | awk '{printf "%.2f GB", $1 / 1e9}'))"
 
 port="$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')"
@@ -62,8 +68,12 @@ done
 [ "$state" = "healthy" ] || { echo "docker_check: not healthy after 240 s" >&2; docker logs "$name" | tail -20 >&2; exit 1; }
 stamp "container healthy on 127.0.0.1:$port"
 # pi05-small takes an 8-value state; cameras left out are masked.
-docker exec "$name" sh -c 'printf "%s" "{\"prompt\": \"pick up the cube\", \"state\": [0, 0, 0, 0, 0, 0, 0, 0]}" \
-  > /tmp/obs.json && seam-cli infer --target 127.0.0.1:'"$port"' --observation /tmp/obs.json --method seam --seed 1' \
-  | head -c 300
-echo
+# Captured, then cut: piping into head would end the exec with SIGPIPE under pipefail.
+answer="$(docker exec "$name" sh -c 'printf "%s" "{\"prompt\": \"pick up the cube\", \"state\": [0, 0, 0, 0, 0, 0, 0, 0]}" \
+  > /tmp/obs.json && seam-cli infer --target 127.0.0.1:'"$port"' --observation /tmp/obs.json --method seam --seed 1')"
+printf '%s\n' "${answer:0:300}"
+case "$answer" in
+  *'"actions"'*) ;;
+  *) echo "docker_check: seam-cli infer printed no actions" >&2; exit 1 ;;
+esac
 stamp "seam-cli infer answered"
