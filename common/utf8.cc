@@ -38,14 +38,16 @@ size_t DecodeUtf8(std::string_view text, size_t i, uint32_t* cp) {
   return len;
 }
 
-bool IsValidUtf8(std::string_view text) {
+std::optional<size_t> FirstInvalidUtf8(std::string_view text) {
   for (size_t i = 0; i < text.size();) {
     uint32_t cp = 0;
     const size_t len = DecodeUtf8(text, i, &cp);
-    if (len == 0) return false;
+    if (len == 0) return i;
     i += len;
   }
-  return true;
+  return std::nullopt;
 }
+
+bool IsValidUtf8(std::string_view text) { return !FirstInvalidUtf8(text).has_value(); }
 
 }  // namespace seam

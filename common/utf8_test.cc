@@ -68,5 +68,14 @@ TEST(IsValidUtf8Test, WholeStrings) {
   EXPECT_FALSE(IsValidUtf8("\xED\xBF\xBF"));
 }
 
+TEST(FirstInvalidUtf8Test, PointsAtTheLeadByteOfTheBrokenSequence) {
+  EXPECT_EQ(FirstInvalidUtf8(""), std::nullopt);
+  EXPECT_EQ(FirstInvalidUtf8("\xC3\xBCn ok"), std::nullopt);
+  EXPECT_EQ(FirstInvalidUtf8("x\xC3\x28"), 1u);             // a lead byte without its continuation
+  EXPECT_EQ(FirstInvalidUtf8("ab\xE0\x80\x80"), 2u);        // overlong
+  EXPECT_EQ(FirstInvalidUtf8("\xC3\xBC\xED\xA0\x80"), 2u);  // a surrogate after a valid pair
+  EXPECT_EQ(FirstInvalidUtf8("ends badly \xE2\x89"), 11u);
+}
+
 }  // namespace
 }  // namespace seam

@@ -22,15 +22,14 @@
 #endif
 
 #include "server/guidance/vls_guidance.h"
+#include "common/micros.h"
 #include "server/runtime/torch_error.h"
 #include "server/runtime/torchscript_modules.h"
 
 namespace seam {
 namespace {
 
-using Clock = std::chrono::steady_clock;
-
-int64_t MicrosOf(Clock::duration d) { return std::chrono::duration_cast<std::chrono::microseconds>(d).count(); }
+using Clock = SteadyClock;
 
 const VlsGuidance* AsVls(const Guidance* g) { return dynamic_cast<const VlsGuidance*>(g); }
 
@@ -285,10 +284,10 @@ Result<at::Tensor> DeviceLoopSampler::Sample(const PrefixCache& prefix, const at
   });
   if (stats != nullptr) {
     SamplerStats local;
-    local.loop_us = MicrosOf(Clock::now() - loop_start);
+    local.loop_us = Micros(Clock::now() - loop_start);
     // A replayed graph cannot be split into expert and guidance time: it is one launch.
-    local.expert_us = replayed ? local.loop_us : MicrosOf(expert_time);
-    local.guidance_us = replayed ? 0 : MicrosOf(guidance_time);
+    local.expert_us = replayed ? local.loop_us : Micros(expert_time);
+    local.guidance_us = replayed ? 0 : Micros(guidance_time);
     local.steps = result.ok() ? num_steps : 0;
     *stats = local;
   }

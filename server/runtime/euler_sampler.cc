@@ -7,17 +7,14 @@
 #include <c10/core/InferenceMode.h>
 #include <torch/torch.h>
 
+#include "common/micros.h"
 #include "server/runtime/torch_error.h"
 #include "server/runtime/torchscript_modules.h"
 
 namespace seam {
 namespace {
 
-using Clock = std::chrono::steady_clock;
-
-int64_t MicrosSince(Clock::time_point start) {
-  return std::chrono::duration_cast<std::chrono::microseconds>(Clock::now() - start).count();
-}
+using Clock = SteadyClock;
 
 Status CheckInputs(const ExpertShape& shape, const PrefixCache& prefix, const at::Tensor& noise,
                    size_t guidance_rows, int num_steps) {
@@ -304,9 +301,9 @@ Status EulerSampler::Loop::Guide(const StepContext& ctx, const at::Tensor& veloc
 SamplerStats EulerSampler::Loop::Stats(Clock::time_point start) const {
   SamplerStats stats;
   stats.loop_us = MicrosSince(start);
-  stats.expert_us = std::chrono::duration_cast<std::chrono::microseconds>(expert_time_).count();
-  stats.guidance_us = std::chrono::duration_cast<std::chrono::microseconds>(guidance_time_).count();
-  stats.vjp_us = std::chrono::duration_cast<std::chrono::microseconds>(vjp_time_).count();
+  stats.expert_us = Micros(expert_time_);
+  stats.guidance_us = Micros(guidance_time_);
+  stats.vjp_us = Micros(vjp_time_);
   stats.steps = steps_;
   return stats;
 }

@@ -5,6 +5,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "common/micros.h"
 #include "server/preprocess/quantile_normalizer.h"
 #include "server/service/access_control.h"
 #include "proto/grpc_status.h"
@@ -12,11 +13,7 @@
 namespace seam {
 namespace {
 
-using Clock = std::chrono::steady_clock;
-
-int64_t MicrosBetween(Clock::time_point a, Clock::time_point b) {
-  return std::chrono::duration_cast<std::chrono::microseconds>(b - a).count();
-}
+using Clock = SteadyClock;
 
 seam::v1::GuidanceMethod ToProto(GuidanceKind kind) {
   switch (kind) {

@@ -4,6 +4,8 @@
 #include <cstdint>
 #include <map>
 
+#include "common/utf8.h"
+
 namespace seam {
 namespace {
 
@@ -46,42 +48,6 @@ size_t FixedWidth(const FieldDescriptor& field) {
     case kFixed32: return 4;
     default: return 0;
   }
-}
-
-// Index of the first byte that breaks RFC 3629 UTF-8 (overlong forms, surrogates and code
-// points past U+10FFFF included), or nullopt when `s` is valid: what protobuf checks for
-// proto3 string fields.
-std::optional<size_t> FirstInvalidUtf8(std::string_view s) {
-  const auto byte = [&s](size_t i) { return static_cast<uint8_t>(s[i]); };
-  const auto in = [](uint8_t b, uint8_t lo, uint8_t hi) { return b >= lo && b <= hi; };
-  size_t i = 0;
-  while (i < s.size()) {
-    const uint8_t lead = byte(i);
-    if (lead < 0x80) {
-      ++i;
-      continue;
-    }
-    size_t continuation = 0;
-    uint8_t lo = 0x80, hi = 0xbf;  // the range of the first continuation byte
-    if (in(lead, 0xc2, 0xdf)) {
-      continuation = 1;
-    } else if (in(lead, 0xe0, 0xef)) {
-      continuation = 2;
-      if (lead == 0xe0) lo = 0xa0;  // overlong
-      if (lead == 0xed) hi = 0x9f;  // surrogates
-    } else if (in(lead, 0xf0, 0xf4)) {
-      continuation = 3;
-      if (lead == 0xf0) lo = 0x90;  // overlong
-      if (lead == 0xf4) hi = 0x8f;  // past U+10FFFF
-    } else {
-      return i;
-    }
-    for (size_t k = 1; k <= continuation; ++k) {
-      if (i + k >= s.size() || !in(byte(i + k), k == 1 ? lo : 0x80, k == 1 ? hi : 0xbf)) return i;
-    }
-    i += continuation + 1;
-  }
-  return std::nullopt;
 }
 
 // The byte at `at` as "0xff".
