@@ -161,19 +161,21 @@ ServerMetrics::MethodSeries& ServerMetrics::SeriesFor(std::string_view method) {
 
 void ServerMetrics::RecordRequest(std::string_view code_name, std::string_view method,
                                   const RequestTimings& timings) {
+  RecordRequest(BoundedCode(code_name), method, timings);
+}
+
+void ServerMetrics::RecordRequest(StatusCode code, std::string_view method, const RequestTimings& timings) {
+  // The service's path: the code is used as it is, not printed and looked up again.
+  const int value = static_cast<int>(code);
+  if (value < 0 || value > static_cast<int>(StatusCode::kUnauthenticated)) code = StatusCode::kUnknown;
   MethodSeries& series = SeriesFor(method);
-  prometheus::Counter* requests = RequestCounter(series, BoundedCode(code_name));
+  prometheus::Counter* requests = RequestCounter(series, code);
   if (requests != nullptr) requests->Increment();
   ObserveMicros(series.queue, timings.queue_us);
   ObserveMicros(series.preprocess, timings.preprocess_us);
   ObserveMicros(series.prefix, timings.prefix_us);
   ObserveMicros(series.denoise, timings.denoise_us);
   ObserveMicros(series.request, timings.total_us);
-}
-
-void ServerMetrics::RecordRequest(StatusCode code, std::string_view method,
-                                  const RequestTimings& timings) {
-  RecordRequest(StatusCodeName(code), method, timings);
 }
 
 void ServerMetrics::SetActiveSessions(int sessions) {
