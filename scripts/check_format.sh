@@ -11,15 +11,8 @@ set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 fix=0
 if [ "${1:-}" = "--fix" ]; then fix=1; shift; fi
-base="${1:-HEAD~1}"
-if [ $# -eq 0 ] && ! git rev-parse --verify --quiet "$base^{commit}" >/dev/null; then
-  echo "check_format: skipped (no parent commit: a root or shallow clone)"
-  exit 0
-fi
-if ! git rev-parse --verify --quiet "$base^{commit}" >/dev/null; then
-  echo "check_format: '$base' is not a commit (a shallow clone has no HEAD~1: pass a base)" >&2
-  exit 2
-fi
+source scripts/change_base.sh
+change_base check_format "$@"
 tool="$(command -v git-clang-format-14 || command -v git-clang-format || true)"
 if [ -z "$tool" ]; then
   echo "check_format: git-clang-format not found (Debian package clang-format)" >&2

@@ -11,15 +11,8 @@ set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 root="$PWD"
 build="${SEAM_BUILD_DIR:-$root/build}"
-base="${1:-HEAD~1}"
-if [ $# -eq 0 ] && ! git rev-parse --verify --quiet "$base^{commit}" >/dev/null; then
-  echo "check_tidy: skipped (no parent commit: a root or shallow clone)"
-  exit 0
-fi
-if ! git rev-parse --verify --quiet "$base^{commit}" >/dev/null; then
-  echo "check_tidy: '$base' is not a commit" >&2
-  exit 2
-fi
+source scripts/change_base.sh
+change_base check_tidy "$@"
 diff_tool="$(command -v clang-tidy-diff-14.py || command -v clang-tidy-diff || true)"
 tidy="$(command -v clang-tidy-14 || command -v clang-tidy || true)"
 if [ -z "$diff_tool" ] || [ -z "$tidy" ]; then
