@@ -88,6 +88,16 @@ std::vector<float> Ramp(size_t n, float scale) {
   return v;
 }
 
+// A previous_tail of `rows` x 7 robot-unit actions that the fuzz manifest accepts. Its
+// gripper dim (6) has q01 == q99 == 0, so any value but 0 normalizes past
+// kMaxNormalizedMagnitude and is refused; that refusal is for the fuzzer to find, not a seed.
+std::vector<float> Tail(size_t rows, float scale) {
+  constexpr size_t kDims = 7;
+  std::vector<float> v = Ramp(rows * kDims, scale);
+  for (size_t row = 0; row < rows; ++row) v[row * kDims + 6] = 0.0f;
+  return v;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -139,7 +149,7 @@ int main(int argc, char** argv) {
     g->set_window(10);
     g->set_dims("position");
     g->set_schedule("linear");
-    SetTensor(r.mutable_previous_tail(), seam::v1::DATA_TYPE_FLOAT32, {10, 7}, Ramp(70, 0.8f));
+    SetTensor(r.mutable_previous_tail(), seam::v1::DATA_TYPE_FLOAT32, {10, 7}, Tail(10, 0.8f));
     r.set_inference_delay(2);
     r.set_seed(7);
     r.set_num_steps(5);
@@ -194,7 +204,7 @@ int main(int argc, char** argv) {
     SetState(obs, true);
     obs->set_prompt("fold");
     r.mutable_guidance()->set_method(seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN);
-    SetTensor(r.mutable_previous_tail(), seam::v1::DATA_TYPE_FLOAT32, {3, 7}, Ramp(21, 0.05f));
+    SetTensor(r.mutable_previous_tail(), seam::v1::DATA_TYPE_FLOAT32, {3, 7}, Tail(3, 0.05f));
     r.set_inference_delay(3);
     seeds.emplace_back("rtcnojac_png16_tail.pb", r);
   }
