@@ -22,7 +22,8 @@ TORCH = ("torch/", "ATen/", "c10/", "caffe2/")
 GRPC = ("grpc/", "grpcpp/", "grpc++/", "google/protobuf/")
 PROTO = ("proto/", "seam/v1/")  # the repository's proto/ and the code generated from it
 # server/runtime's torch-free headers (the seam_manifest library): the manifest of a bundle.
-MANIFEST = ("server/runtime/bundle_manifest.h", "server/runtime/file_checksum.h")
+# The runtime headers that need no LibTorch: the manifest, checksums and the load options.
+MANIFEST = ("server/runtime/bundle_manifest.h", "server/runtime/file_checksum.h", "server/runtime/bundle_load_options.h")
 # The engine boundary the service defines and server/engine implements (seam_engine_api).
 ENGINE_API = ("server/service/policy_engine.h", "server/service/inference_request.h")
 SOURCE_SUFFIXES = (".h", ".hpp", ".cc", ".cpp", ".cu", ".inl")

@@ -3,11 +3,10 @@
 // that its callers (seam-server's main.cc among them) include no LibTorch.
 //
 // Contract
-// - Loads config.model_dir on config.device (checksums verified unless config says not),
-//   then TorchPolicyEngine::Create with the config's prefix rows, device loop and CUDA
-//   graphs. Errors are the loader's (missing or corrupt bundle: its message names the
-//   file), INVALID_ARGUMENT for a device_loop other than auto, on or off (named as
-//   --device-loop) and for a negative max_prefix_rows (--max-prefix-batch).
+// - Loads config.model_dir with config.load (device, checksums), then TorchPolicyEngine::Create
+//   with config.engine (prefix rows, device loop, CUDA graphs). Errors are the loader's
+//   (missing or corrupt bundle: its message names the file) and Create's (a negative
+//   max_prefix_rows, named as --max-prefix-batch).
 // - The engine is not warmed up beyond Create's gradient warm-up: SeamServer::Start calls
 //   PolicyEngine::WarmUp once it has checked the service defaults against the manifest.
 // Thread-safety: a free function; each call loads its own bundle.

@@ -37,21 +37,6 @@
 
 namespace seam {
 
-struct EngineOptions {
-  // Rows per prefix pass: a batch's observations are encoded in passes of at most this
-  // many rows, then their caches are joined for the loop. 0 = automatic: 1 on CPU, where a
-  // batched prefix pass costs more per row than single ones (pi05-small on 2 cores: 3.5 s
-  // against 2.25 s per row at batch 5; the large activations spill the caches), and the
-  // whole batch on CUDA. The loop is always batched: that is where CPU batching pays.
-  int max_prefix_rows = 0;
-  // Baseline and SEAM loops on the device with VLS as tensor ops (DeviceLoopSampler), so
-  // guided steps never stage the state through the host. kAuto: on for CUDA, off on CPU,
-  // where EulerSampler's in-place VLS is cheaper and bit-exact with the parity fixtures.
-  enum class DeviceLoop { kAuto, kOn, kOff };
-  DeviceLoop device_loop = DeviceLoop::kAuto;
-  bool cuda_graphs = true;  // capture the device loop per batch shape (CUDA builds only)
-};
-
 class TorchPolicyEngine final : public PolicyEngine {
  public:
   // Needs a bundle with prefix.pt; builds the tokenizer the manifest names. Also warms up

@@ -19,17 +19,11 @@
 #include <c10/core/Device.h>
 
 #include "common/status.h"
+#include "server/runtime/bundle_load_options.h"
 #include "server/runtime/bundle_manifest.h"
 #include "server/runtime/torchscript_modules.h"
 
 namespace seam {
-
-struct BundleLoadOptions {
-  std::string device = "cpu";
-  bool verify_checksums = true;
-  bool require_prefix = true;
-  int warmup_passes = 2;  // TorchScript's profiling executor specialises on the first calls
-};
 
 class ModelBundle {
  public:

@@ -8,6 +8,8 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <map>
+#include <string>
 
 #include <pthread.h>
 
@@ -57,7 +59,7 @@ int Run(int argc, char** argv) {
   int drain_ms = 10000, max_message_mb = 16;
   app.set_config("--config", "", "TOML or INI file with any of these flags (flag = value)");
   app.allow_config_extras(false);  // a misspelt key in the file is an error, not a silent default
-  app.add_option("--model", o.model_dir, "Model bundle directory")->required();
+  app.add_option("--model", o.engine.model_dir, "Model bundle directory")->required();
   app.add_option("--listen", o.listen, "gRPC address HOST:PORT (port 0 picks a free port)")->capture_default_str();
   app.add_option("--metrics", o.metrics_listen, "Prometheus /metrics address HOST:PORT; empty disables")->capture_default_str();
   std::string token_file;
@@ -68,30 +70,44 @@ int Run(int argc, char** argv) {
   app.add_option("--auth-token-file", token_file,
                  "File holding the bearer token every call must send ('authorization: Bearer <token>'); "
                  "without it, $SEAM_AUTH_TOKEN; neither = no token check. Health checks stay open");
-  app.add_option("--device", o.device, "cpu, cuda or cuda:N")->capture_default_str();
-  app.add_option("--workers", o.workers, "Model worker threads")->capture_default_str()->check(CLI::Range(1, 64));
-  app.add_option("--queue", o.queue_capacity, "Requests waiting for a worker before RESOURCE_EXHAUSTED")
+  app.add_option("--device", o.engine.load.device, "cpu, cuda or cuda:N")->capture_default_str();
+  app.add_option("--workers", o.service.workers, "Model worker threads")->capture_default_str()->check(CLI::Range(1, 64));
+  app.add_option("--queue", o.service.batching.queue_capacity, "Requests waiting for a worker before RESOURCE_EXHAUSTED")
       ->capture_default_str()->check(CLI::Range(1, 100000));
-  app.add_option("--max-batch-size", o.max_batch_size,
+  app.add_option("--max-batch-size", o.service.batching.max_batch_size,
                  "Requests computed together in one prefix pass and denoising loop (1 disables batching)")
       ->capture_default_str()->check(CLI::Range(1, 256));
-  app.add_option("--max-prefix-batch", o.max_prefix_batch,
+  app.add_option("--max-prefix-batch", o.engine.engine.max_prefix_rows,
                  "Rows per prefix pass within a batch; 0 = automatic (1 on CPU, the whole batch on CUDA)")
       ->capture_default_str()->check(CLI::Range(0, 256));
   app.add_flag("--metrics-require-token", o.metrics_require_token,
                "/metrics asks for the same bearer token as the gRPC API (/healthz stays open)");
-  app.add_option("--device-loop", o.device_loop,
+  const std::map<std::string, EngineOptions::DeviceLoop> device_loops = {
+      {"auto", EngineOptions::DeviceLoop::kAuto}, {"on", EngineOptions::DeviceLoop::kOn},
+      {"off", EngineOptions::DeviceLoop::kOff}};
+  app.add_option("--device-loop", o.engine.engine.device_loop,
                  "Baseline/SEAM loops on the device with VLS as tensor ops: auto (on for CUDA), on, off")
-      ->capture_default_str()->check(CLI::IsMember({"auto", "on", "off"}));
-  app.add_option("--cuda-graphs", o.cuda_graphs,
+      ->transform(CLI::CheckedTransformer(device_loops).description(""))
+      ->type_name("{auto,on,off}")
+      ->default_str("auto");
+  app.add_option("--cuda-graphs", o.engine.engine.cuda_graphs,
                  "Capture each batch shape's device loop as one CUDA graph (CUDA builds)")
       ->capture_default_str();
-  app.add_option("--max-queue-delay-us", o.max_queue_delay_us,
-                 "Longest a request waits for its batch to fill, microseconds (0 = take what is queued)")
-      ->capture_default_str()->check(CLI::Range(int64_t{0}, int64_t{1000000}));
+  // Durations are bound through their count, in the unit the flag names.
+  app.add_option_function<int64_t>(
+         "--max-queue-delay-us",
+         [&o](int64_t us) { o.service.batching.max_queue_delay = std::chrono::microseconds(us); },
+         "Longest a request waits for its batch to fill, microseconds (0 = take what is queued)")
+      ->default_str(std::to_string(o.service.batching.max_queue_delay.count()))
+      ->check(CLI::Range(int64_t{0}, int64_t{1000000}));
   app.add_option("--max-message-mb", max_message_mb, "Largest request or reply, MiB")->capture_default_str()->check(CLI::Range(1, 1024));
-  app.add_option("--max-sessions", o.max_sessions, "Session table size")->capture_default_str();
-  app.add_option("--session-idle-seconds", o.session_idle_seconds, "Evict sessions idle this long")->capture_default_str();
+  app.add_option("--max-sessions", o.sessions.max_sessions, "Session table size")
+      ->capture_default_str()->check(CLI::Range(size_t{1}, size_t{10000000}));
+  app.add_option_function<int64_t>(
+         "--session-idle-seconds",
+         [&o](int64_t s) { o.sessions.idle_timeout = std::chrono::seconds(s); }, "Evict sessions idle this long")
+      ->default_str(std::to_string(std::chrono::duration_cast<std::chrono::seconds>(o.sessions.idle_timeout).count()))
+      ->check(CLI::Range(int64_t{1}, int64_t{86400 * 30}));
   app.add_option("--threads", threads.intra_op_threads,
                  "LibTorch intra-op threads (see docs/performance.md, Thread settings)")
       ->capture_default_str();
@@ -99,33 +115,33 @@ int Run(int argc, char** argv) {
   app.add_option("--default-method", default_method,
                  "Guidance when a request leaves it unset: baseline, seam, rtc, rtc-nojac or bid")
       ->capture_default_str()->check(CLI::IsMember({"baseline", "seam", "rtc", "rtc-nojac", "bid"}));
-  app.add_option("--lambda", o.defaults.lambda, "Default SEAM lambda")->capture_default_str()->check(CLI::Range(0.0, 0.5));
-  app.add_option("--window", o.defaults.window, "Default SEAM window M; 0 = the paper's 20, capped at the horizon")->capture_default_str();
-  app.add_option("--dims", o.defaults.dims, "Default guided dims (SEAM, RTC) and scored dims (BID): all, a dim group, or 0,1,2")
+  app.add_option("--lambda", o.service.defaults.lambda, "Default SEAM lambda")->capture_default_str()->check(CLI::Range(0.0, 0.5));
+  app.add_option("--window", o.service.defaults.window, "Default SEAM window M; 0 = the paper's 20, capped at the horizon")->capture_default_str();
+  app.add_option("--dims", o.service.defaults.dims, "Default guided dims (SEAM, RTC) and scored dims (BID): all, a dim group, or 0,1,2")
       ->capture_default_str();
-  app.add_option("--rtc-beta", o.defaults.beta, "Default RTC maximum guidance weight beta (> 0; the paper's 5)")
+  app.add_option("--rtc-beta", o.service.defaults.beta, "Default RTC maximum guidance weight beta (> 0; the paper's 5)")
       ->capture_default_str();
   app.add_option("--rtc-schedule", rtc_schedule, "Default RTC and BID prefix-weight schedule: exp, linear, ones or zeros")
       ->capture_default_str()->check(CLI::IsMember({"exp", "linear", "ones", "zeros"}));
-  app.add_option("--bid-candidates", o.defaults.num_candidates, "Default BID candidates n, sampled as one batch (1 to 64)")
+  app.add_option("--bid-candidates", o.service.defaults.num_candidates, "Default BID candidates n, sampled as one batch (1 to 64)")
       ->capture_default_str()->check(CLI::Range(1, 64));
-  app.add_option("--max-steps", o.defaults.max_num_steps, "Largest num_steps a request may ask for")->capture_default_str();
+  app.add_option("--max-steps", o.service.defaults.max_num_steps, "Largest num_steps a request may ask for")->capture_default_str();
   app.add_option("--drain-ms", drain_ms, "On SIGTERM, how long in-flight requests may take")->capture_default_str();
-  app.add_flag("--no-verify", [&o](int64_t) { o.verify_checksums = false; }, "Skip the bundle's SHA-256 checks");
+  app.add_flag("--no-verify", [&o](int64_t) { o.engine.load.verify_checksums = false; }, "Skip the bundle's SHA-256 checks");
   app.add_option("--log-format", log_format, "text or json")->capture_default_str()->check(CLI::IsMember({"text", "json"}));
   app.add_option("--log-level", log_level, "trace, debug, info, warn, error")->capture_default_str();
   app.add_option("--port-file", port_file, "Write the bound gRPC port here once serving (for scripts and tests)");
   CLI11_PARSE(app, argc, argv);
   o.max_message_bytes = max_message_mb << 20;
-  o.defaults.method = GuidanceKindFromName(default_method).value_or(GuidanceKind::kSeam);
-  o.defaults.schedule = ParsePrefixSchedule(rtc_schedule).value();
+  o.service.defaults.method = GuidanceKindFromName(default_method).value_or(GuidanceKind::kSeam);
+  o.service.defaults.schedule = ParsePrefixSchedule(rtc_schedule).value();
   ConfigureLogging(log_format, log_level);
   Result<std::string> token = LoadAuthToken(token_file);
   if (!token.ok()) {
     spdlog::error("startup failed: {}", token.status().ToString());
     return 1;
   }
-  o.auth_token = std::move(token).value();
+  o.service.auth_token = std::move(token).value();
 
   // Signals are taken synchronously by this thread only; every thread started below
   // inherits the mask, so none of them is interrupted.

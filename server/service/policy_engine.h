@@ -48,6 +48,7 @@
 #include <vector>
 
 #include "common/status.h"
+#include "server/runtime/bundle_load_options.h"
 #include "server/runtime/bundle_manifest.h"
 #include "server/service/inference_request.h"
 
@@ -110,14 +111,28 @@ class PolicyEngine {
   }
 };
 
-// What the server asks of its engine: plain values from seam-server's flags.
+// How TorchPolicyEngine runs a loaded bundle (server/engine/torch_policy_engine.h).
+struct EngineOptions {
+  // Rows per prefix pass: a batch's observations are encoded in passes of at most this
+  // many rows, then their caches are joined for the loop. 0 = automatic: 1 on CPU, where a
+  // batched prefix pass costs more per row than single ones (pi05-small on 2 cores: 3.5 s
+  // against 2.25 s per row at batch 5; the large activations spill the caches), and the
+  // whole batch on CUDA. The loop is always batched: that is where CPU batching pays.
+  int max_prefix_rows = 0;
+  // Baseline and SEAM loops on the device with VLS as tensor ops (DeviceLoopSampler), so
+  // guided steps never stage the state through the host. kAuto: on for CUDA, off on CPU,
+  // where EulerSampler's in-place VLS is cheaper and bit-exact with the parity fixtures.
+  enum class DeviceLoop { kAuto, kOn, kOff };
+  DeviceLoop device_loop = DeviceLoop::kAuto;
+  bool cuda_graphs = true;  // capture the device loop per batch shape (CUDA builds only)
+};
+
+// What the server asks of its engine: the bundle, how to load it and how to run it. Plain
+// values; ServerOptions holds one and seam-server's flags are bound to its fields.
 struct EngineConfig {
   std::string model_dir;
-  std::string device = "cpu";  // cpu, cuda or cuda:N
-  bool verify_checksums = true;
-  int max_prefix_rows = 0;           // rows per prefix pass; 0 = automatic
-  std::string device_loop = "auto";  // auto | on | off
-  bool cuda_graphs = true;           // CUDA builds: graph-captured device loops
+  BundleLoadOptions load;
+  EngineOptions engine;
 };
 
 using EngineFactory = std::function<Result<std::unique_ptr<PolicyEngine>>(const EngineConfig&)>;

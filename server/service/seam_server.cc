@@ -50,19 +50,9 @@ Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& optio
   auto impl = std::make_unique<Impl>();
   impl->options = options;
   SEAM_ASSIGN_OR_RETURN(impl->metrics, ServerMetrics::Create());
-  SessionStore::Options session_options;
-  session_options.max_sessions = options.max_sessions;
-  session_options.idle_timeout = std::chrono::seconds(options.session_idle_seconds);
-  impl->sessions = std::make_unique<SessionStore>(session_options);
-  PolicyServiceOptions service_options;
-  service_options.batching.queue_capacity = options.queue_capacity;
-  service_options.batching.max_batch_size = options.max_batch_size;
-  service_options.batching.max_queue_delay = std::chrono::microseconds(options.max_queue_delay_us);
-  SEAM_RETURN_IF_ERROR(ValidateBatchingOptions(service_options.batching));
-  service_options.workers = options.workers;
-  service_options.defaults = options.defaults;
-  service_options.auth_token = options.auth_token;
-  impl->service = std::make_unique<PolicyService>(service_options, impl->sessions.get(), impl->metrics.get());
+  impl->sessions = std::make_unique<SessionStore>(options.sessions);
+  SEAM_RETURN_IF_ERROR(ValidateBatchingOptions(options.service.batching));
+  impl->service = std::make_unique<PolicyService>(options.service, impl->sessions.get(), impl->metrics.get());
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
@@ -82,14 +72,14 @@ Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& optio
   impl->SetHealth(false);
   spdlog::info("gRPC listening on {} (port {}, {}{}); NOT_SERVING until the model is warm", options.listen,
                impl->port, options.tls.client_ca_file.empty() ? (options.tls.enabled() ? "TLS" : "plaintext") : "mutual TLS",
-               options.auth_token.empty() ? "" : ", bearer token required");
+               options.service.auth_token.empty() ? "" : ", bearer token required");
   if (IsLoopbackListen(options.listen)) {
     spdlog::info("loopback only: robots on other hosts cannot connect; pass --listen 0.0.0.0:{} to serve them",
                  impl->port);
   } else if (!options.tls.enabled()) {
     spdlog::warn("serving {} without TLS: observations, actions{} cross the network in clear text; "
                  "pass --tls-cert and --tls-key",
-                 options.listen, options.auth_token.empty() ? "" : " and the bearer token");
+                 options.listen, options.service.auth_token.empty() ? "" : " and the bearer token");
   }
 
   if (!options.metrics_listen.empty()) {
@@ -100,10 +90,10 @@ Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& optio
     Impl* raw = impl.get();
     MetricsHttpServerOptions http_options;
     if (options.metrics_require_token) {
-      if (options.auth_token.empty()) {
+      if (options.service.auth_token.empty()) {
         return InvalidArgumentError("--metrics-require-token needs a token: --auth-token-file or $SEAM_AUTH_TOKEN");
       }
-      http_options.authorize_metrics = [token = options.auth_token](std::optional<std::string_view> header) {
+      http_options.authorize_metrics = [token = options.service.auth_token](std::optional<std::string_view> header) {
         return CheckBearerToken(header, token).ok();
       };
     }
@@ -119,18 +109,11 @@ Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& optio
   }
 
   const auto load_start = std::chrono::steady_clock::now();
-  EngineConfig engine_config;
-  engine_config.model_dir = options.model_dir;
-  engine_config.device = options.device;
-  engine_config.verify_checksums = options.verify_checksums;
-  engine_config.max_prefix_rows = options.max_prefix_batch;
-  engine_config.device_loop = options.device_loop;
-  engine_config.cuda_graphs = options.cuda_graphs;
-  SEAM_ASSIGN_OR_RETURN(std::unique_ptr<PolicyEngine> engine, make_engine(engine_config));
+  SEAM_ASSIGN_OR_RETURN(std::unique_ptr<PolicyEngine> engine, make_engine(options.engine));
   const std::string model_name = engine->manifest().name;
   // Defaults that the bundle cannot honour are a configuration error, found now rather
   // than on every request that leaves the field unset.
-  SEAM_RETURN_IF_ERROR(ValidateServiceDefaults(options.defaults, engine->manifest()));
+  SEAM_RETURN_IF_ERROR(ValidateServiceDefaults(options.service.defaults, engine->manifest()));
   // Two whole requests at batch 1, so the first robot does not pay for graph
   // specialisation (pi05-small on the 2-core CPU: the first pass costs ~10 % more than the
   // second). Larger batches are not warmed: measured there, a first batch of 8 was no

@@ -21,33 +21,27 @@
 #include "common/status.h"
 #include "server/service/access_control.h"
 #include "server/service/policy_engine.h"
-#include "server/service/request_validator.h"
+#include "server/service/policy_service.h"
+#include "server/sessions/session_store.h"
 
 namespace seam {
 
+// Everything one seam-server process is configured with: the one source of truth, which
+// seam-server's flags (and --config files) bind to field by field, and which Start hands
+// on to each part as it is. Ranges are checked where the part that owns them starts
+// (ValidateBatchingOptions, ValidateServiceDefaults, TorchPolicyEngine::Create).
 struct ServerOptions {
-  std::string model_dir;
   // Loopback by default: serving other hosts is a decision (--listen 0.0.0.0:50051).
   std::string listen = "127.0.0.1:50051";
   std::string metrics_listen = "127.0.0.1:9464";  // empty disables /metrics
-  TlsFiles tls;            // TLS / mutual TLS (access_control.h); none = plaintext
-  std::string auth_token;  // bearer token for PolicyService calls; "" = off
-  std::string device = "cpu";
-  int workers = 1;
-  size_t queue_capacity = 64;
-  int max_batch_size = 8;           // requests per batch; 1 disables batching
-  int64_t max_queue_delay_us = 2000;  // longest a partial batch waits to fill
-  int max_prefix_batch = 0;           // rows per prefix pass; 0 = automatic (server/engine/torch_policy_engine.h)
+  TlsFiles tls;  // TLS / mutual TLS (access_control.h); none = plaintext
   // /metrics asks for the bearer token too (Prometheus: authorization.credentials_file);
-  // needs auth_token. /healthz and the gRPC health service stay open for probes.
+  // needs service.auth_token. /healthz and the gRPC health service stay open for probes.
   bool metrics_require_token = false;
-  std::string device_loop = "auto";  // auto | on | off (EngineOptions::device_loop)
-  bool cuda_graphs = true;           // CUDA builds: graph-captured device loops
   int max_message_bytes = 16 << 20;
-  size_t max_sessions = 4096;
-  int session_idle_seconds = 600;
-  bool verify_checksums = true;
-  ServiceDefaults defaults;
+  EngineConfig engine;             // the bundle, its loading (device, checksums) and the engine
+  PolicyServiceOptions service;    // batching, workers, request defaults, the bearer token
+  SessionStore::Options sessions;  // table size, idle eviction
 };
 
 class SeamServer {

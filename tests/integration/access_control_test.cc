@@ -64,11 +64,11 @@ class Certificates {
 
 std::unique_ptr<SeamServer> Start(const TlsFiles& tls, const std::string& token = "") {
   ServerOptions o;
-  o.model_dir = TestDataPath("tiny");
+  o.engine.model_dir = TestDataPath("tiny");
   o.listen = "127.0.0.1:0";
   o.metrics_listen = "";
   o.tls = tls;
-  o.auth_token = token;
+  o.service.auth_token = token;
   auto server = SeamServer::Start(o, LoadTorchPolicyEngine);
   EXPECT_TRUE(server.ok()) << server.status().ToString();
   return server.ok() ? std::move(server).value() : nullptr;
@@ -126,7 +126,7 @@ TEST_F(TlsTest, MutualTlsRequiresAClientCertificateFromTheCa) {
 
 TEST_F(TlsTest, BadTlsConfigurationIsAStartupErrorNamingTheFlag) {
   ServerOptions o;
-  o.model_dir = TestDataPath("tiny");
+  o.engine.model_dir = TestDataPath("tiny");
   o.listen = "127.0.0.1:0";
   o.metrics_listen = "";
   o.tls = TlsFiles{certs_->path("server.pem"), "", ""};
@@ -189,7 +189,7 @@ TEST(BearerTokenTest, PolicyCallsNeedTheTokenHealthDoesNot) {
 // Guarding /metrics with no token to guard it with is a configuration error, found at start.
 TEST(BearerTokenTest, MetricsGuardWithoutATokenIsAStartupError) {
   ServerOptions o;
-  o.model_dir = testing::TestDataPath("tiny");
+  o.engine.model_dir = testing::TestDataPath("tiny");
   o.listen = "127.0.0.1:0";
   o.metrics_listen = "127.0.0.1:0";
   o.metrics_require_token = true;
@@ -197,7 +197,7 @@ TEST(BearerTokenTest, MetricsGuardWithoutATokenIsAStartupError) {
   ASSERT_FALSE(refused.ok());
   EXPECT_EQ(refused.status().code(), StatusCode::kInvalidArgument);
   EXPECT_NE(refused.status().message().find("--metrics-require-token"), std::string::npos);
-  o.auth_token = "s3cret-token";
+  o.service.auth_token = "s3cret-token";
   auto started = SeamServer::Start(o, LoadTorchPolicyEngine);
   EXPECT_TRUE(started.ok()) << started.status().ToString();
 }
@@ -237,7 +237,8 @@ TEST(ListenAddressTest, LoopbackIsToldApartFromPublicAddresses) {
   EXPECT_FALSE(IsLoopbackListen("[::]:50051"));
   EXPECT_FALSE(IsLoopbackListen("10.0.0.5:50051"));
   EXPECT_FALSE(IsLoopbackListen("seam.example.com:50051"));
-  EXPECT_EQ(ServerOptions{}.listen, "127.0.0.1:50051") << "the default serves this host only";
+  const ServerOptions defaults;
+  EXPECT_EQ(defaults.listen, "127.0.0.1:50051") << "the default serves this host only";
 }
 
 }  // namespace

@@ -233,12 +233,12 @@ TEST(ServiceBatchingTest, ConcurrentCallsShareABatchAndGetTheirSoloChunks) {
   constexpr int kCalls = 4;
   auto start = [](int max_batch) {
     ServerOptions o;
-    o.model_dir = TestDataPath("tiny");
+    o.engine.model_dir = TestDataPath("tiny");
     o.listen = "127.0.0.1:0";
     o.metrics_listen = "";
-    o.max_batch_size = max_batch;
+    o.service.batching.max_batch_size = max_batch;
     // Long enough that the four calls always meet; a full batch goes at once anyway.
-    o.max_queue_delay_us = 10 * 1000 * 1000;
+    o.service.batching.max_queue_delay = std::chrono::seconds(10);
     auto server = SeamServer::Start(o, LoadTorchPolicyEngine);
     EXPECT_TRUE(server.ok()) << server.status().ToString();
     return std::move(server).value();

@@ -136,7 +136,7 @@ TEST_P(CheckpointImportTest, NormalizerAndPromptTokensMatchUpstream) {
 // chunk would not.
 TEST_P(CheckpointImportTest, ServedBundleAnswersThePythonReferenceInRobotUnits) {
   ServerOptions options;
-  options.model_dir = bundle_;
+  options.engine.model_dir = bundle_;
   options.listen = "127.0.0.1:0";
   options.metrics_listen = "";
   auto server = SeamServer::Start(options, LoadTorchPolicyEngine);

@@ -151,14 +151,14 @@ class EvalClosedLoopTest : public ::testing::Test {
     ASSERT_TRUE(std::filesystem::exists(bundle + "/manifest.json"))
         << "no bundle at " << bundle << " (the trained bundle is committed; see scripts/train_bifurcation.sh)";
     ServerOptions o;
-    o.model_dir = bundle;
+    o.engine.model_dir = bundle;
     o.listen = "127.0.0.1:0";
     o.metrics_listen = "";
-    o.workers = 2;
+    o.service.workers = 2;
     // Batched rows agree with solo rows only to float rounding (which partners share a
     // batch changes the BLAS kernels), and closed loop amplifies that; these tests compare
     // episodes exactly, so each request runs alone.
-    o.max_batch_size = 1;
+    o.service.batching.max_batch_size = 1;
     auto server = SeamServer::Start(o, LoadTorchPolicyEngine);
     ASSERT_TRUE(server.ok()) << server.status().ToString();
     server_ = std::move(server).value();

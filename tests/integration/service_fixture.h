@@ -69,11 +69,11 @@ class ServiceTest : public ::testing::Test {
  protected:
   void StartServer(size_t queue = 64, int workers = 1) {
     ServerOptions o;
-    o.model_dir = TestDataPath("tiny");
+    o.engine.model_dir = TestDataPath("tiny");
     o.listen = "127.0.0.1:0";
     o.metrics_listen = "127.0.0.1:0";
-    o.queue_capacity = queue;
-    o.workers = workers;
+    o.service.batching.queue_capacity = queue;
+    o.service.workers = workers;
     auto server = SeamServer::Start(o, LoadTorchPolicyEngine);
     ASSERT_TRUE(server.ok()) << server.status().ToString();
     server_ = std::move(server).value();

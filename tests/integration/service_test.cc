@@ -570,7 +570,7 @@ TEST_F(ServiceTest, MetricsPageIsPrometheusTextWithRequestCounts) {
 
 TEST_F(ServiceTest, PortInUseIsAStartupError) {
   ServerOptions o;
-  o.model_dir = TestDataPath("tiny");
+  o.engine.model_dir = TestDataPath("tiny");
   o.listen = "127.0.0.1:" + std::to_string(server_->port());
   o.metrics_listen = "";
   auto second = SeamServer::Start(o, LoadTorchPolicyEngine);

@@ -163,10 +163,10 @@ TEST_F(UnparsableRequestTest, InferCountsThemAsInvalidArgumentOfMethodUnknown) {
 
 TEST(UnparsableRequestAuthTest, TheBearerTokenIsCheckedBeforeTheRequestIsParsed) {
   ServerOptions o;
-  o.model_dir = testing::TestDataPath("tiny");
+  o.engine.model_dir = testing::TestDataPath("tiny");
   o.listen = "127.0.0.1:0";
   o.metrics_listen = "";
-  o.auth_token = "robot-fleet-token";
+  o.service.auth_token = "robot-fleet-token";
   auto server = SeamServer::Start(o, LoadTorchPolicyEngine);
   ASSERT_TRUE(server.ok()) << server.status().ToString();
   auto channel =

@@ -30,7 +30,7 @@ class LoadEndToEndTest : public ::testing::Test {
   // One server for the suite: loading and warming the bundle is the slow part.
   static void SetUpTestSuite() {
     ServerOptions o;
-    o.model_dir = seam::testing::TestDataPath("tiny");
+    o.engine.model_dir = seam::testing::TestDataPath("tiny");
     o.listen = "127.0.0.1:0";
     o.metrics_listen = "";
     Result<std::unique_ptr<SeamServer>> server = SeamServer::Start(o, LoadTorchPolicyEngine);

@@ -50,7 +50,7 @@ Result<ServiceOverheadReport> RunServiceOverheadBenchmark(const ServiceOverheadO
   const BundleManifest manifest = engine->manifest();
 
   ServerOptions server_options;
-  server_options.model_dir = options.model_dir;
+  server_options.engine.model_dir = options.model_dir;
   server_options.listen = "127.0.0.1:0";
   server_options.metrics_listen = "";
   SEAM_ASSIGN_OR_RETURN(std::unique_ptr<SeamServer> server, SeamServer::Start(server_options, LoadTorchPolicyEngine));
