@@ -2,6 +2,8 @@
 # test command builds it, serving the pi05-small bundle exported at build time.
 #   docker build -f docker/Dockerfile -t seam-server:cpu .
 #   docker run --rm -p 50051:50051 -p 9464:9464 seam-server:cpu
+#   openpi's clients too (docs/openpi.md): add -p 8000:8000 and, after the image name,
+#   --model /opt/seam/models/pi05-small --openpi-listen 0.0.0.0:8000
 # Not run in CI (it takes long); scripts/docker_check.sh builds and runs it on a machine
 # without a registry (docs/deployment.md).
 FROM debian:bookworm-slim AS build
@@ -24,7 +26,7 @@ COPY --from=build /src/build/client/tools/seam-cli /usr/local/bin/seam-cli
 COPY --from=build /src/build/lib/libseam_sentencepiece_plugin.so /usr/local/lib/
 COPY --from=build /opt/seam/models /opt/seam/models
 ENV OMP_NUM_THREADS=1
-EXPOSE 50051 9464
+EXPOSE 50051 9464 8000
 HEALTHCHECK --interval=10s --timeout=3s --start-period=60s CMD seam-cli health --target 127.0.0.1:50051
 ENTRYPOINT ["seam-server", "--listen", "0.0.0.0:50051", "--metrics", "0.0.0.0:9464"]
 CMD ["--model", "/opt/seam/models/pi05-small"]

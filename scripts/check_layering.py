@@ -64,6 +64,9 @@ RULES = [
          TORCH + ("server/runtime/", "server/engine/"), allow=MANIFEST,
          # seam-server's main.cc is the composition root: it hands the engine to the service.
          allow_in={"server/service/main.cc": ("server/engine/engine_loader.h", "server/runtime/thread_config.h")}),
+    Rule("server/openpi", "the openpi endpoint (Boost.Beast, msgpack) calls the service's in-process API: "
+         "no LibTorch, runtime or engine",
+         TORCH + ("server/runtime/", "server/engine/"), allow=MANIFEST),
 ] + [
     Rule(folder, folder + " has no LibTorch and no gRPC",
          TORCH + GRPC + PROTO + ("server/runtime/", "server/service/", "server/engine/"), allow=MANIFEST)

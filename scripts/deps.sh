@@ -9,10 +9,11 @@ packages=(
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
   libspdlog-dev libeigen3-dev libcli11-dev nlohmann-json3-dev libssl-dev libsentencepiece-dev
   libturbojpeg0-dev libpng-dev
-  libcpp-httplib-dev prometheus-cpp-dev
+  libcpp-httplib-dev prometheus-cpp-dev libboost-dev libmsgpack-cxx-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   clang-14 libclang-rt-14-dev clang-format clang-tidy
   python3-numpy python3-pytest python3-matplotlib python3-grpcio python3-sentencepiece
+  python3-msgpack python3-websocket
 )
 
 missing=()

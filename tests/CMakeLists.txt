@@ -87,6 +87,9 @@ seam_add_pytest(python_bad_input FILES ${CMAKE_CURRENT_SOURCE_DIR}/integration/t
   ENVIRONMENT "SEAM_SERVER_BINARY=$<TARGET_FILE:seam-server>" "SEAM_TEST_DATA_DIR=${SEAM_TEST_DATA_DIR}"
   PROPERTIES FIXTURES_REQUIRED test_bundles)
 
+# openpi's WebSocket protocol: the test client, and the endpoint end to end.
+add_subdirectory(openpi)
+
 # The client library as an installed CMake package, used by a separate project.
 add_test(NAME client_package_config
          COMMAND ${PROJECT_SOURCE_DIR}/tests/package/check_client_package.sh ${CMAKE_BINARY_DIR})

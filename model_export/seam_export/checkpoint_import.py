@@ -143,6 +143,8 @@ DTYPES = ("float32", "bfloat16")
 CHECKPOINT_FILE = "model.safetensors"
 NORM_STATS_FILE = "norm_stats.json"
 TOKENIZER_FILE = "tokenizer.model"
+# Robot profiles whose openpi client observation keys seam-server knows (server/openpi).
+OPENPI_CLIENT_LAYOUTS = ("libero", "droid", "aloha")
 PROFILES_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "profiles")
 
 LEROBOT_PREFIX = "model."
@@ -1260,6 +1262,9 @@ def import_checkpoint(
             "execute_steps": {"value": K, "from": from_k},
         },
     }
+    if robot["name"] in OPENPI_CLIENT_LAYOUTS:
+        # The key layout seam-server's openpi endpoint accepts from this robot's clients.
+        fields["robot_profile"] = robot["name"]
     bundle_name = name or f"{cfg.display_name}-{robot['name']}"
     kwargs: Dict[str, Any] = {"name": bundle_name, "normalization": stats.normalization, "log": log}
     if dtype != "float32":

@@ -213,6 +213,7 @@ def test_libero_profile_bundle_matches_a_reconfigured_writer(openpi_ckpt, tiny_i
         "base_0_rgb": "observation/image", "left_wrist_0_rgb": "observation/wrist_image", "right_wrist_0_rgb": None}
     assert manifest["dim_groups"] == {"position": [0, 1, 2], "gripper": [6]}
     assert manifest["source"]["layout"] == "openpi" and manifest["source"]["profile"] == "libero"
+    assert manifest["robot_profile"] == "libero", "openpi clients of this bundle send LIBERO's keys"
 
 
 def test_droid_profile_fields():

@@ -84,9 +84,17 @@ Result<std::unique_ptr<ServerMetrics>> ServerMetrics::Create(ServerMetricsOption
                                        {1, 2, 4, 8, 16, 32, 64, 128, 256}));
   SEAM_ASSIGN_OR_RETURN(m->batch_size_, batch_family->WithLabels({}));
 
+  SEAM_ASSIGN_OR_RETURN(m->protocol_requests_,
+                        r.AddCounter("seam_protocol_requests_total",
+                                     "Finished Infer requests by the protocol that carried them (grpc, "
+                                     "openpi) and status code, refusals before validation included.",
+                                     {"protocol", "code"}));
+
   GaugeFamily* family = nullptr;
   SEAM_ASSIGN_OR_RETURN(family, r.AddGauge("seam_active_sessions", "Open robot sessions."));
   SEAM_ASSIGN_OR_RETURN(m->active_sessions_, family->WithLabels({}));
+  SEAM_ASSIGN_OR_RETURN(family, r.AddGauge("seam_openpi_connections", "Open openpi WebSocket connections."));
+  SEAM_ASSIGN_OR_RETURN(m->openpi_connections_, family->WithLabels({}));
   SEAM_ASSIGN_OR_RETURN(family,
                         r.AddGauge("seam_queue_depth", "Requests waiting in the worker queue."));
   SEAM_ASSIGN_OR_RETURN(m->queue_depth_, family->WithLabels({}));
@@ -176,6 +184,28 @@ void ServerMetrics::RecordRequest(StatusCode code, std::string_view method, cons
   ObserveMicros(series.prefix, timings.prefix_us);
   ObserveMicros(series.denoise, timings.denoise_us);
   ObserveMicros(series.request, timings.total_us);
+}
+
+void ServerMetrics::RecordProtocolRequest(std::string_view protocol, StatusCode code) {
+  const int value = static_cast<int>(code);
+  if (value < 0 || value > static_cast<int>(StatusCode::kUnauthenticated)) code = StatusCode::kUnknown;
+  // A closed set of labels: a transport this build does not know counts as "other".
+  size_t row = 0;
+  while (row < kProtocols.size() && kProtocols[row] != protocol) ++row;
+  std::atomic<prometheus::Counter*>& slot = protocol_counters_[row][static_cast<size_t>(code)];
+  prometheus::Counter* counter = slot.load(std::memory_order_acquire);
+  if (counter == nullptr) {
+    Result<prometheus::Counter*> created = protocol_requests_->WithLabels(
+        {row < kProtocols.size() ? std::string(kProtocols[row]) : std::string("other"), StatusCodeName(code)});
+    if (!created.ok()) return;
+    counter = created.value();
+    slot.store(counter, std::memory_order_release);
+  }
+  counter->Increment();
+}
+
+void ServerMetrics::SetOpenpiConnections(int connections) {
+  openpi_connections_->Set(static_cast<double>(connections));
 }
 
 void ServerMetrics::SetActiveSessions(int sessions) {

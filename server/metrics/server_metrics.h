@@ -92,6 +92,11 @@ class ServerMetrics {
   // The same with a seam::StatusCode (which mirrors gRPC's codes one-to-one).
   void RecordRequest(StatusCode code, std::string_view method, const RequestTimings& timings);
 
+  // One finished Infer request as its transport saw it: seam_protocol_requests_total
+  // {protocol, code}. Protocols: "grpc", "openpi", "local"; any other is "other".
+  void RecordProtocolRequest(std::string_view protocol, StatusCode code);
+  void SetOpenpiConnections(int connections);
+
   void SetActiveSessions(int sessions);
   void SetQueueDepth(int depth);
   // One batch handed to the engine, of `rows` requests (ignored when not positive).
@@ -154,8 +159,14 @@ class ServerMetrics {
   // seam_requests_total{code, method}; null only if prometheus-cpp failed to create it.
   prometheus::Counter* RequestCounter(MethodSeries& series, StatusCode code);
 
+  static constexpr std::array<std::string_view, 3> kProtocols = {"grpc", "openpi", "local"};
+
   MetricsRegistry registry_;
   CounterFamily* requests_ = nullptr;
+  CounterFamily* protocol_requests_ = nullptr;
+  // seam_protocol_requests_total children by [protocol (kProtocols, then "other")][code].
+  std::array<std::array<std::atomic<prometheus::Counter*>, kCodes>, kProtocols.size() + 1> protocol_counters_{};
+  prometheus::Gauge* openpi_connections_ = nullptr;
   HistogramFamily* queue_seconds_ = nullptr;
   HistogramFamily* preprocess_seconds_ = nullptr;
   HistogramFamily* prefix_seconds_ = nullptr;

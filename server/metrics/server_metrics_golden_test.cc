@@ -1,7 +1,8 @@
 // The golden list of what /metrics exposes: every family's name, type, help text, label
 // keys, sample names and (histograms) bucket bounds as `le` spells them. It was recorded
 // from the server's exposition before the metrics moved onto prometheus-cpp, and the move
-// kept it identical; a change to any metric's identity must change this list on purpose.
+// kept it identical; a change to any metric's identity must change this list on purpose
+// (the openpi endpoint added seam_protocol_requests_total and seam_openpi_connections).
 #include <gtest/gtest.h>
 
 #include <map>
@@ -42,12 +43,16 @@ const char* const kGolden =
     "help=\"Mean chunk discontinuity |a[t] - a[t-1]| over all joins since start (the paper's CD), robot "
     "units.\"\n"
     "seam_joins_total counter labels={method} samples={} help=\"Chunk joins recorded for smoothness telemetry.\"\n"
+    "seam_openpi_connections gauge labels={} samples={} help=\"Open openpi WebSocket connections.\"\n"
     "seam_prefix_seconds histogram labels={method} samples={_bucket,_count,_sum} "
     "le={0.0001,0.0002,0.0005,0.001,0.002,0.005,0.01,0.02,0.05,0.1,0.2,0.5,1,2,5,10,20,30,+Inf} "
     "help=\"Time of the vision-language prefix pass.\"\n"
     "seam_preprocess_seconds histogram labels={method} samples={_bucket,_count,_sum} "
     "le={0.0001,0.0002,0.0005,0.001,0.002,0.005,0.01,0.02,0.05,0.1,0.2,0.5,1,2,5,10,20,30,+Inf} "
     "help=\"Time spent preprocessing the observation.\"\n"
+    "seam_protocol_requests_total counter labels={code,protocol} samples={} "
+    "help=\"Finished Infer requests by the protocol that carried them (grpc, openpi) and status code, refusals "
+    "before validation included.\"\n"
     "seam_queue_depth gauge labels={} samples={} help=\"Requests waiting in the worker queue.\"\n"
     "seam_queue_seconds histogram labels={method} samples={_bucket,_count,_sum} "
     "le={0.0001,0.0002,0.0005,0.001,0.002,0.005,0.01,0.02,0.05,0.1,0.2,0.5,1,2,5,10,20,30,+Inf} "
@@ -139,8 +144,10 @@ TEST(ServerMetricsGoldenTest, EveryFamilyKeepsItsNameTypeHelpLabelsAndBuckets) {
   timings.denoise_us = 400;
   timings.total_us = 1000;
   metrics.RecordRequest(StatusCode::kOk, "seam", timings);
+  metrics.RecordProtocolRequest("openpi", StatusCode::kOk);
   metrics.RecordBatch(2);
   metrics.SetActiveSessions(1);
+  metrics.SetOpenpiConnections(1);
   metrics.SetQueueDepth(1);
   ServerMetrics::InflightRequest inflight = metrics.TrackInflight();
   const float previous[] = {0.0f};

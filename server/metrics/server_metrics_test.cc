@@ -39,7 +39,7 @@ ParsedExposition Parse(const ServerMetrics& metrics) {
 TEST(ServerMetricsTest, DeclaresEveryFamilyWithItsType) {
   auto metrics = Make(Build("1.2.3", "pi05-small"));
   const ParsedExposition p = Parse(*metrics);
-  const std::map<std::string, std::string> expected = {
+  std::map<std::string, std::string> expected = {
       {"seam_requests_total", "counter"},        {"seam_queue_seconds", "histogram"},
       {"seam_preprocess_seconds", "histogram"},  {"seam_prefix_seconds", "histogram"},
       {"seam_denoise_seconds", "histogram"},     {"seam_request_seconds", "histogram"},
@@ -49,6 +49,8 @@ TEST(ServerMetricsTest, DeclaresEveryFamilyWithItsType) {
       {"seam_join_discontinuity_mean", "gauge"}, {"seam_join_boundary_jerk", "histogram"},
       {"seam_join_discontinuity", "histogram"},  {"seam_batch_size", "histogram"},
   };
+  // The openpi endpoint's.
+  expected.insert({{"seam_protocol_requests_total", "counter"}, {"seam_openpi_connections", "gauge"}});
   EXPECT_EQ(p.types, expected);
   EXPECT_EQ(p.Value("seam_build_info", {{"version", "1.2.3"}, {"model", "pi05-small"}}), 1.0);
   EXPECT_EQ(p.Value("seam_active_sessions"), 0.0);
@@ -111,6 +113,23 @@ TEST(ServerMetricsTest, RecordRequestCountsCodesAndObservesStagesThatRan) {
   EXPECT_EQ(p.Value("seam_denoise_seconds_count", {{"method", "baseline"}}), 0.0);
   EXPECT_EQ(p.Value("seam_preprocess_seconds_count", {{"method", "baseline"}}), 1.0);
   EXPECT_EQ(p.Value("seam_request_seconds_count", {{"method", "baseline"}}), 1.0);
+}
+
+TEST(ServerMetricsTest, ProtocolRequestsAreCountedByTransportAndCode) {
+  auto metrics = Make();
+  metrics->RecordProtocolRequest("grpc", StatusCode::kOk);
+  metrics->RecordProtocolRequest("openpi", StatusCode::kOk);
+  metrics->RecordProtocolRequest("openpi", StatusCode::kOk);
+  metrics->RecordProtocolRequest("openpi", StatusCode::kInvalidArgument);
+  // A transport this build does not know, and a code out of range, stay bounded.
+  metrics->RecordProtocolRequest("carrier-pigeon", static_cast<StatusCode>(99));
+  metrics->SetOpenpiConnections(3);
+  const ParsedExposition p = Parse(*metrics);
+  EXPECT_EQ(p.Value("seam_protocol_requests_total", {{"protocol", "grpc"}, {"code", "OK"}}), 1.0);
+  EXPECT_EQ(p.Value("seam_protocol_requests_total", {{"protocol", "openpi"}, {"code", "OK"}}), 2.0);
+  EXPECT_EQ(p.Value("seam_protocol_requests_total", {{"protocol", "openpi"}, {"code", "INVALID_ARGUMENT"}}), 1.0);
+  EXPECT_EQ(p.Value("seam_protocol_requests_total", {{"protocol", "other"}, {"code", "UNKNOWN"}}), 1.0);
+  EXPECT_EQ(p.Value("seam_openpi_connections", {}), 3.0);
 }
 
 TEST(ServerMetricsTest, LabelValuesFromClientsStayBounded) {

@@ -289,6 +289,11 @@ Result<BundleManifest> ParseBundleManifest(const std::string& json_text) {
   m.max_tokens = r.Int("max_tokens", 1, kMaxDim);
   m.state_dim = r.Int("state_dim", 0, kMaxDim);
   m.state_input = r.String("state_input", {"discrete_in_prompt", "state_tokens", "none"});
+  // Optional: the openpi client layout this robot's code sends (server/openpi/). Absent in
+  // the toy bundles, whose openpi clients use the generic observation/<camera> keys.
+  if (auto profile = root.find("robot_profile"); profile != root.end() && !profile->is_null()) {
+    m.robot_profile = r.String("robot_profile", {"libero", "droid", "aloha"});
+  }
   m.num_layers = r.Int("num_layers", 1, 1024);
   m.num_kv_heads = r.Int("num_kv_heads", 1, 1);
   m.head_dim = r.Int("head_dim", 1, kMaxDim);

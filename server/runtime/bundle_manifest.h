@@ -59,6 +59,7 @@ struct BundleManifest {
   int max_tokens = 0;
   int state_dim = 0;
   std::string state_input;  // "discrete_in_prompt", "state_tokens" (byte tokenizer only) or "none"
+  std::string robot_profile;  // optional: "libero", "droid" or "aloha" (openpi key layouts); "" = none
 
   int num_layers = 0;
   int num_kv_heads = 0;

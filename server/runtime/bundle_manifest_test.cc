@@ -85,6 +85,21 @@ TEST(BundleManifestTest, StateTokensNeedTheByteTokenizer) {
   EXPECT_NE(sp.status().message().find("needs the byte tokenizer"), std::string::npos) << sp.status().message();
 }
 
+TEST(BundleManifestTest, RobotProfileIsOptional) {
+  json j = ValidManifest();
+  auto none = ParseBundleManifest(j.dump());
+  ASSERT_TRUE(none.ok()) << none.status().ToString();
+  EXPECT_EQ(none->robot_profile, "");
+  j["robot_profile"] = "droid";
+  auto droid = ParseBundleManifest(j.dump());
+  ASSERT_TRUE(droid.ok()) << droid.status().ToString();
+  EXPECT_EQ(droid->robot_profile, "droid");
+  j["robot_profile"] = "kuka";
+  auto unknown = ParseBundleManifest(j.dump());
+  ASSERT_FALSE(unknown.ok());
+  EXPECT_NE(unknown.status().message().find("'robot_profile'"), std::string::npos) << unknown.status().message();
+}
+
 TEST(BundleManifestTest, ReadsBfloat16Weights) {
   json j = ValidManifest();
   j["dtype"] = "bfloat16";

@@ -89,6 +89,19 @@ Status CheckBearerToken(std::optional<std::string_view> authorization, const std
   return Status::Ok();
 }
 
+Status CheckApiKey(std::optional<std::string_view> authorization, const std::string& token) {
+  if (token.empty()) return Status::Ok();
+  if (!authorization) {
+    return UnauthenticatedError("this server requires an API key: send header 'Authorization: Api-Key <key>'");
+  }
+  constexpr std::string_view kScheme = "Api-Key ";
+  const std::string_view value = *authorization;
+  if (value.substr(0, kScheme.size()) != kScheme || !SameSecret(value.substr(kScheme.size()), token)) {
+    return UnauthenticatedError("the API key in 'Authorization' is not valid for this server");
+  }
+  return Status::Ok();
+}
+
 bool IsLoopbackListen(const std::string& listen) {
   const size_t colon = listen.rfind(':');
   const std::string host = colon == std::string::npos ? listen : listen.substr(0, colon);

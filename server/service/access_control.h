@@ -48,6 +48,10 @@ Result<std::string> LoadAuthToken(const std::string& token_file);
 // `authorization`: the call's "authorization" metadata value, if it sent one.
 Status CheckBearerToken(std::optional<std::string_view> authorization, const std::string& token);
 
+// The same check for openpi's clients, whose header is "Authorization: Api-Key <key>": OK
+// when `token` is empty or the key matches; UNAUTHENTICATED saying which is wrong otherwise.
+Status CheckApiKey(std::optional<std::string_view> authorization, const std::string& token);
+
 bool IsLoopbackListen(const std::string& listen);
 
 }  // namespace seam

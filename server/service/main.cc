@@ -63,6 +63,27 @@ int Run(int argc, char** argv) {
   app.add_option("--listen", o.listen, "gRPC address HOST:PORT (port 0 picks a free port)")->capture_default_str();
   app.add_option("--metrics", o.metrics_listen, "Prometheus /metrics address HOST:PORT; empty disables")->capture_default_str();
   std::string token_file;
+  app.add_option("--openpi-listen", o.openpi.listen,
+                 "openpi WebSocket endpoint HOST:PORT (openpi's serve_policy.py protocol; docs/openpi.md); "
+                 "empty = off");
+  app.add_option("--openpi-execute-steps", o.openpi.session.execute_steps,
+                 "Actions an openpi client executes per call (K, for joining chunks); 0 = the bundle's K")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 4096));
+  app.add_option_function<int64_t>(
+         "--openpi-episode-gap-ms", [&o](int64_t ms) { o.openpi.session.episode_gap = std::chrono::milliseconds(ms); },
+         "A longer pause between an openpi result and the next request starts a new episode (no join)")
+      ->default_str(std::to_string(o.openpi.session.episode_gap.count()))
+      ->check(CLI::Range(int64_t{0}, int64_t{86400000}));
+  app.add_option("--openpi-max-connections", o.openpi.max_connections, "Open openpi connections before 503")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100000));
+  app.add_option_function<int64_t>(
+         "--openpi-handshake-timeout-ms",
+         [&o](int64_t ms) { o.openpi.handshake_timeout = std::chrono::milliseconds(ms); },
+         "Longest an openpi connection may take from TCP accept to the end of its upgrade")
+      ->default_str(std::to_string(o.openpi.handshake_timeout.count()))
+      ->check(CLI::Range(int64_t{1}, int64_t{600000}));
   app.add_option("--tls-cert", o.tls.cert_file, "PEM certificate chain: serve TLS (with --tls-key)");
   app.add_option("--tls-key", o.tls.key_file, "PEM private key of --tls-cert");
   app.add_option("--tls-client-ca", o.tls.client_ca_file,

@@ -83,8 +83,16 @@ grpc::ServerUnaryReactor* PolicyService::GetMetadata(grpc::CallbackServerContext
   auto* call = new MetadataCall(reply);
   if (Status auth = Authenticate(context); !auth.ok()) return FinishNow(call, auth);
   if (Status parsed = call->Parse(request); !parsed.ok()) return FinishNow(call, parsed);
-  if (!ready()) return FinishNow(call, UnavailableError("the model is still loading"));
-  seam::v1::ModelMetadata* response = &call->response;
+  Result<seam::v1::ModelMetadata> metadata = Metadata();
+  if (!metadata.ok()) return FinishNow(call, metadata.status());
+  call->response = std::move(metadata).value();
+  return FinishNow(call, Status::Ok());
+}
+
+Result<seam::v1::ModelMetadata> PolicyService::Metadata() const {
+  if (!ready()) return UnavailableError("the model is still loading");
+  seam::v1::ModelMetadata metadata;
+  seam::v1::ModelMetadata* response = &metadata;
   const BundleManifest& m = engine_->manifest();
   response->set_model_name(m.name);
   response->set_model_config(m.config);
@@ -98,6 +106,7 @@ grpc::ServerUnaryReactor* PolicyService::GetMetadata(grpc::CallbackServerContext
   response->set_image_size(m.image_size);
   response->set_state_dim(m.state_dim);
   response->set_max_tokens(m.max_tokens);
+  response->set_robot_profile(m.robot_profile);
   for (const auto& [name, dims] : m.dim_groups) {
     auto& group = (*response->mutable_dim_groups())[name];
     for (int d : dims) group.add_dims(d);
@@ -130,7 +139,7 @@ grpc::ServerUnaryReactor* PolicyService::GetMetadata(grpc::CallbackServerContext
   }
   response->set_default_guidance(ToProto(d.method));
   response->set_server_version(options_.server_version);
-  return FinishNow(call, Status::Ok());
+  return metadata;
 }
 
 Status PolicyService::Authenticate(grpc::CallbackServerContext* context) const {
@@ -196,34 +205,75 @@ grpc::ServerUnaryReactor* PolicyService::Infer(grpc::CallbackServerContext* cont
                                                grpc::ByteBuffer* reply) {
   const auto arrival = Clock::now();
   auto* call = new InferCall(reply);
-  auto reject = [&](const Status& status, const char* method) {
-    if (metrics_) metrics_->RecordRequest(status.code(), method, RequestTimings{});
+  auto reject = [&](const Status& status) {
+    if (metrics_) {
+      metrics_->RecordRequest(status.code(), "unknown", RequestTimings{});
+      metrics_->RecordProtocolRequest("grpc", status.code());
+    }
     return FinishNow(call, status);
   };
-  if (Status auth = Authenticate(context); !auth.ok()) return reject(auth, "unknown");
-  if (Status parsed = call->Parse(request); !parsed.ok()) return reject(parsed, "unknown");
-  if (!ready()) return reject(UnavailableError("the model is still loading; retry shortly"), "unknown");
-  if (draining_.load()) return reject(UnavailableError("the server is draining for shutdown; retry on another replica"), "unknown");
-
-  Result<InferenceRequest> validated = ValidateInferRequest(call->request, engine_->manifest(), options_.defaults);
-  if (!validated.ok()) return reject(validated.status(), "unknown");
+  if (Status auth = Authenticate(context); !auth.ok()) return reject(auth);
+  if (Status parsed = call->Parse(request); !parsed.ok()) return reject(parsed);
   auto task = std::make_unique<InferTask>();
-  task->context = context;
-  task->call = call;
-  task->request = std::move(validated).value();
   task->arrival = arrival;
+  task->proto = &call->request;
+  task->response = &call->response;
+  task->still_wanted = [context] { return CheckStillWanted(context); };
+  task->reply = [call](const Status& status) { call->Reply(status); };
+  task->protocol = "grpc";
+  Admit(std::move(task), SteadyDeadline(context->deadline()));
+  return call;
+}
+
+void PolicyService::SubmitInfer(std::unique_ptr<LocalInferCall> call) {
+  auto task = std::make_unique<InferTask>();
+  task->arrival = Clock::now();
+  task->proto = &call->request;
+  task->response = &call->response;
+  LocalInferCall* raw = call.get();
+  task->still_wanted = [raw]() -> Status {
+    if (raw->cancelled && raw->cancelled()) return CancelledError("the client went away");
+    if (Clock::now() > raw->deadline) return DeadlineExceededError("the deadline passed before the chunk was ready");
+    return Status::Ok();
+  };
+  // The task owns the call, so `raw` lives until the reply, which is the task's last act.
+  task->reply = [raw](const Status& status) { raw->done(status, raw->response); };
+  task->protocol = call->protocol;
+  const Clock::time_point deadline = call->deadline;
+  task->local = std::move(call);
+  Admit(std::move(task), deadline);
+}
+
+void PolicyService::Refuse(InferTask& task, const Status& status, const char* method) {
+  if (metrics_) {
+    metrics_->RecordRequest(status.code(), method, RequestTimings{});
+    metrics_->RecordProtocolRequest(task.protocol, status.code());
+  }
+  task.reply(status);
+}
+
+void PolicyService::Admit(std::unique_ptr<InferTask> task, Clock::time_point deadline) {
+  if (!ready()) return Refuse(*task, UnavailableError("the model is still loading; retry shortly"), "unknown");
+  if (draining_.load()) {
+    return Refuse(*task, UnavailableError("the server is draining for shutdown; retry on another replica"), "unknown");
+  }
+  Result<InferenceRequest> validated = ValidateInferRequest(*task->proto, engine_->manifest(), options_.defaults);
+  if (!validated.ok()) return Refuse(*task, validated.status(), "unknown");
+  task->request = std::move(validated).value();
   const char* method = GuidanceKindName(task->request.guidance.method);
-  if (Status prior = ResolvePrior(*task); !prior.ok()) return reject(prior, method);
+  if (Status prior = ResolvePrior(*task); !prior.ok()) {
+    task->lease.reset();
+    return Refuse(*task, prior, method);
+  }
 
   if (metrics_) task->inflight = metrics_->TrackInflight();
-  if (Status pushed = scheduler_.TryPush(task, SteadyDeadline(context->deadline())); !pushed.ok()) {
+  if (Status pushed = scheduler_.TryPush(task, deadline); !pushed.ok()) {
+    // TryPush leaves the task with us when it refuses it.
     task->lease.reset();
     task->inflight.Finish();
-    if (metrics_) metrics_->RecordRequest(pushed.code(), method, RequestTimings{});
-    call->Reply(pushed);
+    Refuse(*task, pushed, method);
   }
   if (metrics_) metrics_->SetQueueDepth(static_cast<int>(scheduler_.size()));
-  return call;
 }
 
 void PolicyService::WorkerLoop() {
@@ -245,13 +295,13 @@ void PolicyService::ProcessBatch(std::vector<std::unique_ptr<InferTask>>& batch)
   std::vector<EngineRow> rows;
   for (auto& task : batch) {
     // A call cancelled or timed out in the queue is answered without compute.
-    if (Status wanted = CheckStillWanted(task->context); !wanted.ok()) {
+    if (Status wanted = task->still_wanted(); !wanted.ok()) {
       FinishInfer(*task, wanted, EngineTimings{});
       continue;
     }
     InferTask* t = task.get();
     live.push_back(t);
-    rows.push_back(EngineRow{&t->request, &t->prior, [t] { return CheckStillWanted(t->context); }});
+    rows.push_back(EngineRow{&t->request, &t->prior, [t] { return t->still_wanted(); }});
   }
   if (live.empty()) return;
   if (metrics_) metrics_->RecordBatch(static_cast<int>(live.size()));
@@ -268,7 +318,7 @@ void PolicyService::ProcessBatch(std::vector<std::unique_ptr<InferTask>>& batch)
 void PolicyService::Respond(InferTask& task, EngineResult& r) {
   const BundleManifest& m = engine_->manifest();
   const uint64_t chunk_id = next_chunk_id_.fetch_add(1);
-  seam::v1::InferResponse* out = &task.call->response;
+  seam::v1::InferResponse* out = task.response;
   auto* actions = out->mutable_actions();
   actions->set_dtype(seam::v1::DATA_TYPE_FLOAT32);
   actions->add_shape(m.horizon);
@@ -310,7 +360,7 @@ void PolicyService::FinishInfer(InferTask& task, const Status& status, const Eng
   task.lease.reset();  // before the reply: the robot's next request must find the session free
   const int64_t total_us = MicrosBetween(task.arrival, Clock::now());
   if (status.ok()) {
-    auto* t = task.call->response.mutable_timing();
+    auto* t = task.response->mutable_timing();
     t->set_queue_us(queue_us);
     t->set_preprocess_us(timings.preprocess_us);
     t->set_prefix_us(timings.prefix_us);
@@ -330,8 +380,9 @@ void PolicyService::FinishInfer(InferTask& task, const Status& status, const Eng
     rt.total_us = total_us;
     metrics_->RecordRequest(status.code(), GuidanceKindName(task.request.guidance.method), rt);
   }
+  if (metrics_) metrics_->RecordProtocolRequest(task.protocol, status.code());
   task.inflight.Finish();
-  task.call->Reply(status);
+  task.reply(status);
 }
 
 grpc::ServerUnaryReactor* PolicyService::StartSession(grpc::CallbackServerContext* context,
@@ -356,6 +407,19 @@ grpc::ServerUnaryReactor* PolicyService::EndSession(grpc::CallbackServerContext*
   Status ended = sessions_->End(call->request.session_id());
   if (metrics_) metrics_->SetActiveSessions(static_cast<int>(sessions_->size()));
   return FinishNow(call, ended);
+}
+
+Result<std::string> PolicyService::StartLocalSession() {
+  if (!ready() || draining_.load()) return UnavailableError("the server is not serving");
+  Result<std::string> id = sessions_->Start("");
+  if (metrics_ && id.ok()) metrics_->SetActiveSessions(static_cast<int>(sessions_->size()));
+  return id;
+}
+
+Status PolicyService::EndLocalSession(const std::string& session_id) {
+  Status ended = sessions_->End(session_id);
+  if (metrics_) metrics_->SetActiveSessions(static_cast<int>(sessions_->size()));
+  return ended;
 }
 
 }  // namespace seam

@@ -37,6 +37,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -71,6 +72,19 @@ using RawCallbackPolicyService = seam::v1::PolicyService::WithRawCallbackMethod_
     seam::v1::PolicyService::WithRawCallbackMethod_Infer<seam::v1::PolicyService::WithRawCallbackMethod_StartSession<
         seam::v1::PolicyService::WithRawCallbackMethod_EndSession<seam::v1::PolicyService::Service>>>>;
 
+// An Infer call from a transport other than gRPC in this process (the openpi endpoint).
+// The caller has authenticated it; everything after is the gRPC method's path.
+struct LocalInferCall {
+  seam::v1::InferRequest request;
+  std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max();
+  std::function<bool()> cancelled;  // optional: true once the caller no longer wants the result
+  // Called exactly once, with OK and the filled `response` or with the error: from a worker
+  // thread, or before SubmitInfer returns when the call is refused before the queue.
+  std::function<void(const Status&, seam::v1::InferResponse&)> done;
+  std::string protocol = "local";    // its label in seam_protocol_requests_total
+  seam::v1::InferResponse response;  // filled by the service
+};
+
 class PolicyService final : public RawCallbackPolicyService {
  public:
   // `sessions` and `metrics` are not owned and must outlive the service; metrics may be null.
@@ -84,6 +98,14 @@ class PolicyService final : public RawCallbackPolicyService {
   // Closes the scheduler and joins the workers after they finish what is queued.
   void StopWorkers();
   bool ready() const { return ready_.load(std::memory_order_acquire); }
+  bool draining() const { return draining_.load(); }
+
+  // The in-process API for other transports: the same validation, queue, batching,
+  // sessions and metrics as the gRPC methods, without the bearer-token check.
+  void SubmitInfer(std::unique_ptr<LocalInferCall> call);
+  Result<seam::v1::ModelMetadata> Metadata() const;  // UNAVAILABLE until the model is loaded
+  Result<std::string> StartLocalSession();
+  Status EndLocalSession(const std::string& session_id);
 
   // `request`: the serialized request; `reply`: where the serialized response goes.
   grpc::ServerUnaryReactor* GetMetadata(grpc::CallbackServerContext* context, const grpc::ByteBuffer* request,
@@ -101,9 +123,16 @@ class PolicyService final : public RawCallbackPolicyService {
   using InferCall = RawUnaryCall<seam::v1::InferRequest, seam::v1::InferResponse>;
   using StartSessionCall = RawUnaryCall<seam::v1::StartSessionRequest, seam::v1::StartSessionResponse>;
   using EndSessionCall = RawUnaryCall<seam::v1::EndSessionRequest, seam::v1::EndSessionResponse>;
+  // One admitted Infer call. The transport's side of it: the request (which `request`
+  // views; it outlives the task), where the response goes, whether the caller still wants
+  // it, and how to answer (exactly once).
   struct InferTask {
-    grpc::CallbackServerContext* context = nullptr;
-    InferCall* call = nullptr;  // holds the request (which `request` views) and the response
+    const seam::v1::InferRequest* proto = nullptr;
+    seam::v1::InferResponse* response = nullptr;
+    std::function<Status()> still_wanted;
+    std::function<void(const Status&)> reply;
+    std::string protocol;
+    std::unique_ptr<LocalInferCall> local;  // owns proto and response for in-process calls
     InferenceRequest request;
     std::optional<SessionLease> lease;
     std::optional<TailPrior> prior;
@@ -119,6 +148,10 @@ class PolicyService final : public RawCallbackPolicyService {
   };
 
   Status Authenticate(grpc::CallbackServerContext* context) const;
+  // Validates, resolves the prior and queues `task` (its transport fields set); answers it
+  // at once when any of that fails.
+  void Admit(std::unique_ptr<InferTask> task, Clock::time_point deadline);
+  void Refuse(InferTask& task, const Status& status, const char* method);
   Status ResolvePrior(InferTask& task);
   void WorkerLoop();
   void ProcessBatch(std::vector<std::unique_ptr<InferTask>>& batch);

@@ -1,5 +1,7 @@
 #include "server/service/seam_server.h"
 
+#include <algorithm>
+
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
@@ -24,6 +26,8 @@ struct SeamServer::Impl {
   std::unique_ptr<PolicyService> service;
   std::unique_ptr<grpc::Server> server;
   std::unique_ptr<MetricsHttpServer> http;
+  // After `service`, so it is destroyed first: its connections end their sessions there.
+  std::unique_ptr<OpenpiServer> openpi;
   std::atomic<bool> serving{false};
   int port = 0;
   bool drained = false;
@@ -44,6 +48,7 @@ SeamServer::~SeamServer() { Drain(std::chrono::milliseconds(0)); }
 
 int SeamServer::port() const { return impl_->port; }
 int SeamServer::metrics_port() const { return impl_->http ? impl_->http->port() : 0; }
+int SeamServer::openpi_port() const { return impl_->openpi ? impl_->openpi->port() : 0; }
 
 Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& options, const EngineFactory& make_engine) {
   if (!make_engine) return InvalidArgumentError("SeamServer::Start needs an engine factory");
@@ -108,6 +113,22 @@ Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& optio
     spdlog::info("metrics on http://{}:{}/metrics", host_port.host, *bound);
   }
 
+  if (!options.openpi.listen.empty()) {
+    OpenpiServerDeps deps;
+    deps.service = impl->service.get();
+    deps.metrics = impl->metrics.get();
+    Impl* raw = impl.get();
+    deps.serving = [raw] { return raw->serving.load(); };
+    deps.auth_token = options.service.auth_token;
+    deps.tls = options.tls;
+    deps.max_message_bytes = options.max_message_bytes;
+    SEAM_ASSIGN_OR_RETURN(impl->openpi, OpenpiServer::Start(options.openpi, std::move(deps)));
+    if (!IsLoopbackListen(options.openpi.listen) && !options.tls.enabled()) {
+      spdlog::warn("openpi endpoint {} without TLS: observations and actions cross the network in clear text",
+                   options.openpi.listen);
+    }
+  }
+
   const auto load_start = std::chrono::steady_clock::now();
   SEAM_ASSIGN_OR_RETURN(std::unique_ptr<PolicyEngine> engine, make_engine(options.engine));
   const std::string model_name = engine->manifest().name;
@@ -132,8 +153,16 @@ void SeamServer::Drain(std::chrono::milliseconds timeout) {
   impl_->drained = true;
   impl_->SetHealth(false);
   impl_->service->BeginDrain();
+  if (impl_->openpi) impl_->openpi->BeginDrain();
   spdlog::info("draining: finishing in-flight requests (up to {} ms)", timeout.count());
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
   impl_->server->Shutdown(std::chrono::system_clock::now() + timeout);
+  if (impl_->openpi) {
+    // Before the workers stop: openpi requests still in flight get their results sent.
+    const auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    impl_->openpi->Drain(std::max(left, std::chrono::milliseconds(0)));
+  }
   impl_->service->StopWorkers();
   if (impl_->http) impl_->http->Stop();
   spdlog::info("drained");

@@ -8,8 +8,11 @@
 //   the loader's message; the caller exits non-zero. The service library knows no LibTorch:
 //   seam-server passes LoadTorchPolicyEngine (server/engine/engine_loader.h), tests may
 //   pass any EngineFactory.
+// - With options.openpi.listen set, the openpi endpoint binds with the other ports and
+//   answers 503 at the upgrade until SERVING.
 // - Drain(timeout): health NOT_SERVING, new Infer calls UNAVAILABLE, in-flight and queued
-//   calls finish (those still running at the deadline are cancelled), workers stop.
+//   calls finish (those still running at the deadline are cancelled), openpi connections
+//   close with 1001 once their in-flight request is answered, workers stop.
 //   Idempotent. The destructor drains with a zero timeout.
 // Thread-safety: Start/Drain/Wait from one controlling thread; port() from any.
 #pragma once
@@ -19,6 +22,7 @@
 #include <string>
 
 #include "common/status.h"
+#include "server/openpi/openpi_server.h"
 #include "server/service/access_control.h"
 #include "server/service/policy_engine.h"
 #include "server/service/policy_service.h"
@@ -42,6 +46,10 @@ struct ServerOptions {
   EngineConfig engine;             // the bundle, its loading (device, checksums) and the engine
   PolicyServiceOptions service;    // batching, workers, request defaults, the bearer token
   SessionStore::Options sessions;  // table size, idle eviction
+  // openpi's WebSocket protocol on a second port (server/openpi/openpi_server.h); off while
+  // openpi.listen is empty. It shares the token (as an Api-Key), the TLS files and the
+  // message limit above.
+  OpenpiServerOptions openpi;
 };
 
 class SeamServer {
@@ -52,6 +60,7 @@ class SeamServer {
   void Drain(std::chrono::milliseconds timeout);
   int port() const;          // the bound gRPC port
   int metrics_port() const;  // 0 when disabled
+  int openpi_port() const;   // 0 when disabled
 
  private:
   struct Impl;

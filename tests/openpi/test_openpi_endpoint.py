@@ -1,0 +1,317 @@
+"""seam-server's openpi endpoint (--openpi-listen) end to end, against the real binary.
+
+Run by CTest, which sets SEAM_SERVER_BINARY and SEAM_TEST_DATA_DIR. The client is
+openpi_wire.OpenpiClient, which encodes arrays as openpi's msgpack_numpy packer does; the gRPC
+side uses the repository's Python client (client/python/seam_client). The tiny bundle has
+no robot profile, so its keys are observation/<camera>, observation/state and prompt.
+"""
+import contextlib
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+import websocket
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "client" / "python"))
+import openpi_wire  # noqa: E402
+import seam_client  # noqa: E402
+
+CAMERAS = ("base_0_rgb", "left_wrist_0_rgb", "right_wrist_0_rgb")
+H, K, DIMS = 50, 10, 7
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextlib.contextmanager
+def server_process(*extra, token=None):
+    """seam-server on the tiny bundle with the openpi endpoint on; yields its ports."""
+    binary = os.environ["SEAM_SERVER_BINARY"]
+    bundle = os.path.join(os.environ["SEAM_TEST_DATA_DIR"], "tiny")
+    with tempfile.TemporaryDirectory() as tmp:
+        port_file = os.path.join(tmp, "port")
+        ports = {"openpi": free_port(), "metrics": free_port()}
+        env = dict(os.environ)
+        env.pop("SEAM_AUTH_TOKEN", None)
+        args = [binary, "--model", bundle, "--listen", "127.0.0.1:0", "--port-file", port_file,
+                "--metrics", f"127.0.0.1:{ports['metrics']}", "--openpi-listen", f"127.0.0.1:{ports['openpi']}",
+                "--log-level", "warn", *extra]
+        if token is not None:
+            token_file = os.path.join(tmp, "token")
+            Path(token_file).write_text(token + "\n")
+            args += ["--auth-token-file", token_file]
+        proc = subprocess.Popen(args, env=env)
+        deadline = time.monotonic() + 60
+        while not (os.path.exists(port_file) and open(port_file).read().strip()):
+            if proc.poll() is not None or time.monotonic() > deadline:
+                proc.kill()
+                pytest.fail("seam-server did not start")
+            time.sleep(0.05)
+        ports["grpc"] = int(open(port_file).read())
+        ports["proc"] = proc
+        try:
+            yield ports
+        finally:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGTERM)
+                assert proc.wait(timeout=30) == 0
+
+
+@pytest.fixture(scope="module")
+def server():
+    with server_process() as ports:
+        yield ports
+
+
+def uri(server, query=""):
+    return f"ws://127.0.0.1:{server['openpi']}/" + (f"?{query}" if query else "")
+
+
+def observation(rng, prompt="pick up the cube", **extra):
+    obs = {f"observation/{c}": rng.integers(0, 256, (48, 64, 3), dtype=np.uint8) for c in CAMERAS}
+    obs["observation/state"] = rng.uniform(-1, 1, 8).astype(np.float32)
+    obs["prompt"] = prompt
+    obs.update(extra)
+    return obs
+
+
+def grpc_client(server):
+    stubs = seam_client.load_stubs(Path(tempfile.mkdtemp()) / "stubs")
+    return seam_client.PolicyClient(f"127.0.0.1:{server['grpc']}", deadline_s=30, stubs=stubs)
+
+
+def grpc_fields(obs):
+    return dict(prompt=obs["prompt"], state=obs["observation/state"],
+                images={c: obs[f"observation/{c}"] for c in CAMERAS})
+
+
+def expect_error(client_or_uri, obs, fragment):
+    """The server answers `obs` with openpi's error: a text frame naming the problem, then 1011."""
+    client = openpi_wire.OpenpiClient(client_or_uri) if isinstance(client_or_uri, str) else client_or_uri
+    with pytest.raises(openpi_wire.OpenpiServerError) as error:
+        client.infer(obs)
+    assert fragment in error.value.message
+    assert error.value.close_code == 1011
+    return error.value
+
+
+def test_metadata_comes_first_and_describes_the_bundle(server):
+    with openpi_wire.OpenpiClient(uri(server)) as client:
+        m = client.metadata
+    assert (m["horizon"], m["action_dim"], m["execute_steps"]) == (H, DIMS, K)
+    assert m["protocol"] == "openpi" and m["robot_profile"] == "generic"
+    assert {"baseline", "seam", "rtc", "rtc-nojac", "bid"} <= set(m["methods"])
+    keys = m["observation_keys"]
+    assert keys["observation/state"] == {"shape": [8], "dtype": "<f4", "required": True}
+    assert keys["prompt"]["required"] and keys["observation/base_0_rgb"]["shape"] == [-1, -1, 3]
+
+
+def test_healthz_on_the_same_port(server):
+    assert openpi_wire.healthz("127.0.0.1", server["openpi"]) == (200, "OK\n")
+
+
+def test_chunks_chain_over_one_connection_and_seam_joins_them(server):
+    rng = np.random.default_rng(0)
+    obs = observation(rng)
+    with openpi_wire.OpenpiClient(uri(server)) as seam, openpi_wire.OpenpiClient(uri(server, "method=baseline")) as base:
+        first = seam.infer({**obs, "seam/seed": 3})
+        assert first["actions"].shape == (H, DIMS) and first["actions"].dtype == np.float32
+        assert first["seam"]["episode"] == "first request of the connection"
+        assert first["seam"]["applied"] != "seam" and first["seam"]["skipped_reason"]
+        assert "prev_total_ms" not in first["server_timing"] and first["server_timing"]["infer_ms"] > 0
+        second = seam.infer({**obs, "seam/seed": 4})
+        assert second["seam"]["applied"] == "seam"
+        assert second["seam"]["episode"] == "continue" and second["seam"]["window"] == 20
+        assert second["server_timing"]["prev_total_ms"] >= first["server_timing"]["infer_ms"]
+        assert second["chunk_id"] != first["chunk_id"]
+
+        # The same two calls without SEAM: the plain policy ignores the previous chunk.
+        base.infer({**obs, "seam/seed": 3})
+        plain = base.infer({**obs, "seam/seed": 4})
+        assert plain["seam"]["requested"] == "baseline" and plain["seam"]["applied"] == "baseline"
+    tail = first["actions"][K:]
+    gap = lambda r: np.abs(r["actions"][:20] - tail[:20]).mean()  # noqa: E731
+    assert gap(second) < gap(plain)
+
+
+def test_same_observation_seed_and_tail_give_the_grpc_actions(server):
+    rng = np.random.default_rng(1)
+    obs = observation(rng)
+    with openpi_wire.OpenpiClient(uri(server)) as client:
+        first = client.infer({**obs, "seam/seed": 11})
+        second = client.infer({**obs, "seam/seed": 12})
+    with grpc_client(server) as grpc:
+        g_first = grpc.infer(method="seam", seed=11, **grpc_fields(obs))
+        g_second = grpc.infer(method="seam", seed=12, previous_tail=g_first.actions[K:], **grpc_fields(obs))
+    np.testing.assert_array_equal(first["actions"], g_first.actions)
+    # The openpi session keeps the tail normalized; gRPC's previous_tail is normalized again
+    # from robot units, hence float rounding only.
+    np.testing.assert_allclose(second["actions"], g_second.actions, atol=1e-4, rtol=0)
+
+
+def test_execute_steps_from_the_uri_and_the_observation(server):
+    rng = np.random.default_rng(2)
+    obs = observation(rng)
+    with openpi_wire.OpenpiClient(uri(server, "execute=5&lambda=0.2&window=8")) as client:
+        assert client.metadata["execute_steps"] == 5
+        first = client.infer({**obs, "seam/seed": 1})
+        second = client.infer({**obs, "seam/seed": 2})
+        third = client.infer({**obs, "seam/seed": 3, "seam/executed": np.int64(12)})
+    assert (second["seam"]["lambda"], second["seam"]["window"]) == (0.2, 8)
+    # The join follows K = 5, then seam/executed = 12: SEAM pulls toward those rows.
+    near = lambda r, prev, k: np.abs(r["actions"][:8] - prev["actions"][k:k + 8]).mean()  # noqa: E731
+    assert near(second, first, 5) < near(second, first, 10)
+    assert near(third, second, 12) < near(third, second, 5)
+
+
+@pytest.mark.parametrize("rule", ["new connection", "seam/reset", "prompt", "idle gap"])
+def test_a_new_episode_starts_fresh(server, rule):
+    rng = np.random.default_rng(3)
+    obs = observation(rng)
+    expected = {"new connection": "first request of the connection", "seam/reset": "seam/reset",
+                "prompt": "the prompt changed", "idle gap": "idle gap"}[rule]
+    with openpi_wire.OpenpiClient(uri(server, "gap_ms=300")) as client:
+        client.infer(obs)
+        if rule == "new connection":
+            client.close()
+            client = openpi_wire.OpenpiClient(uri(server, "gap_ms=300"))
+            result = client.infer(obs)
+        elif rule == "seam/reset":
+            result = client.infer({**obs, "seam/reset": True})
+        elif rule == "prompt":
+            obs = {**obs, "prompt": "put it back"}
+            result = client.infer(obs)
+        else:
+            time.sleep(0.6)
+            result = client.infer(obs)
+        assert result["seam"]["episode"] == expected
+        assert result["seam"]["applied"] != "seam", "a new episode has no tail to join"
+        # ...and the episode after the boundary is joined again.
+        after = client.infer(obs)["seam"]
+        assert (after["episode"], after["applied"]) == ("continue", "seam")
+        client.close()
+
+
+@pytest.mark.parametrize("case,fragment", [
+    ("missing state", "observation/state"),
+    ("state shape", "observation/state"),
+    ("image dtype", "observation/base_0_rgb"),
+    ("non-finite state", "observation/state"),
+    ("unknown method", "seam/method"),
+    ("missing prompt", "prompt"),
+])
+def test_errors_are_a_text_frame_then_1011_and_the_server_stays_up(server, case, fragment):
+    rng = np.random.default_rng(4)
+    obs = observation(rng)
+    if case == "missing state":
+        del obs["observation/state"]
+    elif case == "state shape":
+        obs["observation/state"] = np.zeros(5, np.float32)
+    elif case == "image dtype":
+        obs["observation/base_0_rgb"] = np.zeros((8, 8, 3), np.int16)
+    elif case == "non-finite state":
+        obs["observation/state"][2] = np.nan
+    elif case == "unknown method":
+        obs["seam/method"] = "smooth-please"
+    elif case == "missing prompt":
+        del obs["prompt"]
+    expect_error(uri(server), obs, fragment)
+    assert openpi_wire.healthz("127.0.0.1", server["openpi"]) == (200, "OK\n")
+    with openpi_wire.OpenpiClient(uri(server)) as client:
+        assert client.infer(observation(rng))["actions"].shape == (H, DIMS)
+
+
+def test_bytes_that_are_not_msgpack_or_a_text_frame(server):
+    for send in (lambda ws: ws.send_binary(b"\xc1\xc1\xc1"), lambda ws: ws.send("hello")):
+        client = openpi_wire.OpenpiClient(uri(server))
+        send(client._ws)
+        with pytest.raises(openpi_wire.OpenpiServerError) as error:
+            client._receive()
+        assert error.value.close_code == 1011
+        assert "msgpack" in error.value.message
+
+
+def test_uri_options_are_checked_at_the_upgrade(server):
+    with pytest.raises(websocket.WebSocketBadStatusException) as error:
+        openpi_wire.OpenpiClient(uri(server, "methd=seam"))
+    assert error.value.status_code == 400
+    with pytest.raises(websocket.WebSocketBadStatusException) as error:
+        openpi_wire.OpenpiClient(uri(server, "lambda=2"))
+    assert error.value.status_code == 400
+
+
+def test_metrics_count_the_endpoint_by_protocol(server):
+    def count(code):
+        text = urllib.request.urlopen(f"http://127.0.0.1:{server['metrics']}/metrics", timeout=10).read().decode()
+        lines = [line for line in text.splitlines() if line.startswith("seam_protocol_requests_total{")
+                 and 'protocol="openpi"' in line and f'code="{code}"' in line]
+        return float(lines[0].split()[-1]) if lines else 0.0
+
+    rng = np.random.default_rng(5)
+    ok, invalid = count("OK"), count("INVALID_ARGUMENT")
+    with openpi_wire.OpenpiClient(uri(server)) as client:
+        client.infer(observation(rng))
+    bad = observation(rng)
+    del bad["prompt"]
+    expect_error(uri(server), bad, "prompt")
+    assert count("OK") == ok + 1
+    assert count("INVALID_ARGUMENT") == invalid + 1
+
+
+def test_limits_auth_oversize_connections_handshake_and_drain():
+    with server_process("--max-message-mb", "1", "--openpi-max-connections", "3", "--max-steps", "2000",
+                        "--openpi-handshake-timeout-ms", "500", token="fleet-key") as s:
+        # The Api-Key is checked at the upgrade.
+        for key in (None, "wrong"):
+            with pytest.raises(websocket.WebSocketBadStatusException) as error:
+                openpi_wire.OpenpiClient(uri(s), api_key=key)
+            assert error.value.status_code == 401
+        rng = np.random.default_rng(6)
+        # A frame over --max-message-mb is closed with 1009.
+        big = openpi_wire.OpenpiClient(uri(s), api_key="fleet-key")
+        with pytest.raises(openpi_wire.OpenpiServerError) as error:
+            big.infer({**observation(rng), "padding": np.zeros(2 << 20, np.uint8)})
+        assert error.value.close_code == 1009
+        # The connection limit: the fourth open connection is refused with 503.
+        a = openpi_wire.OpenpiClient(uri(s), api_key="fleet-key")
+        b = openpi_wire.OpenpiClient(uri(s), api_key="fleet-key")
+        slow = openpi_wire.OpenpiClient(uri(s, "steps=1000"), api_key="fleet-key")
+        with pytest.raises(websocket.WebSocketBadStatusException) as error:
+            openpi_wire.OpenpiClient(uri(s), api_key="fleet-key")
+        assert error.value.status_code == 503
+        b.close()
+        # A TCP connection that never sends its upgrade is closed after the handshake timeout.
+        raw = socket.create_connection(("127.0.0.1", s["openpi"]), timeout=5)
+        start = time.monotonic()
+        assert raw.recv(1) == b""
+        assert time.monotonic() - start < 3
+        raw.close()
+        # SIGTERM: an idle connection is closed with 1001 at once; one with a request in
+        # flight (1000 Euler steps) gets its result first, then 1001; the server exits 0.
+        assert a.infer(observation(rng))["actions"].shape == (H, DIMS)
+        started = time.monotonic()
+        slow.infer(observation(rng))
+        compute_s = time.monotonic() - started
+        slow._ws.send_binary(openpi_wire.pack(observation(rng)))
+        time.sleep(min(0.2, compute_s / 4))
+        s["proc"].send_signal(signal.SIGTERM)
+        with pytest.raises(openpi_wire.OpenpiServerError) as error:
+            a._receive()
+        assert error.value.close_code == 1001
+        assert slow._receive()["actions"].shape == (H, DIMS), "the in-flight request is answered"
+        with pytest.raises(openpi_wire.OpenpiServerError) as error:
+            slow._receive()
+        assert error.value.close_code == 1001
+        assert s["proc"].wait(timeout=30) == 0
