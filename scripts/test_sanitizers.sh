@@ -34,6 +34,7 @@ asan_targets=(
   seam_preprocess_test seam_sentencepiece_test seam_server_metrics_test seam_metrics_test
   seam_request_validator_test seam_grpc_status_test seam_client_test
   seam_integration_test prompt_parity_test seam_service_test seam_replica_failover_test seam-server
+  seam_openpi_codec_test seam_openpi_session_test
 )
 # Torch- and gRPC-free binaries, rerun with leak detection on (see the asan stage).
 asan_leak_checked=(

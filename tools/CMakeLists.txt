@@ -19,14 +19,31 @@ target_link_libraries(seam_service_benchmark PUBLIC seam_service seam_engine sea
                       seam_tool_support)
 
 # seam-bench load: virtual robots against a running seam-server, on the client library
-# only (no LibTorch, no server code).
+# only (no LibTorch, no server code). Its openpi transport speaks the WebSocket protocol
+# itself, on Boost.Beast (header-only in Boost 1.74) and msgpack-c++, which
+# server/openpi/CMakeLists.txt finds GLOBAL.
+find_package(Boost 1.74 REQUIRED)
+if(NOT TARGET msgpackc-cxx)
+  find_package(msgpack 4.1 CONFIG REQUIRED GLOBAL)
+endif()
 add_library(seam_load_support
   seam_bench/load_generator.cc
   seam_bench/load_report.cc
-  seam_bench/load_command.cc)
+  seam_bench/load_command.cc
+  seam_bench/openpi_transport.cc)
 seam_target_defaults(seam_load_support)
 target_link_libraries(seam_load_support PUBLIC seam_client seam_tool_common CLI11::CLI11
-                      nlohmann_json::nlohmann_json Threads::Threads)
+                      nlohmann_json::nlohmann_json Threads::Threads
+                      PRIVATE Boost::headers msgpackc-cxx)
+# PUBLIC, and the same as server/openpi's: the end-to-end test links the server's openpi
+# code too, and Beast's and msgpack's templates are laid out by these macros, so a binary
+# whose translation units disagree breaks the one-definition rule (a Beast HTTP parser built
+# with the other string_view crashes).
+target_compile_definitions(seam_load_support PUBLIC MSGPACK_NO_BOOST BOOST_BEAST_USE_STD_STRING_VIEW)
+# As for server/openpi/openpi_server.cc: GCC 12 at -O3 reports -Wnull-dereference inside
+# Boost.Asio's scheduler once it is inlined into our handlers; the warning is Asio's.
+set_source_files_properties(seam_bench/openpi_transport.cc seam_bench/openpi_transport_test.cc
+                            PROPERTIES COMPILE_OPTIONS "-Wno-null-dereference")
 
 add_executable(seam-bench seam_bench/main.cc)
 seam_target_defaults(seam-bench)
@@ -44,10 +61,16 @@ if(SEAM_BUILD_TESTS)
 endif()
 
 # The load tester: statistics, JSON/CSV shape and flag parsing; then end to end against an
-# in-process seam-server on the tiny test bundle (the library, and the seam-bench binary).
+# in-process seam-server on the tiny test bundle (the library, and the seam-bench binary),
+# over gRPC and over the server's openpi endpoint.
 seam_add_gtest(seam_load_test
   SOURCES seam_bench/load_report_test.cc seam_bench/load_generator_test.cc
   LIBS seam_load_support seam_client_testing)
+# The openpi transport's conversions, checked against the server's own openpi decoder and
+# encoder (no server runs).
+seam_add_gtest(seam_openpi_transport_test
+  SOURCES seam_bench/openpi_transport_test.cc
+  LIBS seam_load_support seam_openpi msgpackc-cxx Boost::headers)
 seam_add_gtest(seam_load_end_to_end_test
   SOURCES seam_bench/load_end_to_end_test.cc
   LIBS seam_load_support seam_service seam_engine

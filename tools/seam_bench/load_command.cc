@@ -6,12 +6,14 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <memory>
 
 #include "client/client_lib/policy_client.h"
 #include "client/tools/common/machine_info.h"
 #include "client/tools/common/progress.h"
+#include "common/host_port.h"
 #include "tools/seam_bench/load_generator.h"
 #include "tools/seam_bench/load_report.h"
 
@@ -31,7 +33,12 @@ and sends the next chunk's request with the previous chunk: its rows [K:] as pre
 from --mix with the robot's own RNG (from --seed). Per level: --warmup requests per robot
 are left out, then the measured window runs --duration seconds or --requests requests.
 Latency is client-observed (ms); percentiles interpolate linearly between ranks, over OK
-requests. Exit codes: 0 done, 1 server unreachable / run or output failed, 2 bad usage.)";
+requests. --protocol openpi sends the same requests over seam-server's openpi WebSocket
+endpoint (--openpi-target; ws://HOST:PORT/?execute=K, one connection per robot and level;
+the connection is the session, so --mode does not apply); the metadata still comes over
+gRPC from --target, and the server's timing is openpi's infer_ms only. $SEAM_AUTH_TOKEN, when
+set, is sent as gRPC's bearer token and openpi's Api-Key. Exit codes: 0 done, 1 server
+unreachable / run or output failed, 2 bad usage.)";
 
 int Fail(const std::string& message, int exit_code) {
   std::fprintf(stderr, "seam-bench load: %s\n", message.c_str());
@@ -156,6 +163,12 @@ CLI::App* AddLoadCommand(CLI::App& app, LoadFlags& flags) {
       ->capture_default_str()
       ->check(CLI::Range(1, 4096));
   load->add_option("--prompt", flags.prompt, "Task instruction sent with every observation")->capture_default_str();
+  load->add_option("--protocol", flags.protocol,
+                   "Transport of the Infer requests: grpc (--target) or openpi (--openpi-target)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"grpc", "openpi"}));
+  load->add_option("--openpi-target", flags.openpi_target,
+                   "HOST:PORT of seam-server's --openpi-listen, for --protocol openpi");
   load->add_flag("--quiet", flags.quiet, "No progress line on stderr");
   load->footer(kLoadFooter);
   return load;
@@ -181,6 +194,23 @@ int RunLoadCommand(const LoadFlags& flags) {
   options.seed = flags.seed;
   options.image_size = flags.image_size;
   options.prompt = flags.prompt;
+  Result<LoadProtocol> protocol = ParseLoadProtocol(flags.protocol);
+  if (!protocol.ok()) return Fail(protocol.status().ToString(), kExitBadUsage);
+  options.protocol = *protocol;
+  options.openpi_target = flags.openpi_target;
+  if (options.protocol == LoadProtocol::kOpenpi) {
+    if (flags.openpi_target.empty()) {
+      return Fail("--protocol openpi needs --openpi-target HOST:PORT (seam-server's --openpi-listen)", kExitBadUsage);
+    }
+    if (Status s = SplitHostPort(flags.openpi_target, "--openpi-target '" + flags.openpi_target + "'").status();
+        !s.ok()) {
+      return Fail(s.ToString(), kExitBadUsage);
+    }
+  } else if (!flags.openpi_target.empty()) {
+    return Fail("--openpi-target is for --protocol openpi", kExitBadUsage);
+  }
+  // A token in a flag's value would show in `ps`; the environment does not.
+  if (const char* token = std::getenv("SEAM_AUTH_TOKEN"); token != nullptr) options.openpi_api_key = token;
   for (const std::string& path : {flags.json_path, flags.csv_path}) {
     if (!Writable(path)) return Fail("cannot write " + path, kExitRunFailed);
   }
@@ -189,6 +219,7 @@ int RunLoadCommand(const LoadFlags& flags) {
   client_options.targets = flags.targets;
   client_options.default_deadline = options.deadline;
   client_options.retry.max_retries = flags.retries;
+  client_options.auth_token = options.openpi_api_key;
   Result<std::unique_ptr<PolicyClient>> client = PolicyClient::Create(client_options);
   if (!client.ok()) return Fail(client.status().ToString(), kExitBadUsage);
   const std::string targets = JoinTargets(flags.targets);
@@ -211,13 +242,16 @@ int RunLoadCommand(const LoadFlags& flags) {
                                     : FormatDuration(options.duration_s);
   char rate[64] = "as fast as possible";
   if (options.control_hz > 0) std::snprintf(rate, sizeof(rate), "%g Hz", options.control_hz);
+  const bool openpi = options.protocol == LoadProtocol::kOpenpi;
+  const std::string where = openpi ? "ws://" + options.openpi_target : targets;
+  const std::string chaining =
+      openpi ? "openpi (the connection is the session)" : "gRPC, mode " + std::string(ChainModeName(options.mode));
   std::fprintf(stderr,
                "seam-bench load: %s (%s) at %s: concurrency %s, %s per level, %d warm-up per robot, "
-               "mode %s, mix %s, K = %d, %s\n",
-               metadata->model_name().c_str(), metadata->model_config().c_str(), targets.c_str(),
-               flags.concurrency.c_str(), per_level.c_str(), options.warmup,
-               std::string(ChainModeName(options.mode)).c_str(), MixString(options.mix).c_str(),
-               EffectiveExecuteSteps(options, *metadata), rate);
+               "%s, mix %s, K = %d, %s\n",
+               metadata->model_name().c_str(), metadata->model_config().c_str(), where.c_str(),
+               flags.concurrency.c_str(), per_level.c_str(), options.warmup, chaining.c_str(),
+               MixString(options.mix).c_str(), EffectiveExecuteSteps(options, *metadata), rate);
 
   LevelProgressLine progress(options, flags.quiet);
   RunHooks hooks;

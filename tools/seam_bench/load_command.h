@@ -4,13 +4,16 @@
 // Contract
 // - AddLoadCommand registers the subcommand and its flags on `app`, writing into `flags`;
 //   RunLoadCommand runs it after parsing.
-// - Flow: parse --concurrency, --mix and --mode (bad values: exit 2 with the reason); make
-//   a PolicyClient for every --target (repeated or comma-separated: one round-robin
-//   channel); GetMetadata (failure, e.g. an unreachable server: exit 1 naming the targets
+// - Flow: parse --concurrency, --mix, --mode and --protocol (bad values, or --protocol openpi
+//   without --openpi-target: exit 2 with the reason); make a PolicyClient for every --target
+//   (repeated or comma-separated: one round-robin channel); GetMetadata, over gRPC whatever
+//   the protocol (failure, e.g. an unreachable server: exit 1 naming the targets
 //   and the gRPC error); check the options against the model (exit 2); then run every
 //   level with a progress line on stderr (unless --quiet), print the Markdown table on
 //   stdout and write --json / --csv (a file that cannot be written: exit 1, found before
 //   the run).
+// - The token: $SEAM_AUTH_TOKEN, when set, goes to gRPC as the bearer token and to openpi as
+//   the Api-Key (never a flag's value, which `ps` would show).
 // - Exit codes: 0 done (even if some requests failed: they are counted by status code),
 //   1 the server could not be reached, a level could not run, or an output not written,
 //   2 bad usage.
@@ -42,6 +45,8 @@ struct LoadFlags {
   uint64_t seed = 0;
   int image_size = 224;
   std::string prompt = "pick up the red block and place it in the bowl";
+  std::string protocol = "grpc";
+  std::string openpi_target;
   bool quiet = false;
 };
 

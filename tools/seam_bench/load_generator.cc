@@ -7,6 +7,7 @@
 #include <condition_variable>
 #include <cstdio>
 #include <cstdlib>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <random>
@@ -14,7 +15,9 @@
 #include <utility>
 
 #include "client/client_lib/tensor_codec.h"
+#include "common/host_port.h"
 #include "common/strings.h"
+#include "tools/seam_bench/openpi_transport.h"
 
 namespace seam::load {
 namespace {
@@ -149,6 +152,7 @@ class Robot {
     if (options_.mode == ChainMode::kSession && !session_id_.empty()) {
       (void)level_.client.EndSession(session_id_, options_.deadline);
     }
+    openpi_.reset();  // closes the connection, ending its server session
     level_.MarkFinished();
     return result;
   }
@@ -170,7 +174,32 @@ class Robot {
       SEAM_ASSIGN_OR_RETURN(*image->mutable_pixels(), MakeImageTensor(pixels, size, size, "observation.images"));
     }
     state_.assign(static_cast<size_t>(std::max(0, level_.metadata.state_dim())), 0.0f);
+    if (openpi()) return ConnectOpenpi();
     if (options_.mode == ChainMode::kSession) return StartNewSession();
+    return Status::Ok();
+  }
+
+  bool openpi() const { return options_.protocol == LoadProtocol::kOpenpi; }
+
+  // A new connection is a new server session: its first request is not joined.
+  Status ConnectOpenpi() {
+    openpi_.reset();
+    SEAM_ASSIGN_OR_RETURN(const HostPort target, SplitHostPort(options_.openpi_target, "--openpi-target"));
+    OpenpiConnectOptions connect;
+    connect.host = target.host;
+    connect.port = target.port;
+    connect.query = "execute=" + std::to_string(execute_steps_);
+    if (options_.control_hz > 0) {
+      // The robot pauses K / control_hz between a reply and its next request; tell the
+      // server that this is not an episode boundary (twice the pause, at least its 2 s).
+      const double pause_ms = 1000.0 * static_cast<double>(execute_steps_) / options_.control_hz;
+      connect.query += "&gap_ms=" + std::to_string(std::max<int64_t>(2000, static_cast<int64_t>(2.0 * pause_ms)));
+    }
+    connect.api_key = options_.openpi_api_key;
+    connect.timeout = options_.deadline;
+    Result<std::unique_ptr<OpenpiTransport>> transport = OpenpiTransport::Connect(connect);
+    if (!transport.ok()) return transport.status().WithContext("robot " + std::to_string(index_));
+    openpi_ = std::move(transport).value();
     return Status::Ok();
   }
 
@@ -210,6 +239,10 @@ class Robot {
   }
 
   void SetPrior() {
+    if (openpi()) {
+      request_.clear_prior();
+      return;
+    }
     if (options_.mode == ChainMode::kTail) {
       if (tail_.has_value()) {
         *request_.mutable_previous_tail() = *tail_;
@@ -224,8 +257,10 @@ class Robot {
     s->set_executed_actions(has_chunk_ ? execute_steps_ : 0);
   }
 
-  // Keeps what the next request sends about this reply's chunk.
+  // Keeps what the next request sends about this reply's chunk (over openpi, nothing: the
+  // server keeps it).
   Status TakeChunk(const seam::v1::InferResponse& response) {
+    if (openpi()) return Status::Ok();
     if (options_.mode == ChainMode::kSession) {
       last_chunk_id_ = response.chunk_id();
       has_chunk_ = true;
@@ -266,11 +301,13 @@ class Robot {
     RequestSample sample;
     sample.method = std::string(LoadMethodName(method));
 
-    // A robot whose session could not be started again tries once more per request; while
-    // it has none, its requests fail with StartSession's code.
-    if (options_.mode == ChainMode::kSession && session_id_.empty()) {
+    // A robot whose session (over openpi: connection) could not be started again tries once
+    // more per request; while it has none, its requests fail with that call's code.
+    const bool reconnect =
+        openpi() ? !openpi_ || !openpi_->connected() : options_.mode == ChainMode::kSession && session_id_.empty();
+    if (reconnect) {
       const Clock::time_point start = Clock::now();
-      const Status started = StartNewSession();
+      const Status started = openpi() ? ConnectOpenpi() : StartNewSession();
       if (!started.ok()) {
         last_reply_ = Clock::now();
         sample.code = started.code();
@@ -282,7 +319,8 @@ class Robot {
     SetPrior();
 
     const Clock::time_point start = Clock::now();
-    Result<seam::v1::InferResponse> response = level_.client.Infer(request_, options_.deadline);
+    Result<seam::v1::InferResponse> response =
+        openpi() ? openpi_->Infer(request_, options_.deadline) : level_.client.Infer(request_, options_.deadline);
     const Clock::time_point end = Clock::now();
     last_reply_ = end;
 
@@ -299,7 +337,7 @@ class Robot {
       // The server no longer has the chunk this robot reports against (the session was
       // evicted, another replica answered, or a reply the client gave up on moved it on):
       // start over with a new session, as a robot would.
-      if (options_.mode == ChainMode::kSession &&
+      if (!openpi() && options_.mode == ChainMode::kSession &&
           (sample.code == StatusCode::kNotFound || sample.code == StatusCode::kFailedPrecondition)) {
         (void)StartNewSession();
       }
@@ -363,6 +401,8 @@ class Robot {
   std::string session_id_;
   uint64_t last_chunk_id_ = 0;
   bool has_chunk_ = false;
+  // openpi: this robot's connection, and with it its server session.
+  std::unique_ptr<OpenpiTransport> openpi_;
 };
 
 }  // namespace
@@ -477,6 +517,16 @@ Result<ChainMode> ParseChainMode(std::string_view text) {
   return InvalidArgumentError("--mode '" + std::string(text) + "': expected session or tail");
 }
 
+std::string_view LoadProtocolName(LoadProtocol protocol) {
+  return protocol == LoadProtocol::kOpenpi ? "openpi" : "grpc";
+}
+
+Result<LoadProtocol> ParseLoadProtocol(std::string_view text) {
+  if (text == "grpc") return LoadProtocol::kGrpc;
+  if (text == "openpi") return LoadProtocol::kOpenpi;
+  return InvalidArgumentError("--protocol '" + std::string(text) + "': expected grpc or openpi");
+}
+
 int EffectiveExecuteSteps(const LoadOptions& options, const seam::v1::ModelMetadata& metadata) {
   return options.execute_steps > 0 ? options.execute_steps : metadata.default_execute_steps();
 }
@@ -502,6 +552,14 @@ Status ValidateLoadOptions(const LoadOptions& o, const seam::v1::ModelMetadata& 
   }
   if (o.deadline.count() <= 0) return InvalidArgumentError("--deadline-ms must be positive");
   if (o.mix.empty()) return InvalidArgumentError("--mix is empty");
+  if (o.protocol == LoadProtocol::kOpenpi) {
+    if (o.openpi_target.empty()) return InvalidArgumentError("--protocol openpi needs --openpi-target HOST:PORT");
+    SEAM_RETURN_IF_ERROR(SplitHostPort(o.openpi_target, "--openpi-target '" + o.openpi_target + "'").status());
+    if (o.mode == ChainMode::kSession) {
+      return InvalidArgumentError(
+          "--mode session is gRPC's: over openpi the connection is the session (leave --mode out)");
+    }
+  }
   const int k = EffectiveExecuteSteps(o, m);
   if (k < 1 || k > m.horizon()) {
     return InvalidArgumentError("--execute-steps K = " + std::to_string(k) + " must be in [1, H = " +
@@ -529,8 +587,11 @@ nlohmann::ordered_json SettingsJson(const LoadOptions& o, const seam::v1::ModelM
   for (const MixEntry& e : o.mix) mix[std::string(LoadMethodName(e.method))] = e.fraction;
   nlohmann::ordered_json cameras = nlohmann::ordered_json::array();
   for (int c = 0; c < std::min(kMaxCameras, m.cameras_size()); ++c) cameras.push_back(m.cameras(c));
+  const bool openpi = o.protocol == LoadProtocol::kOpenpi;
   return {{"targets", targets},
-          {"mode", std::string(ChainModeName(o.mode))},
+          {"protocol", std::string(LoadProtocolName(o.protocol))},
+          {"openpi_target", openpi ? nlohmann::ordered_json(o.openpi_target) : nlohmann::ordered_json()},
+          {"mode", openpi ? std::string("connection") : std::string(ChainModeName(o.mode))},
           {"concurrency", o.concurrency},
           {"duration_s", o.requests_per_level > 0 ? nlohmann::ordered_json() : nlohmann::ordered_json(o.duration_s)},
           {"requests_per_level",

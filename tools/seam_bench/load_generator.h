@@ -1,14 +1,14 @@
 // The load generator of `seam-bench load`: virtual robots that run a realistic chunk loop
-// against seam-server through PolicyClient, swept over concurrency levels like
-// perf_analyzer's --concurrency-range.
+// against seam-server, over gRPC (PolicyClient) or openpi's WebSocket protocol
+// (OpenpiTransport), swept over concurrency levels like perf_analyzer's --concurrency-range.
 //
 // Contract
 // - A level of concurrency C runs C virtual robots, each on its own thread, each with one
-//   blocking PolicyClient::Infer in flight at a time. A robot's request is what a robot
-//   sends: one uint8 RGB image of image_size × image_size per camera the metadata lists
-//   (up to 3), a few pixels changed on every request so nothing upstream can cache it; the
-//   state (metadata state_dim floats, drifting a little per request); the prompt; a seed
-//   from the robot's RNG; and the previous chunk:
+//   blocking Infer in flight at a time. A robot's request is what a robot sends: one uint8
+//   RGB image of image_size × image_size per camera the metadata lists (up to 3), a few
+//   pixels changed on every request so nothing upstream can cache it; the state (metadata
+//   state_dim floats, drifting a little per request); the prompt; a seed from the robot's
+//   RNG; and, over gRPC, the previous chunk:
 //     tail mode:    previous_tail = rows [K, H) of the robot's last chunk (robot units), none
 //                   before the first reply or when K = H. Stateless: any replica can answer.
 //     session mode: the robot calls StartSession once per level and sends
@@ -21,9 +21,21 @@
 //                   one server or affinity between replicas.
 //   K = execute_steps (0 = the metadata's default_execute_steps), in [1, H].
 //   After a failed request the robot resends with the same previous chunk.
+// - protocol openpi: each robot opens its own connection to openpi_target per level,
+//   ws://HOST:PORT/?execute=K (with openpi_api_key as its Api-Key when set), and sends the
+//   same request as openpi's observation map (openpi_transport.h) with no previous chunk:
+//   the connection is the server's session, which joins each request to the chunk it sent
+//   last (so the first request of a connection is not joined; the warm-up covers it). A
+//   failed request closes the connection (openpi's errors end it); the robot's next request
+//   connects again, and while it cannot, its requests count as failed with the connect's
+//   code. A robot that cannot connect at the level's start fails the run. `mode` does not
+//   apply (session is refused). The metadata still comes from gRPC's GetMetadata, and a
+//   sample's server timing is only the total (openpi's infer_ms: frame received to result
+//   ready).
 // - Control rate: with control_hz > 0, a robot sends its next request K / control_hz
 //   seconds after the previous reply (it executes K actions meanwhile); 0 = as fast as
-//   possible (closed loop, back to back).
+//   possible (closed loop, back to back). Over openpi the connection asks for an episode
+//   gap (gap_ms) of twice that period, at least 2 s, so pacing never reads as a new episode.
 // - A/B traffic: each request's method is drawn from the mix with the robot's own RNG,
 //   std::mt19937_64 seeded from (seed, level index, robot index), so a run is reproducible
 //   in which methods are asked for (not in timing). The method's parameters are the
@@ -35,11 +47,12 @@
 //   window's opening to the last robot's stop (its last reply, or the end of the duration
 //   for a robot waiting out its control period).
 // - Errors: RunLevel / RunLoad return INVALID_ARGUMENT for options that cannot run on the
-//   model (ValidateLoadOptions), and a robot's failed StartSession as its error. Failed
-//   requests are never errors of the run: they are counted by status code.
+//   model (ValidateLoadOptions), and a robot's failed StartSession or openpi connect as its
+//   error. Failed requests are never errors of the run: they are counted by status code.
 // Thread-safety: ParseMix and friends are pure. RunLevel / RunLoad block the calling thread
 // until the level(s) end; they use `client` from several threads (PolicyClient is
-// thread-safe) and call `progress` on the calling thread only.
+// thread-safe; each openpi connection belongs to its robot's thread) and call `progress` on
+// the calling thread only.
 #pragma once
 
 #include <chrono>
@@ -88,6 +101,11 @@ enum class ChainMode { kSession, kTail };
 std::string_view ChainModeName(ChainMode mode);  // "session", "tail"
 Result<ChainMode> ParseChainMode(std::string_view text);
 
+// How robots reach the server: seam.v1 gRPC, or openpi's WebSocket protocol.
+enum class LoadProtocol { kGrpc, kOpenpi };
+std::string_view LoadProtocolName(LoadProtocol protocol);  // "grpc", "openpi"
+Result<LoadProtocol> ParseLoadProtocol(std::string_view text);
+
 struct LoadOptions {
   std::vector<int> concurrency = {1};
   double duration_s = 10.0;        // per level, when requests_per_level == 0
@@ -101,10 +119,14 @@ struct LoadOptions {
   uint64_t seed = 0;
   int image_size = 224;
   std::string prompt = "pick up the red block and place it in the bowl";
+  LoadProtocol protocol = LoadProtocol::kGrpc;
+  std::string openpi_target;   // HOST:PORT of seam-server's --openpi-listen; openpi only
+  std::string openpi_api_key;  // sent as "Authorization: Api-Key <key>"; "" = none
 };
 
 // INVALID_ARGUMENT for options out of range (no levels, non-positive duration, negative
-// warm-up or rate, an image size outside [1, 4096], K outside [1, H], an empty mix) and
+// warm-up or rate, an image size outside [1, 4096], K outside [1, H], an empty mix; over
+// openpi, an openpi_target that is not HOST:PORT, or session mode) and
 // FAILED_PRECONDITION for a mix method the server does not list in guidance_methods
 // (unchecked when the server lists none).
 Status ValidateLoadOptions(const LoadOptions& options, const seam::v1::ModelMetadata& metadata);
@@ -112,7 +134,8 @@ Status ValidateLoadOptions(const LoadOptions& options, const seam::v1::ModelMeta
 // K after the default: options.execute_steps, or the metadata's.
 int EffectiveExecuteSteps(const LoadOptions& options, const seam::v1::ModelMetadata& metadata);
 
-// The settings block of the JSON report: every option, with K resolved.
+// The settings block of the JSON report: every option, with K resolved; "protocol", and
+// "openpi_target" (null over gRPC). Over openpi "mode" is "connection".
 nlohmann::ordered_json SettingsJson(const LoadOptions& options, const seam::v1::ModelMetadata& metadata,
                                     const std::vector<std::string>& targets);
 // The model block: name, config, version, horizon, dims, cameras, server version.

@@ -85,6 +85,7 @@ LevelStats SummarizeLevel(int concurrency, const std::vector<RequestSample>& sam
   for (const std::string& name : order) level.methods.emplace_back(name, MethodStats{});
 
   std::vector<double> latencies;
+  std::vector<double> overheads;
   double queue = 0, preprocess = 0, prefix = 0, denoise = 0, guidance = 0, total = 0, batch = 0;
   for (const RequestSample& s : samples) {
     ++codes[static_cast<int>(s.code)];
@@ -96,6 +97,7 @@ LevelStats SummarizeLevel(int concurrency, const std::vector<RequestSample>& sam
     ++method.ok;
     if (s.guidance_skipped) ++method.guidance_skipped;
     latencies.push_back(s.latency_ms);
+    overheads.push_back(s.latency_ms - static_cast<double>(s.server.total) / 1000.0);
     method_latencies[m].push_back(s.latency_ms);
     queue += static_cast<double>(s.server.queue);
     preprocess += static_cast<double>(s.server.preprocess);
@@ -113,6 +115,7 @@ LevelStats SummarizeLevel(int concurrency, const std::vector<RequestSample>& sam
     level.methods[m].second.latency = SummarizeLatencies(std::move(method_latencies[m]));
   }
   level.latency = SummarizeLatencies(std::move(latencies));
+  level.client_overhead = SummarizeLatencies(std::move(overheads));
   if (level.ok > 0) {
     const double us_to_mean_ms = 1.0 / (1000.0 * static_cast<double>(level.ok));
     level.server = ServerBreakdown{queue * us_to_mean_ms,
@@ -184,6 +187,8 @@ nlohmann::ordered_json LevelJson(const LevelStats& l) {
                          {"guidance", l.server.guidance_ms}, {"total", l.server.total_ms}};
   j["mean_batch_size"] = l.server.batch_size;
   j["client_overhead_ms"] = l.client_overhead_ms;
+  j["client_overhead_percentiles_ms"] = {
+      {"p50", l.client_overhead.p50_ms}, {"p90", l.client_overhead.p90_ms}, {"p99", l.client_overhead.p99_ms}};
   j["warmup_requests"] = l.warmup_requests;
   j["warmup_errors"] = l.warmup_errors;
   return j;

@@ -4,9 +4,10 @@
 // Contract
 // - Input: one RequestSample per measured request (warm-up requests never get here): the
 //   method it asked for, its status code, the client-observed latency in milliseconds
-//   (steady clock, from just before PolicyClient::Infer to its return, so serialization,
-//   the wire and any retries are included) and, for OK replies, the server's ServerTiming
-//   in microseconds and whether the requested guidance was skipped.
+//   (steady clock, from just before PolicyClient::Infer or OpenpiTransport::Infer to its
+//   return, so serialization, the wire and any retries are included) and, for OK replies,
+//   the server's ServerTiming in microseconds (over openpi, the total only) and whether the
+//   requested guidance was skipped.
 // - SummarizeLevel:
 //     requests = samples; ok = samples with code OK; errors = requests − ok;
 //     throughput_rps = ok / wall_s, request_rps = requests / wall_s, where wall_s is the
@@ -19,7 +20,9 @@
 //     methods: per method name, in `method_order` (names not listed follow in order of
 //       first appearance): requests, ok, guidance skipped and the OK latency summary;
 //     server: the arithmetic mean over OK samples of each ServerTiming field, in ms;
-//       client_overhead_ms = mean latency − mean server total (serialization + wire).
+//       client_overhead_ms = mean latency − mean server total (serialization + wire);
+//     client_overhead: the latency summary of (latency − server total) per OK request, so a
+//       transport's overhead has percentiles of its own, free of the model's variance.
 // - Percentiles: linear interpolation between closest ranks (NumPy's default "linear",
 //   Hyndman–Fan type 7). For sorted x_0 <= ... <= x_{n−1} and p in [0, 100], h = (n − 1)·p/100
 //   and P(p) = x_⌊h⌋ + (h − ⌊h⌋)·(x_⌊h⌋+1 − x_⌊h⌋); P(0) = min, P(100) = max. No samples: 0.
@@ -90,6 +93,7 @@ struct LevelStats {
   std::vector<std::pair<std::string, MethodStats>> methods;
   ServerBreakdown server;
   double client_overhead_ms = 0;
+  LatencySummary client_overhead;  // per OK request: latency − server total
   // Filled by the generator, not by SummarizeLevel: warm-up requests left out of the above.
   int64_t warmup_requests = 0;
   int64_t warmup_errors = 0;
@@ -119,7 +123,8 @@ nlohmann::ordered_json LevelJson(const LevelStats& level);
 //   "status_codes": {"OK": n, ...}, "methods": {"seam": {"requests", "ok",
 //   "guidance_skipped", "mean_ms", "p50_ms", "p90_ms", "p99_ms", "max_ms"}, ...},
 //   "server_mean_ms": {"queue", "preprocess", "prefix", "denoise", "guidance", "total"},
-//   "client_overhead_ms", "warmup_requests", "warmup_errors"}.
+//   "client_overhead_ms", "client_overhead_percentiles_ms": {"p50", "p90", "p99"},
+//   "warmup_requests", "warmup_errors"}.
 nlohmann::ordered_json LoadReportJson(const std::vector<LevelStats>& levels, const nlohmann::ordered_json& settings,
                                       const nlohmann::ordered_json& model, const MachineInfo& machine,
                                       const std::string& date);

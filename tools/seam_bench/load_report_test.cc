@@ -157,6 +157,22 @@ TEST(LoadLevelStatsTest, ServerBreakdownIsTheMeanOverOkReplies) {
   EXPECT_DOUBLE_EQ(l.client_overhead_ms, 42.0);
 }
 
+TEST(LoadLevelStatsTest, OverheadPercentilesArePerRequest) {
+  // The slow requests are slow on the server: per request, the transport costs 1, 2 or 3 ms,
+  // which the difference of the latency and server percentiles would not show.
+  const std::vector<RequestSample> samples = {Ok("seam", 11.0, 10000), Ok("seam", 102.0, 100000),
+                                              Ok("seam", 53.0, 50000), Error("seam", StatusCode::kUnavailable, 0.5)};
+  const LevelStats l = SummarizeLevel(1, samples, 1.0);
+  EXPECT_EQ(l.client_overhead.count, 3);
+  EXPECT_DOUBLE_EQ(l.client_overhead.min_ms, 1.0);
+  EXPECT_DOUBLE_EQ(l.client_overhead.p50_ms, 2.0);  // 102 − 100, between 1 and 3
+  EXPECT_DOUBLE_EQ(l.client_overhead.p90_ms, 2.8);  // h = 1.8
+  EXPECT_DOUBLE_EQ(l.client_overhead.max_ms, 3.0);
+  const nlohmann::ordered_json j = LevelJson(l);
+  EXPECT_DOUBLE_EQ(j["client_overhead_percentiles_ms"]["p50"].get<double>(), 2.0);
+  EXPECT_DOUBLE_EQ(j["client_overhead_percentiles_ms"]["p90"].get<double>(), 2.8);
+}
+
 TEST(LoadLevelStatsTest, MeanBatchSizeIsOverOkReplies) {
   std::vector<RequestSample> samples = {Ok("seam", 10), Ok("seam", 10), Error("seam", StatusCode::kUnavailable, 1)};
   samples[0].server.batch_size = 1;
@@ -211,6 +227,7 @@ TEST(LoadReportJsonTest, HoldsLevelsSettingsAndMachine) {
         "warmup_requests", "warmup_errors"}) {
     EXPECT_TRUE(l.contains(key)) << key;
   }
+  for (const char* key : {"p50", "p90", "p99"}) EXPECT_TRUE(l["client_overhead_percentiles_ms"].contains(key)) << key;
   EXPECT_EQ(l["concurrency"], 1);
   EXPECT_EQ(l["errors"], 3);
   EXPECT_DOUBLE_EQ(l["throughput_rps"].get<double>(), 4.0);
