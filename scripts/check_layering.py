@@ -63,7 +63,8 @@ RULES = [
     Rule("server/service", "the service (gRPC) links no LibTorch: no torch headers, runtime or engine",
          TORCH + ("server/runtime/", "server/engine/"), allow=MANIFEST,
          # seam-server's main.cc is the composition root: it hands the engine to the service.
-         allow_in={"server/service/main.cc": ("server/engine/engine_loader.h", "server/runtime/thread_config.h")}),
+         allow_in={"server/service/main.cc": ("server/engine/engine_loader.h", "server/runtime/thread_config.h",
+                                              "server/runtime/cpu_settings.h")}),
     Rule("server/openpi", "the openpi endpoint (Boost.Beast, msgpack) calls the service's in-process API: "
          "no LibTorch, runtime or engine",
          TORCH + ("server/runtime/", "server/engine/"), allow=MANIFEST),

@@ -11,7 +11,8 @@
 #   scripts/eval.sh --out /tmp/e -- --methods baseline,seam:lambda=0.2 --episodes-per-task 5
 #
 # Options: --bundle DIR (default model_export/bundles/bifurcation), --out DIR, --workers W
-# (server model workers), --parallel P (episodes in flight). Environment: SEAM_BUILD_DIR
+# (server model workers), --parallel P (episodes in flight), --server-flag FLAG (passed to
+# seam-server; repeatable, e.g. --server-flag --compute-dtype=bfloat16). Environment: SEAM_BUILD_DIR
 # (default build/); the binaries are built there if missing.
 #
 # Threads, for a 2-core machine: the bifurcation model is small (a 128-wide, 4-layer
@@ -29,6 +30,7 @@ cores="$(nproc)"
 workers="$cores"
 parallel=$((2 * cores))
 eval_args=()
+server_flags=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --quick) mode="quick"; shift ;;
@@ -37,8 +39,9 @@ while [ $# -gt 0 ]; do
     --out) out="$2"; shift 2 ;;
     --workers) workers="$2"; shift 2 ;;
     --parallel) parallel="$2"; shift 2 ;;
+    --server-flag) server_flags+=("$2"); shift 2 ;;
     --) shift; eval_args+=("$@"); break ;;
-    -h|--help) sed -n '2,22p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,23p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "eval.sh: unknown option '$1' (seam-eval flags go after --)" >&2; exit 2 ;;
   esac
 done
@@ -88,7 +91,7 @@ server_log="$out/server.log"
 export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1
 "$server_bin" --model "$bundle" --listen 127.0.0.1:0 --metrics "" --port-file "$port_file" \
   --workers "$workers" --threads 1 --blas-threads 1 --queue 256 --max-batch-size 1 --log-level warn \
-  >"$server_log" 2>&1 &
+  "${server_flags[@]}" >"$server_log" 2>&1 &
 server=$!
 cleanup() {
   kill -TERM "$server" 2>/dev/null || true

@@ -65,6 +65,15 @@ if pkg-config --exists grpc++ protobuf 2>/dev/null; then
     timeout 180 "$build/tools/seam-bench" denoise --model "$models/$model" --methods baseline,seam \
       --device cuda --warmup 3 --repeats 20 --json "$out/denoise_cuda_$model.json" || log "denoise $model failed"
   done
+  # The serve-time dtype: a float32 bundle cast at load (--compute-dtype bfloat16), the same
+  # code that decides the dtypes on the CPU.
+  if [ ! -f "$models/pi05-small/manifest.json" ]; then
+    (cd "$root/model_export" && timeout 300 "$py" -m seam_export.export --config pi05-small --seed 0 \
+      --out "$models/pi05-small") > "$out/export_pi05-small-fp32.log" 2>&1 || log "export pi05-small (fp32) failed"
+  fi
+  [ -f "$models/pi05-small/manifest.json" ] && timeout 180 "$build/tools/seam-bench" denoise \
+    --model "$models/pi05-small" --methods baseline,seam --device cuda --compute-dtype bfloat16 --warmup 3 \
+    --repeats 20 --json "$out/denoise_cuda_pi05-small_served_bf16.json" || log "served-bf16 denoise failed"
   "$build/server/service/seam-server" --model "$models/pi05-bf16" --device cuda --listen 127.0.0.1:50051 \
     --metrics "" > "$out/server.log" 2>&1 &
   server=$!

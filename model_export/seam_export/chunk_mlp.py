@@ -24,7 +24,9 @@ Contract (config ``architecture == "chunk_mlp"``; BUNDLE_FORMAT.md's programs un
 - ``ChunkMLPExpert`` is expert.pt: ``forward(x_t [B, H, D], t [B], K, V, prefix_mask) -> v
   [B, H, D]``: c from K[0, :, 0, :S + task_dim]; input [x_t's real dims flattened (H·r), c,
   sinusoidal(t) (pi05.SinusoidalTimeEmbedding, width ``time_dim``)]; ``depth`` Linear + SiLU
-  layers of ``width``; a Linear to H·r; padded dims of v are 0. Rows are independent,
+  layers of ``width``; a Linear to H·r; padded dims of v are 0. The Linears are
+  mixed_precision.Linear (same parameters and numerics in float32), so seam-server can run
+  the expert with bfloat16 weights (--compute-dtype). Rows are independent,
   differentiable in x_t (RTC), K and V are only read.
 - Both carry the int attributes the runtime checks (num_layers = 1, head_dim, prefix_len,
   image_size, num_cameras, max_tokens, tokens_per_image; horizon, action_dim) and raise a
@@ -44,6 +46,7 @@ from torch import Tensor, nn
 
 from .config import LABEL_HASH_ROWS, ModelConfig
 from .contract import check_expert_inputs, check_prefix_inputs, prefix_mask
+from .mixed_precision import Linear
 from .pi05 import SinusoidalTimeEmbedding
 from .prompt import FIRST_STATE_TOKEN_ID, NUM_STATE_BINS
 
@@ -121,9 +124,9 @@ class ChunkMLPExpert(nn.Module):
         layers: List[nn.Module] = []
         n_in = cfg.horizon * cfg.real_action_dim + self.cond_dim + TIME_DIM
         for _ in range(cfg.expert.depth):
-            layers += [nn.Linear(n_in, cfg.expert.width), nn.SiLU()]
+            layers += [Linear(n_in, cfg.expert.width), nn.SiLU()]
             n_in = cfg.expert.width
-        layers.append(nn.Linear(n_in, cfg.horizon * cfg.real_action_dim))
+        layers.append(Linear(n_in, cfg.horizon * cfg.real_action_dim))
         self.net = nn.Sequential(*layers)
         self.num_layers = 1
         self.head_dim = cfg.head_dim

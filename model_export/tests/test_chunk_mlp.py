@@ -103,3 +103,24 @@ def test_a_short_training_exports_a_valid_bundle(tmp_path):
     assert manifest["config"] == "bifurcation-mlp" and manifest["num_layers"] == 1
     assert manifest["param_count"] == {"prefix": count_params(CFG)["prefix"], "expert": count_params(CFG)["expert"]}
     assert np.isfinite(summary["final_loss"]) and os.path.isfile(out / "expert.pt")
+
+
+def test_reexport_keeps_the_velocity_and_the_expert_runs_with_bf16_weights(policy, tmp_path):
+    from seam_export.export import write_bundle
+    from seam_export.mixed_precision import keeps_fp32
+    from seam_export.reexport import main as reexport
+
+    write_bundle(policy, 0, str(tmp_path / "a"), name="chunk-mlp-test")
+    assert reexport(["--bundle", str(tmp_path / "a"), "--out", str(tmp_path / "b")]) == 0
+    manifest = load_manifest(str(tmp_path / "b"))
+    expert = torch.jit.load(str(tmp_path / "b" / "expert.pt")).eval()
+    # What seam-server's --compute-dtype bfloat16 does to it at load (KeepsFloat32).
+    with torch.no_grad():
+        for name, p in expert.named_parameters():
+            if p.is_floating_point() and not keeps_fp32(name):
+                p.data = p.data.to(torch.bfloat16)
+        K = torch.zeros(1, 1, manifest["prefix_len"], manifest["head_dim"])
+        K[0, :, 0, :4] = 0.5
+        x = torch.randn(1, manifest["horizon"], manifest["action_dim"])
+        v = expert(x, torch.full((1,), 0.5), K, K, torch.ones(1, manifest["prefix_len"], dtype=torch.bool))
+    assert v.dtype == torch.float32 and torch.isfinite(v).all()

@@ -7,6 +7,7 @@ target_link_libraries(seam_manifest PUBLIC seam_common seam_guidance
 
 add_library(seam_runtime
   action_expert.cc
+  cpu_settings.cc
   device_loop.cc
   euler_sampler.cc
   model_bundle.cc
@@ -24,6 +25,6 @@ endif()
 
 if(SEAM_BUILD_TESTS)
   seam_add_gtest(seam_runtime_test
-    SOURCES bundle_manifest_test.cc device_loop_test.cc euler_sampler_test.cc row_noise_test.cc torch_error_test.cc
+    SOURCES bundle_manifest_test.cc cpu_settings_test.cc device_loop_test.cc euler_sampler_test.cc row_noise_test.cc torch_error_test.cc
     LIBS seam_runtime seam_test_support nlohmann_json::nlohmann_json)
 endif()

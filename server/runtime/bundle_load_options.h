@@ -13,6 +13,11 @@ struct BundleLoadOptions {
   bool verify_checksums = true;
   bool require_prefix = true;  // false loads expert-only bundles (the full-size denoise benchmark)
   int warmup_passes = 2;       // TorchScript's profiling executor specialises on the first calls
+  // The dtype the large matmuls run in: "" = as stored (the manifest's dtype), "float32" or
+  // "bfloat16". A float32 bundle served in bfloat16 has its weights cast at load, except
+  // what openpi keeps in float32 (KeepsFloat32 in model_bundle.h); a bfloat16 bundle cannot
+  // be served in float32 (its weights are already rounded).
+  std::string compute_dtype;
 };
 
 }  // namespace seam

@@ -1,9 +1,13 @@
 #include "server/runtime/model_bundle.h"
 
+#include <optional>
+
 #include <ATen/CPUGeneratorImpl.h>
+#include <spdlog/spdlog.h>
 #include <torch/cuda.h>
 #include <torch/torch.h>
 
+#include "server/runtime/cpu_settings.h"
 #include "server/runtime/file_checksum.h"
 #include "server/runtime/torch_error.h"
 
@@ -68,6 +72,43 @@ Result<c10::Device> ParseDevice(const std::string& name) {
   return device;
 }
 
+bool KeepsFloat32(const std::string& name) {
+  for (const char* top : {"action_in_proj.", "action_out_proj.", "time_mlp_in.", "time_mlp_out."}) {
+    if (name.rfind(top, 0) == 0) return true;
+  }
+  for (const char* fragment : {"norm", "patch_embedding", "position_embedding"}) {
+    if (name.find(fragment) != std::string::npos) return true;
+  }
+  return false;
+}
+
+namespace {
+
+// The dtype to cast the weights to, or none (serve as stored).
+Result<std::optional<at::ScalarType>> ResolveComputeDtype(const BundleManifest& m, const BundleLoadOptions& options,
+                                                          const c10::Device& device) {
+  const std::string& wanted = options.compute_dtype;
+  if (wanted.empty() || wanted == m.dtype) return std::optional<at::ScalarType>();
+  if (wanted == "float32") {
+    return InvalidArgumentError("--compute-dtype float32: the bundle's weights are stored in " + m.dtype +
+                                " and cannot be widened back; export it in float32");
+  }
+  if (wanted != "bfloat16") {
+    return InvalidArgumentError("--compute-dtype must be float32 or bfloat16, got '" + wanted + "'");
+  }
+  if (device.is_cpu()) {
+    const CpuFeatures features = DetectCpuFeatures();
+    if (!SupportsBf16(features)) {
+      return FailedPreconditionError(
+          "--compute-dtype bfloat16: this CPU has no BF16 instructions (AVX512_BF16 or AMX_BF16; it has " +
+          features.ToString() + "), so oneDNN would emulate bf16, slower than float32");
+    }
+  }
+  return std::optional<at::ScalarType>(at::kBFloat16);
+}
+
+}  // namespace
+
 Result<std::unique_ptr<ModelBundle>> ModelBundle::Load(const std::string& bundle_dir,
                                                        const BundleLoadOptions& options) {
   const std::string context = "bundle '" + bundle_dir + "'";
@@ -95,14 +136,27 @@ Result<std::unique_ptr<ModelBundle>> ModelBundle::Load(const std::string& bundle
     }
   }
 
+  Result<std::optional<at::ScalarType>> resolved = ResolveComputeDtype(m, options, *device);
+  if (!resolved.ok()) return fail(resolved.status());
+  const std::optional<at::ScalarType> cast = *resolved;
+  bundle->compute_dtype_ = options.compute_dtype.empty() ? m.dtype : options.compute_dtype;
+  auto cast_module = [&](TorchScriptModule& module) -> Status {
+    if (!cast) return Status::Ok();
+    SEAM_ASSIGN_OR_RETURN(const int count, module.CastParameters(*cast, KeepsFloat32));
+    spdlog::info("{}: {} parameter tensors cast to {} for compute", module.file_name(), count, bundle->compute_dtype_);
+    return Status::Ok();
+  };
+
   Result<TorchScriptModule> expert_module = TorchScriptModule::Load(bundle_dir + "/" + m.expert_file.path, *device);
   if (!expert_module.ok()) return fail(expert_module.status());
+  if (Status s = cast_module(*expert_module); !s.ok()) return fail(s);
   if (Status s = CheckExpertAttributes(*expert_module, m); !s.ok()) return fail(s);
   bundle->expert_ = std::make_unique<TorchScriptActionExpert>(std::move(expert_module).value(),
                                                               ExpertShape{m.horizon, m.action_dim});
   if (m.prefix_file) {
     Result<TorchScriptModule> prefix_module = TorchScriptModule::Load(bundle_dir + "/" + m.prefix_file->path, *device);
     if (!prefix_module.ok()) return fail(prefix_module.status());
+    if (Status s = cast_module(*prefix_module); !s.ok()) return fail(s);
     if (Status s = CheckPrefixAttributes(*prefix_module, m); !s.ok()) return fail(s);
     bundle->prefix_ = std::make_unique<TorchScriptPrefixEncoder>(
         std::move(prefix_module).value(), PrefixShape{m.num_layers, m.prefix_len, m.head_dim});
@@ -122,6 +176,13 @@ Result<std::unique_ptr<ModelBundle>> ModelBundle::Load(const std::string& bundle
     at::Tensor x = torch::zeros({1, m.horizon, m.action_dim}, torch::dtype(torch::kFloat32).device(*device));
     at::Tensor t = torch::ones({1}, torch::dtype(torch::kFloat32).device(*device));
     Result<at::Tensor> v = bundle->expert_->Velocity(x, t, cache);
+    if (!v.ok() && cast) {
+      return fail(
+          InvalidArgumentError("--compute-dtype " + bundle->compute_dtype_ +
+                               ": the modules do not run with cast weights (" + v.status().message() +
+                               "); export the bundle in that dtype, or write it again with today's code (python3 -m "
+                               "seam_export.reexport, docs/performance.md)"));
+    }
     if (!v.ok()) return fail(v.status().WithContext("dry run"));
     bool finite = true;
     Status checked = GuardTorch("dry run", [&] { finite = torch::isfinite(*v).all().item<bool>(); });

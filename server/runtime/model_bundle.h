@@ -8,6 +8,11 @@
 //   the field: "manifest field 'horizon' is 50 but expert.pt says horizon = 10".
 // - Devices: "cpu", "cuda" or "cuda:N". CUDA is refused with FAILED_PRECONDITION when
 //   this LibTorch build has no CUDA or no GPU is visible.
+// - compute_dtype "bfloat16" on a float32 bundle casts both modules' weights at load
+//   (KeepsFloat32 keeps openpi's float32 set), before the dry run. Refused with
+//   FAILED_PRECONDITION on a CPU without BF16 instructions (oneDNN would emulate them,
+//   slower than float32), and INVALID_ARGUMENT for "float32" on a bfloat16 bundle or a
+//   module that does not run with bfloat16 weights (its dry run fails).
 // - Expert-only bundles (no prefix.pt; for the full-size denoise benchmark) load only
 //   with `require_prefix = false`; prefix_encoder() is then null.
 // Thread-safety: immutable after Load; accessors and the models are safe to share.
@@ -25,12 +30,21 @@
 
 namespace seam {
 
+// The parameters openpi keeps in float32 when the rest runs in bfloat16, by name: every norm
+// (names containing "norm"), the patch and position embeddings, and the expert's top-level
+// projections (action_in_proj, action_out_proj, time_mlp_in, time_mlp_out). The same rule
+// as model_export's mixed_precision.keeps_fp32, so a float32 bundle cast at load computes
+// what its bfloat16 export computes.
+bool KeepsFloat32(const std::string& parameter_name);
+
 class ModelBundle {
  public:
   static Result<std::unique_ptr<ModelBundle>> Load(const std::string& bundle_dir,
                                                    const BundleLoadOptions& options = {});
 
   const std::string& directory() const { return directory_; }
+  // What the matmuls run in: the manifest's dtype, or BundleLoadOptions::compute_dtype.
+  const std::string& compute_dtype() const { return compute_dtype_; }
   const BundleManifest& manifest() const { return manifest_; }
   c10::Device device() const { return device_; }
   const ActionExpert& expert() const { return *expert_; }
@@ -46,6 +60,7 @@ class ModelBundle {
   ModelBundle() : device_(c10::kCPU) {}
 
   std::string directory_;
+  std::string compute_dtype_;
   BundleManifest manifest_;
   c10::Device device_;
   std::unique_ptr<TorchScriptPrefixEncoder> prefix_;

@@ -65,6 +65,23 @@ Result<TorchScriptModule> TorchScriptModule::Load(const std::string& path, c10::
   return TorchScriptModule(std::move(module), path, device);
 }
 
+Result<int> TorchScriptModule::CastParameters(at::ScalarType dtype,
+                                              const std::function<bool(const std::string&)>& keep) {
+  int cast = 0;
+  Status status = GuardTorch(file_name_ + ": casting parameters to " + std::string(c10::toString(dtype)), [&] {
+    for (const auto& named : module_.named_parameters(/*recurse=*/true)) {
+      at::Tensor parameter = named.value;
+      if (!parameter.is_floating_point() || parameter.scalar_type() == dtype || keep(named.name)) continue;
+      // set_data swaps the storage under the module's own tensor, as `param.data = ...` does
+      // in Python, so every method of the module sees the cast weights.
+      parameter.set_data(parameter.to(dtype));
+      ++cast;
+    }
+  });
+  if (!status.ok()) return status;
+  return cast;
+}
+
 Result<int64_t> TorchScriptModule::IntAttribute(const std::string& name) const {
   if (!module_.hasattr(name)) {
     return InvalidArgumentError(file_name_ + " has no attribute '" + name + "'");

@@ -12,6 +12,7 @@
 // modules support concurrent inference; no member is written after Load).
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <string>
 
@@ -34,6 +35,11 @@ class TorchScriptModule {
   const std::string& file_name() const { return file_name_; }
   c10::Device device() const { return device_; }
   Result<c10::IValue> Forward(std::vector<c10::IValue> inputs) const;
+
+  // Casts, in place, every floating-point parameter that `keep` does not claim to `dtype`
+  // (the serve-time compute dtype: BundleLoadOptions::compute_dtype). Returns how many were
+  // cast. Call before the first forward, whose specialisation would otherwise be redone.
+  Result<int> CastParameters(at::ScalarType dtype, const std::function<bool(const std::string&)>& keep);
 
  private:
   TorchScriptModule(torch::jit::Module module, std::string path, c10::Device device);

@@ -3,13 +3,15 @@
 // Every flag can also come from a TOML/INI config file (--config). SIGTERM or SIGINT
 // drains gracefully and exits 0; startup failures exit 1 with the reason.
 // The composition root: the only server/service file that sees server/engine (through its
-// torch-free engine_loader.h) and the runtime's thread settings.
+// torch-free engine_loader.h) and the runtime's CPU and thread settings.
+#include <algorithm>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <map>
 #include <string>
+#include <thread>
 
 #include <pthread.h>
 
@@ -20,6 +22,8 @@
 
 #include "common/json_escape.h"
 #include "server/engine/engine_loader.h"
+#include "server/runtime/bundle_manifest.h"
+#include "server/runtime/cpu_settings.h"
 #include "server/runtime/thread_config.h"
 #include "server/service/seam_server.h"
 
@@ -129,10 +133,25 @@ int Run(int argc, char** argv) {
          [&o](int64_t s) { o.sessions.idle_timeout = std::chrono::seconds(s); }, "Evict sessions idle this long")
       ->default_str(std::to_string(std::chrono::duration_cast<std::chrono::seconds>(o.sessions.idle_timeout).count()))
       ->check(CLI::Range(int64_t{1}, int64_t{86400 * 30}));
-  app.add_option("--threads", threads.intra_op_threads,
-                 "LibTorch intra-op threads (see docs/performance.md, Thread settings)")
+  CLI::Option* threads_flag =
+      app.add_option("--threads", threads.intra_op_threads,
+                     "LibTorch intra-op (OpenMP) threads; default per compute dtype: float32 1, bfloat16 one "
+                     "per core (docs/performance.md, CPU settings)")
+          ->check(CLI::Range(1, 1024));
+  CLI::Option* blas_flag =
+      app.add_option("--blas-threads", threads.blas_threads,
+                     "OpenBLAS threads, 0 = one per core; default per compute dtype: float32 one per core, "
+                     "bfloat16 1")
+          ->check(CLI::Range(0, 1024));
+  app.add_option("--compute-dtype", o.engine.load.compute_dtype,
+                 "Dtype of the large matmuls: float32 or bfloat16; default the bundle's. bfloat16 casts a float32 "
+                 "bundle at load (openpi's float32 set kept) and needs BF16 instructions on a CPU")
+      ->check(CLI::IsMember({"float32", "bfloat16"}));
+  bool retain_freed = true;
+  app.add_option("--retain-freed-memory", retain_freed,
+                 "Keep freed activations in the heap for the next request instead of returning them to the "
+                 "kernel (glibc thresholds; faster, RSS stays at the peak)")
       ->capture_default_str();
-  app.add_option("--blas-threads", threads.blas_threads, "OpenBLAS threads, 0 = one per core")->capture_default_str();
   app.add_option("--default-method", default_method,
                  "Guidance when a request leaves it unset: baseline, seam, rtc, rtc-nojac or bid")
       ->capture_default_str()->check(CLI::IsMember({"baseline", "seam", "rtc", "rtc-nojac", "bid"}));
@@ -172,6 +191,23 @@ int Run(int argc, char** argv) {
   sigaddset(&signals, SIGINT);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
+  // Before the first tensor op: ATen picks its kernels once, and the allocator settings
+  // apply to what the model allocates from now on.
+  spdlog::info("CPU: {}; ATen kernels: {}", DetectCpuFeatures().ToString(), ApplyCpuCapability().reason);
+  spdlog::info("allocator: {}", ApplyAllocatorSettings(retain_freed));
+  if (threads_flag->count() == 0 || blas_flag->count() == 0) {
+    // The defaults follow the dtype the matmuls run in, which the manifest says unless
+    // --compute-dtype does; a manifest that cannot be read fails in Start, with its message.
+    std::string dtype = o.engine.load.compute_dtype;
+    if (dtype.empty()) {
+      Result<BundleManifest> manifest = ReadBundleManifest(o.engine.model_dir);
+      dtype = manifest.ok() ? manifest->dtype : "float32";
+    }
+    const ThreadSettings defaults =
+        DefaultThreadsFor(dtype, static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
+    if (threads_flag->count() == 0) threads.intra_op_threads = defaults.intra_op_threads;
+    if (blas_flag->count() == 0) threads.blas_threads = defaults.blas_threads;
+  }
   spdlog::info("threads: {}", ApplyThreadSettings(threads).ToString());
   Result<std::unique_ptr<SeamServer>> server = SeamServer::Start(o, LoadTorchPolicyEngine);
   if (!server.ok()) {

@@ -4,6 +4,7 @@
 #include <nlohmann/json.hpp>
 #include <torch/torch.h>
 
+#include "server/runtime/cpu_settings.h"
 #include "server/runtime/file_checksum.h"
 #include "server/runtime/model_bundle.h"
 #include "tests/integration/test_data.h"
@@ -82,6 +83,57 @@ TEST(BundleLoadingTest, Bfloat16BundleMatchesFloat32ToBf16Precision) {
   EXPECT_GT(relative, 0.0);
   const double cache_relative = ((cache16->keys - cache32->keys).norm() / cache32->keys.norm()).item<double>();
   EXPECT_LT(cache_relative, 3e-2);
+}
+
+// --compute-dtype bfloat16 casts a float32 bundle at load with the rule its bf16 export
+// uses, so the two compute the same thing, bit for bit.
+TEST(BundleLoadingTest, ServeTimeBfloat16EqualsTheBfloat16Export) {
+  BundleLoadOptions cast;
+  cast.compute_dtype = "bfloat16";
+  if (!SupportsBf16(DetectCpuFeatures())) {
+    ExpectError(LoadStatus(TestDataPath("tiny"), cast), StatusCode::kFailedPrecondition, "no BF16 instructions");
+    GTEST_SKIP() << "this CPU has no BF16 instructions; the refusal is what was checked";
+  }
+  auto served = ModelBundle::Load(TestDataPath("tiny"), cast);
+  auto exported = ModelBundle::Load(TestDataPath("tiny_bf16"));
+  ASSERT_TRUE(served.ok() && exported.ok()) << served.status().ToString();
+  EXPECT_EQ((*served)->manifest().dtype, "float32") << "the manifest says what is stored";
+  EXPECT_EQ((*served)->compute_dtype(), "bfloat16");
+  torch::manual_seed(5);
+  ObservationBatch obs = (*served)->ZeroObservation(2);
+  obs.images = torch::rand_like(obs.images) * 2 - 1;
+  auto cache_served = (*served)->prefix_encoder()->Encode(obs);
+  auto cache_exported = (*exported)->prefix_encoder()->Encode(obs);
+  ASSERT_TRUE(cache_served.ok() && cache_exported.ok());
+  EXPECT_TRUE(torch::equal(cache_served->keys, cache_exported->keys));
+  EXPECT_TRUE(torch::equal(cache_served->values, cache_exported->values));
+  const auto& m = (*served)->manifest();
+  const at::Tensor x = torch::randn({2, m.horizon, m.action_dim});
+  const at::Tensor t = torch::full({2}, 0.4f);
+  auto v_served = (*served)->expert().Velocity(x, t, *cache_served);
+  auto v_exported = (*exported)->expert().Velocity(x, t, *cache_exported);
+  ASSERT_TRUE(v_served.ok() && v_exported.ok());
+  EXPECT_TRUE(torch::equal(*v_served, *v_exported));
+}
+
+TEST(BundleLoadingTest, ComputeDtypeRefusals) {
+  BundleLoadOptions widen;
+  widen.compute_dtype = "float32";
+  ExpectError(LoadStatus(TestDataPath("tiny_bf16"), widen), StatusCode::kInvalidArgument, "cannot be widened");
+  BundleLoadOptions unknown;
+  unknown.compute_dtype = "float16";
+  ExpectError(LoadStatus(TestDataPath("tiny"), unknown), StatusCode::kInvalidArgument, "float32 or bfloat16");
+}
+
+TEST(BundleLoadingTest, KeepsOpenpisFloat32Set) {
+  EXPECT_TRUE(KeepsFloat32("language_model.layers.0.input_layernorm.weight"));
+  EXPECT_TRUE(KeepsFloat32("vision_tower.embeddings.patch_embedding.weight"));
+  EXPECT_TRUE(KeepsFloat32("vision_tower.embeddings.position_embedding.weight"));
+  EXPECT_TRUE(KeepsFloat32("action_in_proj.weight"));
+  EXPECT_TRUE(KeepsFloat32("time_mlp_out.bias"));
+  EXPECT_FALSE(KeepsFloat32("language_model.layers.0.mlp.gate_proj.weight"));
+  EXPECT_FALSE(KeepsFloat32("gemma_expert.layers.1.self_attn.q_proj.weight"));
+  EXPECT_FALSE(KeepsFloat32("gemma_expert.action_in_proj.weight")) << "only the top-level projections";
 }
 
 TEST(BundleLoadingTest, MissingDirectoryOrManifestIsNotFound) {

@@ -6,9 +6,12 @@
 // load-tests a running seam-server with virtual robots (load_command.h);
 // `scripts/load_report.py` turns the JSON into Markdown and a latency-throughput plot.
 // Bad usage exits 2 (CLI11's parse errors included).
+#include <algorithm>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <sstream>
+#include <thread>
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -16,6 +19,7 @@
 
 #include "client/tools/common/machine_info.h"
 #include "client/tools/common/progress.h"
+#include "server/runtime/cpu_settings.h"
 #include "server/runtime/model_bundle.h"
 #include "server/runtime/thread_config.h"
 #include "tools/common/tool_model.h"
@@ -37,9 +41,47 @@ struct DenoiseFlags {
   int execute_steps = 0;
   bool skip_prefix = false;
   bool no_verify = false;
+  std::string compute_dtype;  // "" = the bundle's
   ThreadSettings threads;
   DenoiseBenchmarkOptions bench;
 };
+
+// What the CPU runs with, chosen in main() before any tensor op; recorded in every JSON.
+struct CpuSetup {
+  std::string features;
+  std::string aten_capability;
+  std::string allocator;
+};
+CpuSetup g_cpu;
+
+// The dtype the matmuls run in: --compute-dtype, else the bundle's.
+std::string EffectiveDtype(const std::string& model_dir, const std::string& compute_dtype) {
+  if (!compute_dtype.empty()) return compute_dtype;
+  Result<BundleManifest> manifest = ReadBundleManifest(model_dir);
+  return manifest.ok() ? manifest->dtype : "float32";
+}
+
+// The thread defaults follow the compute dtype (cpu_settings.h), unless a flag set them.
+ThreadSettings ResolveThreads(ThreadSettings given, const std::string& model_dir, const std::string& compute_dtype,
+                              bool intra_given, bool blas_given) {
+  const std::string dtype = EffectiveDtype(model_dir, compute_dtype);
+  const ThreadSettings defaults =
+      DefaultThreadsFor(dtype, static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
+  if (!intra_given) given.intra_op_threads = defaults.intra_op_threads;
+  if (!blas_given) given.blas_threads = defaults.blas_threads;
+  return given;
+}
+
+nlohmann::json CpuJson(const std::string& compute_dtype, const AppliedThreadSettings& threads) {
+  const char* coretype = std::getenv("OPENBLAS_CORETYPE");
+  return {{"compute_dtype", compute_dtype},
+          {"cpu_features", g_cpu.features},
+          {"aten_cpu_capability", g_cpu.aten_capability},
+          {"allocator", g_cpu.allocator},
+          {"openblas_coretype", coretype != nullptr ? coretype : ""},
+          {"intra_op_threads", threads.intra_op_threads},
+          {"blas_threads", threads.blas_threads}};
+}
 
 std::vector<std::string> SplitCommas(const std::string& text) {
   std::vector<std::string> out;
@@ -89,6 +131,7 @@ nlohmann::ordered_json ReportJson(const DenoiseBenchmarkReport& report, const Mo
         {"hardware_threads", machine.hardware_threads},
         {"device", flags.device},
         {"threads", threads.ToString()}}},
+      {"cpu_setup", CpuJson(EffectiveDtype(flags.model, flags.compute_dtype), threads)},
       {"num_steps", o.num_steps},
       {"batch", o.batch},
       {"warmup", o.warmup},
@@ -129,6 +172,7 @@ int RunDenoise(DenoiseFlags& flags) {
   load.device = flags.device;
   load.verify_checksums = !flags.no_verify;
   load.require_prefix = false;
+  load.compute_dtype = flags.compute_dtype;
   Result<ToolModel> model = LoadToolModel(flags.model, load, flags.dims);
   if (!model.ok()) {
     spdlog::error("{}", model.status().ToString());
@@ -184,6 +228,8 @@ int RunDenoise(DenoiseFlags& flags) {
 
 int RunService(const ServiceOverheadOptions& options, const std::string& json_path, const ThreadSettings& threads) {
   const AppliedThreadSettings applied = ApplyThreadSettings(threads);
+  spdlog::info("threads: {}; ATen kernels: {}; allocator: {}", applied.ToString(), g_cpu.aten_capability,
+               g_cpu.allocator);
   auto report = RunServiceOverheadBenchmark(options);
   if (!report.ok()) {
     spdlog::error("{}", report.status().ToString());
@@ -208,6 +254,7 @@ int RunService(const ServiceOverheadOptions& options, const std::string& json_pa
         {"method", options.method},
         {"machine",
          {{"cpu", machine.cpu_model}, {"hardware_threads", machine.hardware_threads}, {"threads", applied.ToString()}}},
+        {"cpu_setup", CpuJson(EffectiveDtype(options.model_dir, options.compute_dtype), applied)},
         {"warmup", options.warmup},
         {"repeats", options.repeats},
         {"request_bytes", r.request_bytes},
@@ -237,6 +284,10 @@ int RunService(const ServiceOverheadOptions& options, const std::string& json_pa
 int main(int argc, char** argv) {
   CLI::App app{"seam-bench: SEAM Server benchmarks"};
   app.require_subcommand(1);
+  bool retain_freed = true;
+  app.add_option("--retain-freed-memory", retain_freed,
+                 "Keep freed activations in the heap (as seam-server does by default; cpu_settings.h)")
+      ->capture_default_str();
   seam::DenoiseFlags flags;
   CLI::App* denoise = app.add_subcommand(
       "denoise", "Time the cached-prefix denoising loop of each method side by side (the paper's columns)");
@@ -270,10 +321,12 @@ int main(int argc, char** argv) {
   denoise->add_option("--seed", flags.bench.seed, "Noise seed")->capture_default_str();
   denoise->add_flag("--skip-prefix", flags.skip_prefix, "Use a synthetic K/V cache even if prefix.pt exists");
   denoise->add_flag("--no-verify", flags.no_verify, "Skip the bundle's SHA-256 checks (faster start for huge bundles)");
-  denoise->add_option("--intra-op-threads", flags.threads.intra_op_threads, "LibTorch intra-op threads")
-      ->capture_default_str();
-  denoise->add_option("--blas-threads", flags.threads.blas_threads, "OpenBLAS threads (0 = all cores)")
-      ->capture_default_str();
+  CLI::Option* denoise_intra = denoise->add_option("--intra-op-threads", flags.threads.intra_op_threads,
+                                                   "LibTorch intra-op threads (default per compute dtype)");
+  CLI::Option* denoise_blas = denoise->add_option("--blas-threads", flags.threads.blas_threads,
+                                                  "OpenBLAS threads, 0 = all cores (default per compute dtype)");
+  denoise->add_option("--compute-dtype", flags.compute_dtype, "float32 or bfloat16; default the bundle's")
+      ->check(CLI::IsMember({"float32", "bfloat16"}));
   seam::ServiceOverheadOptions service_options;
   std::string service_json;
   seam::ThreadSettings service_threads;
@@ -288,6 +341,12 @@ int main(int argc, char** argv) {
   service->add_option("--warmup", service_options.warmup, "Discarded warm-up rounds")->capture_default_str();
   service->add_option("--repeats", service_options.repeats, "Measured rounds")->capture_default_str();
   service->add_option("--json", service_json, "Write the figures as JSON to this file");
+  CLI::Option* service_intra = service->add_option("--intra-op-threads", service_threads.intra_op_threads,
+                                                   "LibTorch intra-op threads (default per compute dtype)");
+  CLI::Option* service_blas = service->add_option("--blas-threads", service_threads.blas_threads,
+                                                  "OpenBLAS threads, 0 = all cores (default per compute dtype)");
+  service->add_option("--compute-dtype", service_options.compute_dtype, "float32 or bfloat16; default the bundle's")
+      ->check(CLI::IsMember({"float32", "bfloat16"}));
   seam::load::LoadFlags load_flags;
   CLI::App* load = seam::load::AddLoadCommand(app, load_flags);
   try {
@@ -296,8 +355,20 @@ int main(int argc, char** argv) {
     const int code = app.exit(e);
     return code == 0 ? 0 : 2;
   }
-  if (denoise->parsed()) return seam::RunDenoise(flags);
-  if (service->parsed()) return seam::RunService(service_options, service_json, service_threads);
+  // Before any tensor op: ATen picks its kernels once (cpu_settings.h).
+  seam::g_cpu.features = seam::DetectCpuFeatures().ToString();
+  seam::g_cpu.aten_capability = seam::ApplyCpuCapability().reason;
+  seam::g_cpu.allocator = seam::ApplyAllocatorSettings(retain_freed);
+  if (denoise->parsed()) {
+    flags.threads = seam::ResolveThreads(flags.threads, flags.model, flags.compute_dtype, denoise_intra->count() > 0,
+                                         denoise_blas->count() > 0);
+    return seam::RunDenoise(flags);
+  }
+  if (service->parsed()) {
+    service_threads = seam::ResolveThreads(service_threads, service_options.model_dir, service_options.compute_dtype,
+                                           service_intra->count() > 0, service_blas->count() > 0);
+    return seam::RunService(service_options, service_json, service_threads);
+  }
   if (load->parsed()) return seam::load::RunLoadCommand(load_flags);
   return 0;
 }

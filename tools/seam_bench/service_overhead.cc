@@ -46,11 +46,12 @@ Result<ServiceOverheadReport> RunServiceOverheadBenchmark(const ServiceOverheadO
   // The in-process engine: the same code the server's worker runs, without gRPC around it.
   EngineConfig engine_config;
   engine_config.model_dir = options.model_dir;
+  engine_config.load.compute_dtype = options.compute_dtype;
   SEAM_ASSIGN_OR_RETURN(std::unique_ptr<PolicyEngine> engine, LoadTorchPolicyEngine(engine_config));
   const BundleManifest manifest = engine->manifest();
 
   ServerOptions server_options;
-  server_options.engine.model_dir = options.model_dir;
+  server_options.engine = engine_config;
   server_options.listen = "127.0.0.1:0";
   server_options.metrics_listen = "";
   SEAM_ASSIGN_OR_RETURN(std::unique_ptr<SeamServer> server, SeamServer::Start(server_options, LoadTorchPolicyEngine));

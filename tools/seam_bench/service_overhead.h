@@ -25,6 +25,7 @@ struct ServiceOverheadOptions {
   int warmup = 2;
   int repeats = 10;
   std::string method = "seam";  // "seam" (with a tail) or "baseline"
+  std::string compute_dtype;    // BundleLoadOptions::compute_dtype: "" = the bundle's
 };
 
 struct ServiceOverheadReport {
