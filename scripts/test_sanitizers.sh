@@ -34,13 +34,14 @@ asan_targets=(
   seam_preprocess_test seam_sentencepiece_test seam_server_metrics_test seam_metrics_test
   seam_request_validator_test seam_grpc_status_test seam_client_test
   seam_integration_test prompt_parity_test seam_service_test seam_replica_failover_test seam-server
-  seam_openpi_codec_test seam_openpi_session_test
+  seam_openpi_codec_test seam_openpi_session_test seam_repository_test
 )
 # Torch- and gRPC-free binaries, rerun with leak detection on (see the asan stage).
 asan_leak_checked=(
   common/seam_common_test server/scheduler/seam_scheduler_test
   server/sessions/seam_sessions_test server/preprocess/seam_preprocess_test
   server/metrics/seam_server_metrics_test client/metrics/seam_metrics_test
+  server/repository/seam_repository_test
 )
 tsan_targets=(seam_scheduler_test seam_sessions_test seam_server_metrics_test)
 fuzz_targets=(fuzz_infer_request fuzz_image_decoder)

@@ -1,7 +1,9 @@
 #include "server/service/policy_service.h"
 
 #include <algorithm>
+#include <cstdint>
 #include <cstring>
+#include <string>
 
 #include <spdlog/spdlog.h>
 
@@ -49,6 +51,33 @@ Status CheckStillWanted(grpc::CallbackServerContext* context) {
   return Status::Ok();
 }
 
+// The one model a --model server serves is version 1 of its bundle's name.
+constexpr int64_t kSingleModelVersion = 1;
+
+// Which model a request selects, against the one this server serves. The model repository
+// (docs/model-repository.md) will route among several; until then a name, version or label
+// this server does not serve is NOT_FOUND, naming what it serves.
+Status CheckModelSelector(const std::string& served, const std::string& name, int64_t version,
+                          const std::string& label) {
+  if (!name.empty() && name != served) {
+    return NotFoundError("model_name '" + name + "' is not served here (this server serves '" + served + "')");
+  }
+  if (version != 0 && !label.empty()) {
+    return InvalidArgumentError("model_version and version_label are exclusive; name one of them");
+  }
+  if (version < 0) return InvalidArgumentError("model_version must be positive, got " + std::to_string(version));
+  if (version != 0 && version != kSingleModelVersion) {
+    return NotFoundError("model '" + served + "' has no version " + std::to_string(version) + " (serving version " +
+                         std::to_string(kSingleModelVersion) + ")");
+  }
+  if (!label.empty()) {
+    return NotFoundError("version_label '" + label +
+                         "': this server has no version labels (they come with "
+                         "--model-repository and --version-labels)");
+  }
+  return Status::Ok();
+}
+
 }  // namespace
 
 PolicyService::PolicyService(PolicyServiceOptions options, SessionStore* sessions, ServerMetrics* metrics)
@@ -85,6 +114,11 @@ grpc::ServerUnaryReactor* PolicyService::GetMetadata(grpc::CallbackServerContext
   if (Status parsed = call->Parse(request); !parsed.ok()) return FinishNow(call, parsed);
   Result<seam::v1::ModelMetadata> metadata = Metadata();
   if (!metadata.ok()) return FinishNow(call, metadata.status());
+  if (Status selected = CheckModelSelector(metadata->model_name(), call->request.model_name(),
+                                           call->request.model_version(), call->request.version_label());
+      !selected.ok()) {
+    return FinishNow(call, selected);
+  }
   call->response = std::move(metadata).value();
   return FinishNow(call, Status::Ok());
 }
@@ -107,6 +141,7 @@ Result<seam::v1::ModelMetadata> PolicyService::Metadata() const {
   response->set_state_dim(m.state_dim);
   response->set_max_tokens(m.max_tokens);
   response->set_robot_profile(m.robot_profile);
+  response->set_version(kSingleModelVersion);
   for (const auto& [name, dims] : m.dim_groups) {
     auto& group = (*response->mutable_dim_groups())[name];
     for (int d : dims) group.add_dims(d);
@@ -257,6 +292,11 @@ void PolicyService::Admit(std::unique_ptr<InferTask> task, Clock::time_point dea
   if (draining_.load()) {
     return Refuse(*task, UnavailableError("the server is draining for shutdown; retry on another replica"), "unknown");
   }
+  if (Status selected = CheckModelSelector(engine_->manifest().name, task->proto->model_name(),
+                                           task->proto->model_version(), task->proto->version_label());
+      !selected.ok()) {
+    return Refuse(*task, selected, "unknown");
+  }
   Result<InferenceRequest> validated = ValidateInferRequest(*task->proto, engine_->manifest(), options_.defaults);
   if (!validated.ok()) return Refuse(*task, validated.status(), "unknown");
   task->request = std::move(validated).value();
@@ -328,6 +368,8 @@ void PolicyService::Respond(InferTask& task, EngineResult& r) {
   out->set_seed(r.seed);
   out->set_num_steps(r.num_steps);
   out->set_request_id(task.request.request_id);
+  out->set_model_name(m.name);
+  out->set_model_version(kSingleModelVersion);
   auto* g = out->mutable_guidance();
   g->set_requested(ToProto(r.guidance.requested));
   g->set_applied(ToProto(r.guidance.applied));

@@ -22,6 +22,11 @@
 //   skipped_reason says the forward contrast was skipped (no weak model). The parameters
 //   the applied method used (λ, M, dims, β, schedule, d, n, chosen_candidate) are filled;
 //   the others are 0 / empty. Metrics use the requested method's name as their label.
+// - Model selection: InferRequest and GetMetadataRequest may name model_name,
+//   model_version or version_label. This server serves one model, its bundle's name, as
+//   version 1: another name, version or any label is NOT_FOUND naming what it serves; a
+//   version with a label, or a negative one, INVALID_ARGUMENT. Replies carry model_name
+//   and model_version; ModelMetadata.version is 1.
 // - GetMetadata lists every method (baseline, seam, rtc, rtc-nojac, bid) with the
 //   server's defaults for it.
 // - inference_delay in session mode must not exceed the session's unexecuted rows

@@ -14,10 +14,12 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <thread>
 
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
+
 #include <httplib.h>
 
 #include "seam/v1/policy.grpc.pb.h"
@@ -157,6 +159,53 @@ TEST_F(ServiceTest, SeamWithoutTailIsSkippedAndSaysWhy) {
   EXPECT_EQ(r.guidance().applied(), seam::v1::GUIDANCE_METHOD_NONE);
   EXPECT_NE(r.guidance().skipped_reason().find("no previous tail"), std::string::npos) << r.guidance().skipped_reason();
   EXPECT_EQ(r.seed(), 5u);
+}
+
+// A --model server serves one model, its bundle's name, as version 1; replies say so, and
+// a request for anything else is refused naming what is served.
+TEST_F(ServiceTest, ModelSelectionNamesWhatIsServed) {
+  InferResponse plain;
+  ASSERT_TRUE(Ok(Call(BaseRequest(5), &plain)));
+  EXPECT_FALSE(plain.model_name().empty());
+  EXPECT_EQ(plain.model_version(), 1);
+  seam::v1::InferRequest named = BaseRequest(5);
+  named.set_model_name(plain.model_name());
+  named.set_model_version(1);
+  InferResponse same;
+  ASSERT_TRUE(Ok(Call(named, &same)));
+  EXPECT_EQ(same.actions().data(), plain.actions().data()) << "naming the default changes nothing";
+
+  struct Case {
+    const char* what;
+    std::function<void(seam::v1::InferRequest&)> edit;
+    grpc::StatusCode code;
+    const char* fragment;
+  };
+  const Case cases[] = {
+      {"another model", [](auto& r) { r.set_model_name("pi05-droid"); }, grpc::StatusCode::NOT_FOUND,
+       "'pi05-droid' is not served"},
+      {"another version", [](auto& r) { r.set_model_version(7); }, grpc::StatusCode::NOT_FOUND, "no version 7"},
+      {"a label", [](auto& r) { r.set_version_label("canary"); }, grpc::StatusCode::NOT_FOUND, "'canary'"},
+      {"both", [](auto& r) { r.set_model_version(1), r.set_version_label("stable"); },
+       grpc::StatusCode::INVALID_ARGUMENT, "exclusive"},
+  };
+  for (const Case& c : cases) {
+    seam::v1::InferRequest request = BaseRequest(5);
+    c.edit(request);
+    InferResponse r;
+    const grpc::Status status = Call(request, &r);
+    EXPECT_EQ(status.error_code(), c.code) << c.what;
+    EXPECT_NE(status.error_message().find(c.fragment), std::string::npos) << c.what << ": " << status.error_message();
+  }
+  seam::v1::GetMetadataRequest metadata_request;
+  metadata_request.set_model_name("pi05-droid");
+  seam::v1::ModelMetadata m;
+  grpc::ClientContext context;
+  EXPECT_EQ(stub_->GetMetadata(&context, metadata_request, &m).error_code(), grpc::StatusCode::NOT_FOUND);
+  grpc::ClientContext context2;
+  ASSERT_TRUE(stub_->GetMetadata(&context2, seam::v1::GetMetadataRequest(), &m).ok());
+  EXPECT_EQ(m.version(), 1);
+  EXPECT_EQ(m.model_name(), plain.model_name());
 }
 
 TEST_F(ServiceTest, SessionFlowTracksChunksAndRefusesMisuse) {

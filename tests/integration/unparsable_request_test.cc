@@ -117,9 +117,10 @@ TEST_F(UnparsableRequestTest, AStringThatIsNotUtf8IsInvalidArgumentNamingTheFiel
   for (const Method& m : {kMethods[2], kMethods[3]}) {
     ExpectUnparsable(RawCall(channel(), m.path, StringRequestWithBadUtf8()), m, "session_id is not valid UTF-8");
   }
-  // GetMetadataRequest has no fields: the same bytes are unknown fields to it, which
-  // protobuf keeps unchecked, so GetMetadata answers them.
-  EXPECT_TRUE(Ok(RawCall(channel(), kMethods[0].path, InferWithBadPrompt())));
+  // To GetMetadataRequest, field 1 of the same bytes is its model_name string, which then
+  // holds the prompt's invalid byte.
+  ExpectUnparsable(RawCall(channel(), kMethods[0].path, InferWithBadPrompt()), kMethods[0],
+                   "model_name is not valid UTF-8");
 }
 
 TEST_F(UnparsableRequestTest, ValidRequestsStillWorkAndTheServerStaysUp) {
