@@ -86,9 +86,11 @@ class OpenpiClient:
     timeout: seconds for the connect and for each receive.
     The constructor blocks until the server's metadata frame arrives (self.metadata)."""
 
-    def __init__(self, uri, api_key=None, timeout=30.0):
+    def __init__(self, uri, api_key=None, timeout=30.0, sslopt=None):
         headers = [f"Authorization: Api-Key {api_key}"] if api_key is not None else []
-        self._ws = websocket.create_connection(uri, timeout=timeout, header=headers)
+        # sslopt (wss:// only): websocket-client's TLS options, e.g. {"ca_certs": ...,
+        # "certfile": ..., "keyfile": ...} for a private CA and a client certificate.
+        self._ws = websocket.create_connection(uri, timeout=timeout, header=headers, sslopt=sslopt)
         try:
             self.metadata = self._receive()
         except BaseException:

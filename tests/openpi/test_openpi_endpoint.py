@@ -9,6 +9,7 @@ import contextlib
 import os
 import signal
 import socket
+import ssl
 import subprocess
 import sys
 import tempfile
@@ -315,3 +316,31 @@ def test_limits_auth_oversize_connections_handshake_and_drain():
             slow._receive()
         assert error.value.close_code == 1001
         assert s["proc"].wait(timeout=30) == 0
+
+
+def test_wss_with_the_grpc_certificate_flags_and_client_certificates(tmp_path):
+    """--tls-cert/--tls-key serve wss://; --tls-client-ca requires a client certificate."""
+    script = (
+        "set -e; exec >openssl.log 2>&1; "
+        "openssl req -x509 -newkey rsa:2048 -nodes -keyout ca.key -out ca.pem -days 1 -subj /CN=seam-test-ca; "
+        "printf 'subjectAltName=IP:127.0.0.1,DNS:localhost\\n' > san.ext; "
+        "openssl req -newkey rsa:2048 -nodes -keyout server.key -out server.csr -subj /CN=localhost; "
+        "openssl x509 -req -in server.csr -CA ca.pem -CAkey ca.key -CAcreateserial -out server.pem -days 1 "
+        "-extfile san.ext; "
+        "openssl req -newkey rsa:2048 -nodes -keyout client.key -out client.csr -subj /CN=robot-7; "
+        "openssl x509 -req -in client.csr -CA ca.pem -CAkey ca.key -CAcreateserial -out client.pem -days 1")
+    subprocess.run(["bash", "-c", script], cwd=tmp_path, check=True)
+    d = str(tmp_path)
+    with server_process("--tls-cert", f"{d}/server.pem", "--tls-key", f"{d}/server.key",
+                        "--tls-client-ca", f"{d}/ca.pem") as s:
+        wss = f"wss://127.0.0.1:{s['openpi']}/"
+        trusted = {"ca_certs": f"{d}/ca.pem", "certfile": f"{d}/client.pem", "keyfile": f"{d}/client.key"}
+        with openpi_wire.OpenpiClient(wss, sslopt=trusted) as client:
+            assert client.metadata["protocol"] == "openpi"
+            assert client.infer(observation(np.random.default_rng(7)))["actions"].shape == (H, DIMS)
+        # No client certificate: the TLS handshake is refused before any frame.
+        with pytest.raises((ssl.SSLError, OSError, websocket.WebSocketException)):
+            openpi_wire.OpenpiClient(wss, sslopt={"ca_certs": f"{d}/ca.pem"}, timeout=10).infer({})
+        # Plain ws:// on the TLS port gets nothing it can use.
+        with pytest.raises((OSError, websocket.WebSocketException)):
+            openpi_wire.OpenpiClient(uri(s), timeout=10)
