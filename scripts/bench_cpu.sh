@@ -13,18 +13,19 @@ build="${SEAM_BUILD_DIR:-$root/build}"
 out="${1:-$root/tools/seam_bench/results/cpu}"
 "$root/scripts/deps.sh"
 "$root/scripts/build.sh"
-mkdir -p "$out" "$build/models"
-export_if_missing() {  # config dir [extra export flags]
+models="$build/models/cpu-bench"
+mkdir -p "$out" "$models"
+# Exported afresh every run (seconds each): the figures must be of today's module code.
+export_bundle() {  # config dir [extra export flags]
   local config="$1" dir="$2"; shift 2
-  if [ ! -f "$dir/manifest.json" ]; then
-    (cd "$root/model_export" && /usr/bin/python3 -m seam_export.export --config "$config" --seed 0 --out "$dir" "$@")
-  fi
+  rm -rf "$dir"
+  (cd "$root/model_export" && /usr/bin/python3 -m seam_export.export --config "$config" --seed 0 --out "$dir" "$@")
 }
-export_if_missing pi05-small "$build/models/pi05-small"
-export_if_missing pi05-small "$build/models/pi05-small-bf16" --dtype bfloat16
-export_if_missing pi05 "$build/models/pi05-expert" --parts expert
+export_bundle pi05-small "$models/pi05-small"
+export_bundle pi05-small "$models/pi05-small-bf16" --dtype bfloat16
+export_bundle pi05 "$models/pi05-expert" --parts expert
 bench="$build/tools/seam-bench"
-small="$build/models/pi05-small" expert="$build/models/pi05-expert"
+small="$models/pi05-small" expert="$models/pi05-expert"
 # "before": the settings seam-server had before issue 23 (AVX2 kernels, glibc's allocator
 # defaults, OpenMP 1 and OpenBLAS 2 whatever the dtype).
 before=(--retain-freed-memory false)
@@ -37,7 +38,7 @@ ATEN_CPU_CAPABILITY=avx2 "$bench" "${before[@]}" service --model "$small" --warm
 progress "pi05-small float32, now"
 "$bench" service --model "$small" --warmup 2 --repeats 6 --json "$out/service_fp32_now.json"
 progress "pi05-small bfloat16 export, before"
-ATEN_CPU_CAPABILITY=avx2 "$bench" "${before[@]}" service --model "$build/models/pi05-small-bf16" --warmup 2 \
+ATEN_CPU_CAPABILITY=avx2 "$bench" "${before[@]}" service --model "$models/pi05-small-bf16" --warmup 2 \
   --repeats 6 "${before_threads[@]}" --json "$out/service_bf16_before.json"
 progress "pi05-small float32 served as bfloat16, now"
 "$bench" service --model "$small" --compute-dtype bfloat16 --warmup 2 --repeats 6 \
@@ -52,7 +53,7 @@ progress "pi05 expert served as bfloat16, now"
 "$bench" denoise --model "$expert" --methods baseline,seam --warmup 1 --repeats 5 --no-verify \
   --compute-dtype bfloat16 --json "$out/denoise_pi05_bf16_now.json"
 progress "bf16 accuracy against float32"
-/usr/bin/python3 "$root/scripts/dtype_accuracy.py" "$small" "$build/models/pi05-small-bf16" --seeds 3 \
+/usr/bin/python3 "$root/scripts/dtype_accuracy.py" "$small" "$models/pi05-small-bf16" --seeds 3 \
   --json "$out/accuracy_pi05-small.json"
 progress "GEMM peak and shares"
 /usr/bin/python3 "$root/scripts/cpu_peak.py" "$small" --service "$out/service_bf16_now.json" \
@@ -64,7 +65,7 @@ progress "GEMM peak and shares"
 progress "bifurcation policy closed loop, float32 and bfloat16"
 # The committed bundle's TorchScript predates mixed_precision.Linear in the chunk MLP; the
 # same weights written by today's code serve in bf16 too (reexport checks float32 is unchanged).
-mixed="$build/models/bifurcation-mixed"
+mixed="$models/bifurcation-mixed"
 (cd "$root/model_export" && /usr/bin/python3 -m seam_export.reexport --bundle bundles/bifurcation --out "$mixed")
 cp "$root/model_export/bundles/bifurcation/train_config.json" "$mixed/"
 for dtype in float32 bfloat16; do

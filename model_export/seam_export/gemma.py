@@ -172,7 +172,12 @@ class ExpertDecoderLayer(nn.Module):
         h, gate = self.input_layernorm(x, cond)
         k, v = self.self_attn.project_kv(h, cos, sin)
         q = self.self_attn.project_q(h, cos, sin)
-        attn = mqa_attention_cached(q, k_cache, v_cache, cache_mask, k, v, self.self_attn.scale)
+        # The attention's matmuls run in the layer's weight dtype, as openpi's bf16 model
+        # runs them: the float32 cache (the module contract) and RoPE's float32 query are
+        # cast for it. With float32 weights every cast is a no-op.
+        w = self.self_attn.o_proj.weight.dtype
+        attn = mqa_attention_cached(q.to(w), k_cache.to(w), v_cache.to(w), cache_mask, k.to(w), v.to(w),
+                                    self.self_attn.scale)
         x = x + self.self_attn.o_proj(attn) * gate
         h, gate = self.post_attention_layernorm(x, cond)
         return x + self.mlp(h) * gate
