@@ -30,6 +30,13 @@ target_link_libraries(seam_openpi PUBLIC seam_openpi_codec seam_policy_service s
 # reports -Wnull-dereference inside it; the warning is in Asio's code, not ours, and comes
 # through despite the system include. Only this file includes Asio.
 set_source_files_properties(openpi_server.cc PROPERTIES COMPILE_OPTIONS "-Wno-null-dereference")
+# Under the sanitizer builds, GCC 12's UBSan instrumentation of Asio's and Beast's handler
+# templates takes this one file past 8 GB and 10 minutes (measured: ASan + UBSan at -O2 -g);
+# with ASan alone it is 5.4 GB and 4 minutes. So it gets ASan only; every other file keeps
+# both, and the connection code's logic is covered by the end-to-end tests.
+if(SEAM_SANITIZE MATCHES "undefined")
+  set_property(SOURCE openpi_server.cc APPEND PROPERTY COMPILE_OPTIONS "-fno-sanitize=undefined")
+endif()
 # Beast's string_view as std::string_view, so header values pass to our functions as they are.
 target_compile_definitions(seam_openpi PRIVATE BOOST_BEAST_USE_STD_STRING_VIEW)
 
