@@ -104,7 +104,9 @@ endfunction()
 #                 [PROPERTIES <ctest properties>])
 # One CTest entry running pytest (Debian's python3-pytest, under SEAM_PYTHON) on the files,
 # quiet and without a cache folder in the source tree; TIMEOUT defaults to 300 s. ENVIRONMENT
-# is its own keyword because its value is a list, which PROPERTIES would split.
+# is its own keyword because its value is a list, which PROPERTIES would split. Every such
+# entry carries the label `python`, which the sanitizer stages leave out by label (an
+# uninstrumented interpreter, and a name need not say "python").
 function(seam_add_pytest name)
   if(NOT SEAM_BUILD_TESTS)
     return()
@@ -115,7 +117,7 @@ function(seam_add_pytest name)
   endif()
   add_test(NAME ${name} COMMAND ${SEAM_PYTHON} -m pytest -q -p no:cacheprovider ${ARG_FILES}
            WORKING_DIRECTORY ${ARG_WORKING_DIRECTORY})
-  set_tests_properties(${name} PROPERTIES TIMEOUT 300 ${ARG_PROPERTIES})
+  set_tests_properties(${name} PROPERTIES TIMEOUT 300 LABELS python ${ARG_PROPERTIES})
   if(ARG_ENVIRONMENT)
     set_tests_properties(${name} PROPERTIES ENVIRONMENT "${ARG_ENVIRONMENT}")
   endif()

@@ -45,10 +45,12 @@ asan_leak_checked=(
 )
 tsan_targets=(seam_scheduler_test seam_sessions_test seam_server_metrics_test)
 fuzz_targets=(fuzz_infer_request fuzz_image_decoder)
-# Not run here: Python tests (uninstrumented interpreters) and the package test (it
-# rebuilds the client with another compiler invocation). Tests of binaries not built in a
+# Not run here: Python tests (uninstrumented interpreters; every seam_add_pytest entry is
+# labelled `python`, whatever its name) and the package test (it rebuilds the client with
+# another compiler invocation). Tests of binaries not built in a
 # tree are left out by unbuilt_tests below.
 not_sanitized='python|package'
+not_sanitized_label='^python$'
 
 # unbuilt_tests <dir>: a CTest regex matching the tests whose program was not built there
 # (gtest_discover_tests' <target>_NOT_BUILT placeholders, add_test()s of other tools).
@@ -76,7 +78,7 @@ stage_asan() {
   # (kernel registries, completion queues) are reported as leaks at exit.
   ASAN_OPTIONS=detect_leaks=0:abort_on_error=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
     ctest --test-dir "$asan_dir" --output-on-failure -j "$jobs" --timeout 900 \
-    -E "$not_sanitized|$(unbuilt_tests "$asan_dir")" || status=1
+    -LE "$not_sanitized_label" -E "$not_sanitized|$(unbuilt_tests "$asan_dir")" || status=1
   local test
   for test in "${asan_leak_checked[@]}"; do
     echo "== asan: $test with leak detection"
@@ -93,7 +95,7 @@ stage_tsan() {
   # here needs the exported bundles, so their fixture is not run.
   TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1" \
     ctest --test-dir "$tsan_dir" --output-on-failure -j "$jobs" --timeout 900 \
-    -E "$not_sanitized|^export_test_bundles\$|$(unbuilt_tests "$tsan_dir")"
+    -LE "$not_sanitized_label" -E "$not_sanitized|^export_test_bundles\$|$(unbuilt_tests "$tsan_dir")"
 }
 
 stage_fuzz() {
