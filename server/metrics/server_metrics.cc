@@ -1,5 +1,6 @@
 #include "server/metrics/server_metrics.h"
 
+#include <algorithm>
 #include <utility>
 
 #ifndef SEAM_SERVER_VERSION
@@ -9,13 +10,18 @@
 namespace seam {
 namespace {
 
-constexpr size_t kMaxMethodLength = 64;
+constexpr size_t kMaxNameLength = 64;
 
-bool IsMethodToken(std::string_view method) {
-  if (method.empty() || method.size() > kMaxMethodLength) return false;
-  for (const char c : method) {
-    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
-                    c == '_' || c == '.' || c == '-';
+// Label values with a meaning of their own; see the header's contract.
+constexpr std::string_view kUnknown = "unknown";
+constexpr std::string_view kInvalid = "invalid";
+constexpr std::string_view kOther = "other";
+
+bool IsNameToken(std::string_view name) {
+  if (name.empty() || name.size() > kMaxNameLength) return false;
+  for (const char c : name) {
+    const bool ok =
+        (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_' || c == '.' || c == '-';
     if (!ok) return false;
   }
   return true;
@@ -36,6 +42,36 @@ void ObserveMicros(prometheus::Histogram* histogram, int64_t micros) {
   histogram->Observe(static_cast<double>(micros) / 1e6);
 }
 
+// The label for a requested method or model name. `admitted` holds the names counted
+// toward `cap`; a new name is added to it only when `admit` is true, and otherwise the
+// answer is nullopt (the caller asks again with admit, under its exclusive lock). The view
+// points into `admitted` or at a constant, so it lives as long as the set's entry.
+std::optional<std::string_view> BoundName(std::string_view name, std::set<std::string, std::less<>>* admitted,
+                                          size_t cap, bool admit) {
+  if (name.empty()) return kUnknown;
+  if (!IsNameToken(name)) return kInvalid;
+  for (const std::string_view reserved : {kUnknown, kInvalid, kOther}) {
+    if (name == reserved) return reserved;
+  }
+  const auto it = admitted->find(name);
+  if (it != admitted->end()) return std::string_view(*it);
+  if (admitted->size() >= cap) return kOther;
+  if (!admit) return std::nullopt;
+  return std::string_view(*admitted->emplace(name).first);
+}
+
+// The version the label stands for, bounded like BoundName; `admitted` is null when the
+// model has no versions yet.
+std::optional<int64_t> BoundVersion(int64_t version, std::set<int64_t>* admitted, size_t cap, bool admit,
+                                    int64_t unknown, int64_t other) {
+  if (version <= 0) return unknown;
+  if (admitted != nullptr && admitted->count(version) > 0) return version;
+  if (admitted != nullptr && admitted->size() >= cap) return other;
+  if (!admit || admitted == nullptr) return std::nullopt;
+  admitted->insert(version);
+  return version;
+}
+
 }  // namespace
 
 std::vector<double> LatencyBucketsSeconds() {
@@ -44,39 +80,37 @@ std::vector<double> LatencyBucketsSeconds() {
 }
 
 Result<std::unique_ptr<ServerMetrics>> ServerMetrics::Create(ServerMetricsOptions options) {
-  if (options.max_methods < 1) {
-    return InvalidArgumentError("server metrics: max_methods must be at least 1, got " +
-                                std::to_string(options.max_methods));
+  for (const auto& [name, cap] : {std::pair<const char*, int>{"max_methods", options.max_methods},
+                                  {"max_models", options.max_models},
+                                  {"max_versions_per_model", options.max_versions_per_model}}) {
+    if (cap < 1) {
+      return InvalidArgumentError(std::string("server metrics: ") + name + " must be at least 1, got " +
+                                  std::to_string(cap));
+    }
   }
-  std::unique_ptr<ServerMetrics> m(new ServerMetrics(options.max_methods));
+  std::unique_ptr<ServerMetrics> m(new ServerMetrics(options));
   MetricsRegistry& r = m->registry_;
-  const std::vector<std::string> by_method = {"method"};
+  const std::vector<std::string> by_request = {"method", "model", "version"};
   const std::vector<double>& buckets = options.latency_buckets;
 
-  SEAM_ASSIGN_OR_RETURN(m->requests_,
-                        r.AddCounter("seam_requests_total",
-                                     "Finished requests by gRPC status code and requested "
-                                     "method.",
-                                     {"code", "method"}));
+  SEAM_ASSIGN_OR_RETURN(m->requests_, r.AddCounter("seam_requests_total",
+                                                   "Finished requests by gRPC status code, requested method, and the "
+                                                   "model and version that answered.",
+                                                   {"code", "method", "model", "version"}));
   SEAM_ASSIGN_OR_RETURN(
       m->queue_seconds_,
-      r.AddHistogram("seam_queue_seconds", "Time a request waited in the worker queue.", by_method,
-                     buckets));
+      r.AddHistogram("seam_queue_seconds", "Time a request waited in the worker queue.", by_request, buckets));
   SEAM_ASSIGN_OR_RETURN(
       m->preprocess_seconds_,
-      r.AddHistogram("seam_preprocess_seconds", "Time spent preprocessing the observation.",
-                     by_method, buckets));
+      r.AddHistogram("seam_preprocess_seconds", "Time spent preprocessing the observation.", by_request, buckets));
   SEAM_ASSIGN_OR_RETURN(
       m->prefix_seconds_,
-      r.AddHistogram("seam_prefix_seconds", "Time of the vision-language prefix pass.", by_method,
-                     buckets));
+      r.AddHistogram("seam_prefix_seconds", "Time of the vision-language prefix pass.", by_request, buckets));
   SEAM_ASSIGN_OR_RETURN(
       m->denoise_seconds_,
-      r.AddHistogram("seam_denoise_seconds", "Time of the action expert's denoising loop.",
-                     by_method, buckets));
-  SEAM_ASSIGN_OR_RETURN(m->request_seconds_,
-                        r.AddHistogram("seam_request_seconds", "Whole request time on the server.",
-                                       by_method, buckets));
+      r.AddHistogram("seam_denoise_seconds", "Time of the action expert's denoising loop.", by_request, buckets));
+  SEAM_ASSIGN_OR_RETURN(m->request_seconds_, r.AddHistogram("seam_request_seconds", "Whole request time on the server.",
+                                                            by_request, buckets));
 
   HistogramFamily* batch_family = nullptr;
   SEAM_ASSIGN_OR_RETURN(batch_family,
@@ -106,6 +140,11 @@ Result<std::unique_ptr<ServerMetrics>> ServerMetrics::Create(ServerMetricsOption
                                    "Always 1; the labels name the server version and the "
                                    "loaded model.",
                                    {"version", "model"}));
+  SEAM_ASSIGN_OR_RETURN(m->model_version_state_,
+                        r.AddGauge("seam_model_version_state",
+                                   "1 for the current state of a model version (loading, ready, failed, "
+                                   "unloading), 0 for its other states.",
+                                   {"model", "version", "state"}));
 
   SEAM_ASSIGN_OR_RETURN(m->smoothness_, SmoothnessTelemetry::Create(&r, options.smoothness));
 
@@ -115,68 +154,95 @@ Result<std::unique_ptr<ServerMetrics>> ServerMetrics::Create(ServerMetricsOption
   return m;
 }
 
-ServerMetrics::MethodSeries& ServerMetrics::SeriesForLabel(const std::string& label, bool counts_toward_cap) {
-  {
-    std::shared_lock<std::shared_mutex> lock(methods_mu_);
-    const auto it = methods_.find(label);
-    if (it != methods_.end()) return *it->second;
+std::optional<ServerMetrics::LabelKey> ServerMetrics::BoundLabels(std::string_view method, std::string_view model,
+                                                                  int64_t version, bool admit) {
+  const std::optional<std::string_view> method_label = BoundName(method, &methods_, max_methods_, admit);
+  const std::optional<std::string_view> model_label = BoundName(model, &models_, max_models_, admit);
+  if (!method_label || !model_label) return std::nullopt;
+  // Versions are counted per bounded model label, so "other" models share one allowance.
+  std::set<int64_t>* versions = nullptr;
+  if (admit && version > 0) {
+    versions = &versions_.try_emplace(std::string(*model_label)).first->second;
+  } else {
+    const auto it = versions_.find(*model_label);
+    if (it != versions_.end()) versions = &it->second;
   }
-  std::unique_lock<std::shared_mutex> lock(methods_mu_);
-  const auto it = methods_.find(label);
-  if (it != methods_.end()) return *it->second;
-  std::string bounded = label;
-  if (counts_toward_cap) {
-    if (capped_methods_ >= max_methods_) {
-      bounded = "other";
-      const auto other = methods_.find(bounded);
-      if (other != methods_.end()) return *other->second;
-    } else {
-      ++capped_methods_;
+  const std::optional<int64_t> version_key =
+      BoundVersion(version, versions, max_versions_per_model_, admit, kUnknownVersion, kOtherVersion);
+  if (!version_key) return std::nullopt;
+  return LabelKey{*method_label, *model_label, *version_key};
+}
+
+ServerMetrics::RequestSeries& ServerMetrics::SeriesFor(std::string_view method, std::string_view model,
+                                                       int64_t version) {
+  {
+    std::shared_lock<std::shared_mutex> lock(labels_mu_);
+    const std::optional<LabelKey> key = BoundLabels(method, model, version, /*admit=*/false);
+    if (key) {
+      const auto it = series_.find(*key);
+      if (it != series_.end()) return *it->second;
     }
   }
-  // One label value per family, as declared, so WithLabels fails only if prometheus-cpp
-  // cannot allocate; a null histogram is then skipped by ObserveMicros.
-  const auto child = [&bounded](HistogramFamily* family) -> prometheus::Histogram* {
-    Result<prometheus::Histogram*> histogram = family->WithLabels({bounded});
+  std::unique_lock<std::shared_mutex> lock(labels_mu_);
+  // With admit, every label has a value (a full cap gives "other").
+  const LabelKey key = *BoundLabels(method, model, version, /*admit=*/true);
+  const auto it = series_.find(key);
+  if (it != series_.end()) return *it->second;
+  auto series = std::make_unique<RequestSeries>();
+  series->method = std::string(std::get<0>(key));
+  series->model = std::string(std::get<1>(key));
+  const int64_t version_key = std::get<2>(key);
+  series->version = version_key == kUnknownVersion ? std::string(kUnknown)
+                    : version_key == kOtherVersion ? std::string(kOther)
+                                                   : std::to_string(version_key);
+  // One value per declared label, so WithLabels fails only if prometheus-cpp cannot
+  // allocate; a null histogram is then skipped by ObserveMicros.
+  const auto child = [&series](HistogramFamily* family) -> prometheus::Histogram* {
+    Result<prometheus::Histogram*> histogram = family->WithLabels({series->method, series->model, series->version});
     return histogram.ok() ? histogram.value() : nullptr;
   };
-  auto series = std::make_unique<MethodSeries>();
-  series->label = bounded;
   series->queue = child(queue_seconds_);
   series->preprocess = child(preprocess_seconds_);
   series->prefix = child(prefix_seconds_);
   series->denoise = child(denoise_seconds_);
   series->request = child(request_seconds_);
-  return *methods_.emplace(bounded, std::move(series)).first->second;
+  SeriesKey owned{series->method, series->model, version_key};
+  return *series_.emplace(std::move(owned), std::move(series)).first->second;
 }
 
-prometheus::Counter* ServerMetrics::RequestCounter(MethodSeries& series, StatusCode code) {
+std::string ServerMetrics::MethodLabel(std::string_view method) {
+  {
+    std::shared_lock<std::shared_mutex> lock(labels_mu_);
+    const std::optional<std::string_view> label = BoundName(method, &methods_, max_methods_, /*admit=*/false);
+    if (label) return std::string(*label);
+  }
+  std::unique_lock<std::shared_mutex> lock(labels_mu_);
+  return std::string(*BoundName(method, &methods_, max_methods_, /*admit=*/true));
+}
+
+prometheus::Counter* ServerMetrics::RequestCounter(RequestSeries& series, StatusCode code) {
   std::atomic<prometheus::Counter*>& slot = series.requests[static_cast<size_t>(code)];
   prometheus::Counter* counter = slot.load(std::memory_order_acquire);
   if (counter != nullptr) return counter;
   // Racing first requests both get the family's one child for these labels.
-  Result<prometheus::Counter*> created = requests_->WithLabels({StatusCodeName(code), series.label});
+  Result<prometheus::Counter*> created =
+      requests_->WithLabels({StatusCodeName(code), series.method, series.model, series.version});
   if (!created.ok()) return nullptr;
   slot.store(created.value(), std::memory_order_release);
   return created.value();
 }
 
-ServerMetrics::MethodSeries& ServerMetrics::SeriesFor(std::string_view method) {
-  if (method.empty()) return SeriesForLabel("unknown", /*counts_toward_cap=*/false);
-  if (!IsMethodToken(method)) return SeriesForLabel("invalid", /*counts_toward_cap=*/false);
-  return SeriesForLabel(std::string(method), /*counts_toward_cap=*/true);
+void ServerMetrics::RecordRequest(std::string_view code_name, std::string_view method, const RequestTimings& timings,
+                                  std::string_view model, int64_t version) {
+  RecordRequest(BoundedCode(code_name), method, timings, model, version);
 }
 
-void ServerMetrics::RecordRequest(std::string_view code_name, std::string_view method,
-                                  const RequestTimings& timings) {
-  RecordRequest(BoundedCode(code_name), method, timings);
-}
-
-void ServerMetrics::RecordRequest(StatusCode code, std::string_view method, const RequestTimings& timings) {
+void ServerMetrics::RecordRequest(StatusCode code, std::string_view method, const RequestTimings& timings,
+                                  std::string_view model, int64_t version) {
   // The service's path: the code is used as it is, not printed and looked up again.
   const int value = static_cast<int>(code);
   if (value < 0 || value > static_cast<int>(StatusCode::kUnauthenticated)) code = StatusCode::kUnknown;
-  MethodSeries& series = SeriesFor(method);
+  RequestSeries& series = SeriesFor(method, model, version);
   prometheus::Counter* requests = RequestCounter(series, code);
   if (requests != nullptr) requests->Increment();
   ObserveMicros(series.queue, timings.queue_us);
@@ -184,6 +250,37 @@ void ServerMetrics::RecordRequest(StatusCode code, std::string_view method, cons
   ObserveMicros(series.prefix, timings.prefix_us);
   ObserveMicros(series.denoise, timings.denoise_us);
   ObserveMicros(series.request, timings.total_us);
+}
+
+void ServerMetrics::SetModelVersionState(std::string_view model, int64_t version, std::string_view state) {
+  const auto current = std::find(kStates.begin(), kStates.end(), state);
+  if (current == kStates.end() || !IsNameToken(model) || version <= 0) return;  // see the contract
+  const std::string version_label = std::to_string(version);
+  std::lock_guard<std::mutex> lock(state_mu_);
+  const auto [it, inserted] = states_.try_emplace({std::string(model), version});
+  std::array<prometheus::Gauge*, kStates.size()>& gauges = it->second;
+  if (inserted) {
+    for (size_t i = 0; i < kStates.size(); ++i) {
+      Result<prometheus::Gauge*> gauge = model_version_state_->WithLabels({model, version_label, kStates[i]});
+      gauges[i] = gauge.ok() ? gauge.value() : nullptr;  // null only if prometheus-cpp cannot allocate
+    }
+  }
+  const size_t index = static_cast<size_t>(current - kStates.begin());
+  // Zero the others first: a scrape in between sees no state at 1 rather than two.
+  for (size_t i = 0; i < kStates.size(); ++i) {
+    if (i != index && gauges[i] != nullptr) gauges[i]->Set(0.0);
+  }
+  if (gauges[index] != nullptr) gauges[index]->Set(1.0);
+}
+
+void ServerMetrics::RemoveModelVersion(std::string_view model, int64_t version) {
+  std::lock_guard<std::mutex> lock(state_mu_);
+  const auto it = states_.find({std::string(model), version});
+  if (it == states_.end()) return;
+  for (prometheus::Gauge* gauge : it->second) {
+    if (gauge != nullptr) model_version_state_->Remove(gauge);
+  }
+  states_.erase(it);
 }
 
 void ServerMetrics::RecordProtocolRequest(std::string_view protocol, StatusCode code) {
@@ -255,9 +352,9 @@ void ServerMetrics::SetBuildInfo(std::string_view version, std::string_view mode
   if (build_info_series_ != nullptr) build_info_series_->Set(1.0);
 }
 
-Result<JoinSample> ServerMetrics::RecordJoin(std::string_view method, const float* previous_last,
-                                             const float* new_head, int dim) {
-  return smoothness_->RecordJoin(SeriesFor(method).label, previous_last, new_head, dim);
+Result<JoinSample> ServerMetrics::RecordJoin(std::string_view method, const float* previous_last, const float* new_head,
+                                             int dim) {
+  return smoothness_->RecordJoin(MethodLabel(method), previous_last, new_head, dim);
 }
 
 }  // namespace seam

@@ -2,7 +2,9 @@
 // keys, sample names and (histograms) bucket bounds as `le` spells them. It was recorded
 // from the server's exposition before the metrics moved onto prometheus-cpp, and the move
 // kept it identical; a change to any metric's identity must change this list on purpose
-// (the openpi endpoint added seam_protocol_requests_total and seam_openpi_connections).
+// (the openpi endpoint added seam_protocol_requests_total and seam_openpi_connections; the
+// model repository added the model and version labels to the request families, and
+// seam_model_version_state).
 #include <gtest/gtest.h>
 
 #include <map>
@@ -26,7 +28,7 @@ const char* const kGolden =
     "le={1,2,4,8,16,32,64,128,256,+Inf} help=\"Requests computed together in one batch.\"\n"
     "seam_build_info gauge labels={model,version} samples={} "
     "help=\"Always 1; the labels name the server version and the loaded model.\"\n"
-    "seam_denoise_seconds histogram labels={method} samples={_bucket,_count,_sum} "
+    "seam_denoise_seconds histogram labels={method,model,version} samples={_bucket,_count,_sum} "
     "le={0.0001,0.0002,0.0005,0.001,0.002,0.005,0.01,0.02,0.05,0.1,0.2,0.5,1,2,5,10,20,30,+Inf} "
     "help=\"Time of the action expert's denoising loop.\"\n"
     "seam_inflight_requests gauge labels={} samples={} help=\"Requests received and not yet answered.\"\n"
@@ -43,25 +45,29 @@ const char* const kGolden =
     "help=\"Mean chunk discontinuity |a[t] - a[t-1]| over all joins since start (the paper's CD), robot "
     "units.\"\n"
     "seam_joins_total counter labels={method} samples={} help=\"Chunk joins recorded for smoothness telemetry.\"\n"
+    "seam_model_version_state gauge labels={model,state,version} samples={} "
+    "help=\"1 for the current state of a model version (loading, ready, failed, unloading), 0 for its other "
+    "states.\"\n"
     "seam_openpi_connections gauge labels={} samples={} help=\"Open openpi WebSocket connections.\"\n"
-    "seam_prefix_seconds histogram labels={method} samples={_bucket,_count,_sum} "
+    "seam_prefix_seconds histogram labels={method,model,version} samples={_bucket,_count,_sum} "
     "le={0.0001,0.0002,0.0005,0.001,0.002,0.005,0.01,0.02,0.05,0.1,0.2,0.5,1,2,5,10,20,30,+Inf} "
     "help=\"Time of the vision-language prefix pass.\"\n"
-    "seam_preprocess_seconds histogram labels={method} samples={_bucket,_count,_sum} "
+    "seam_preprocess_seconds histogram labels={method,model,version} samples={_bucket,_count,_sum} "
     "le={0.0001,0.0002,0.0005,0.001,0.002,0.005,0.01,0.02,0.05,0.1,0.2,0.5,1,2,5,10,20,30,+Inf} "
     "help=\"Time spent preprocessing the observation.\"\n"
     "seam_protocol_requests_total counter labels={code,protocol} samples={} "
     "help=\"Finished Infer requests by the protocol that carried them (grpc, openpi) and status code, refusals "
     "before validation included.\"\n"
     "seam_queue_depth gauge labels={} samples={} help=\"Requests waiting in the worker queue.\"\n"
-    "seam_queue_seconds histogram labels={method} samples={_bucket,_count,_sum} "
+    "seam_queue_seconds histogram labels={method,model,version} samples={_bucket,_count,_sum} "
     "le={0.0001,0.0002,0.0005,0.001,0.002,0.005,0.01,0.02,0.05,0.1,0.2,0.5,1,2,5,10,20,30,+Inf} "
     "help=\"Time a request waited in the worker queue.\"\n"
-    "seam_request_seconds histogram labels={method} samples={_bucket,_count,_sum} "
+    "seam_request_seconds histogram labels={method,model,version} samples={_bucket,_count,_sum} "
     "le={0.0001,0.0002,0.0005,0.001,0.002,0.005,0.01,0.02,0.05,0.1,0.2,0.5,1,2,5,10,20,30,+Inf} "
     "help=\"Whole request time on the server.\"\n"
-    "seam_requests_total counter labels={code,method} samples={} "
-    "help=\"Finished requests by gRPC status code and requested method.\"\n";
+    "seam_requests_total counter labels={code,method,model,version} samples={} "
+    "help=\"Finished requests by gRPC status code, requested method, and the model and version that "
+    "answered.\"\n";
 
 std::string Join(const std::set<std::string>& items) {
   std::string out;
@@ -143,7 +149,8 @@ TEST(ServerMetricsGoldenTest, EveryFamilyKeepsItsNameTypeHelpLabelsAndBuckets) {
   timings.prefix_us = 300;
   timings.denoise_us = 400;
   timings.total_us = 1000;
-  metrics.RecordRequest(StatusCode::kOk, "seam", timings);
+  metrics.RecordRequest(StatusCode::kOk, "seam", timings, "bifurcation", 12);
+  metrics.SetModelVersionState("bifurcation", 12, "ready");
   metrics.RecordProtocolRequest("openpi", StatusCode::kOk);
   metrics.RecordBatch(2);
   metrics.SetActiveSessions(1);
