@@ -1,11 +1,14 @@
 # Generated protobuf + gRPC code for seam.v1, as its own library (seam_proto). The service
 # and the client link it; nothing else sees generated types.
 find_program(SEAM_GRPC_CPP_PLUGIN grpc_cpp_plugin REQUIRED)
-set(_proto ${CMAKE_CURRENT_SOURCE_DIR}/seam/v1/policy.proto)
+# policy.proto is the inference contract; model_control.proto the operator's control service.
+set(_protos ${CMAKE_CURRENT_SOURCE_DIR}/seam/v1/policy.proto ${CMAKE_CURRENT_SOURCE_DIR}/seam/v1/model_control.proto)
 set(_out ${CMAKE_CURRENT_BINARY_DIR}/generated)
-set(_generated
-    ${_out}/seam/v1/policy.pb.cc ${_out}/seam/v1/policy.pb.h
-    ${_out}/seam/v1/policy.grpc.pb.cc ${_out}/seam/v1/policy.grpc.pb.h)
+set(_generated)
+foreach(_name policy model_control)
+  list(APPEND _generated ${_out}/seam/v1/${_name}.pb.cc ${_out}/seam/v1/${_name}.pb.h
+       ${_out}/seam/v1/${_name}.grpc.pb.cc ${_out}/seam/v1/${_name}.grpc.pb.h)
+endforeach()
 add_custom_command(
   OUTPUT ${_generated}
   COMMAND ${CMAKE_COMMAND} -E make_directory ${_out}
@@ -13,8 +16,8 @@ add_custom_command(
           --proto_path=${CMAKE_CURRENT_SOURCE_DIR}
           --cpp_out=${_out} --grpc_out=${_out}
           --plugin=protoc-gen-grpc=${SEAM_GRPC_CPP_PLUGIN}
-          ${_proto}
-  DEPENDS ${_proto}
+          ${_protos}
+  DEPENDS ${_protos}
   COMMENT "Generating seam.v1 protobuf and gRPC code")
 add_library(seam_proto ${_generated})
 # Generated code is not held to the project's warning flags.

@@ -71,7 +71,11 @@ RULES = [
 ] + [
     Rule(folder, folder + " has no LibTorch and no gRPC",
          TORCH + GRPC + PROTO + ("server/runtime/", "server/service/", "server/engine/"), allow=MANIFEST)
-    for folder in ("server/preprocess", "server/scheduler", "server/sessions", "server/metrics", "server/repository")
+    for folder in ("server/preprocess", "server/scheduler", "server/sessions", "server/metrics")
+] + [
+    Rule("server/repository", "the model repository holds engines through their torch-free interface only: "
+         "no LibTorch, gRPC, runtime or engine",
+         TORCH + GRPC + PROTO + ("server/runtime/", "server/service/", "server/engine/"), allow=MANIFEST + ENGINE_API),
 ] + [
     Rule("client", "client/ is what a robot installs: nothing from server/ or tools/ (common/ and proto/ only)",
          TORCH + ("server/", "tools/", "tests/"), tests_may=("tests/testing/",)),

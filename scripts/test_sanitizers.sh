@@ -4,8 +4,9 @@
 #   asan  (build-asan, gcc, ASan + UBSan): the C++ unit and integration tests, seam-server
 #         included; the Python and package tests and the tools' tests (tools/ and
 #         client/tools/) are left out.
-#   tsan  (build-tsan, gcc, TSan): the scheduler, session store and metrics tests, which run
-#         those classes from many threads at once.
+#   tsan  (build-tsan, gcc, TSan): the scheduler, session store, metrics and model manager
+#         tests, which run those classes from many threads at once (requests racing loads,
+#         unloads and reloads of model versions included).
 #   fuzz  (build-fuzz, clang-14, libFuzzer + ASan + UBSan): replays the seed corpora, then
 #         fuzzes each target for SEAM_FUZZ_SECONDS (default 30) with leak detection on.
 # Usage: scripts/test_sanitizers.sh [asan] [tsan] [fuzz]   (default: all three, in that order)
@@ -34,16 +35,16 @@ asan_targets=(
   seam_preprocess_test seam_sentencepiece_test seam_server_metrics_test seam_metrics_test
   seam_request_validator_test seam_grpc_status_test seam_client_test
   seam_integration_test prompt_parity_test seam_service_test seam_replica_failover_test seam-server
-  seam_openpi_codec_test seam_openpi_session_test seam_repository_test
+  seam_openpi_codec_test seam_openpi_session_test seam_repository_test seam_model_manager_test
 )
 # Torch- and gRPC-free binaries, rerun with leak detection on (see the asan stage).
 asan_leak_checked=(
   common/seam_common_test server/scheduler/seam_scheduler_test
   server/sessions/seam_sessions_test server/preprocess/seam_preprocess_test
   server/metrics/seam_server_metrics_test client/metrics/seam_metrics_test
-  server/repository/seam_repository_test
+  server/repository/seam_repository_test server/repository/seam_model_manager_test
 )
-tsan_targets=(seam_scheduler_test seam_sessions_test seam_server_metrics_test)
+tsan_targets=(seam_scheduler_test seam_sessions_test seam_server_metrics_test seam_model_manager_test)
 fuzz_targets=(fuzz_infer_request fuzz_image_decoder)
 # Not run here: Python tests (uninstrumented interpreters; every seam_add_pytest entry is
 # labelled `python`, whatever its name) and the package test (it rebuilds the client with

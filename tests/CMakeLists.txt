@@ -38,7 +38,7 @@ target_compile_definitions(prompt_parity_test PRIVATE
 seam_add_gtest(seam_service_test
   SOURCES integration/service_test.cc integration/batching_test.cc integration/access_control_test.cc
           integration/bad_input_matrix_test.cc integration/checkpoint_import_test.cc
-          integration/unparsable_request_test.cc
+          integration/unparsable_request_test.cc integration/model_repository_test.cc
   LIBS seam_service seam_engine seam_client seam_test_support seam_preprocess_test_images
   PROPERTIES FIXTURES_REQUIRED test_bundles TIMEOUT 300)
 target_compile_definitions(seam_service_test PRIVATE

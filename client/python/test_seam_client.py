@@ -153,6 +153,15 @@ def test_service_config_balances_checks_health_and_retries_unavailable_only():
     assert "healthCheckConfig" not in json.loads(seam_client.service_config(health_checking=False))
 
 
+def test_no_retries_builds_a_channel_without_a_retry_policy(stubs):
+    # gRPC refuses maxAttempts 1: max_retries=0 must mean no retryPolicy, not a broken channel.
+    assert "methodConfig" not in json.loads(seam_client.service_config(max_retries=0))
+    with seam_client.PolicyClient("127.0.0.1:1", deadline_s=0.3, max_retries=0, stubs=stubs) as client:
+        with pytest.raises(grpc.RpcError) as error:
+            client.metadata()
+    assert error.value.code() in (grpc.StatusCode.UNAVAILABLE, grpc.StatusCode.DEADLINE_EXCEEDED)
+
+
 def test_unreachable_server_fails_within_the_deadline(stubs):
     with seam_client.PolicyClient("127.0.0.1:1", deadline_s=0.5, stubs=stubs) as client:
         with pytest.raises(grpc.RpcError) as error:

@@ -19,11 +19,15 @@ bool IsNameChar(char c) {
   return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '.' || c == '_' || c == '-';
 }
 
-bool IsLabel(std::string_view label) {
+}  // namespace
+
+bool IsValidVersionLabel(std::string_view label) {
   if (label.empty() || label.size() > 64 || !std::all_of(label.begin(), label.end(), IsNameChar)) return false;
   // An all-digit label would read as a version number.
   return !std::all_of(label.begin(), label.end(), [](char c) { return c >= '0' && c <= '9'; });
 }
+
+namespace {
 
 // A version directory name: a positive integer, no sign, no leading zero.
 bool ParseVersion(std::string_view text, int64_t* version) {
@@ -169,7 +173,7 @@ Result<VersionLabels> ParseVersionLabels(const std::string& json_text, const std
           fmt::format("{}: '{}' must map labels to versions, got {}", source, model, entries.dump()));
     }
     for (const auto& [label, version] : entries.items()) {
-      if (!IsLabel(label)) {
+      if (!IsValidVersionLabel(label)) {
         return InvalidArgumentError(
             fmt::format("{}: {}.{}: a label is [A-Za-z0-9._-]+, at most 64, and not a number", source, model, label));
       }

@@ -70,5 +70,6 @@ Result<VersionLabels> ParseVersionLabels(const std::string& json_text, const std
 Status CheckVersionLabels(const VersionLabels& labels, const std::map<std::string, std::vector<int64_t>>& served);
 
 bool IsValidModelName(std::string_view name);
+bool IsValidVersionLabel(std::string_view label);  // [A-Za-z0-9._-]{1,64}, not all digits
 
 }  // namespace seam

@@ -19,11 +19,11 @@ add_library(seam_policy_service
 seam_target_defaults(seam_policy_service)
 target_link_libraries(seam_policy_service PUBLIC
   seam_engine_api seam_proto seam_grpc_status seam_guidance seam_preprocess seam_scheduler seam_sessions
-  seam_server_metrics gRPC::grpc++ gRPC::grpc++_reflection spdlog::spdlog)
+  seam_server_metrics seam_model_manager gRPC::grpc++ gRPC::grpc++_reflection spdlog::spdlog)
 
 # The server assembly: gRPC, the openpi WebSocket endpoint (server/openpi) and /metrics
 # around one PolicyService.
-add_library(seam_service seam_server.cc)
+add_library(seam_service seam_server.cc model_control_service.cc)
 seam_target_defaults(seam_service)
 target_link_libraries(seam_service PUBLIC seam_policy_service seam_openpi)
 

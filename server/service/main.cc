@@ -1,7 +1,9 @@
 // seam-server: serves a model bundle over gRPC (seam.v1.PolicyService).
 //   seam-server --model DIR [--listen 0.0.0.0:50051] [--metrics 0.0.0.0:9464] [--config FILE]
+//   seam-server --model-repository DIR [--version-policy latest:2] [--model-control] ...
 // Every flag can also come from a TOML/INI config file (--config). SIGTERM or SIGINT
-// drains gracefully and exits 0; startup failures exit 1 with the reason.
+// drains gracefully and exits 0; SIGHUP rescans the model repository; startup failures
+// exit 1 with the reason.
 // The composition root: the only server/service file that sees server/engine (through its
 // torch-free engine_loader.h) and the runtime's CPU and thread settings.
 #include <algorithm>
@@ -24,6 +26,7 @@
 #include "server/engine/engine_loader.h"
 #include "server/runtime/bundle_manifest.h"
 #include "server/runtime/cpu_settings.h"
+#include "server/repository/model_repository.h"
 #include "server/runtime/thread_config.h"
 #include "server/service/seam_server.h"
 
@@ -52,6 +55,15 @@ void ConfigureLogging(const std::string& format, const std::string& level) {
   spdlog::set_level(spdlog::level::from_str(level));
 }
 
+// The bundle whose dtype picks the thread defaults: --model's, or the repository's first
+// version (every version of a repository is expected to share its compute dtype).
+std::string FirstBundle(const ServerOptions& o) {
+  if (!o.repository.enabled()) return o.engine.model_dir;
+  Result<RepositoryScan> scan = ScanRepository(o.repository.dir);
+  if (!scan.ok() || scan->paths.empty() || scan->paths.begin()->second.empty()) return o.engine.model_dir;
+  return scan->paths.begin()->second.rbegin()->second;
+}
+
 int Run(int argc, char** argv) {
   // Logs, startup errors included, go to stderr: stdout stays free for --port-file-less
   // tooling, and a supervisor sees failures on the error stream.
@@ -63,7 +75,30 @@ int Run(int argc, char** argv) {
   int drain_ms = 10000, max_message_mb = 16;
   app.set_config("--config", "", "TOML or INI file with any of these flags (flag = value)");
   app.allow_config_extras(false);  // a misspelt key in the file is an error, not a silent default
-  app.add_option("--model", o.engine.model_dir, "Model bundle directory")->required();
+  CLI::Option* model_flag =
+      app.add_option("--model", o.engine.model_dir, "Model bundle directory (one model, version 1)");
+  CLI::Option* repository_flag =
+      app.add_option("--model-repository", o.repository.dir,
+                     "Model repository DIR/<model>/<version>/ (docs/model-repository.md); instead of --model");
+  model_flag->excludes(repository_flag);
+  app.add_option("--version-policy", o.repository.version_policy,
+                 "Versions of each model to serve: latest, latest:N, all or specific:3,5")
+      ->capture_default_str();
+  app.add_option("--version-labels", o.repository.labels_file,
+                 "JSON file {\"<model>\": {\"<label>\": version}}, re-read with the repository");
+  app.add_option_function<int64_t>(
+         "--repository-poll-s", [&o](int64_t s) { o.repository.poll = std::chrono::seconds(s); },
+         "Rescan the repository this often, seconds; 0 = only on SIGHUP and ModelControl")
+      ->default_str(std::to_string(o.repository.poll.count()))
+      ->check(CLI::Range(int64_t{0}, int64_t{86400}));
+  app.add_option("--max-model-memory-mb", o.repository.max_model_memory_mb,
+                 "Refuse a load that would take the versions' weight files past this many MiB; 0 = no budget")
+      ->capture_default_str()
+      ->check(CLI::Range(int64_t{0}, int64_t{1} << 40));
+  app.add_option("--default-model", o.repository.default_model,
+                 "The model that requests naming none get; default the first by name");
+  app.add_flag("--model-control", o.model_control,
+               "Serve seam.v1.ModelControl (list, load, unload, label, reload), behind the same token and TLS");
   app.add_option("--listen", o.listen, "gRPC address HOST:PORT (port 0 picks a free port)")->capture_default_str();
   app.add_option("--metrics", o.metrics_listen, "Prometheus /metrics address HOST:PORT; empty disables")->capture_default_str();
   std::string token_file;
@@ -172,6 +207,12 @@ int Run(int argc, char** argv) {
   app.add_option("--log-level", log_level, "trace, debug, info, warn, error")->capture_default_str();
   app.add_option("--port-file", port_file, "Write the bound gRPC port here once serving (for scripts and tests)");
   CLI11_PARSE(app, argc, argv);
+  if (model_flag->count() == 0 && repository_flag->count() == 0) {
+    std::fprintf(stderr,
+                 "seam-server: --model DIR or --model-repository DIR is required\nRun with --help for more "
+                 "information.\n");
+    return 106;  // CLI11's RequiredError exit code, as when --model was required on its own
+  }
   o.max_message_bytes = max_message_mb << 20;
   o.service.defaults.method = GuidanceKindFromName(default_method).value_or(GuidanceKind::kSeam);
   o.service.defaults.schedule = ParsePrefixSchedule(rtc_schedule).value();
@@ -189,6 +230,7 @@ int Run(int argc, char** argv) {
   sigemptyset(&signals);
   sigaddset(&signals, SIGTERM);
   sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGHUP);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
   // Before the first tensor op: ATen picks its kernels once, and the allocator settings
@@ -200,7 +242,7 @@ int Run(int argc, char** argv) {
     // --compute-dtype does; a manifest that cannot be read fails in Start, with its message.
     std::string dtype = o.engine.load.compute_dtype;
     if (dtype.empty()) {
-      Result<BundleManifest> manifest = ReadBundleManifest(o.engine.model_dir);
+      Result<BundleManifest> manifest = ReadBundleManifest(FirstBundle(o));
       dtype = manifest.ok() ? manifest->dtype : "float32";
     }
     const ThreadSettings defaults =
@@ -218,7 +260,10 @@ int Run(int argc, char** argv) {
     std::ofstream(port_file) << (*server)->port() << "\n";
   }
   int received = 0;
-  sigwait(&signals, &received);
+  for (sigwait(&signals, &received); received == SIGHUP; sigwait(&signals, &received)) {
+    spdlog::info("received SIGHUP; rescanning the model repository");
+    (*server)->ReloadRepository();
+  }
   spdlog::info("received {}; draining", received == SIGTERM ? "SIGTERM" : "SIGINT");
   (*server)->Drain(std::chrono::milliseconds(drain_ms));
   return 0;

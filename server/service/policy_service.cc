@@ -5,6 +5,7 @@
 #include <cstring>
 #include <string>
 
+#include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include "common/micros.h"
@@ -54,47 +55,61 @@ Status CheckStillWanted(grpc::CallbackServerContext* context) {
 // The one model a --model server serves is version 1 of its bundle's name.
 constexpr int64_t kSingleModelVersion = 1;
 
-// Which model a request selects, against the one this server serves. The model repository
-// (docs/model-repository.md) will route among several; until then a name, version or label
-// this server does not serve is NOT_FOUND, naming what it serves.
-Status CheckModelSelector(const std::string& served, const std::string& name, int64_t version,
-                          const std::string& label) {
-  if (!name.empty() && name != served) {
-    return NotFoundError("model_name '" + name + "' is not served here (this server serves '" + served + "')");
-  }
-  if (version != 0 && !label.empty()) {
-    return InvalidArgumentError("model_version and version_label are exclusive; name one of them");
-  }
-  if (version < 0) return InvalidArgumentError("model_version must be positive, got " + std::to_string(version));
-  if (version != 0 && version != kSingleModelVersion) {
-    return NotFoundError("model '" + served + "' has no version " + std::to_string(version) + " (serving version " +
-                         std::to_string(kSingleModelVersion) + ")");
-  }
-  if (!label.empty()) {
-    return NotFoundError("version_label '" + label +
-                         "': this server has no version labels (they come with "
-                         "--model-repository and --version-labels)");
-  }
-  return Status::Ok();
+VersionSelector SelectorOf(const std::string& name, int64_t version, const std::string& label) {
+  return VersionSelector{name, version, label};
+}
+
+Result<QuantileNormalizer> ActionNormalizer(const BundleManifest& m) {
+  return QuantileNormalizer::Create(m.action_stats.q01, m.action_stats.q99, m.action_stats.lerobot_eps);
 }
 
 }  // namespace
+
+void FillModelVersionStatus(const ModelVersionInfo& info, seam::v1::ModelVersionStatus* out) {
+  out->set_model_name(info.name);
+  out->set_version(info.version);
+  switch (info.state) {
+    case ModelVersionState::kLoading: out->set_state(seam::v1::MODEL_VERSION_STATE_LOADING); break;
+    case ModelVersionState::kReady: out->set_state(seam::v1::MODEL_VERSION_STATE_READY); break;
+    case ModelVersionState::kFailed: out->set_state(seam::v1::MODEL_VERSION_STATE_FAILED); break;
+    case ModelVersionState::kUnloading: out->set_state(seam::v1::MODEL_VERSION_STATE_UNLOADING); break;
+  }
+  out->set_message(info.message);
+  for (const std::string& label : info.labels) out->add_labels(label);
+  out->set_estimated_bytes(info.estimated_bytes);
+  out->set_path(info.path);
+  out->set_is_default(info.is_default);
+}
 
 PolicyService::PolicyService(PolicyServiceOptions options, SessionStore* sessions, ServerMetrics* metrics)
     : options_(std::move(options)), sessions_(sessions), metrics_(metrics), scheduler_(options_.batching) {}
 
 PolicyService::~PolicyService() { StopWorkers(); }
 
-Status PolicyService::SetEngine(std::unique_ptr<PolicyEngine> engine) {
-  const BundleManifest& m = engine->manifest();
-  SEAM_ASSIGN_OR_RETURN(QuantileNormalizer normalizer,
-                        QuantileNormalizer::Create(m.action_stats.q01, m.action_stats.q99, m.action_stats.lerobot_eps));
-  action_normalizer_.emplace(std::move(normalizer));
-  options_.defaults.window = ResolveAutoWindow(options_.defaults.window, m.horizon);  // before any worker reads it
-  engine_ = std::move(engine);
-  for (int i = 0; i < std::max(1, options_.workers); ++i) workers_.emplace_back([this] { WorkerLoop(); });
-  ready_.store(true, std::memory_order_release);
+Status PolicyService::AcceptEngine(const PolicyEngine& engine) const {
+  const BundleManifest& m = engine.manifest();
+  // Defaults that the bundle cannot honour are a configuration error, found when it loads
+  // rather than on every request that leaves the field unset.
+  SEAM_RETURN_IF_ERROR(ValidateServiceDefaults(options_.defaults, m));
+  return ActionNormalizer(m).status();
+}
+
+Status PolicyService::SetEngine(std::unique_ptr<PolicyEngine> engine, const std::string& path) {
+  SEAM_RETURN_IF_ERROR(AcceptEngine(*engine));
+  auto served = std::make_shared<ServedVersion>();
+  served->name = engine->manifest().name;
+  served->version = kSingleModelVersion;
+  served->path = path;
+  served->engine = std::move(engine);
+  models_.SetReady(std::move(served));
+  StartWorkers();
   return Status::Ok();
+}
+
+void PolicyService::StartWorkers() {
+  if (workers_started_.load()) return;
+  for (int i = 0; i < std::max(1, options_.workers); ++i) workers_.emplace_back([this] { WorkerLoop(); });
+  workers_started_.store(true, std::memory_order_release);
 }
 
 void PolicyService::BeginDrain() { draining_.store(true); }
@@ -112,23 +127,20 @@ grpc::ServerUnaryReactor* PolicyService::GetMetadata(grpc::CallbackServerContext
   auto* call = new MetadataCall(reply);
   if (Status auth = Authenticate(context); !auth.ok()) return FinishNow(call, auth);
   if (Status parsed = call->Parse(request); !parsed.ok()) return FinishNow(call, parsed);
-  Result<seam::v1::ModelMetadata> metadata = Metadata();
+  Result<seam::v1::ModelMetadata> metadata =
+      Metadata(SelectorOf(call->request.model_name(), call->request.model_version(), call->request.version_label()));
   if (!metadata.ok()) return FinishNow(call, metadata.status());
-  if (Status selected = CheckModelSelector(metadata->model_name(), call->request.model_name(),
-                                           call->request.model_version(), call->request.version_label());
-      !selected.ok()) {
-    return FinishNow(call, selected);
-  }
   call->response = std::move(metadata).value();
   return FinishNow(call, Status::Ok());
 }
 
-Result<seam::v1::ModelMetadata> PolicyService::Metadata() const {
+Result<seam::v1::ModelMetadata> PolicyService::Metadata(const VersionSelector& selector) const {
   if (!ready()) return UnavailableError("the model is still loading");
+  SEAM_ASSIGN_OR_RETURN(ServedModels::Handle model, models_.Resolve(selector));
   seam::v1::ModelMetadata metadata;
   seam::v1::ModelMetadata* response = &metadata;
-  const BundleManifest& m = engine_->manifest();
-  response->set_model_name(m.name);
+  const BundleManifest& m = model->manifest();
+  response->set_model_name(model->name);
   response->set_model_config(m.config);
   response->set_model_version(m.expert_file.sha256.substr(0, 16));
   response->set_horizon(m.horizon);
@@ -141,12 +153,14 @@ Result<seam::v1::ModelMetadata> PolicyService::Metadata() const {
   response->set_state_dim(m.state_dim);
   response->set_max_tokens(m.max_tokens);
   response->set_robot_profile(m.robot_profile);
-  response->set_version(kSingleModelVersion);
+  response->set_version(model->version);
+  for (const ModelVersionInfo& info : models_.List()) FillModelVersionStatus(info, response->add_models());
   for (const auto& [name, dims] : m.dim_groups) {
     auto& group = (*response->mutable_dim_groups())[name];
     for (int d : dims) group.add_dims(d);
   }
-  const ServiceDefaults& d = options_.defaults;
+  ServiceDefaults d = options_.defaults;
+  d.window = ResolveAutoWindow(d.window, m.horizon);
   for (GuidanceKind kind : kAllGuidanceKinds) {
     auto* g = response->add_guidance_methods();
     g->set_method(ToProto(kind));
@@ -188,10 +202,12 @@ Status PolicyService::Authenticate(grpc::CallbackServerContext* context) const {
 
 Status PolicyService::ResolvePrior(InferTask& task) {
   const InferenceRequest& r = task.request;
+  const BundleManifest& m = task.model->manifest();
+  SEAM_ASSIGN_OR_RETURN(const QuantileNormalizer normalizer, ActionNormalizer(m));
   if (!r.tail.empty()) {
     TailPrior prior;
     prior.rows = r.tail_rows;
-    SEAM_ASSIGN_OR_RETURN(prior.normalized, NormalizePreviousTail(r.tail, r.tail_rows, *action_normalizer_));
+    SEAM_ASSIGN_OR_RETURN(prior.normalized, NormalizePreviousTail(r.tail, r.tail_rows, normalizer));
     task.prior = std::move(prior);
     return Status::Ok();
   }
@@ -212,6 +228,17 @@ Status PolicyService::ResolvePrior(InferTask& task) {
     task.prior_skip_reason = "the session has no previous chunk yet";
     return Status::Ok();
   }
+  const bool same_version = last->model_name == task.model->name && last->model_version == task.model->version;
+  if (!same_version && !task.named_model) {
+    // Routed by PinnedModel a moment ago; only a concurrent request can have changed it.
+    return Status(StatusCode::kAborted,
+                  "session '" + r.session->session_id + "' moved to another model version meanwhile");
+  }
+  if (!same_version && last->dims != m.real_action_dim) {
+    return FailedPreconditionError(
+        fmt::format("the session's chunks have {} action dims and version {} of model '{}' has {}; start a new session",
+                    last->dims, task.model->version, task.model->name, m.real_action_dim));
+  }
   const int executed = r.session->executed_actions;
   // While this chunk was computed the robot went on with the previous one for d more rows,
   // then starts this one at row d: the join is after previous row executed + d − 1.
@@ -230,8 +257,17 @@ Status PolicyService::ResolvePrior(InferTask& task) {
                                 "] (the session's unexecuted rows), got " + std::to_string(r.inference_delay));
   }
   TailPrior prior;
-  prior.rows = last->horizon - executed;
-  prior.normalized.assign(last->actions.begin() + static_cast<ptrdiff_t>(executed) * last->dims, last->actions.end());
+  // A tail longer than this version's chunk joins only where the chunks overlap.
+  prior.rows = std::min(last->horizon - executed, m.horizon);
+  const auto first = static_cast<ptrdiff_t>(executed) * last->dims;
+  const auto end = first + static_cast<ptrdiff_t>(prior.rows) * last->dims;
+  if (same_version) {
+    prior.normalized.assign(last->actions.begin() + first, last->actions.begin() + end);
+  } else {
+    // Another version's action stats: the tail in robot units, re-normalized for this one.
+    const std::vector<float> tail(last->robot_actions.begin() + first, last->robot_actions.begin() + end);
+    SEAM_ASSIGN_OR_RETURN(prior.normalized, NormalizePreviousTail(tail, prior.rows, normalizer));
+  }
   task.prior = std::move(prior);
   return Status::Ok();
 }
@@ -281,7 +317,9 @@ void PolicyService::SubmitInfer(std::unique_ptr<LocalInferCall> call) {
 
 void PolicyService::Refuse(InferTask& task, const Status& status, const char* method) {
   if (metrics_) {
-    metrics_->RecordRequest(status.code(), method, RequestTimings{});
+    // Refused before routing: no model answered ("unknown"), whatever the request named.
+    metrics_->RecordRequest(status.code(), method, RequestTimings{}, task.model ? task.model->name : "",
+                            task.model ? task.model->version : 0);
     metrics_->RecordProtocolRequest(task.protocol, status.code());
   }
   task.reply(status);
@@ -292,12 +330,23 @@ void PolicyService::Admit(std::unique_ptr<InferTask> task, Clock::time_point dea
   if (draining_.load()) {
     return Refuse(*task, UnavailableError("the server is draining for shutdown; retry on another replica"), "unknown");
   }
-  if (Status selected = CheckModelSelector(engine_->manifest().name, task->proto->model_name(),
-                                           task->proto->model_version(), task->proto->version_label());
-      !selected.ok()) {
-    return Refuse(*task, selected, "unknown");
+  const seam::v1::InferRequest& proto = *task->proto;
+  const VersionSelector selector = SelectorOf(proto.model_name(), proto.model_version(), proto.version_label());
+  task->named_model = !selector.name.empty() || selector.version != 0 || !selector.label.empty();
+  std::optional<Result<ServedModels::Handle>> routed;
+  if (!task->named_model && proto.has_session()) {
+    // A session stays on the version that produced its last chunk.
+    if (std::optional<SessionModel> pinned = sessions_->PinnedModel(proto.session().session_id());
+        pinned && pinned->version != 0) {
+      routed = models_.ResolvePinned(pinned->name, pinned->version);
+    }
   }
-  Result<InferenceRequest> validated = ValidateInferRequest(*task->proto, engine_->manifest(), options_.defaults);
+  if (!routed) routed = models_.Resolve(selector);
+  if (!routed->ok()) return Refuse(*task, routed->status(), "unknown");
+  task->model = std::move(*routed).value();
+  ServiceDefaults defaults = options_.defaults;
+  defaults.window = ResolveAutoWindow(defaults.window, task->model->manifest().horizon);
+  Result<InferenceRequest> validated = ValidateInferRequest(proto, task->model->manifest(), defaults);
   if (!validated.ok()) return Refuse(*task, validated.status(), "unknown");
   task->request = std::move(validated).value();
   const char* method = GuidanceKindName(task->request.guidance.method);
@@ -332,20 +381,34 @@ void PolicyService::WorkerLoop() {
 
 void PolicyService::ProcessBatch(std::vector<std::unique_ptr<InferTask>>& batch) {
   std::vector<InferTask*> live;
-  std::vector<EngineRow> rows;
   for (auto& task : batch) {
     // A call cancelled or timed out in the queue is answered without compute.
     if (Status wanted = task->still_wanted(); !wanted.ok()) {
       FinishInfer(*task, wanted, EngineTimings{});
       continue;
     }
-    InferTask* t = task.get();
-    live.push_back(t);
-    rows.push_back(EngineRow{&t->request, &t->prior, [t] { return t->still_wanted(); }});
+    live.push_back(task.get());
   }
   if (live.empty()) return;
   if (metrics_) metrics_->RecordBatch(static_cast<int>(live.size()));
-  std::vector<Result<EngineResult>> results = engine_->RunBatch(rows);
+  // Rows of one version share its engine; a batch that mixes versions runs them in turn,
+  // in the order their first rows arrived.
+  std::vector<InferTask*> group;
+  while (!live.empty()) {
+    const ServedVersion* model = live.front()->model.get();
+    group.clear();
+    auto rest = std::stable_partition(live.begin(), live.end(), [&](InferTask* t) { return t->model.get() == model; });
+    group.assign(live.begin(), rest);
+    live.erase(live.begin(), rest);
+    RunRows(group);
+  }
+}
+
+void PolicyService::RunRows(const std::vector<InferTask*>& live) {
+  std::vector<EngineRow> rows;
+  rows.reserve(live.size());
+  for (InferTask* t : live) rows.push_back(EngineRow{&t->request, &t->prior, [t] { return t->still_wanted(); }});
+  std::vector<Result<EngineResult>> results = live.front()->model->engine->RunBatch(rows);
   for (size_t i = 0; i < live.size(); ++i) {
     if (!results[i].ok()) {
       FinishInfer(*live[i], results[i].status(), EngineTimings{});
@@ -356,7 +419,7 @@ void PolicyService::ProcessBatch(std::vector<std::unique_ptr<InferTask>>& batch)
 }
 
 void PolicyService::Respond(InferTask& task, EngineResult& r) {
-  const BundleManifest& m = engine_->manifest();
+  const BundleManifest& m = task.model->manifest();
   const uint64_t chunk_id = next_chunk_id_.fetch_add(1);
   seam::v1::InferResponse* out = task.response;
   auto* actions = out->mutable_actions();
@@ -368,8 +431,8 @@ void PolicyService::Respond(InferTask& task, EngineResult& r) {
   out->set_seed(r.seed);
   out->set_num_steps(r.num_steps);
   out->set_request_id(task.request.request_id);
-  out->set_model_name(m.name);
-  out->set_model_version(kSingleModelVersion);
+  out->set_model_name(task.model->name);
+  out->set_model_version(task.model->version);
   auto* g = out->mutable_guidance();
   g->set_requested(ToProto(r.guidance.requested));
   g->set_applied(ToProto(r.guidance.applied));
@@ -392,7 +455,8 @@ void PolicyService::Respond(InferTask& task, EngineResult& r) {
                                  r.actions.data() + static_cast<ptrdiff_t>(task.join_row) * m.real_action_dim,
                                  m.real_action_dim);
     }
-    task.lease->Commit(SessionChunk{chunk_id, m.horizon, m.real_action_dim, std::move(r.normalized), r.actions});
+    task.lease->Commit(SessionChunk{chunk_id, m.horizon, m.real_action_dim, std::move(r.normalized), r.actions,
+                                    task.model->name, task.model->version});
   }
   FinishInfer(task, Status::Ok(), r.timings);
 }
@@ -420,7 +484,8 @@ void PolicyService::FinishInfer(InferTask& task, const Status& status, const Eng
     rt.prefix_us = timings.prefix_us;
     rt.denoise_us = timings.denoise_us;
     rt.total_us = total_us;
-    metrics_->RecordRequest(status.code(), GuidanceKindName(task.request.guidance.method), rt);
+    metrics_->RecordRequest(status.code(), GuidanceKindName(task.request.guidance.method), rt,
+                            task.model ? task.model->name : "", task.model ? task.model->version : 0);
   }
   if (metrics_) metrics_->RecordProtocolRequest(task.protocol, status.code());
   task.inflight.Finish();

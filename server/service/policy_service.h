@@ -9,9 +9,9 @@
 // - Dynamic batching keeps per-request state: each row has its own method, tail, seed
 //   and deadline, and gets what it would alone (policy_engine.h). Requests whose
 //   deadline passed in the queue are answered DEADLINE_EXCEEDED before any compute.
-// - Until SetEngine (model loaded and warmed up), and again after BeginDrain, Infer
-//   answers UNAVAILABLE so clients retry elsewhere; GetMetadata and sessions answer
-//   UNAVAILABLE before the model is loaded.
+// - Until the workers run and a version is READY (SetEngine, or StartWorkers and a loader
+//   filling models()), and again after BeginDrain, Infer answers UNAVAILABLE so clients
+//   retry elsewhere; GetMetadata and sessions answer UNAVAILABLE before then.
 // - The deadline and cancellation are checked before the work starts and around the
 //   prefix pass and the loop; a call whose deadline passed is answered DEADLINE_EXCEEDED
 //   and never with a late result.
@@ -22,11 +22,18 @@
 //   skipped_reason says the forward contrast was skipped (no weak model). The parameters
 //   the applied method used (λ, M, dims, β, schedule, d, n, chosen_candidate) are filled;
 //   the others are 0 / empty. Metrics use the requested method's name as their label.
-// - Model selection: InferRequest and GetMetadataRequest may name model_name,
-//   model_version or version_label. This server serves one model, its bundle's name, as
-//   version 1: another name, version or any label is NOT_FOUND naming what it serves; a
-//   version with a label, or a negative one, INVALID_ARGUMENT. Replies carry model_name
-//   and model_version; ModelMetadata.version is 1.
+// - Model selection (docs/model-repository.md): InferRequest and GetMetadataRequest may
+//   name model_name, model_version or version_label; the service routes through its
+//   ServedModels table (served_models.h says what each refusal is). A session's request
+//   that names none goes to the version of the session's last chunk, and is
+//   FAILED_PRECONDITION naming it once that version is no longer served; one that names a
+//   version moves the session there, its tail re-expressed in the new version's action
+//   stats (FAILED_PRECONDITION when the action dims differ). Replies carry model_name and
+//   model_version. A server started with --model serves its bundle's name as version 1.
+// - A batch may mix versions: each version's rows run through its own engine, in turn.
+//   A request holds its version until it is answered, so unloading one never fails it.
+// - GetMetadata describes the selected version and lists every model and version with
+//   its state (ModelMetadata.models).
 // - GetMetadata lists every method (baseline, seam, rtc, rtc-nojac, bid) with the
 //   server's defaults for it.
 // - inference_delay in session mode must not exceed the session's unexecuted rows
@@ -54,6 +61,7 @@
 #include "seam/v1/policy.grpc.pb.h"
 #include "server/metrics/server_metrics.h"
 #include "server/preprocess/quantile_normalizer.h"
+#include "server/repository/served_models.h"
 #include "server/scheduler/batch_scheduler.h"
 #include "server/service/policy_engine.h"
 #include "server/service/raw_unary_call.h"
@@ -90,25 +98,37 @@ struct LocalInferCall {
   seam::v1::InferResponse response;  // filled by the service
 };
 
+// A version's state as the proto reports it (GetMetadata's models, ModelControl's replies).
+void FillModelVersionStatus(const ModelVersionInfo& info, seam::v1::ModelVersionStatus* out);
+
 class PolicyService final : public RawCallbackPolicyService {
  public:
   // `sessions` and `metrics` are not owned and must outlive the service; metrics may be null.
   PolicyService(PolicyServiceOptions options, SessionStore* sessions, ServerMetrics* metrics);
   ~PolicyService() override;
 
-  // Installs the loaded engine and starts the workers. Call once.
-  Status SetEngine(std::unique_ptr<PolicyEngine> engine);
+  // --model: installs the loaded engine as version 1 of its bundle's name and starts the
+  // workers. Call once, instead of StartWorkers.
+  Status SetEngine(std::unique_ptr<PolicyEngine> engine, const std::string& path = "");
+  // --model-repository: starts the workers; a ModelManager fills models().
+  void StartWorkers();
+  // What the service asks of an engine before it may serve: the server's defaults must be
+  // valid for its bundle (ValidateServiceDefaults). The loader calls it for each version.
+  Status AcceptEngine(const PolicyEngine& engine) const;
+  ServedModels& models() { return models_; }
   // New Infer calls get UNAVAILABLE; queued ones still finish.
   void BeginDrain();
   // Closes the scheduler and joins the workers after they finish what is queued.
   void StopWorkers();
-  bool ready() const { return ready_.load(std::memory_order_acquire); }
+  bool ready() const { return workers_started_.load(std::memory_order_acquire) && models_.AnyReady(); }
   bool draining() const { return draining_.load(); }
 
   // The in-process API for other transports: the same validation, queue, batching,
   // sessions and metrics as the gRPC methods, without the bearer-token check.
   void SubmitInfer(std::unique_ptr<LocalInferCall> call);
-  Result<seam::v1::ModelMetadata> Metadata() const;  // UNAVAILABLE until the model is loaded
+  // The selected version's metadata (UNAVAILABLE until one is loaded; the selector's
+  // refusals as in Infer) and every model's state.
+  Result<seam::v1::ModelMetadata> Metadata(const VersionSelector& selector = {}) const;
   Result<std::string> StartLocalSession();
   Status EndLocalSession(const std::string& session_id);
 
@@ -138,6 +158,8 @@ class PolicyService final : public RawCallbackPolicyService {
     std::function<void(const Status&)> reply;
     std::string protocol;
     std::unique_ptr<LocalInferCall> local;  // owns proto and response for in-process calls
+    ServedModels::Handle model;             // the version that answers; held until the reply
+    bool named_model = false;               // the request named a model, version or label
     InferenceRequest request;
     std::optional<SessionLease> lease;
     std::optional<TailPrior> prior;
@@ -160,15 +182,15 @@ class PolicyService final : public RawCallbackPolicyService {
   Status ResolvePrior(InferTask& task);
   void WorkerLoop();
   void ProcessBatch(std::vector<std::unique_ptr<InferTask>>& batch);
+  void RunRows(const std::vector<InferTask*>& live);  // rows of one version
   void Respond(InferTask& task, EngineResult& result);
   void FinishInfer(InferTask& task, const Status& status, const EngineTimings& timings);
 
   PolicyServiceOptions options_;
   SessionStore* sessions_;
   ServerMetrics* metrics_;
-  std::unique_ptr<PolicyEngine> engine_;  // written once, before ready_ is set
-  std::optional<QuantileNormalizer> action_normalizer_;  // likewise
-  std::atomic<bool> ready_{false};
+  ServedModels models_;
+  std::atomic<bool> workers_started_{false};
   std::atomic<bool> draining_{false};
   std::atomic<uint64_t> next_chunk_id_{1};
   BatchScheduler<InferTask> scheduler_;

@@ -1,6 +1,9 @@
 #include "server/service/seam_server.h"
 
 #include <algorithm>
+#include <mutex>
+#include <set>
+#include <utility>
 
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
@@ -10,6 +13,7 @@
 #include "common/host_port.h"
 #include "server/metrics/metrics_http_server.h"
 #include "server/metrics/server_metrics.h"
+#include "server/service/model_control_service.h"
 #include "server/service/policy_service.h"
 
 namespace seam {
@@ -24,13 +28,47 @@ struct SeamServer::Impl {
   std::unique_ptr<ServerMetrics> metrics;
   std::unique_ptr<SessionStore> sessions;
   std::unique_ptr<PolicyService> service;
+  std::unique_ptr<ModelManager> manager;  // --model-repository only
+  std::unique_ptr<ModelControlService> control;
   std::unique_ptr<grpc::Server> server;
   std::unique_ptr<MetricsHttpServer> http;
   // After `service`, so it is destroyed first: its connections end their sessions there.
   std::unique_ptr<OpenpiServer> openpi;
   std::atomic<bool> serving{false};
+  std::atomic<bool> loaded{false};  // the first load is done: health follows the table
+  std::atomic<bool> drained_flag{false};
   int port = 0;
   bool drained = false;
+  std::mutex gauge_mu;
+  std::set<std::pair<std::string, int64_t>> exported;  // versions with state series; guarded by gauge_mu
+
+  // After every change in the table: the state gauge, and health once loading is done.
+  void OnModelsChanged() {
+    // Once draining, nothing is reported: the service's table is about to be destroyed, and
+    // its last versions are released while it is (their callbacks land here).
+    if (drained_flag.load()) return;
+    const std::vector<ModelVersionInfo> listed = service->models().List();
+    {
+      std::lock_guard lock(gauge_mu);
+      std::set<std::pair<std::string, int64_t>> now;
+      for (const ModelVersionInfo& info : listed) {
+        metrics->SetModelVersionState(info.name, info.version, ModelVersionStateName(info.state));
+        now.emplace(info.name, info.version);
+      }
+      for (const auto& [name, version] : exported) {
+        if (now.count({name, version}) == 0) metrics->RemoveModelVersion(name, version);
+      }
+      exported = std::move(now);
+    }
+    if (loaded.load() && !drained_flag.load()) {
+      const bool up = service->models().AllModelsServing();
+      if (up != serving.load()) {
+        spdlog::log(up ? spdlog::level::info : spdlog::level::warn, "health: {}",
+                    up ? "SERVING" : "NOT_SERVING (a model has no ready version)");
+      }
+      SetHealth(up);
+    }
+  }
 
   void SetHealth(bool up) {
     serving.store(up);
@@ -58,6 +96,31 @@ Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& optio
   impl->sessions = std::make_unique<SessionStore>(options.sessions);
   SEAM_RETURN_IF_ERROR(ValidateBatchingOptions(options.service.batching));
   impl->service = std::make_unique<PolicyService>(options.service, impl->sessions.get(), impl->metrics.get());
+  if (options.repository.enabled() && !options.engine.model_dir.empty()) {
+    return InvalidArgumentError("--model and --model-repository are exclusive: name one");
+  }
+  if (options.model_control && !options.repository.enabled()) {
+    return InvalidArgumentError("--model-control needs --model-repository (a --model server has one fixed version)");
+  }
+  {
+    Impl* raw = impl.get();
+    impl->service->models().set_on_change([raw] { raw->OnModelsChanged(); });
+  }
+  if (options.repository.enabled()) {
+    ModelManagerDeps deps;
+    deps.models = &impl->service->models();
+    deps.engine = options.engine;
+    deps.make_engine = make_engine;
+    PolicyService* service = impl->service.get();
+    deps.accept = [service](const PolicyEngine& engine) { return service->AcceptEngine(engine); };
+    Impl* raw = impl.get();
+    deps.on_released = [raw](const std::string&, int64_t) { raw->OnModelsChanged(); };
+    SEAM_ASSIGN_OR_RETURN(impl->manager, ModelManager::Create(options.repository, std::move(deps)));
+    if (options.model_control) {
+      impl->control = std::make_unique<ModelControlService>(impl->manager.get(), &impl->service->models(),
+                                                            options.service.auth_token);
+    }
+  }
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
@@ -70,6 +133,7 @@ Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& optio
   builder.SetMaxReceiveMessageSize(options.max_message_bytes);
   builder.SetMaxSendMessageSize(options.max_message_bytes);
   builder.RegisterService(impl->service.get());
+  if (impl->control) builder.RegisterService(impl->control.get());
   impl->server = builder.BuildAndStart();
   if (!impl->server || impl->port == 0) {
     return UnavailableError("cannot listen on " + options.listen + " (address in use, or not a valid HOST:PORT)");
@@ -130,28 +194,42 @@ Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& optio
   }
 
   const auto load_start = std::chrono::steady_clock::now();
-  SEAM_ASSIGN_OR_RETURN(std::unique_ptr<PolicyEngine> engine, make_engine(options.engine));
-  const std::string model_name = engine->manifest().name;
-  // Defaults that the bundle cannot honour are a configuration error, found now rather
-  // than on every request that leaves the field unset.
-  SEAM_RETURN_IF_ERROR(ValidateServiceDefaults(options.service.defaults, engine->manifest()));
-  // Two whole requests at batch 1, so the first robot does not pay for graph
-  // specialisation (pi05-small on the 2-core CPU: the first pass costs ~10 % more than the
-  // second). Larger batches are not warmed: measured there, a first batch of 8 was no
-  // slower than the second, and it would add 8× a request's time to every start.
-  SEAM_RETURN_IF_ERROR(engine->WarmUp({1}));
-  SEAM_RETURN_IF_ERROR(impl->service->SetEngine(std::move(engine)));
+  std::string model_name;
+  if (impl->manager) {
+    impl->service->StartWorkers();
+    SEAM_RETURN_IF_ERROR(impl->manager->LoadInitial());
+    model_name = impl->service->models().DefaultModel();
+    if (impl->control) spdlog::info("seam.v1.ModelControl enabled (--model-control)");
+  } else {
+    SEAM_ASSIGN_OR_RETURN(std::unique_ptr<PolicyEngine> engine, make_engine(options.engine));
+    model_name = engine->manifest().name;
+    // Two whole requests at batch 1, so the first robot does not pay for graph
+    // specialisation (pi05-small on the 2-core CPU: the first pass costs ~10 % more than
+    // the second). Larger batches are not warmed: measured there, a first batch of 8 was no
+    // slower than the second, and it would add 8× a request's time to every start.
+    SEAM_RETURN_IF_ERROR(engine->WarmUp({1}));
+    SEAM_RETURN_IF_ERROR(impl->service->SetEngine(std::move(engine), options.engine.model_dir));
+  }
   impl->metrics->SetBuildInfo("", model_name);
-  impl->SetHealth(true);
-  spdlog::info("model {} loaded and warm in {:.1f} s; SERVING", model_name,
-               std::chrono::duration<double>(std::chrono::steady_clock::now() - load_start).count());
+  impl->loaded.store(true);
+  impl->OnModelsChanged();
+  spdlog::info("{} loaded and warm in {:.1f} s; {}", impl->manager ? "repository" : "model " + model_name,
+               std::chrono::duration<double>(std::chrono::steady_clock::now() - load_start).count(),
+               impl->serving.load() ? "SERVING" : "NOT_SERVING");
   return std::unique_ptr<SeamServer>(new SeamServer(std::move(impl)));
+}
+
+void SeamServer::ReloadRepository() {
+  if (impl_ && impl_->manager) impl_->manager->RequestReload();
 }
 
 void SeamServer::Drain(std::chrono::milliseconds timeout) {
   if (!impl_ || impl_->drained) return;
   impl_->drained = true;
+  impl_->drained_flag.store(true);
   impl_->SetHealth(false);
+  // No new loads or unloads while draining; a load in progress finishes first.
+  if (impl_->manager) impl_->manager->Stop();
   impl_->service->BeginDrain();
   if (impl_->openpi) impl_->openpi->BeginDrain();
   spdlog::info("draining: finishing in-flight requests (up to {} ms)", timeout.count());

@@ -14,6 +14,11 @@
 //   calls finish (those still running at the deadline are cancelled), openpi connections
 //   close with 1001 once their in-flight request is answered, workers stop.
 //   Idempotent. The destructor drains with a zero timeout.
+// - With options.repository set, Start loads the repository instead of one bundle
+//   (ModelManager: background loads, the poll, the memory budget); Start fails when no
+//   version becomes ready. Health is SERVING while every model that has served still has a
+//   READY version. ReloadRepository() (seam-server's SIGHUP) asks for a rescan now.
+//   seam_model_version_state follows every state change.
 // Thread-safety: Start/Drain/Wait from one controlling thread; port() from any.
 #pragma once
 
@@ -23,6 +28,7 @@
 
 #include "common/status.h"
 #include "server/openpi/openpi_server.h"
+#include "server/repository/model_manager.h"
 #include "server/service/access_control.h"
 #include "server/service/policy_engine.h"
 #include "server/service/policy_service.h"
@@ -44,6 +50,10 @@ struct ServerOptions {
   bool metrics_require_token = false;
   int max_message_bytes = 16 << 20;
   EngineConfig engine;             // the bundle, its loading (device, checksums) and the engine
+  // --model-repository: several models and versions instead of engine.model_dir (which
+  // must then be empty); docs/model-repository.md.
+  RepositoryOptions repository;
+  bool model_control = false;      // --model-control: serve seam.v1.ModelControl (repository only)
   PolicyServiceOptions service;    // batching, workers, request defaults, the bearer token
   SessionStore::Options sessions;  // table size, idle eviction
   // openpi's WebSocket protocol on a second port (server/openpi/openpi_server.h); off while
@@ -58,6 +68,7 @@ class SeamServer {
   ~SeamServer();
 
   void Drain(std::chrono::milliseconds timeout);
+  void ReloadRepository();   // no-op without a repository
   int port() const;          // the bound gRPC port
   int metrics_port() const;  // 0 when disabled
   int openpi_port() const;   // 0 when disabled

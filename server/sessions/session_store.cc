@@ -80,6 +80,13 @@ Result<SessionLease> SessionStore::Acquire(const std::string& id) {
   return SessionLease(this, id, it->second.last_chunk);
 }
 
+std::optional<SessionModel> SessionStore::PinnedModel(const std::string& id) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  const auto it = sessions_.find(id);
+  if (it == sessions_.end() || it->second.ended || !it->second.last_chunk) return std::nullopt;
+  return SessionModel{it->second.last_chunk->model_name, it->second.last_chunk->model_version};
+}
+
 void SessionStore::Release(const std::string& id, std::optional<SessionChunk> committed) {
   std::lock_guard<std::mutex> lock(mu_);
   auto it = sessions_.find(id);

@@ -12,6 +12,8 @@
 // - EvictIdle removes sessions idle longer than the timeout; it never removes one that a
 //   lease holds, so eviction can never pull state from under a running request. Start
 //   and Acquire evict lazily too.
+// - PinnedModel reads which model version produced the last chunk, so the service can
+//   route the next request to it before taking the session (the lease then confirms it).
 // - Time comes from an injectable clock so tests never sleep.
 // Thread-safety: all methods are safe from any thread; one mutex guards the table, and no
 // model work ever runs under it.
@@ -37,6 +39,14 @@ struct SessionChunk {
   int dims = 0;                // real action dims
   std::vector<float> actions;        // [horizon, dims], normalized
   std::vector<float> robot_actions;  // the same chunk in robot units, for join telemetry
+  // The model version that produced it: the session is pinned to it (docs/model-repository.md).
+  std::string model_name;
+  int64_t model_version = 0;
+};
+
+struct SessionModel {
+  std::string name;
+  int64_t version = 0;
 };
 
 class SessionStore;
@@ -80,6 +90,9 @@ class SessionStore {
   Result<std::string> Start(const std::string& requested_id);
   Status End(const std::string& id);
   Result<SessionLease> Acquire(const std::string& id);
+  // The model version of the session's last chunk, without taking it; absent for an
+  // unknown session or one with no chunk yet (Acquire then says what is wrong).
+  std::optional<SessionModel> PinnedModel(const std::string& id) const;
   size_t EvictIdle();
   size_t size() const;
   std::chrono::milliseconds idle_timeout() const { return options_.idle_timeout; }

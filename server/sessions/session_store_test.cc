@@ -23,7 +23,7 @@ SessionStore::Options OptionsWith(FakeClock& clock, size_t max_sessions = 8) {
   return o;
 }
 
-SessionChunk Chunk(uint64_t id) { return SessionChunk{id, 2, 1, {0.5f, 1.5f}, {5.f, 15.f}}; }
+SessionChunk Chunk(uint64_t id) { return SessionChunk{id, 2, 1, {0.5f, 1.5f}, {5.f, 15.f}, "", 0}; }
 
 TEST(SessionStoreTest, StartAcquireCommitRoundTrip) {
   FakeClock clock;
@@ -42,6 +42,29 @@ TEST(SessionStoreTest, StartAcquireCommitRoundTrip) {
   ASSERT_TRUE(again->last_chunk().has_value());
   EXPECT_EQ(again->last_chunk()->chunk_id, 42u);
   EXPECT_EQ(again->last_chunk()->actions, (std::vector<float>{0.5f, 1.5f}));
+}
+
+TEST(SessionStoreTest, PinnedModelIsTheVersionOfTheLastChunk) {
+  FakeClock clock;
+  SessionStore store(OptionsWith(clock));
+  ASSERT_TRUE(store.Start("robot-1").ok());
+  EXPECT_FALSE(store.PinnedModel("robot-1").has_value()) << "no chunk yet";
+  EXPECT_FALSE(store.PinnedModel("robot-2").has_value()) << "unknown";
+  {
+    auto lease = store.Acquire("robot-1");
+    ASSERT_TRUE(lease.ok());
+    SessionChunk chunk = Chunk(7);
+    chunk.model_name = "bifurcation";
+    chunk.model_version = 13;
+    lease->Commit(std::move(chunk));
+    EXPECT_FALSE(store.PinnedModel("robot-1").has_value()) << "committed only at release";
+  }
+  auto pinned = store.PinnedModel("robot-1");
+  ASSERT_TRUE(pinned.has_value());
+  EXPECT_EQ(pinned->name, "bifurcation");
+  EXPECT_EQ(pinned->version, 13);
+  ASSERT_TRUE(store.End("robot-1").ok());
+  EXPECT_FALSE(store.PinnedModel("robot-1").has_value());
 }
 
 TEST(SessionStoreTest, DrawnIdsAreUnique) {

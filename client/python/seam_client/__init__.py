@@ -302,9 +302,11 @@ def is_idempotent_infer(request) -> bool:
 def service_config(health_checking: bool = True, max_retries: int = 3) -> str:
     """round_robin, optional client-side health checking, and retries on UNAVAILABLE only, for
     the methods in RETRIED_METHODS (Infer is retried by PolicyClient, and only when seeded)."""
-    config = {
-        "loadBalancingConfig": [{"round_robin": {}}],
-        "methodConfig": [{
+    config = {"loadBalancingConfig": [{"round_robin": {}}]}
+    # gRPC refuses a retryPolicy with maxAttempts < 2 (the channel fails to build), so
+    # max_retries=0 means no methodConfig at all: no retries.
+    if max_retries > 0:
+        config["methodConfig"] = [{
             "name": [{"service": "seam.v1.PolicyService", "method": m} for m in RETRIED_METHODS],
             "retryPolicy": {
                 "maxAttempts": max_retries + 1,  # gRPC caps this at 5
@@ -313,8 +315,7 @@ def service_config(health_checking: bool = True, max_retries: int = 3) -> str:
                 "backoffMultiplier": 2,
                 "retryableStatusCodes": ["UNAVAILABLE"],
             },
-        }],
-    }
+        }]
     if health_checking:
         config["healthCheckConfig"] = {"serviceName": ""}
     return json.dumps(config)
