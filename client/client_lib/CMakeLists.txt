@@ -27,6 +27,7 @@ target_link_libraries(seam_health_proto PUBLIC protobuf::libprotobuf gRPC::grpc+
 
 add_library(seam_client
   channel_config.cc
+  model_selector.cc
   retry_policy.cc
   tensor_codec.cc
   policy_client.cc
@@ -55,7 +56,7 @@ include(CMakePackageConfigHelpers)
 install(TARGETS seam_client seam_proto seam_grpc_status seam_common seam_health_proto
         EXPORT seam_clientTargets
         ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
-install(FILES channel_config.h chunk_executor.h policy_client.h retry_policy.h tensor_codec.h
+install(FILES channel_config.h chunk_executor.h model_selector.h policy_client.h retry_policy.h tensor_codec.h
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/seam/client/client_lib)
 install(FILES ${PROJECT_SOURCE_DIR}/common/status.h
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/seam/common)

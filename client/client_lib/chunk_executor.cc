@@ -71,6 +71,7 @@ Result<std::unique_ptr<ChunkExecutor>> ChunkExecutor::Create(
         (options.execute_steps > 0 ? "" : " (metadata.default_execute_steps)"));
   }
   SEAM_RETURN_IF_ERROR(ValidateExecution(options, horizon, k));
+  SEAM_RETURN_IF_ERROR(ValidateModelSelector(options.model).WithContext("ChunkExecutorOptions.model"));
   std::unique_ptr<ChunkExecutor> executor(
       new ChunkExecutor(client, std::move(options), horizon, dims, k));
   if (executor->options_.mode == ChunkMode::kSession) {
@@ -135,6 +136,7 @@ Result<seam::v1::InferRequest> ChunkExecutor::BuildRequest(const ObservationProv
   }
   if (inference_delay > 0) request.set_inference_delay(inference_delay);
   *request.mutable_guidance() = options_.guidance;
+  ApplyModelSelector(options_.model, &request);
   if (options_.base_seed) request.set_seed(*options_.base_seed + chunks_received_);
   if (options_.num_steps) request.set_num_steps(*options_.num_steps);
   request.set_request_id(options_.request_id_prefix + std::to_string(chunks_received_));
@@ -186,6 +188,8 @@ void ChunkExecutor::Record(ChunkRecord record, const seam::v1::InferResponse& re
   record.seed = response.seed();
   record.guidance = response.guidance();
   record.timing = response.timing();
+  record.model_name = response.model_name();
+  record.model_version = response.model_version();
   history_.push_back(std::move(record));
   while (history_.size() > options_.history_limit) history_.pop_front();
 }

@@ -70,6 +70,8 @@
 //   map (up to float rounding). Every query is recorded in history. K is not used.
 //   Session mode and prefetch_steps > 0 are refused (INVALID_ARGUMENT): the requests
 //   carry no previous chunk and ACT queries synchronously.
+// - Model: every request carries options.model (name, version or label); each record says
+//   which model and version answered. An invalid selector is INVALID_ARGUMENT from Create.
 // - Errors: a failed request (or the provider's error) is returned from NextAction; nothing
 //   is handed out and the next NextAction requests again (same seed, same tail). A
 //   response of the wrong shape is INTERNAL naming "InferResponse.actions".
@@ -92,6 +94,7 @@
 #include <string>
 #include <vector>
 
+#include "client/client_lib/model_selector.h"
 #include "client/client_lib/policy_client.h"
 #include "seam/v1/policy.pb.h"
 #include "common/status.h"
@@ -120,6 +123,9 @@ struct ChunkExecutorOptions {
   ExecutionMode execution = ExecutionMode::kChunked;
   double ensemble_k = 0.01;  // temporal ensembling: w_i = exp(−k·i), i = 0 the oldest; k >= 0
   int prefetch_steps = 0;    // kChunked: p = d in [1, K) with K + d <= H; 0 = synchronous
+  // Which model and version answers, sent with every request (model_selector.h); the
+  // default is the server's default model. `metadata` given to Create must be that one's.
+  ModelSelector model;
 };
 
 // What happened to one received chunk (in temporal ensembling: to one query).
@@ -136,6 +142,8 @@ struct ChunkRecord {
   double blocked_ms = 0.0;   // how long NextAction waited for it (the robot's stall)
   seam::v1::GuidanceReport guidance;
   seam::v1::ServerTiming timing;
+  std::string model_name;     // which model answered (InferResponse.model_name)
+  int64_t model_version = 0;  // and which version of it (0: a server that does not say)
 };
 
 class ChunkExecutor {
@@ -143,8 +151,8 @@ class ChunkExecutor {
   // `client` must outlive the executor. `metadata` is the server's (GetMetadata): H, the
   // real action dims and the default K come from it. INVALID_ARGUMENT for K outside [1, H],
   // p outside [0, K) or K + p > H, a negative or non-finite ensemble_k, temporal
-  // ensembling with session mode or p > 0, or metadata without a horizon or dims; session
-  // mode: StartSession's error.
+  // ensembling with session mode or p > 0, metadata without a horizon or dims, or an
+  // invalid options.model; session mode: StartSession's error.
   static Result<std::unique_ptr<ChunkExecutor>> Create(PolicyClient* client,
                                                        const seam::v1::ModelMetadata& metadata,
                                                        ChunkExecutorOptions options);

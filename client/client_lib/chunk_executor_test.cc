@@ -67,6 +67,39 @@ class ChunkExecutorTest : public ::testing::Test {
   int observations_ = 0;
 };
 
+TEST_F(ChunkExecutorTest, EveryRequestNamesTheModelAndEachRecordWhoAnswered) {
+  service().set_infer_handler([&](grpc::ServerContext*, const seam::v1::InferRequest& r, seam::v1::InferResponse* out) {
+    grpc::Status status = service().DefaultInfer(r, out);
+    out->set_model_name(r.model_name());
+    out->set_model_version(r.model_version() + 1);  // a different one, so the test sees the reply's
+    return status;
+  });
+  ChunkExecutorOptions options;
+  options.model.model_name = "bifurcation";
+  options.model.model_version = 12;
+  auto executor = MakeExecutor(options);
+  const ObservationProvider observe = Observer();
+  for (int step = 0; step < 4; ++step) ASSERT_TRUE(executor->NextAction(observe).ok());
+  const auto requests = service().infer_requests();
+  ASSERT_EQ(requests.size(), 2u);
+  for (const auto& request : requests) {
+    EXPECT_EQ(request.model_name(), "bifurcation");
+    EXPECT_EQ(request.model_version(), 12);
+    EXPECT_EQ(request.version_label(), "");
+  }
+  ASSERT_EQ(executor->history().size(), 2u);
+  EXPECT_EQ(executor->history()[1].model_name, "bifurcation");
+  EXPECT_EQ(executor->history()[1].model_version, 13);
+
+  ChunkExecutorOptions both;
+  both.model.model_version = 12;
+  both.model.version_label = "stable";
+  auto refused = ChunkExecutor::Create(client_.get(), metadata_, both);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(refused.status().message().find("ChunkExecutorOptions.model"), std::string::npos);
+}
+
 TEST_F(ChunkExecutorTest, StatelessHandsOutKActionsPerChunkInOrder) {
   ChunkExecutorOptions options;
   options.execute_steps = 2;

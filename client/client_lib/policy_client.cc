@@ -267,7 +267,14 @@ Result<Response> PolicyClient::CallWithRetries(const char* method, bool repeatab
 
 Result<seam::v1::ModelMetadata> PolicyClient::GetMetadata(
     std::optional<std::chrono::milliseconds> deadline) {
-  const seam::v1::GetMetadataRequest request;
+  return GetMetadataFor(ModelSelector{}, deadline);
+}
+
+Result<seam::v1::ModelMetadata> PolicyClient::GetMetadataFor(const ModelSelector& model,
+                                                             std::optional<std::chrono::milliseconds> deadline) {
+  SEAM_RETURN_IF_ERROR(ValidateModelSelector(model));
+  seam::v1::GetMetadataRequest request;
+  ApplyModelSelector(model, &request);
   return CallWithRetries<seam::v1::ModelMetadata>(
       "GetMetadata", /*repeatable=*/true, DeadlineFrom(deadline),
       [&](grpc::ClientContext* context, seam::v1::ModelMetadata* response) {

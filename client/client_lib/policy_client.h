@@ -6,7 +6,7 @@
 //   deadline covers the whole call, retries and backoff included.
 // - A call that fails with UNAVAILABLE is retried up to retry.max_retries times with
 //   exponential backoff and jitter (retry_policy.h), as long as the next attempt can start
-//   before the deadline, if it is safe to repeat: GetMetadata, StartSession, EndSession,
+//   before the deadline, if it is safe to repeat: GetMetadata(For), StartSession, EndSession,
 //   and an Infer request that is idempotent, i.e. carries a seed or initial_noise
 //   (IsIdempotentInfer). No other code is retried. Errors come back as seam::Status with
 //   gRPC's code and message unchanged (grpc_status.h); after retries the message says how
@@ -36,7 +36,7 @@
 //   client-side health checking, so it can see NOT_SERVING rather than only "no replica".
 // Thread-safety: all methods are safe to call concurrently from any thread; counters() is
 // a snapshot of atomics (each total exact, the four not read at one instant).
-// Blocking: GetMetadata, Infer, StartSession, EndSession, CheckHealth and CheckTargets block
+// Blocking: GetMetadata(For), Infer, StartSession, EndSession, CheckHealth and CheckTargets block
 // until done or the deadline. InferAsync returns at once; `done` runs exactly once, on a
 // gRPC thread (keep it short and do not block in it). In-flight async calls keep what they
 // need alive, so the client may be destroyed before they complete.
@@ -55,6 +55,7 @@
 
 #include <grpcpp/channel.h>
 
+#include "client/client_lib/model_selector.h"
 #include "client/client_lib/retry_policy.h"
 #include "seam/v1/policy.grpc.pb.h"
 #include "seam/v1/policy.pb.h"
@@ -121,8 +122,15 @@ class PolicyClient {
   PolicyClient(const PolicyClient&) = delete;
   PolicyClient& operator=(const PolicyClient&) = delete;
 
+  // The default model's newest ready version (what GetMetadataFor({}) describes).
   Result<seam::v1::ModelMetadata> GetMetadata(
       std::optional<std::chrono::milliseconds> deadline = {});
+  // The metadata of the model and version `model` selects (model_selector.h); an invalid
+  // selector is INVALID_ARGUMENT before any call. A name, version or label the server
+  // does not serve comes back as its NOT_FOUND. A separate name rather than an overload,
+  // so that an existing GetMetadata({}) stays unambiguous.
+  Result<seam::v1::ModelMetadata> GetMetadataFor(const ModelSelector& model,
+                                                 std::optional<std::chrono::milliseconds> deadline = {});
 
   Result<seam::v1::InferResponse> Infer(const seam::v1::InferRequest& request,
                                         std::optional<std::chrono::milliseconds> deadline = {});

@@ -81,6 +81,60 @@ TEST_F(PolicyClientTest, MetadataRoundTrip) {
   EXPECT_EQ(service().metadata_calls(), 1);
 }
 
+TEST_F(PolicyClientTest, GetMetadataForSendsTheSelectorAndRefusesABadOne) {
+  auto client = MakeClient(FastOptions({server_->address()}));
+  ASSERT_TRUE(client->GetMetadata().ok());
+  ModelSelector model;
+  model.model_name = "bifurcation";
+  model.model_version = 13;
+  ASSERT_TRUE(client->GetMetadataFor(model).ok());
+  model.model_version = 0;
+  model.version_label = "canary";
+  ASSERT_TRUE(client->GetMetadataFor(model).ok());
+  const auto requests = service().metadata_requests();
+  ASSERT_EQ(requests.size(), 3u);
+  EXPECT_EQ(requests[0].model_name(), "");  // the old call asks for the default, as before
+  EXPECT_EQ(requests[0].model_version(), 0);
+  EXPECT_EQ(requests[1].model_name(), "bifurcation");
+  EXPECT_EQ(requests[1].model_version(), 13);
+  EXPECT_EQ(requests[1].version_label(), "");
+  EXPECT_EQ(requests[2].version_label(), "canary");
+  EXPECT_EQ(requests[2].model_version(), 0);
+
+  // A version and a label together never reach the server.
+  model.model_version = 13;
+  auto both = client->GetMetadataFor(model);
+  EXPECT_EQ(both.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(both.status().message().find("exclusive"), std::string::npos) << both.status().ToString();
+  model.version_label.clear();
+  model.model_version = -1;
+  EXPECT_EQ(client->GetMetadataFor(model).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(service().metadata_calls(), 3);
+}
+
+TEST(ModelSelectorTest, AppliesEveryFieldAndDescribesItself) {
+  ModelSelector model;
+  EXPECT_TRUE(model.is_default());
+  EXPECT_EQ(DescribeModelSelector(model), "the default model");
+  seam::v1::InferRequest request;
+  request.set_model_name("stale");
+  request.set_version_label("stale");
+  ApplyModelSelector(model, &request);  // replaces, so a reused request carries no stale label
+  EXPECT_EQ(request.model_name(), "");
+  EXPECT_EQ(request.version_label(), "");
+  model.model_name = "bifurcation";
+  model.model_version = 12;
+  EXPECT_FALSE(model.is_default());
+  ApplyModelSelector(model, &request);
+  EXPECT_EQ(request.model_name(), "bifurcation");
+  EXPECT_EQ(request.model_version(), 12);
+  EXPECT_EQ(DescribeModelSelector(model), "bifurcation v12");
+  model.model_version = 0;
+  model.version_label = "stable";
+  EXPECT_EQ(DescribeModelSelector(model), "bifurcation (label 'stable')");
+  EXPECT_TRUE(ValidateModelSelector(model).ok());
+}
+
 TEST_F(PolicyClientTest, InferRoundTrip) {
   auto client = MakeClient(FastOptions({server_->address()}));
   auto response = client->Infer(SmallRequest());

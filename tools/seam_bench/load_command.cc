@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdint>
 #include <cstdlib>
 #include <fstream>
 #include <memory>
@@ -37,8 +38,14 @@ requests. --protocol openpi sends the same requests over seam-server's openpi We
 endpoint (--openpi-target; ws://HOST:PORT/?execute=K, one connection per robot and level;
 the connection is the session, so --mode does not apply); the metadata still comes over
 gRPC from --target, and the server's timing is openpi's infer_ms only. $SEAM_AUTH_TOKEN, when
-set, is sent as gRPC's bearer token and openpi's Api-Key. Exit codes: 0 done, 1 server
-unreachable / run or output failed, 2 bad usage.)";
+set, is sent as gRPC's bearer token and openpi's Api-Key.
+Model versions (gRPC, docs/model-repository.md): --model-name and --model-version name the
+model every request asks for; --version-mix 12=0.9,13=0.1 instead draws each request's
+version with those weights (positive, normalized; reproducible from --seed, and the method
+and noise draws stay those of a run without it; needs --mode tail). The report then breaks
+each level down by the version that answered (InferResponse.model_version; a failed request
+by the version it named), and the table gets a row per level and version.
+Exit codes: 0 done, 1 server unreachable / run or output failed, 2 bad usage.)";
 
 int Fail(const std::string& message, int exit_code) {
   std::fprintf(stderr, "seam-bench load: %s\n", message.c_str());
@@ -113,6 +120,21 @@ class LevelProgressLine {
   std::chrono::steady_clock::time_point last_print_;
 };
 
+// Why the metadata of `model` could not be had: the targets, the model when one is named,
+// and the gRPC error.
+std::string UnreachableMessage(const std::string& targets, const ModelSelector& model, const Status& error) {
+  std::string out = "cannot reach seam-server at " + targets;
+  if (!model.is_default()) out += " for " + DescribeModelSelector(model);
+  return out + ": " + error.ToString();
+}
+
+// ", version 12" / ", versions 12=0.9,13=0.1" for the start line; "" when none is named.
+std::string VersionsNote(const LoadOptions& options) {
+  if (!options.version_mix.empty()) return ", versions " + VersionMixString(options.version_mix);
+  if (options.model.model_version != 0) return ", version " + std::to_string(options.model.model_version);
+  return "";
+}
+
 }  // namespace
 
 CLI::App* AddLoadCommand(CLI::App& app, LoadFlags& flags) {
@@ -169,6 +191,13 @@ CLI::App* AddLoadCommand(CLI::App& app, LoadFlags& flags) {
       ->check(CLI::IsMember({"grpc", "openpi"}));
   load->add_option("--openpi-target", flags.openpi_target,
                    "HOST:PORT of seam-server's --openpi-listen, for --protocol openpi");
+  load->add_option("--model-name", flags.model_name, "Model every request names (default: the server's default)");
+  auto* model_version = load->add_option("--model-version", flags.model_version,
+                                         "Version every request names (default 0: the newest ready one)")
+                            ->check(CLI::Range(int64_t{0}, INT64_MAX));
+  load->add_option("--version-mix", flags.version_mix,
+                   "Versions drawn per request with these weights, e.g. 12=0.9,13=0.1 (gRPC, --mode tail)")
+      ->excludes(model_version);
   load->add_flag("--quiet", flags.quiet, "No progress line on stderr");
   load->footer(kLoadFooter);
   return load;
@@ -182,6 +211,13 @@ int RunLoadCommand(const LoadFlags& flags) {
   Result<std::vector<MixEntry>> mix = ParseMix(flags.mix);
   if (!mix.ok()) return Fail(mix.status().ToString(), kExitBadUsage);
   options.mix = *mix;
+  if (!flags.version_mix.empty()) {
+    Result<std::vector<VersionWeight>> versions = ParseVersionMix(flags.version_mix);
+    if (!versions.ok()) return Fail(versions.status().ToString(), kExitBadUsage);
+    options.version_mix = *versions;
+  }
+  options.model.model_name = flags.model_name;
+  options.model.model_version = flags.model_version;
   Result<ChainMode> mode = ParseChainMode(flags.mode);
   if (!mode.ok()) return Fail(mode.status().ToString(), kExitBadUsage);
   options.mode = *mode;
@@ -209,6 +245,7 @@ int RunLoadCommand(const LoadFlags& flags) {
   } else if (!flags.openpi_target.empty()) {
     return Fail("--openpi-target is for --protocol openpi", kExitBadUsage);
   }
+  if (Status s = ValidateModelOptions(options); !s.ok()) return Fail(s.ToString(), kExitBadUsage);
   // A token in a flag's value would show in `ps`; the environment does not.
   if (const char* token = std::getenv("SEAM_AUTH_TOKEN"); token != nullptr) options.openpi_api_key = token;
   for (const std::string& path : {flags.json_path, flags.csv_path}) {
@@ -223,14 +260,31 @@ int RunLoadCommand(const LoadFlags& flags) {
   Result<std::unique_ptr<PolicyClient>> client = PolicyClient::Create(client_options);
   if (!client.ok()) return Fail(client.status().ToString(), kExitBadUsage);
   const std::string targets = JoinTargets(flags.targets);
-  Result<seam::v1::ModelMetadata> metadata =
-      (*client)->GetMetadata(std::min(options.deadline, std::chrono::milliseconds(10000)));
-  if (!metadata.ok()) {
-    return Fail("cannot reach seam-server at " + targets + ": " + metadata.status().ToString(), kExitRunFailed);
+  const auto metadata_deadline = std::min(options.deadline, std::chrono::milliseconds(10000));
+  // The requests are built from the first version's metadata; the mix's other versions
+  // must take them too (and offer the --mix methods).
+  std::vector<ModelSelector> described = {options.model};
+  if (!options.version_mix.empty()) {
+    described.clear();
+    for (const VersionWeight& e : options.version_mix) described.push_back({options.model.model_name, e.version, ""});
   }
-  if (Status valid = ValidateLoadOptions(options, *metadata); !valid.ok()) {
-    return Fail(valid.ToString(), kExitBadUsage);
+  std::vector<seam::v1::ModelMetadata> described_metadata;
+  for (const ModelSelector& model : described) {
+    Result<seam::v1::ModelMetadata> m = (*client)->GetMetadataFor(model, metadata_deadline);
+    if (!m.ok()) return Fail(UnreachableMessage(targets, model, m.status()), kExitRunFailed);
+    if (Status valid = ValidateLoadOptions(options, *m); !valid.ok()) {
+      return Fail(valid.ToString(), kExitBadUsage);
+    }
+    if (!described_metadata.empty()) {
+      if (Status same = CheckSameRequestShape(described_metadata.front(), described.front().model_version, *m,
+                                              model.model_version);
+          !same.ok()) {
+        return Fail(same.ToString(), kExitBadUsage);
+      }
+    }
+    described_metadata.push_back(std::move(m).value());
   }
+  const seam::v1::ModelMetadata* metadata = &described_metadata.front();
   if (options.mode == ChainMode::kSession && flags.targets.size() > 1) {
     std::fprintf(stderr,
                  "seam-bench load: note: --mode session with %zu targets: a session lives on one "
@@ -248,10 +302,11 @@ int RunLoadCommand(const LoadFlags& flags) {
       openpi ? "openpi (the connection is the session)" : "gRPC, mode " + std::string(ChainModeName(options.mode));
   std::fprintf(stderr,
                "seam-bench load: %s (%s) at %s: concurrency %s, %s per level, %d warm-up per robot, "
-               "%s, mix %s, K = %d, %s\n",
+               "%s, mix %s, K = %d, %s%s\n",
                metadata->model_name().c_str(), metadata->model_config().c_str(), where.c_str(),
                flags.concurrency.c_str(), per_level.c_str(), options.warmup, chaining.c_str(),
-               MixString(options.mix).c_str(), EffectiveExecuteSteps(options, *metadata), rate);
+               MixString(options.mix).c_str(), EffectiveExecuteSteps(options, *metadata), rate,
+               VersionsNote(options).c_str());
 
   LevelProgressLine progress(options, flags.quiet);
   RunHooks hooks;
@@ -263,8 +318,17 @@ int RunLoadCommand(const LoadFlags& flags) {
   std::printf("\n%s", LevelsTable(*stats).c_str());
   std::fflush(stdout);
   if (!flags.json_path.empty()) {
-    const nlohmann::ordered_json report = LoadReportJson(*stats, SettingsJson(options, *metadata, flags.targets),
-                                                         ModelJson(*metadata), ReadMachineInfo(), UtcNowIso8601());
+    nlohmann::ordered_json model = ModelJson(*metadata);
+    if (!options.version_mix.empty()) {
+      // Each version's own block: their weights (hash) and defaults may differ.
+      nlohmann::ordered_json versions = nlohmann::ordered_json::object();
+      for (size_t i = 0; i < described.size(); ++i) {
+        versions[std::to_string(described[i].model_version)] = ModelJson(described_metadata[i]);
+      }
+      model["versions"] = std::move(versions);
+    }
+    const nlohmann::ordered_json report = LoadReportJson(*stats, SettingsJson(options, *metadata, flags.targets), model,
+                                                         ReadMachineInfo(), UtcNowIso8601());
     if (Status s = WriteFile(flags.json_path, report.dump(2) + "\n"); !s.ok()) {
       return Fail(s.ToString(), kExitRunFailed);
     }

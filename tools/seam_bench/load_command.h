@@ -4,11 +4,13 @@
 // Contract
 // - AddLoadCommand registers the subcommand and its flags on `app`, writing into `flags`;
 //   RunLoadCommand runs it after parsing.
-// - Flow: parse --concurrency, --mix, --mode and --protocol (bad values, or --protocol openpi
-//   without --openpi-target: exit 2 with the reason); make a PolicyClient for every --target
-//   (repeated or comma-separated: one round-robin channel); GetMetadata, over gRPC whatever
-//   the protocol (failure, e.g. an unreachable server: exit 1 naming the targets
-//   and the gRPC error); check the options against the model (exit 2); then run every
+// - Flow: parse --concurrency, --mix, --version-mix, --mode and --protocol (bad values, or
+//   --protocol openpi without --openpi-target: exit 2 with the reason); make a PolicyClient
+//   for every --target (repeated or comma-separated: one round-robin channel); GetMetadata,
+//   over gRPC whatever the protocol, for the model and version the requests name, or for
+//   every version of --version-mix (failure, e.g. an unreachable server or a version it
+//   does not serve: exit 1 naming the targets and the gRPC error); check the options
+//   against the model, and that the mix's versions take the same requests (exit 2); then run every
 //   level with a progress line on stderr (unless --quiet), print the Markdown table on
 //   stdout and write --json / --csv (a file that cannot be written: exit 1, found before
 //   the run).
@@ -48,6 +50,9 @@ struct LoadFlags {
   std::string protocol = "grpc";
   std::string openpi_target;
   bool quiet = false;
+  std::string model_name;
+  int64_t model_version = 0;
+  std::string version_mix;
 };
 
 CLI::App* AddLoadCommand(CLI::App& app, LoadFlags& flags);

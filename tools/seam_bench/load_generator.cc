@@ -65,6 +65,14 @@ uint64_t Mix64(uint64_t x) {
   return x ^ (x >> 31);
 }
 
+// The seed of a robot's own RNG (method draws and noise seeds).
+uint64_t RobotSeed(uint64_t seed, int level, int robot) {
+  return Mix64(Mix64(Mix64(seed) + static_cast<uint64_t>(level)) + static_cast<uint64_t>(robot));
+}
+
+// Separates the version stream from the robot's RNG: "VERSIONS" in ASCII.
+constexpr uint64_t kVersionStreamSalt = 0x56455253494f4e53ULL;
+
 // A uniform double in [0, 1) from 53 random bits: the same on every standard library.
 double UnitDouble(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * (1.0 / 9007199254740992.0); }
 
@@ -135,8 +143,8 @@ class Robot {
         horizon_(level.metadata.horizon()),
         real_dims_(level.metadata.real_action_dim()),
         execute_steps_(EffectiveExecuteSteps(level.options, level.metadata)),
-        rng_(Mix64(Mix64(Mix64(options_.seed) + static_cast<uint64_t>(level.level_index)) +
-                   static_cast<uint64_t>(index))) {}
+        rng_(RobotSeed(options_.seed, level.level_index, index)),
+        versions_(options_.version_mix, VersionDrawSeed(options_.seed, level.level_index, index)) {}
 
   RobotResult Run() {
     RobotResult result;
@@ -159,6 +167,7 @@ class Robot {
 
  private:
   Status Prepare() {
+    ApplyModelSelector(options_.model, &request_);
     auto* obs = request_.mutable_observation();
     obs->set_prompt(options_.prompt);
     const int size = options_.image_size;
@@ -300,6 +309,8 @@ class Robot {
     ++request_counter_;
     RequestSample sample;
     sample.method = std::string(LoadMethodName(method));
+    if (!options_.version_mix.empty()) request_.set_model_version(versions_.Next());
+    sample.requested_version = request_.model_version();
 
     // A robot whose session (over openpi: connection) could not be started again tries once
     // more per request; while it has none, its requests fail with that call's code.
@@ -331,6 +342,7 @@ class Robot {
                                      t.guidance_us(), t.total_us(),      t.batch_size()};
       sample.guidance_skipped =
           response->guidance().applied() != guidance || !response->guidance().skipped_reason().empty();
+      sample.model_version = response->model_version();
       SEAM_RETURN_IF_ERROR(TakeChunk(*response).WithContext("robot " + std::to_string(index_)));
     } else {
       sample.code = response.status().code();
@@ -389,6 +401,7 @@ class Robot {
   const int real_dims_;
   const int execute_steps_;
   std::mt19937_64 rng_;
+  VersionSampler versions_;  // --version-mix draws, a stream apart from rng_
 
   seam::v1::InferRequest request_;
   std::vector<float> state_;
@@ -492,6 +505,100 @@ LoadMethod DrawMethod(const std::vector<MixEntry>& mix, double u) {
   return mix.empty() ? LoadMethod::kBaseline : mix.front().method;
 }
 
+Result<std::vector<VersionWeight>> ParseVersionMix(std::string_view text) {
+  const std::string whole(text);
+  const auto error = [&](std::string_view token, const std::string& why) {
+    return InvalidArgumentError("--version-mix '" + whole + "': '" + std::string(token) + "': " + why);
+  };
+  if (Trim(text).empty()) return InvalidArgumentError("--version-mix is empty");
+  std::vector<VersionWeight> mix;
+  for (std::string_view token : SplitCommas(text)) {
+    if (token.empty()) return InvalidArgumentError("--version-mix '" + whole + "': empty entry");
+    const size_t eq = token.find('=');
+    const std::string version_text(Trim(token.substr(0, eq)));
+    // Digits only: strtoll would also take "+12" or " 12", which no version directory is named.
+    const bool digits = !version_text.empty() && version_text.find_first_not_of("0123456789") == std::string::npos;
+    errno = 0;
+    const long long version = digits ? std::strtoll(version_text.c_str(), nullptr, 10) : 0;
+    if (!digits || errno != 0 || version < 1) {
+      return error(token, "version '" + version_text + "' is not a positive integer");
+    }
+    for (const VersionWeight& earlier : mix) {
+      if (earlier.version == version) return error(token, "version listed twice");
+    }
+    double weight = 1.0;
+    if (eq != std::string_view::npos) {
+      const std::string value(Trim(token.substr(eq + 1)));
+      char* end = nullptr;
+      errno = 0;
+      weight = std::strtod(value.c_str(), &end);
+      if (value.empty() || end != value.c_str() + value.size() || errno != 0 || !std::isfinite(weight)) {
+        return error(token, "weight '" + value + "' is not a number");
+      }
+      if (weight <= 0.0) return error(token, "weight must be > 0 (leave the version out instead)");
+    }
+    mix.push_back(VersionWeight{static_cast<int64_t>(version), weight});
+  }
+  return mix;
+}
+
+std::string VersionMixString(const std::vector<VersionWeight>& mix) {
+  std::string out;
+  for (const VersionWeight& e : mix) {
+    if (!out.empty()) out += ',';
+    char weight[32];
+    std::snprintf(weight, sizeof(weight), "%g", e.weight);
+    out += std::to_string(e.version) + "=" + weight;
+  }
+  return out;
+}
+
+int64_t DrawVersion(const std::vector<VersionWeight>& mix, double u) {
+  double total = 0.0;
+  for (const VersionWeight& e : mix) total += e.weight;
+  // Scaling u rather than each weight keeps the comparison exact for weights that sum to 1.
+  const double target = u * total;
+  double cumulative = 0.0;
+  for (const VersionWeight& e : mix) {
+    cumulative += e.weight;
+    if (target < cumulative) return e.version;
+  }
+  return mix.empty() ? 0 : mix.back().version;
+}
+
+VersionSampler::VersionSampler(std::vector<VersionWeight> mix, uint64_t seed) : mix_(std::move(mix)), rng_(seed) {}
+
+int64_t VersionSampler::Next() { return mix_.empty() ? 0 : DrawVersion(mix_, UnitDouble(rng_)); }
+
+uint64_t VersionDrawSeed(uint64_t seed, int level, int robot) {
+  return Mix64(RobotSeed(seed, level, robot) ^ kVersionStreamSalt);
+}
+
+Status CheckSameRequestShape(const seam::v1::ModelMetadata& first, int64_t first_version,
+                             const seam::v1::ModelMetadata& other, int64_t other_version) {
+  const auto differ = [&](const std::string& field, const std::string& a, const std::string& b) {
+    return FailedPreconditionError("--version-mix: version " + std::to_string(other_version) + " has " + field + " " +
+                                   b + " but version " + std::to_string(first_version) + " " + a +
+                                   ": one load's requests cannot fit both");
+  };
+  if (other.horizon() != first.horizon()) {
+    return differ("horizon", std::to_string(first.horizon()), std::to_string(other.horizon()));
+  }
+  if (other.real_action_dim() != first.real_action_dim()) {
+    return differ("real_action_dim", std::to_string(first.real_action_dim()), std::to_string(other.real_action_dim()));
+  }
+  if (other.state_dim() != first.state_dim()) {
+    return differ("state_dim", std::to_string(first.state_dim()), std::to_string(other.state_dim()));
+  }
+  const auto cameras = [](const seam::v1::ModelMetadata& m) {
+    std::string out;
+    for (const std::string& c : m.cameras()) out += (out.empty() ? "" : ",") + c;
+    return "[" + out + "]";
+  };
+  if (cameras(other) != cameras(first)) return differ("cameras", cameras(first), cameras(other));
+  return Status::Ok();
+}
+
 Result<std::vector<int>> ParseConcurrencyList(std::string_view text) {
   const std::string whole(text);
   std::vector<int> levels;
@@ -531,6 +638,32 @@ int EffectiveExecuteSteps(const LoadOptions& options, const seam::v1::ModelMetad
   return options.execute_steps > 0 ? options.execute_steps : metadata.default_execute_steps();
 }
 
+Status ValidateModelOptions(const LoadOptions& o) {
+  SEAM_RETURN_IF_ERROR(ValidateModelSelector(o.model).WithContext("--model-version"));
+  if (o.protocol == LoadProtocol::kOpenpi && (!o.model.is_default() || !o.version_mix.empty())) {
+    return InvalidArgumentError(
+        "--model-name, --model-version and --version-mix are gRPC's: openpi's protocol names no model (the "
+        "endpoint serves the default one)");
+  }
+  if (!o.version_mix.empty()) {
+    if (o.model.model_version != 0 || !o.model.version_label.empty()) {
+      return InvalidArgumentError("--version-mix draws each request's version: leave out --model-version");
+    }
+    if (o.mode == ChainMode::kSession) {
+      return InvalidArgumentError(
+          "--version-mix draws a version per request, but a session's chunks belong to one version: use --mode "
+          "tail");
+    }
+    for (const VersionWeight& e : o.version_mix) {
+      if (e.version < 1 || !(e.weight > 0.0 && std::isfinite(e.weight))) {
+        return InvalidArgumentError("--version-mix: version " + std::to_string(e.version) + " with weight " +
+                                    std::to_string(e.weight) + ": versions must be >= 1 and weights finite and > 0");
+      }
+    }
+  }
+  return Status::Ok();
+}
+
 Status ValidateLoadOptions(const LoadOptions& o, const seam::v1::ModelMetadata& m) {
   if (o.concurrency.empty()) return InvalidArgumentError("no concurrency levels");
   for (int c : o.concurrency) {
@@ -560,6 +693,7 @@ Status ValidateLoadOptions(const LoadOptions& o, const seam::v1::ModelMetadata& 
           "--mode session is gRPC's: over openpi the connection is the session (leave --mode out)");
     }
   }
+  SEAM_RETURN_IF_ERROR(ValidateModelOptions(o));
   const int k = EffectiveExecuteSteps(o, m);
   if (k < 1 || k > m.horizon()) {
     return InvalidArgumentError("--execute-steps K = " + std::to_string(k) + " must be in [1, H = " +
@@ -588,6 +722,8 @@ nlohmann::ordered_json SettingsJson(const LoadOptions& o, const seam::v1::ModelM
   nlohmann::ordered_json cameras = nlohmann::ordered_json::array();
   for (int c = 0; c < std::min(kMaxCameras, m.cameras_size()); ++c) cameras.push_back(m.cameras(c));
   const bool openpi = o.protocol == LoadProtocol::kOpenpi;
+  nlohmann::ordered_json version_mix;  // null without a mix
+  for (const VersionWeight& e : o.version_mix) version_mix[std::to_string(e.version)] = e.weight;
   return {{"targets", targets},
           {"protocol", std::string(LoadProtocolName(o.protocol))},
           {"openpi_target", openpi ? nlohmann::ordered_json(o.openpi_target) : nlohmann::ordered_json()},
@@ -605,7 +741,10 @@ nlohmann::ordered_json SettingsJson(const LoadOptions& o, const seam::v1::ModelM
           {"image_size", o.image_size},
           {"cameras", cameras},
           {"prompt", o.prompt},
-          {"percentiles", "linear interpolation (numpy 'linear'), over OK requests"}};
+          {"percentiles", "linear interpolation (numpy 'linear'), over OK requests"},
+          {"model_name", o.model.model_name},
+          {"model_version", o.model.model_version},
+          {"version_mix", version_mix}};
 }
 
 nlohmann::ordered_json ModelJson(const seam::v1::ModelMetadata& m) {
@@ -614,6 +753,7 @@ nlohmann::ordered_json ModelJson(const seam::v1::ModelMetadata& m) {
   return {{"name", m.model_name()},
           {"config", m.model_config()},
           {"version", m.model_version()},
+          {"repository_version", m.version()},
           {"horizon", m.horizon()},
           {"real_action_dim", m.real_action_dim()},
           {"state_dim", m.state_dim()},

@@ -40,6 +40,13 @@
 //   std::mt19937_64 seeded from (seed, level index, robot index), so a run is reproducible
 //   in which methods are asked for (not in timing). The method's parameters are the
 //   server's defaults.
+// - Model versions (docs/model-repository.md; gRPC only): every request carries
+//   options.model (--model-name, --model-version); with a version_mix, each request names
+//   a version drawn with those weights from a second RNG of the robot's
+//   (VersionDrawSeed), so the versions asked for are reproducible from the seed and the
+//   method and noise draws are the same as without a mix. Each sample records the version
+//   it named and the one that answered (InferResponse.model_version). A version mix needs
+//   tail mode: a session's chunks belong to one version.
 // - Per level: every robot first sends `warmup` requests (not measured); when all robots
 //   are done warming up, the measured window opens. It ends after `duration_s` (no request
 //   starts later; the ones in flight finish and count) or, with requests_per_level > 0,
@@ -58,12 +65,14 @@
 #include <chrono>
 #include <cstdint>
 #include <functional>
+#include <random>
 #include <string>
 #include <string_view>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
+#include "client/client_lib/model_selector.h"
 #include "client/client_lib/policy_client.h"
 #include "common/status.h"
 #include "seam/v1/policy.pb.h"
@@ -92,6 +101,39 @@ std::string MixString(const std::vector<MixEntry>& mix);
 // The entry for u in [0, 1): the first whose cumulative fraction exceeds u (rounding at the
 // top goes to the last entry with a positive fraction).
 LoadMethod DrawMethod(const std::vector<MixEntry>& mix, double u);
+
+// A --version-mix entry: requests name `version` with probability weight / Σ weights.
+struct VersionWeight {
+  int64_t version = 0;
+  double weight = 1.0;
+};
+
+// "12=0.9,13=0.1": VERSION=WEIGHT pairs (whitespace ignored); a lone VERSION means
+// VERSION=1. Versions are positive integers without a sign, each at most once; weights are
+// finite and > 0 and need not sum to 1 (they are normalized). INVALID_ARGUMENT naming
+// --version-mix, the bad token and the whole mix otherwise.
+Result<std::vector<VersionWeight>> ParseVersionMix(std::string_view text);
+// "12=0.9,13=0.1".
+std::string VersionMixString(const std::vector<VersionWeight>& mix);
+// The version for u in [0, 1): the first whose cumulative normalized weight exceeds u
+// (rounding at the top goes to the last entry); 0 for an empty mix.
+int64_t DrawVersion(const std::vector<VersionWeight>& mix, double u);
+
+// Version draws from one seed: std::mt19937_64 and 53 random bits per draw, both fixed by
+// the standard, so a seed gives the same sequence with every standard library.
+class VersionSampler {
+ public:
+  VersionSampler(std::vector<VersionWeight> mix, uint64_t seed);
+  int64_t Next();  // 0 for an empty mix (and then no random number is used)
+
+ private:
+  std::vector<VersionWeight> mix_;
+  std::mt19937_64 rng_;
+};
+
+// The seed of the version draws of robot `robot` at level `level` of a load seeded `seed`:
+// a stream of its own, apart from the robot's method and noise draws.
+uint64_t VersionDrawSeed(uint64_t seed, int level, int robot);
 
 // "1,2,4,8": positive integers up to kMaxConcurrency, in the order given.
 inline constexpr int kMaxConcurrency = 4096;
@@ -122,23 +164,40 @@ struct LoadOptions {
   LoadProtocol protocol = LoadProtocol::kGrpc;
   std::string openpi_target;   // HOST:PORT of seam-server's --openpi-listen; openpi only
   std::string openpi_api_key;  // sent as "Authorization: Api-Key <key>"; "" = none
+  // Which model answers (gRPC only): sent with every request; with a version_mix, its
+  // model_version is replaced by each request's draw (and must be 0).
+  ModelSelector model;
+  std::vector<VersionWeight> version_mix;  // empty: every request names model.model_version
 };
 
 // INVALID_ARGUMENT for options out of range (no levels, non-positive duration, negative
 // warm-up or rate, an image size outside [1, 4096], K outside [1, H], an empty mix; over
-// openpi, an openpi_target that is not HOST:PORT, or session mode) and
+// openpi, an openpi_target that is not HOST:PORT, session mode, or a model or version
+// named; an invalid model selector, a version mix with a model version or label too, a
+// version or weight out of range in it, or with session mode) and
 // FAILED_PRECONDITION for a mix method the server does not list in guidance_methods
 // (unchecked when the server lists none).
 Status ValidateLoadOptions(const LoadOptions& options, const seam::v1::ModelMetadata& metadata);
+// The model and version-mix part of ValidateLoadOptions, which needs no metadata: checked
+// before the first call, so a refused combination never waits on a server.
+Status ValidateModelOptions(const LoadOptions& options);
+
+// A version mix sends requests built from one version's metadata to every version in it:
+// FAILED_PRECONDITION naming both versions and the field when `other` differs from `first`
+// in horizon, real_action_dim, state_dim or cameras.
+Status CheckSameRequestShape(const seam::v1::ModelMetadata& first, int64_t first_version,
+                             const seam::v1::ModelMetadata& other, int64_t other_version);
 
 // K after the default: options.execute_steps, or the metadata's.
 int EffectiveExecuteSteps(const LoadOptions& options, const seam::v1::ModelMetadata& metadata);
 
 // The settings block of the JSON report: every option, with K resolved; "protocol", and
-// "openpi_target" (null over gRPC). Over openpi "mode" is "connection".
+// "openpi_target" (null over gRPC). Over openpi "mode" is "connection". "model_name",
+// "model_version" (0 = none named) and "version_mix" ({"12": 0.9, ...}, null without one).
 nlohmann::ordered_json SettingsJson(const LoadOptions& options, const seam::v1::ModelMetadata& metadata,
                                     const std::vector<std::string>& targets);
-// The model block: name, config, version, horizon, dims, cameras, server version.
+// The model block: name, config, version (the weights' hash), repository_version
+// (ModelMetadata.version), horizon, dims, cameras, server version.
 nlohmann::ordered_json ModelJson(const seam::v1::ModelMetadata& metadata);
 
 // A snapshot for a progress line, taken on the calling thread every progress interval.

@@ -7,6 +7,7 @@
 #include <atomic>
 #include <cstring>
 #include <map>
+#include <random>
 #include <set>
 #include <string>
 #include <vector>
@@ -91,6 +92,102 @@ TEST(LoadDrawMethodTest, FollowsCumulativeFractions) {
   EXPECT_EQ(DrawMethod(short_mix, 0.99999995), LoadMethod::kBid);
 }
 
+TEST(LoadVersionMixTest, ValidMixesNeedNotSumToOne) {
+  Result<std::vector<VersionWeight>> mix = ParseVersionMix("12=0.9,13=0.1");
+  ASSERT_TRUE(mix.ok()) << mix.status().ToString();
+  ASSERT_EQ(mix->size(), 2u);
+  EXPECT_EQ((*mix)[0].version, 12);
+  EXPECT_DOUBLE_EQ((*mix)[0].weight, 0.9);
+  EXPECT_EQ((*mix)[1].version, 13);
+  mix = ParseVersionMix(" 3 = 3 , 7 ");  // whitespace, a lone version weighs 1, sum 4
+  ASSERT_TRUE(mix.ok()) << mix.status().ToString();
+  ASSERT_EQ(mix->size(), 2u);
+  EXPECT_DOUBLE_EQ((*mix)[0].weight, 3.0);
+  EXPECT_EQ((*mix)[1].version, 7);
+  EXPECT_DOUBLE_EQ((*mix)[1].weight, 1.0);
+  EXPECT_EQ(VersionMixString(*mix), "3=3,7=1");
+  mix = ParseVersionMix("12");
+  ASSERT_TRUE(mix.ok());
+  EXPECT_EQ(mix->size(), 1u);
+}
+
+TEST(LoadVersionMixTest, BadSpecsNameTheFlagAndTheBadPart) {
+  EXPECT_NE(ParseVersionMix("").status().message().find("--version-mix"), std::string::npos);
+  const std::pair<const char*, const char*> cases[] = {
+      {"12=0.9,13=0", "'13=0': weight must be > 0"},        {"12=-1", "'12=-1': weight must be > 0"},
+      {"12=abc", "weight 'abc' is not a number"},           {"12=inf", "weight 'inf' is not a number"},
+      {"12=nan", "weight 'nan' is not a number"},           {"12=", "weight '' is not a number"},
+      {"x=1", "version 'x' is not a positive integer"},     {"0=1", "version '0' is not a positive integer"},
+      {"-3=1", "version '-3' is not a positive integer"},   {"+12=1", "version '+12' is not a positive integer"},
+      {"1.5=1", "version '1.5' is not a positive integer"}, {"99999999999999999999=1", "is not a positive integer"},
+      {"12,12=2", "'12=2': version listed twice"},          {"12=1,,13=1", "empty entry"},
+      {"=1", "version '' is not a positive integer"},
+  };
+  for (const auto& [spec, why] : cases) {
+    const Result<std::vector<VersionWeight>> mix = ParseVersionMix(spec);
+    ASSERT_FALSE(mix.ok()) << spec;
+    EXPECT_EQ(mix.status().code(), StatusCode::kInvalidArgument) << spec;
+    EXPECT_NE(mix.status().message().find("--version-mix '" + std::string(spec) + "'"), std::string::npos)
+        << mix.status().message();
+    EXPECT_NE(mix.status().message().find(why), std::string::npos) << spec << ": " << mix.status().message();
+  }
+}
+
+TEST(LoadVersionMixTest, DrawFollowsNormalizedCumulativeWeights) {
+  const std::vector<VersionWeight> mix = {{12, 3.0}, {13, 1.0}};  // 0.75, 0.25
+  EXPECT_EQ(DrawVersion(mix, 0.0), 12);
+  EXPECT_EQ(DrawVersion(mix, 0.7499), 12);
+  EXPECT_EQ(DrawVersion(mix, 0.75), 13);
+  EXPECT_EQ(DrawVersion(mix, 0.9999999999999999), 13);
+  EXPECT_EQ(DrawVersion({}, 0.5), 0);
+  EXPECT_EQ(DrawVersion({{5, 0.2}}, 0.99), 5);
+}
+
+TEST(LoadVersionMixTest, SamplerMatchesTheWeightsAndIsReproducible) {
+  const auto draw = [](const std::vector<VersionWeight>& mix, uint64_t seed, int n) {
+    VersionSampler sampler(mix, seed);
+    std::vector<int64_t> out;
+    out.reserve(static_cast<size_t>(n));
+    for (int i = 0; i < n; ++i) out.push_back(sampler.Next());
+    return out;
+  };
+  const std::vector<VersionWeight> mix = {{12, 0.9}, {13, 0.1}};
+  const std::vector<int64_t> first = draw(mix, 42, 100000);
+  EXPECT_EQ(draw(mix, 42, 100000), first);  // same seed, same sequence
+  EXPECT_NE(draw(mix, 43, 100000), first);
+  const double share_13 = static_cast<double>(std::count(first.begin(), first.end(), 13)) / 1e5;
+  EXPECT_EQ(std::count(first.begin(), first.end(), 12) + std::count(first.begin(), first.end(), 13), 100000);
+  // Binomial sd at p = 0.1, n = 1e5 is 0.00095: 0.005 is over five of them.
+  EXPECT_NEAR(share_13, 0.1, 0.005);
+
+  // Unnormalized weights 1 : 2 : 5.
+  const std::vector<int64_t> three = draw({{1, 1.0}, {2, 2.0}, {3, 5.0}}, 7, 80000);
+  EXPECT_NEAR(static_cast<double>(std::count(three.begin(), three.end(), 1)) / 80000, 1.0 / 8, 0.006);
+  EXPECT_NEAR(static_cast<double>(std::count(three.begin(), three.end(), 2)) / 80000, 2.0 / 8, 0.008);
+  EXPECT_NEAR(static_cast<double>(std::count(three.begin(), three.end(), 3)) / 80000, 5.0 / 8, 0.009);
+
+  // The first draws of seed 0 are fixed by mt19937_64 and the 53-bit mapping alone: a
+  // change of RNG or mapping would change which version a published run asked for.
+  VersionSampler fixed({{12, 0.5}, {13, 0.5}}, 0);
+  std::mt19937_64 reference(0);
+  for (int i = 0; i < 20; ++i) {
+    const double u = static_cast<double>(reference() >> 11) * (1.0 / 9007199254740992.0);
+    EXPECT_EQ(fixed.Next(), u < 0.5 ? 12 : 13) << i;
+  }
+
+  VersionSampler none({}, 1);
+  EXPECT_EQ(none.Next(), 0);
+
+  // Each robot and level draws its own stream.
+  std::set<uint64_t> seeds;
+  for (int level = 0; level < 3; ++level) {
+    for (int robot = 0; robot < 4; ++robot) seeds.insert(VersionDrawSeed(9, level, robot));
+  }
+  EXPECT_EQ(seeds.size(), 12u);
+  EXPECT_EQ(VersionDrawSeed(9, 1, 2), VersionDrawSeed(9, 1, 2));
+  EXPECT_NE(VersionDrawSeed(9, 1, 2), VersionDrawSeed(10, 1, 2));
+}
+
 TEST(LoadConcurrencyListTest, ValidAndInvalid) {
   Result<std::vector<int>> levels = ParseConcurrencyList("1,2,4, 8,16");
   ASSERT_TRUE(levels.ok());
@@ -149,6 +246,58 @@ TEST(LoadOptionsTest, ChecksAgainstTheModel) {
   EXPECT_TRUE(ValidateLoadOptions(o, m).ok());
 }
 
+TEST(LoadOptionsTest, ModelAndVersionMixCombinations) {
+  const seam::v1::ModelMetadata m = FakeMetadata();
+  LoadOptions o;
+  o.model.model_name = "bifurcation";
+  o.model.model_version = 12;
+  EXPECT_TRUE(ValidateLoadOptions(o, m).ok());
+  o.version_mix = {{12, 0.9}, {13, 0.1}};
+  Status refused = ValidateModelOptions(o);
+  EXPECT_EQ(refused.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(refused.message().find("leave out --model-version"), std::string::npos) << refused.message();
+  o.model.model_version = 0;
+  EXPECT_TRUE(ValidateLoadOptions(o, m).ok());
+  o.mode = ChainMode::kSession;
+  refused = ValidateLoadOptions(o, m);
+  EXPECT_NE(refused.message().find("use --mode tail"), std::string::npos) << refused.message();
+  o.mode = ChainMode::kTail;
+  o.version_mix = {{12, 0.0}};
+  EXPECT_EQ(ValidateModelOptions(o).code(), StatusCode::kInvalidArgument);
+  o.version_mix = {{12, 1.0}};
+  o.protocol = LoadProtocol::kOpenpi;
+  o.openpi_target = "127.0.0.1:8000";
+  refused = ValidateLoadOptions(o, m);
+  EXPECT_NE(refused.message().find("openpi's protocol names no model"), std::string::npos) << refused.message();
+  o.version_mix.clear();
+  EXPECT_FALSE(ValidateModelOptions(o).ok());  // the name alone is gRPC's too
+  o.model.model_name.clear();
+  EXPECT_TRUE(ValidateLoadOptions(o, m).ok());
+  o.protocol = LoadProtocol::kGrpc;
+  o.model.model_version = -2;
+  EXPECT_EQ(ValidateModelOptions(o).code(), StatusCode::kInvalidArgument);
+}
+
+TEST(LoadOptionsTest, AMixsVersionsMustTakeTheSameRequests) {
+  const seam::v1::ModelMetadata a = FakeMetadata();
+  seam::v1::ModelMetadata b = a;
+  EXPECT_TRUE(CheckSameRequestShape(a, 12, b, 13).ok());
+  b.set_horizon(a.horizon() + 4);
+  Status differ = CheckSameRequestShape(a, 12, b, 13);
+  EXPECT_EQ(differ.code(), StatusCode::kFailedPrecondition);
+  EXPECT_NE(differ.message().find("version 13 has horizon 10 but version 12 6"), std::string::npos) << differ.message();
+  b = a;
+  b.add_cameras("extra_rgb");
+  differ = CheckSameRequestShape(a, 12, b, 13);
+  EXPECT_NE(differ.message().find("cameras"), std::string::npos) << differ.message();
+  b = a;
+  b.set_state_dim(a.state_dim() + 1);
+  EXPECT_NE(CheckSameRequestShape(a, 12, b, 13).message().find("state_dim"), std::string::npos);
+  b = a;
+  b.set_real_action_dim(a.real_action_dim() + 1);
+  EXPECT_NE(CheckSameRequestShape(a, 12, b, 13).message().find("real_action_dim"), std::string::npos);
+}
+
 TEST(LoadSettingsJsonTest, ResolvesKAndListsTheMix) {
   LoadOptions o;
   o.concurrency = {1, 4};
@@ -164,6 +313,16 @@ TEST(LoadSettingsJsonTest, ResolvesKAndListsTheMix) {
   EXPECT_EQ(s["mix"]["seam"], 0.5);
   EXPECT_EQ(s["cameras"].size(), 2u);
   EXPECT_EQ(ModelJson(FakeMetadata())["horizon"], 6);
+  EXPECT_EQ(s["model_name"], "");
+  EXPECT_EQ(s["model_version"], 0);
+  EXPECT_TRUE(s["version_mix"].is_null());
+  o.model.model_name = "bifurcation";
+  o.version_mix = {{12, 0.9}, {13, 0.1}};
+  const nlohmann::ordered_json v = SettingsJson(o, FakeMetadata(), {"a:1"});
+  EXPECT_EQ(v["model_name"], "bifurcation");
+  EXPECT_EQ(v["version_mix"]["12"], 0.9);
+  EXPECT_EQ(v["version_mix"]["13"], 0.1);
+  EXPECT_EQ(v["version_mix"].begin().key(), "12");  // in the order given
 }
 
 // ---------------------------------------------------------------------------------------
@@ -345,6 +504,101 @@ TEST_F(LoadGeneratorTest, MethodDrawsAreReproducibleFromTheSeed) {
   const auto seam_count = std::count(first.begin(), first.end(), seam::v1::GUIDANCE_METHOD_SEAM);
   EXPECT_GT(seam_count, 8);
   EXPECT_LT(seam_count, 32);
+}
+
+TEST_F(LoadGeneratorTest, EveryRequestNamesTheModelVersion) {
+  LoadOptions o = Options({2}, 10, 1);
+  o.model.model_name = "bifurcation";
+  o.model.model_version = 12;
+  Result<LevelStats> level = RunLevel(*client_, metadata_, o, 0);
+  ASSERT_TRUE(level.ok()) << level.status().ToString();
+  const auto sent = server_->service().infer_requests();
+  ASSERT_EQ(sent.size(), 12u);  // warm-up included
+  for (const auto& r : sent) {
+    EXPECT_EQ(r.model_name(), "bifurcation");
+    EXPECT_EQ(r.model_version(), 12);
+  }
+  // The fake answers without saying which version: every OK reply is counted as version 0,
+  // and each one that named 12 as a mismatch.
+  ASSERT_EQ(level->versions.size(), 2u);
+  EXPECT_EQ(level->versions[0].first, 0);
+  EXPECT_EQ(level->versions[0].second.ok, 10);
+  EXPECT_EQ(level->versions[1].first, 12);
+  EXPECT_EQ(level->versions[1].second.requested, 10);
+  EXPECT_EQ(level->versions[1].second.requests, 0);
+  EXPECT_EQ(level->version_mismatches, 10);
+}
+
+TEST_F(LoadGeneratorTest, VersionMixDrawsAreReproducibleAndLeaveTheOtherDrawsAlone) {
+  struct Sent {
+    std::vector<int64_t> versions;
+    std::vector<uint64_t> seeds;
+    std::vector<int> methods;
+  };
+  const auto run = [&](uint64_t seed, std::vector<VersionWeight> mix, LevelStats* stats) {
+    server_ = FakePolicyServer::Start();
+    server_->service().set_metadata(FakeMetadata());
+    // Answers as the version named, except that version 13 fails every third call.
+    std::atomic<int> calls{0};
+    server_->service().set_infer_handler(
+        [&](grpc::ServerContext*, const seam::v1::InferRequest& r, seam::v1::InferResponse* out) {
+          if (r.model_version() == 13 && ++calls % 3 == 0)
+            return grpc::Status(grpc::StatusCode::UNAVAILABLE, "loading");
+          grpc::Status status = server_->service().DefaultInfer(r, out);
+          out->set_model_version(r.model_version());
+          return status;
+        });
+    PolicyClientOptions options;
+    options.targets = {server_->address()};
+    options.retry.max_retries = 0;
+    auto client = PolicyClient::Create(options);
+    LoadOptions o = Options({1}, 200, 0);
+    o.mix = {{LoadMethod::kSeam, 0.5}, {LoadMethod::kBaseline, 0.5}};
+    o.seed = seed;
+    o.version_mix = std::move(mix);
+    Result<LevelStats> level = RunLevel(**client, metadata_, o, 0);
+    EXPECT_TRUE(level.ok()) << level.status().ToString();
+    if (level.ok() && stats != nullptr) *stats = *level;
+    Sent sent;
+    for (const auto& r : server_->service().infer_requests()) {
+      sent.versions.push_back(r.model_version());
+      sent.seeds.push_back(r.seed());
+      sent.methods.push_back(r.guidance().method());
+    }
+    return sent;
+  };
+  LevelStats stats;
+  const Sent first = run(5, {{12, 3.0}, {13, 1.0}}, &stats);
+  ASSERT_EQ(first.versions.size(), 200u);
+  const Sent again = run(5, {{12, 3.0}, {13, 1.0}}, nullptr);
+  EXPECT_EQ(again.versions, first.versions);
+  EXPECT_NE(run(6, {{12, 3.0}, {13, 1.0}}, nullptr).versions, first.versions);
+  // The same seed without a mix sends the same methods and noise seeds.
+  const Sent plain = run(5, {}, nullptr);
+  EXPECT_EQ(plain.seeds, first.seeds);
+  EXPECT_EQ(plain.methods, first.methods);
+  EXPECT_EQ(std::count(plain.versions.begin(), plain.versions.end(), 0), 200);
+
+  const int64_t asked_13 = std::count(first.versions.begin(), first.versions.end(), 13);
+  EXPECT_GT(asked_13, 25);  // 50 expected; sd 6.1
+  EXPECT_LT(asked_13, 75);
+  // The breakdown: OK replies by the version that answered, failures by the one named.
+  ASSERT_EQ(stats.versions.size(), 2u);
+  const VersionStats& v12 = stats.versions[0].second;
+  const VersionStats& v13 = stats.versions[1].second;
+  EXPECT_EQ(stats.versions[0].first, 12);
+  EXPECT_EQ(stats.versions[1].first, 13);
+  EXPECT_EQ(v12.requested + v13.requested, 200);
+  EXPECT_EQ(v13.requested, asked_13);
+  EXPECT_EQ(v12.requests, v12.requested);
+  EXPECT_EQ(v12.errors, 0);
+  EXPECT_EQ(v13.requests, asked_13);
+  EXPECT_EQ(v13.errors, asked_13 / 3);
+  EXPECT_EQ(v13.ok + v13.errors, v13.requests);
+  std::map<std::string, int64_t> codes(v13.status_codes.begin(), v13.status_codes.end());
+  EXPECT_EQ(codes["UNAVAILABLE"], asked_13 / 3);
+  EXPECT_EQ(v13.latency.count, v13.ok);
+  EXPECT_EQ(stats.version_mismatches, 0);
 }
 
 TEST_F(LoadGeneratorTest, ControlRatePacesEachRobot) {

@@ -6,6 +6,7 @@
 #include <ctime>
 #include <map>
 #include <numeric>
+#include <set>
 #include <sstream>
 
 namespace seam::load {
@@ -84,6 +85,29 @@ LevelStats SummarizeLevel(int concurrency, const std::vector<RequestSample>& sam
   std::vector<std::vector<double>> method_latencies(order.size());
   for (const std::string& name : order) level.methods.emplace_back(name, MethodStats{});
 
+  // Versions in ascending order, with each one's OK latencies and code counts.
+  std::map<int64_t, VersionStats> versions;
+  std::map<int64_t, std::vector<double>> version_latencies;
+  std::map<int64_t, std::map<int, int64_t>> version_codes;
+  for (const RequestSample& s : samples) {
+    const bool ok = s.code == StatusCode::kOk;
+    const int64_t version = ok ? s.model_version : s.requested_version;
+    VersionStats& v = versions[version];
+    ++v.requests;
+    ++(ok ? v.ok : v.errors);
+    ++version_codes[version][static_cast<int>(s.code)];
+    if (ok) version_latencies[version].push_back(s.latency_ms);
+    ++versions[s.requested_version].requested;
+    if (ok && s.requested_version != 0 && s.model_version != s.requested_version) ++level.version_mismatches;
+  }
+  for (auto& [version, v] : versions) {
+    for (const auto& [code, count] : version_codes[version]) {
+      v.status_codes.emplace_back(std::string(StatusCodeName(static_cast<StatusCode>(code))), count);
+    }
+    v.latency = SummarizeLatencies(std::move(version_latencies[version]));
+    level.versions.emplace_back(version, std::move(v));
+  }
+
   std::vector<double> latencies;
   std::vector<double> overheads;
   double queue = 0, preprocess = 0, prefix = 0, denoise = 0, guidance = 0, total = 0, batch = 0;
@@ -155,6 +179,39 @@ std::string LevelsTable(const std::vector<LevelStats>& levels) {
         << Fixed(l.server.denoise_ms, 2) << " | " << Fixed(l.server.total_ms, 2) << " | "
         << Fixed(l.server.batch_size, 2) << " | " << (codes.empty() ? "-" : codes) << " |\n";
   }
+  const std::string versions = VersionsTable(levels);
+  if (!versions.empty()) out << "\n" << versions;
+  return out.str();
+}
+
+std::string VersionsTable(const std::vector<LevelStats>& levels) {
+  // Failed requests that named no version count as 0 next to the version that answered the
+  // rest: that alone is one version, not a comparison worth a table.
+  std::set<int64_t> seen;
+  for (const LevelStats& l : levels) {
+    for (const auto& entry : l.versions) {
+      if (entry.first != 0) seen.insert(entry.first);
+    }
+  }
+  if (seen.size() <= 1) return "";
+  std::ostringstream out;
+  out << "| concurrency | version | requests | share % | ok | errors | mean ms | p50 ms | p90 ms | p99 ms | max ms "
+         "| status codes |\n";
+  out << "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |\n";
+  for (const LevelStats& l : levels) {
+    for (const auto& [version, v] : l.versions) {
+      std::string codes;
+      for (const auto& [name, count] : v.status_codes)
+        codes += (codes.empty() ? "" : ", ") + name + " " + std::to_string(count);
+      const double share =
+          l.requests > 0 ? 100.0 * static_cast<double>(v.requests) / static_cast<double>(l.requests) : 0.0;
+      const LatencySummary& t = v.latency;
+      out << "| " << l.concurrency << " | " << (version == 0 ? std::string("unnamed") : std::to_string(version))
+          << " | " << v.requests << " | " << Fixed(share, 1) << " | " << v.ok << " | " << v.errors << " | "
+          << Fixed(t.mean_ms, 2) << " | " << Fixed(t.p50_ms, 2) << " | " << Fixed(t.p90_ms, 2) << " | "
+          << Fixed(t.p99_ms, 2) << " | " << Fixed(t.max_ms, 2) << " | " << (codes.empty() ? "-" : codes) << " |\n";
+    }
+  }
   return out.str();
 }
 
@@ -191,6 +248,21 @@ nlohmann::ordered_json LevelJson(const LevelStats& l) {
       {"p50", l.client_overhead.p50_ms}, {"p90", l.client_overhead.p90_ms}, {"p99", l.client_overhead.p99_ms}};
   j["warmup_requests"] = l.warmup_requests;
   j["warmup_errors"] = l.warmup_errors;
+  nlohmann::ordered_json versions = nlohmann::ordered_json::object();
+  for (const auto& [version, v] : l.versions) {
+    nlohmann::ordered_json codes_json = nlohmann::ordered_json::object();
+    for (const auto& [name, count] : v.status_codes) codes_json[name] = count;
+    nlohmann::ordered_json entry = {{"requests", v.requests},
+                                    {"ok", v.ok},
+                                    {"errors", v.errors},
+                                    {"requested", v.requested},
+                                    {"status_codes", codes_json}};
+    const nlohmann::ordered_json version_latency = LatencyJson(v.latency);  // items() needs it alive
+    for (const auto& [key, value] : version_latency.items()) entry[key] = value;
+    versions[std::to_string(version)] = std::move(entry);
+  }
+  j["versions"] = std::move(versions);
+  j["version_mismatches"] = l.version_mismatches;
   return j;
 }
 

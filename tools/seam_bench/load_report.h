@@ -22,12 +22,20 @@
 //     server: the arithmetic mean over OK samples of each ServerTiming field, in ms;
 //       client_overhead_ms = mean latency − mean server total (serialization + wire);
 //     client_overhead: the latency summary of (latency − server total) per OK request, so a
-//       transport's overhead has percentiles of its own, free of the model's variance.
+//       transport's overhead has percentiles of its own, free of the model's variance;
+//     versions: per model version, ascending. An OK sample counts for the version that
+//       answered (InferResponse.model_version), a failed one for the version its request
+//       named (nothing answered it); 0 = neither (a request that named none and failed, or
+//       a server that does not say). Each: requests, ok, errors, its status codes, the OK
+//       latency summary, and `requested` = samples whose request named it (so a mix's
+//       draws can be checked against its weights);
+//     version_mismatches: OK samples that named a version and were answered by another.
 // - Percentiles: linear interpolation between closest ranks (NumPy's default "linear",
 //   Hyndman–Fan type 7). For sorted x_0 <= ... <= x_{n−1} and p in [0, 100], h = (n − 1)·p/100
 //   and P(p) = x_⌊h⌋ + (h − ⌊h⌋)·(x_⌊h⌋+1 − x_⌊h⌋); P(0) = min, P(100) = max. No samples: 0.
-// - Output: LevelsTable (Markdown, one row per level), LevelJson / LoadReportJson (schema
-//   in LoadReportJson's comment) and LevelsCsv (a header and one row per level).
+// - Output: LevelsTable (Markdown, one row per level, then a row per level and version when
+//   the run saw more than one version other than 0), LevelJson / LoadReportJson (schema in
+//   LoadReportJson's comment) and LevelsCsv (a header and one row per level).
 // Thread-safety: pure functions on values; safe from any thread.
 #pragma once
 
@@ -56,6 +64,8 @@ struct ServerTimingUs {
 
 struct RequestSample {
   std::string method;  // "baseline", "seam", "rtc", "rtc-nojac", "bid"
+  int64_t requested_version = 0;  // the model_version the request named (0 = none)
+  int64_t model_version = 0;      // OK samples: the version that answered (0 = not said)
   StatusCode code = StatusCode::kOk;
   double latency_ms = 0;
   ServerTimingUs server;          // OK samples only
@@ -72,6 +82,15 @@ struct MethodStats {
   int64_t ok = 0;
   int64_t guidance_skipped = 0;
   LatencySummary latency;
+};
+
+struct VersionStats {
+  int64_t requests = 0;  // samples counted for this version (see the contract)
+  int64_t ok = 0;
+  int64_t errors = 0;
+  int64_t requested = 0;                                      // samples whose request named this version
+  std::vector<std::pair<std::string, int64_t>> status_codes;  // sorted by code number
+  LatencySummary latency;                                     // over its OK samples
 };
 
 // Means over OK replies, in ms.
@@ -94,6 +113,8 @@ struct LevelStats {
   ServerBreakdown server;
   double client_overhead_ms = 0;
   LatencySummary client_overhead;  // per OK request: latency − server total
+  std::vector<std::pair<int64_t, VersionStats>> versions;  // ascending version
+  int64_t version_mismatches = 0;
   // Filled by the generator, not by SummarizeLevel: warm-up requests left out of the above.
   int64_t warmup_requests = 0;
   int64_t warmup_errors = 0;
@@ -109,8 +130,13 @@ LevelStats SummarizeLevel(int concurrency, const std::vector<RequestSample>& sam
                           const std::vector<std::string>& method_order = {});
 
 // Markdown table, one row per level: throughput, latency percentiles, errors and the
-// server's breakdown. Ends with a newline.
+// server's breakdown; then, when the levels saw more than one version (VersionsTable), a
+// blank line and the per-version table. Ends with a newline.
 std::string LevelsTable(const std::vector<LevelStats>& levels);
+// One row per level and version: requests, share of the level's requests, ok, errors,
+// latency percentiles, status codes; version 0 shows as "unnamed". "" unless the levels
+// saw more than one version other than 0.
+std::string VersionsTable(const std::vector<LevelStats>& levels);
 
 nlohmann::ordered_json LevelJson(const LevelStats& level);
 
@@ -124,7 +150,10 @@ nlohmann::ordered_json LevelJson(const LevelStats& level);
 //   "guidance_skipped", "mean_ms", "p50_ms", "p90_ms", "p99_ms", "max_ms"}, ...},
 //   "server_mean_ms": {"queue", "preprocess", "prefix", "denoise", "guidance", "total"},
 //   "client_overhead_ms", "client_overhead_percentiles_ms": {"p50", "p90", "p99"},
-//   "warmup_requests", "warmup_errors"}.
+//   "warmup_requests", "warmup_errors",
+//   "versions": {"12": {"requests", "ok", "errors", "requested", "status_codes": {...},
+//                "mean_ms", "min_ms", "p50_ms", "p90_ms", "p95_ms", "p99_ms", "max_ms"}, ...}
+//   (keys are decimal versions, ascending; "0" as in the contract), "version_mismatches"}.
 nlohmann::ordered_json LoadReportJson(const std::vector<LevelStats>& levels, const nlohmann::ordered_json& settings,
                                       const nlohmann::ordered_json& model, const MachineInfo& machine,
                                       const std::string& date);

@@ -3,6 +3,7 @@
 // server breakdown, and the shape of the table, JSON and CSV.
 #include "tools/seam_bench/load_report.h"
 
+#include <map>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -280,6 +281,149 @@ TEST(LoadTableTest, OneRowPerLevel) {
   EXPECT_EQ(lines[2].rfind("| 1 | 11 | 8 | 3 | 4.00 |", 0), 0u) << lines[2];
   EXPECT_NE(lines[2].find("RESOURCE_EXHAUSTED 2"), std::string::npos);
   EXPECT_EQ(lines[3].rfind("| 8 | 20 | 20 | 0 | 20.00 |", 0), 0u) << lines[3];
+}
+
+RequestSample Versioned(RequestSample s, int64_t requested, int64_t answered) {
+  s.requested_version = requested;
+  s.model_version = answered;
+  return s;
+}
+
+// A 90/10 mix: v12 answers 6 OK (10..60 ms) and fails once; v13 answers 2 OK (100, 200 ms)
+// and fails twice with UNAVAILABLE (still loading); one request named v13 and was answered
+// by v12 (a mismatch), and one named nothing and failed.
+std::vector<RequestSample> VersionedSamples() {
+  std::vector<RequestSample> samples;
+  for (int i = 1; i <= 6; ++i) samples.push_back(Versioned(Ok("seam", 10.0 * i), 12, 12));
+  samples.push_back(Versioned(Error("seam", StatusCode::kResourceExhausted, 0.5), 12, 0));
+  samples.push_back(Versioned(Ok("seam", 100.0), 13, 13));
+  samples.push_back(Versioned(Ok("baseline", 200.0), 13, 13));
+  samples.push_back(Versioned(Error("seam", StatusCode::kUnavailable, 1.0), 13, 0));
+  samples.push_back(Versioned(Error("baseline", StatusCode::kUnavailable, 2.0), 13, 0));
+  samples.push_back(Versioned(Ok("seam", 70.0), 13, 12));
+  samples.push_back(Versioned(Error("seam", StatusCode::kDeadlineExceeded, 3.0), 0, 0));
+  return samples;
+}
+
+TEST(LoadVersionStatsTest, OkByTheVersionThatAnsweredErrorsByTheVersionNamed) {
+  const LevelStats l = SummarizeLevel(4, VersionedSamples(), 2.0, {"seam", "baseline"});
+  EXPECT_EQ(l.requests, 13);
+  ASSERT_EQ(l.versions.size(), 3u);
+  EXPECT_EQ(l.versions[0].first, 0);
+  EXPECT_EQ(l.versions[1].first, 12);
+  EXPECT_EQ(l.versions[2].first, 13);
+
+  const VersionStats& none = l.versions[0].second;
+  EXPECT_EQ(none.requests, 1);
+  EXPECT_EQ(none.errors, 1);
+  EXPECT_EQ(none.requested, 1);
+  EXPECT_EQ(none.latency.count, 0);
+
+  const VersionStats& v12 = l.versions[1].second;
+  EXPECT_EQ(v12.requests, 8);  // 6 OK + 1 failed that named it + 1 OK that named v13
+  EXPECT_EQ(v12.ok, 7);
+  EXPECT_EQ(v12.errors, 1);
+  EXPECT_EQ(v12.requested, 7);
+  std::map<std::string, int64_t> codes(v12.status_codes.begin(), v12.status_codes.end());
+  EXPECT_EQ(codes, (std::map<std::string, int64_t>{{"OK", 7}, {"RESOURCE_EXHAUSTED", 1}}));
+  EXPECT_EQ(v12.latency.count, 7);
+  EXPECT_DOUBLE_EQ(v12.latency.p50_ms, 40.0);  // 10, 20, ..., 70
+  EXPECT_DOUBLE_EQ(v12.latency.max_ms, 70.0);
+
+  const VersionStats& v13 = l.versions[2].second;
+  EXPECT_EQ(v13.requests, 4);
+  EXPECT_EQ(v13.ok, 2);
+  EXPECT_EQ(v13.errors, 2);
+  EXPECT_EQ(v13.requested, 5);
+  EXPECT_EQ(v13.status_codes, (std::vector<std::pair<std::string, int64_t>>{{"OK", 2}, {"UNAVAILABLE", 2}}));
+  EXPECT_DOUBLE_EQ(v13.latency.mean_ms, 150.0);
+  EXPECT_DOUBLE_EQ(v13.latency.p90_ms, 190.0);  // linear between 100 and 200
+
+  EXPECT_EQ(l.version_mismatches, 1);
+  // The per-version figures add up to the level's.
+  int64_t requests = 0, ok = 0;
+  for (const auto& [version, v] : l.versions) {
+    requests += v.requests;
+    ok += v.ok;
+  }
+  EXPECT_EQ(requests, l.requests);
+  EXPECT_EQ(ok, l.ok);
+}
+
+TEST(LoadVersionStatsTest, JsonBreaksEachLevelDownAndKeepsTheOldFields) {
+  const LevelStats l = SummarizeLevel(4, VersionedSamples(), 2.0, {"seam", "baseline"});
+  const nlohmann::ordered_json j = LevelJson(l);
+  ASSERT_TRUE(j.contains("versions"));
+  EXPECT_EQ(j["versions"].size(), 3u);
+  EXPECT_EQ(j["versions"].begin().key(), "0");  // ascending
+  const auto& v13 = j["versions"]["13"];
+  EXPECT_EQ(v13["requests"], 4);
+  EXPECT_EQ(v13["ok"], 2);
+  EXPECT_EQ(v13["errors"], 2);
+  EXPECT_EQ(v13["requested"], 5);
+  EXPECT_EQ(v13["status_codes"]["UNAVAILABLE"], 2);
+  for (const char* key : {"mean_ms", "min_ms", "p50_ms", "p90_ms", "p95_ms", "p99_ms", "max_ms"}) {
+    EXPECT_TRUE(v13.contains(key)) << key;
+  }
+  EXPECT_DOUBLE_EQ(j["versions"]["12"]["p50_ms"].get<double>(), 40.0);
+  EXPECT_EQ(j["version_mismatches"], 1);
+  EXPECT_EQ(j["requests"], 13);
+  EXPECT_EQ(j["status_codes"]["UNAVAILABLE"], 2);
+  // The keys before "versions" are exactly the earlier schema's, in its order.
+  std::vector<std::string> keys;
+  for (const auto& item : j.items()) keys.push_back(item.key());
+  const std::vector<std::string> expected = {"concurrency",
+                                             "wall_s",
+                                             "requests",
+                                             "ok",
+                                             "errors",
+                                             "throughput_rps",
+                                             "request_rps",
+                                             "mean_ms",
+                                             "min_ms",
+                                             "p50_ms",
+                                             "p90_ms",
+                                             "p95_ms",
+                                             "p99_ms",
+                                             "max_ms",
+                                             "status_codes",
+                                             "methods",
+                                             "server_mean_ms",
+                                             "mean_batch_size",
+                                             "client_overhead_ms",
+                                             "client_overhead_percentiles_ms",
+                                             "warmup_requests",
+                                             "warmup_errors",
+                                             "versions",
+                                             "version_mismatches"};
+  EXPECT_EQ(keys, expected);
+}
+
+TEST(LoadVersionStatsTest, TableShowsVersionsOnlyWhenThereAreSeveral) {
+  // One version (and failures that named none) is not a comparison: no second table.
+  std::vector<RequestSample> one;
+  for (int i = 1; i <= 3; ++i) one.push_back(Versioned(Ok("seam", 10.0 * i), 0, 1));
+  one.push_back(Error("seam", StatusCode::kResourceExhausted, 0.5));
+  const std::vector<LevelStats> single = {SummarizeLevel(1, one, 1.0)};
+  EXPECT_EQ(VersionsTable(single), "");
+  EXPECT_EQ(Lines(LevelsTable(single)).size(), 3u);
+  EXPECT_EQ(VersionsTable(TwoLevels()), "");  // samples from a server that names no version
+
+  const std::vector<LevelStats> mixed = {SummarizeLevel(4, VersionedSamples(), 2.0)};
+  const std::vector<std::string> table = Lines(VersionsTable(mixed));
+  ASSERT_EQ(table.size(), 5u);  // header, separator, versions 0, 12, 13
+  EXPECT_EQ(table[0].rfind("| concurrency | version | requests | share % |", 0), 0u) << table[0];
+  EXPECT_EQ(table[2].rfind("| 4 | unnamed | 1 | 7.7 | 0 | 1 |", 0), 0u) << table[2];
+  EXPECT_EQ(table[3].rfind("| 4 | 12 | 8 | 61.5 | 7 | 1 | 40.00 | 40.00 |", 0), 0u) << table[3];
+  EXPECT_NE(table[3].find("OK 7, RESOURCE_EXHAUSTED 1"), std::string::npos) << table[3];
+  EXPECT_EQ(table[4].rfind("| 4 | 13 | 4 | 30.8 | 2 | 2 | 150.00 |", 0), 0u) << table[4];
+
+  // LevelsTable: the level rows, a blank line, then the same per-version table.
+  const std::vector<std::string> both = Lines(LevelsTable(mixed));
+  ASSERT_EQ(both.size(), 3u + 1u + 5u);
+  EXPECT_EQ(both[3], "");
+  EXPECT_EQ(both[4], table[0]);
+  EXPECT_EQ(both[8], table[4]);
 }
 
 TEST(LoadUtcNowTest, IsIso8601) {

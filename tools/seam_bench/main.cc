@@ -3,7 +3,9 @@
 // times the cached-prefix denoising loop with the seed paper's columns (Extra, Step,
 // Chunk, D-Cost). `scripts/bench_report.py` turns the JSON into Markdown and a plot.
 //   seam-bench load --target HOST:PORT --concurrency 1,8 --duration SECONDS --json FILE
-// load-tests a running seam-server with virtual robots (load_command.h);
+//                   [--model-name NAME] [--model-version N | --version-mix 12=0.9,13=0.1]
+// load-tests a running seam-server with virtual robots (load_command.h), optionally naming
+// a model version or drawing one per request, with a per-version breakdown in the report;
 // `scripts/load_report.py` turns the JSON into Markdown and a latency-throughput plot.
 // Bad usage exits 2 (CLI11's parse errors included).
 #include <algorithm>

@@ -99,12 +99,20 @@ grpc::Status FakePolicyService::DefaultInfer(const seam::v1::InferRequest& reque
   return grpc::Status::OK;
 }
 
-grpc::Status FakePolicyService::GetMetadata(grpc::ServerContext*,
-                                            const seam::v1::GetMetadataRequest*,
+grpc::Status FakePolicyService::GetMetadata(grpc::ServerContext*, const seam::v1::GetMetadataRequest* request,
                                             seam::v1::ModelMetadata* response) {
   ++metadata_calls_;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    metadata_requests_.push_back(*request);
+  }
   *response = metadata();
   return grpc::Status::OK;
+}
+
+std::vector<seam::v1::GetMetadataRequest> FakePolicyService::metadata_requests() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return metadata_requests_;
 }
 
 grpc::Status FakePolicyService::Infer(grpc::ServerContext* context,

@@ -2,7 +2,8 @@
 // a port the kernel picks, and gRPC's default health service.
 //
 // Contract
-// - GetMetadata returns metadata() (default: H = 6, D = 8, 2 real dims, K = 2).
+// - GetMetadata records each request and returns metadata() (default: H = 6, D = 8, 2 real
+//   dims, K = 2), whatever model the request names.
 // - Infer records each request, then runs the handler. The default handler answers a
 //   chunk with chunk_id = 1, 2, 3, ... and actions[h][d] = FakeAction(chunk_id, h, d) of
 //   shape [H, real dims], echoing the seed, the request id and the inference delay (in
@@ -46,6 +47,7 @@ class FakePolicyService final : public seam::v1::PolicyService::Service {
                             seam::v1::InferResponse* response);
 
   std::vector<seam::v1::InferRequest> infer_requests() const;
+  std::vector<seam::v1::GetMetadataRequest> metadata_requests() const;
   int infer_calls() const { return infer_calls_.load(); }
   int metadata_calls() const { return metadata_calls_.load(); }
   int start_session_calls() const { return start_session_calls_.load(); }
@@ -66,6 +68,7 @@ class FakePolicyService final : public seam::v1::PolicyService::Service {
   seam::v1::ModelMetadata metadata_;              // guarded by mutex_
   InferHandler handler_;                          // guarded by mutex_
   std::vector<seam::v1::InferRequest> requests_;  // guarded by mutex_
+  std::vector<seam::v1::GetMetadataRequest> metadata_requests_;  // guarded by mutex_
   std::vector<std::string> ended_;                // guarded by mutex_
   uint64_t next_chunk_id_ = 1;                    // guarded by mutex_
   int next_session_ = 1;                          // guarded by mutex_

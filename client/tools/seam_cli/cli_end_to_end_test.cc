@@ -121,6 +121,81 @@ TEST_F(CliEndToEndTest, InferSendsTheObservationAndPrintsTheChunk) {
   EXPECT_EQ(ShapeOf(r.previous_tail()), (std::vector<int64_t>{2, 2}));
 }
 
+TEST_F(CliEndToEndTest, InferAndMetadataNameTheModel) {
+  server_->service().set_infer_handler(
+      [this](grpc::ServerContext*, const seam::v1::InferRequest& r, seam::v1::InferResponse* out) {
+        grpc::Status status = server_->service().DefaultInfer(r, out);
+        out->set_model_name(r.model_name());
+        out->set_model_version(r.model_version());
+        return status;
+      });
+  const std::string observation = Write("obs.json", json{{"prompt", "x"}}.dump());
+  CliRun run = RunCli("infer --target " + server_->address() + " --observation " + observation +
+                      " --model-name bifurcation --model-version 13");
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const json out = ParseOutput(run);
+  EXPECT_EQ(out["model_name"], "bifurcation");
+  EXPECT_EQ(out["model_version"], 13);
+  run = RunCli("infer --target " + server_->address() + " --observation " + observation + " --version-label canary");
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const auto requests = server_->service().infer_requests();
+  ASSERT_EQ(requests.size(), 2u);
+  EXPECT_EQ(requests[0].model_name(), "bifurcation");
+  EXPECT_EQ(requests[0].model_version(), 13);
+  EXPECT_EQ(requests[1].model_name(), "");
+  EXPECT_EQ(requests[1].version_label(), "canary");
+
+  run = RunCli("metadata --target " + server_->address() + " --model-name bifurcation --version-label stable");
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const auto metadata_requests = server_->service().metadata_requests();
+  ASSERT_EQ(metadata_requests.size(), 1u);
+  EXPECT_EQ(metadata_requests[0].model_name(), "bifurcation");
+  EXPECT_EQ(metadata_requests[0].version_label(), "stable");
+
+  // A version and a label together are bad usage, refused before any call.
+  run = RunCli("metadata --target " + server_->address() + " --model-version 2 --version-label stable");
+  EXPECT_EQ(run.exit_code, 2) << run.output;
+  run = RunCli("infer --target " + server_->address() + " --observation " + observation + " --model-version -1");
+  EXPECT_EQ(run.exit_code, 2) << run.output;
+  EXPECT_EQ(server_->service().metadata_calls(), 1);
+  EXPECT_EQ(server_->service().infer_calls(), 2);
+}
+
+// The fake serves PolicyService only, as seam-server does without --model-control: every
+// models command reaches it, and its refusal comes back as the code, the message and exit 3.
+TEST_F(CliEndToEndTest, ModelsCommandsReportTheServersRefusal) {
+  const std::string target = " --target " + server_->address();
+  for (const std::string& command :
+       {"models list" + target, "models list --model bifurcation" + target, "models load bifurcation" + target,
+        "models load bifurcation --version 13 --wait-s 5" + target, "models unload bifurcation --version 12" + target,
+        "models label bifurcation canary --version 13" + target, "models reload" + target}) {
+    const CliRun run = RunCli(command);
+    EXPECT_EQ(run.exit_code, 3) << command << "\n" << run.output;
+    EXPECT_NE(run.output.find("seam-cli: UNIMPLEMENTED: "), std::string::npos) << command << "\n" << run.output;
+    EXPECT_NE(run.output.find("--model-control"), std::string::npos) << command << "\n" << run.output;
+  }
+}
+
+TEST_F(CliEndToEndTest, ModelsUsageErrorsAreTwo) {
+  const std::string target = " --target " + server_->address();
+  const std::vector<std::string> commands = {
+      "models" + target,
+      "models unload bifurcation" + target,              // --version is required
+      "models unload bifurcation --version 0" + target,  // and positive
+      "models label bifurcation" + target,
+      "models label bifurcation canary" + target,
+      "models load" + target,
+      "models list" + target + target,  // one server only
+  };
+  for (const std::string& command : commands) {
+    const CliRun run = RunCli(command);
+    EXPECT_EQ(run.exit_code, 2) << command << "\n" << run.output;
+  }
+  const CliRun help = RunCli("models --help");
+  EXPECT_EQ(help.exit_code, 0);
+  EXPECT_NE(help.output.find("--version 0 removes it"), std::string::npos) << help.output;
+}
+
 TEST_F(CliEndToEndTest, BadInputIsTwoAndRpcFailureIsThree) {
   const std::string bad = Write("bad.json", json{{"prompt", 3}}.dump());
   CliRun run = RunCli("infer --target " + server_->address() + " --observation " + bad);

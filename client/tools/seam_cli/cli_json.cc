@@ -307,6 +307,8 @@ Result<nlohmann::json> ResponseToJson(const seam::v1::InferResponse& response,
   const seam::v1::ServerTiming& t = response.timing();
   return json{
       {"request_id", response.request_id()},
+      {"model_name", response.model_name()},
+      {"model_version", response.model_version()},
       {"chunk_id", response.chunk_id()},
       {"seed", response.seed()},
       {"num_steps", response.num_steps()},
@@ -340,6 +342,50 @@ Result<nlohmann::json> MetadataToJson(const seam::v1::ModelMetadata& metadata) {
   json parsed = json::parse(text, nullptr, /*allow_exceptions=*/false);
   if (parsed.is_discarded()) return InternalError("metadata to JSON: unparsable output");
   return parsed;
+}
+
+std::string_view ModelVersionStateName(seam::v1::ModelVersionState state) {
+  switch (state) {
+    case seam::v1::MODEL_VERSION_STATE_LOADING: return "LOADING";
+    case seam::v1::MODEL_VERSION_STATE_READY: return "READY";
+    case seam::v1::MODEL_VERSION_STATE_FAILED: return "FAILED";
+    case seam::v1::MODEL_VERSION_STATE_UNLOADING: return "UNLOADING";
+    default: return "UNSPECIFIED";
+  }
+}
+
+json ModelVersionStatusToJson(const seam::v1::ModelVersionStatus& status) {
+  return json{{"model_name", status.model_name()},
+              {"version", status.version()},
+              {"state", ModelVersionStateName(status.state())},
+              {"is_default", status.is_default()},
+              {"labels", std::vector<std::string>(status.labels().begin(), status.labels().end())},
+              {"message", status.message()},
+              {"estimated_bytes", status.estimated_bytes()},
+              {"path", status.path()}};
+}
+
+json ListModelsToJson(const seam::v1::ListModelsResponse& response) {
+  json models = json::array();
+  for (const seam::v1::ModelVersionStatus& status : response.models()) {
+    models.push_back(ModelVersionStatusToJson(status));
+  }
+  const int64_t budget = response.memory_budget_bytes();
+  const int64_t used = response.memory_used_bytes();
+  return json{{"models", std::move(models)},
+              {"budget",
+               {{"memory_budget_bytes", budget},
+                {"memory_used_bytes", used},
+                {"memory_free_bytes", budget > 0 ? json(budget - used) : json(nullptr)}}}};
+}
+
+json ReloadRepositoryToJson(const seam::v1::ReloadRepositoryResponse& response) {
+  json models = json::array();
+  for (const seam::v1::ModelVersionStatus& status : response.models()) {
+    models.push_back(ModelVersionStatusToJson(status));
+  }
+  return json{{"models", std::move(models)},
+              {"skipped", std::vector<std::string>(response.skipped().begin(), response.skipped().end())}};
 }
 
 }  // namespace seam

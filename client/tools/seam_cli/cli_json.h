@@ -1,4 +1,5 @@
-// seam-cli's JSON formats: observation and tail files in, responses and metadata out.
+// seam-cli's JSON formats: observation and tail files in; responses, metadata and the model
+// repository's state out.
 //
 // Contract
 // - Observation file (robot units; every key but "prompt" optional; unknown keys are an
@@ -13,6 +14,8 @@
 // - Tail file: a 2-D array [[...], ...] of L rows, or an object with such an "actions"
 //   array (what `seam-cli infer` prints), of which the first `skip_rows` rows (the ones
 //   the robot executed) are dropped. Sent as float32 [L − skip_rows, dims].
+// - Output: the Infer response (with the model and version that answered), the metadata,
+//   and ModelControl's replies for `seam-cli models` (below).
 // - Errors are INVALID_ARGUMENT naming the path inside the JSON ("images[1].width") or
 //   the file; NOT_FOUND for a file that cannot be read.
 // Thread-safety: pure functions (file reads aside). Nothing blocks beyond file reads.
@@ -23,6 +26,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "seam/v1/model_control.pb.h"
 #include "seam/v1/policy.pb.h"
 #include "common/status.h"
 
@@ -54,5 +58,19 @@ Result<nlohmann::json> ResponseToJson(const seam::v1::InferResponse& response,
 
 // The metadata as protobuf's canonical JSON (proto field names, defaults included).
 Result<nlohmann::json> MetadataToJson(const seam::v1::ModelMetadata& metadata);
+
+// `seam-cli models`' output (ModelControl). Written by hand rather than by protobuf's JSON
+// printer, which spells int64 fields as strings: byte counts and versions are numbers here.
+// "LOADING", "READY", "FAILED", "UNLOADING"; "UNSPECIFIED" for 0 and unknown values.
+std::string_view ModelVersionStateName(seam::v1::ModelVersionState state);
+// {"model_name", "version", "state", "is_default", "labels": [...], "message",
+//  "estimated_bytes", "path"}.
+nlohmann::json ModelVersionStatusToJson(const seam::v1::ModelVersionStatus& status);
+// {"models": [status...] (in the server's order),
+//  "budget": {"memory_budget_bytes" (0 = no budget), "memory_used_bytes",
+//             "memory_free_bytes" (null without a budget; negative when over it)}}.
+nlohmann::json ListModelsToJson(const seam::v1::ListModelsResponse& response);
+// {"models": [status...], "skipped": ["what the scan did not take, and why", ...]}.
+nlohmann::json ReloadRepositoryToJson(const seam::v1::ReloadRepositoryResponse& response);
 
 }  // namespace seam

@@ -139,8 +139,12 @@ TEST(ResponseJsonTest, PrintsActionsAsRowsWithTimingAndGuidance) {
   response.mutable_guidance()->set_applied(seam::v1::GUIDANCE_METHOD_NONE);
   response.mutable_guidance()->set_skipped_reason("no previous tail");
   response.mutable_timing()->set_total_us(1500);
+  response.set_model_name("bifurcation");
+  response.set_model_version(13);
   auto json_out = ResponseToJson(response, 2000);
   ASSERT_TRUE(json_out.ok());
+  EXPECT_EQ((*json_out)["model_name"], "bifurcation");
+  EXPECT_EQ((*json_out)["model_version"], 13);
   EXPECT_EQ((*json_out)["actions"], (json{{1.0, 2.0}, {3.0, 4.0}}));
   EXPECT_EQ((*json_out)["shape"], (json{2, 2}));
   EXPECT_EQ((*json_out)["chunk_id"], 9);
@@ -167,6 +171,80 @@ TEST(MetadataJsonTest, UsesProtoFieldNamesAndPrintsDefaults) {
   EXPECT_EQ((*json_out)["horizon"], 50);
   EXPECT_EQ((*json_out)["real_action_dim"], 0);  // defaults are printed
   EXPECT_EQ((*json_out)["cameras"], (json{"base_0_rgb"}));
+}
+
+seam::v1::ModelVersionStatus VersionStatus(const std::string& name, int64_t version,
+                                           seam::v1::ModelVersionState state) {
+  seam::v1::ModelVersionStatus status;
+  status.set_model_name(name);
+  status.set_version(version);
+  status.set_state(state);
+  status.set_path("/repo/" + name + "/" + std::to_string(version));
+  return status;
+}
+
+TEST(ModelsJsonTest, ListPrintsEveryVersionWithNumbersAndTheBudget) {
+  seam::v1::ListModelsResponse response;
+  seam::v1::ModelVersionStatus* ready = response.add_models();
+  *ready = VersionStatus("bifurcation", 12, seam::v1::MODEL_VERSION_STATE_READY);
+  ready->add_labels("stable");
+  ready->set_is_default(true);
+  // Above 2^53 would lose digits as a double; a byte count this size must stay exact.
+  ready->set_estimated_bytes(int64_t{9007199254740993});
+  seam::v1::ModelVersionStatus* failed = response.add_models();
+  *failed = VersionStatus("bifurcation", 13, seam::v1::MODEL_VERSION_STATE_FAILED);
+  failed->set_message("expert.pt: checksum mismatch");
+  *response.add_models() = VersionStatus("pi05-libero", 1, seam::v1::MODEL_VERSION_STATE_LOADING);
+  response.set_memory_budget_bytes(4096);
+  response.set_memory_used_bytes(5000);
+
+  const json out = ListModelsToJson(response);
+  ASSERT_EQ(out["models"].size(), 3u);
+  const json& first = out["models"][0];
+  EXPECT_EQ(first["model_name"], "bifurcation");
+  EXPECT_TRUE(first["version"].is_number_integer());  // not protobuf JSON's "12"
+  EXPECT_EQ(first["version"], 12);
+  EXPECT_EQ(first["state"], "READY");
+  EXPECT_EQ(first["labels"], (json{"stable"}));
+  EXPECT_EQ(first["is_default"], true);
+  EXPECT_EQ(first["estimated_bytes"].get<int64_t>(), int64_t{9007199254740993});
+  EXPECT_EQ(first["path"], "/repo/bifurcation/12");
+  EXPECT_EQ(first["message"], "");
+  EXPECT_EQ(out["models"][1]["state"], "FAILED");
+  EXPECT_EQ(out["models"][1]["message"], "expert.pt: checksum mismatch");
+  EXPECT_EQ(out["models"][1]["labels"], json::array());
+  EXPECT_EQ(out["models"][2]["model_name"], "pi05-libero");  // the server's order is kept
+  EXPECT_EQ(out["models"][2]["state"], "LOADING");
+  EXPECT_EQ(out["budget"]["memory_budget_bytes"], 4096);
+  EXPECT_EQ(out["budget"]["memory_used_bytes"], 5000);
+  EXPECT_EQ(out["budget"]["memory_free_bytes"], -904);  // over budget shows as negative
+
+  // The printed text parses back to the same numbers.
+  const json reparsed = json::parse(out.dump(2));
+  EXPECT_EQ(reparsed["models"][0]["estimated_bytes"].get<int64_t>(), int64_t{9007199254740993});
+}
+
+TEST(ModelsJsonTest, NoBudgetIsNullFreeBytesAndAnEmptyListIsAnArray) {
+  seam::v1::ListModelsResponse response;
+  response.set_memory_used_bytes(100);
+  const json out = ListModelsToJson(response);
+  EXPECT_EQ(out["models"], json::array());
+  EXPECT_EQ(out["budget"]["memory_budget_bytes"], 0);
+  EXPECT_EQ(out["budget"]["memory_used_bytes"], 100);
+  EXPECT_TRUE(out["budget"]["memory_free_bytes"].is_null());
+}
+
+TEST(ModelsJsonTest, StateNamesAndReload) {
+  EXPECT_EQ(ModelVersionStateName(seam::v1::MODEL_VERSION_STATE_UNLOADING), "UNLOADING");
+  EXPECT_EQ(ModelVersionStateName(seam::v1::MODEL_VERSION_STATE_UNSPECIFIED), "UNSPECIFIED");
+  EXPECT_EQ(ModelVersionStateName(static_cast<seam::v1::ModelVersionState>(42)), "UNSPECIFIED");
+  seam::v1::ReloadRepositoryResponse reload;
+  *reload.add_models() = VersionStatus("bifurcation", 14, seam::v1::MODEL_VERSION_STATE_LOADING);
+  reload.add_skipped("bifurcation/015: leading zero");
+  const json out = ReloadRepositoryToJson(reload);
+  ASSERT_EQ(out["models"].size(), 1u);
+  EXPECT_EQ(out["models"][0]["version"], 14);
+  EXPECT_EQ(out["skipped"], (json{"bifurcation/015: leading zero"}));
 }
 
 TEST(GuidanceMethodTest, NamesRoundTrip) {

@@ -3,8 +3,12 @@
 //   seam-cli health   --target HOST:PORT               exit 0 when SERVING, 1 otherwise
 //   seam-cli infer    --target HOST:PORT --observation FILE.json [--method baseline|seam]
 //                     [--seed N] [--tail FILE.json [--executed K]] ...
+//   (metadata and infer take --model-name, --model-version or --version-label)
+//   seam-cli models list|load|unload|label|reload --target HOST:PORT ...
+//                     the server's model repository, over seam.v1.ModelControl
 // Results go to stdout as JSON; errors to stderr as "seam-cli: CODE: message".
-// Exit codes: 0 success, 1 not SERVING (health), 2 bad usage or input, 3 the RPC failed.
+// Exit codes: 0 success, 1 not SERVING (health), 2 bad usage or input, 3 the RPC failed
+// (for `models load --wait-s`, also: the version FAILED or was not READY in time).
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -14,11 +18,17 @@
 #include <string>
 #include <vector>
 
+#include <thread>
+
 #include <CLI/CLI.hpp>
+#include <grpcpp/client_context.h>
 #include <nlohmann/json.hpp>
 
+#include "client/client_lib/model_selector.h"
 #include "client/client_lib/policy_client.h"
 #include "client/tools/seam_cli/cli_json.h"
+#include "proto/grpc_status.h"
+#include "seam/v1/model_control.grpc.pb.h"
 
 namespace seam {
 namespace {
@@ -48,7 +58,17 @@ struct CommonFlags {
   std::string tls_ca, tls_cert, tls_key, token_file;
 };
 
+// `seam-cli models ...`: one set for all five, since only one of them runs.
+struct ModelsFlags {
+  CommonFlags common;
+  std::string model_name;  // list: the --model filter; the others: NAME
+  std::string label;
+  int64_t version = 0;
+  double wait_s = 0.0;
+};
+
 struct InferFlags {
+  ModelSelector model;
   std::string observation;
   std::string method = "default";
   std::optional<uint64_t> seed;
@@ -110,10 +130,11 @@ Result<std::unique_ptr<PolicyClient>> MakeClient(const CommonFlags& flags) {
   return PolicyClient::Create(options);
 }
 
-int RunMetadata(const CommonFlags& flags) {
+int RunMetadata(const CommonFlags& flags, const ModelSelector& model) {
+  if (Status valid = ValidateModelSelector(model); !valid.ok()) return Fail(valid, kExitBadInput);
   Result<std::unique_ptr<PolicyClient>> client = MakeClient(flags);
   if (!client.ok()) return Fail(client.status(), kExitBadInput);
-  Result<seam::v1::ModelMetadata> metadata = (*client)->GetMetadata();
+  Result<seam::v1::ModelMetadata> metadata = (*client)->GetMetadataFor(model);
   if (!metadata.ok()) return Fail(metadata.status(), kExitRpcFailed);
   Result<nlohmann::json> json = MetadataToJson(*metadata);
   if (!json.ok()) return Fail(json.status(), kExitRpcFailed);
@@ -148,6 +169,7 @@ int RunHealth(const CommonFlags& flags, const std::string& service) {
 }
 
 Result<seam::v1::InferRequest> BuildInferRequest(const InferFlags& flags) {
+  SEAM_RETURN_IF_ERROR(ValidateModelSelector(flags.model));
   SEAM_ASSIGN_OR_RETURN(const nlohmann::json observation_json,
                         ReadJsonFile(flags.observation));
   const std::string base_dir = std::filesystem::path(flags.observation).parent_path().string();
@@ -169,6 +191,7 @@ Result<seam::v1::InferRequest> BuildInferRequest(const InferFlags& flags) {
   if (flags.seed) request.set_seed(*flags.seed);
   if (flags.steps) request.set_num_steps(*flags.steps);
   request.set_request_id(flags.request_id);
+  ApplyModelSelector(flags.model, &request);
   return request;
 }
 
@@ -189,6 +212,209 @@ int RunInfer(const CommonFlags& common, const InferFlags& flags) {
   return kExitOk;
 }
 
+// A ModelControl stub on one server, with the same TLS and token as PolicyService calls.
+struct ControlConnection {
+  std::unique_ptr<PolicyClient> client;  // owns the channel (and its TLS setup)
+  std::unique_ptr<seam::v1::ModelControl::Stub> stub;
+  std::string authorization;  // the metadata value, "" = none
+  std::chrono::milliseconds deadline{10000};
+};
+
+Result<ControlConnection> ConnectControl(const CommonFlags& flags) {
+  // Control changes one server's state: round-robin would spread a load and its check
+  // over replicas that do not share it.
+  if (flags.targets.size() != 1) {
+    return InvalidArgumentError("--target: `seam-cli models` talks to one server, got " +
+                                std::to_string(flags.targets.size()) + " targets (run it once per replica)");
+  }
+  PolicyClientOptions options;
+  SEAM_RETURN_IF_ERROR(ApplyAccessFlags(flags, options));
+  options.targets = flags.targets;
+  options.default_deadline = std::chrono::milliseconds(flags.deadline_ms);
+  // A server with no ready version reports NOT_SERVING, which is when an operator most
+  // needs to load one: client-side health checking would withhold the calls.
+  options.health_checking = false;
+  ControlConnection connection;
+  SEAM_ASSIGN_OR_RETURN(connection.client, PolicyClient::Create(options));
+  connection.stub = seam::v1::ModelControl::NewStub(connection.client->channel());
+  if (!options.auth_token.empty()) connection.authorization = "Bearer " + options.auth_token;
+  connection.deadline = options.default_deadline;
+  return connection;
+}
+
+// One ModelControl call, not retried: a load or unload that timed out may have run, and
+// the operator decides (ListModels shows what happened).
+template <typename Response, typename Request, typename Method>
+Result<Response> CallControl(const ControlConnection& connection, Method method, const Request& request) {
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + connection.deadline);
+  if (!connection.authorization.empty()) context.AddMetadata("authorization", connection.authorization);
+  Response response;
+  const grpc::Status status = (connection.stub.get()->*method)(&context, request, &response);
+  if (status.ok()) return response;
+  const Status error = FromGrpcStatus(status);
+  if (error.code() == StatusCode::kUnimplemented) {
+    return Status(error.code(), error.message() + " (seam-server serves ModelControl only with --model-control)");
+  }
+  return error;
+}
+
+Result<seam::v1::ListModelsResponse> ListModels(const ControlConnection& connection, const std::string& model_name) {
+  seam::v1::ListModelsRequest request;
+  request.set_model_name(model_name);
+  return CallControl<seam::v1::ListModelsResponse>(connection, &seam::v1::ModelControl::Stub::ListModels, request);
+}
+
+int RunModelsList(const ModelsFlags& flags) {
+  Result<ControlConnection> connection = ConnectControl(flags.common);
+  if (!connection.ok()) return Fail(connection.status(), kExitBadInput);
+  Result<seam::v1::ListModelsResponse> response = ListModels(*connection, flags.model_name);
+  if (!response.ok()) return Fail(response.status(), kExitRpcFailed);
+  PrintJson(ListModelsToJson(*response));
+  return kExitOk;
+}
+
+std::string SecondsText(double seconds) {
+  char text[32];
+  std::snprintf(text, sizeof(text), "%g", seconds);
+  return text;
+}
+
+// Polls ListModels until `status`'s version is READY (exit 0) or FAILED, or `wait_s` passes
+// (exit 3); prints the last status seen either way.
+int WaitForReady(const ControlConnection& connection, seam::v1::ModelVersionStatus status, double wait_s) {
+  const auto until = std::chrono::steady_clock::now() + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                                            std::chrono::duration<double>(wait_s));
+  while (status.state() != seam::v1::MODEL_VERSION_STATE_READY &&
+         status.state() != seam::v1::MODEL_VERSION_STATE_FAILED) {
+    if (std::chrono::steady_clock::now() >= until) {
+      PrintJson(ModelVersionStatusToJson(status));
+      return Fail(DeadlineExceededError(status.model_name() + " v" + std::to_string(status.version()) + " is still " +
+                                        std::string(ModelVersionStateName(status.state())) + " after --wait-s " +
+                                        SecondsText(wait_s)),
+                  kExitRpcFailed);
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    Result<seam::v1::ListModelsResponse> listed = ListModels(connection, status.model_name());
+    if (!listed.ok()) return Fail(listed.status(), kExitRpcFailed);
+    bool found = false;
+    for (const seam::v1::ModelVersionStatus& s : listed->models()) {
+      if (s.model_name() == status.model_name() && s.version() == status.version()) {
+        status = s;
+        found = true;
+      }
+    }
+    if (!found) {
+      return Fail(NotFoundError(status.model_name() + " v" + std::to_string(status.version()) +
+                                " left ListModels while loading (unloaded meanwhile?)"),
+                  kExitRpcFailed);
+    }
+  }
+  PrintJson(ModelVersionStatusToJson(status));
+  if (status.state() == seam::v1::MODEL_VERSION_STATE_FAILED) {
+    return Fail(FailedPreconditionError(status.model_name() + " v" + std::to_string(status.version()) +
+                                        " failed to load: " + status.message()),
+                kExitRpcFailed);
+  }
+  return kExitOk;
+}
+
+int RunModelsLoad(const ModelsFlags& flags) {
+  Result<ControlConnection> connection = ConnectControl(flags.common);
+  if (!connection.ok()) return Fail(connection.status(), kExitBadInput);
+  seam::v1::LoadModelRequest request;
+  request.set_model_name(flags.model_name);
+  request.set_version(flags.version);
+  Result<seam::v1::LoadModelResponse> response =
+      CallControl<seam::v1::LoadModelResponse>(*connection, &seam::v1::ModelControl::Stub::LoadModel, request);
+  if (!response.ok()) return Fail(response.status(), kExitRpcFailed);
+  if (flags.wait_s > 0) return WaitForReady(*connection, response->status(), flags.wait_s);
+  PrintJson(ModelVersionStatusToJson(response->status()));
+  return kExitOk;
+}
+
+int RunModelsUnload(const ModelsFlags& flags) {
+  Result<ControlConnection> connection = ConnectControl(flags.common);
+  if (!connection.ok()) return Fail(connection.status(), kExitBadInput);
+  seam::v1::UnloadModelRequest request;
+  request.set_model_name(flags.model_name);
+  request.set_version(flags.version);
+  Result<seam::v1::UnloadModelResponse> response =
+      CallControl<seam::v1::UnloadModelResponse>(*connection, &seam::v1::ModelControl::Stub::UnloadModel, request);
+  if (!response.ok()) return Fail(response.status(), kExitRpcFailed);
+  PrintJson(ModelVersionStatusToJson(response->status()));
+  return kExitOk;
+}
+
+int RunModelsLabel(const ModelsFlags& flags) {
+  Result<ControlConnection> connection = ConnectControl(flags.common);
+  if (!connection.ok()) return Fail(connection.status(), kExitBadInput);
+  seam::v1::SetVersionLabelRequest request;
+  request.set_model_name(flags.model_name);
+  request.set_label(flags.label);
+  request.set_version(flags.version);
+  Result<seam::v1::SetVersionLabelResponse> response = CallControl<seam::v1::SetVersionLabelResponse>(
+      *connection, &seam::v1::ModelControl::Stub::SetVersionLabel, request);
+  if (!response.ok()) return Fail(response.status(), kExitRpcFailed);
+  // The reply is empty: say what was set, so a script's log reads on its own.
+  PrintJson(nlohmann::json{{"model_name", flags.model_name},
+                           {"label", flags.label},
+                           {"version", flags.version},
+                           {"removed", flags.version == 0}});
+  return kExitOk;
+}
+
+int RunModelsReload(const ModelsFlags& flags) {
+  Result<ControlConnection> connection = ConnectControl(flags.common);
+  if (!connection.ok()) return Fail(connection.status(), kExitBadInput);
+  Result<seam::v1::ReloadRepositoryResponse> response = CallControl<seam::v1::ReloadRepositoryResponse>(
+      *connection, &seam::v1::ModelControl::Stub::ReloadRepository, seam::v1::ReloadRepositoryRequest());
+  if (!response.ok()) return Fail(response.status(), kExitRpcFailed);
+  PrintJson(ReloadRepositoryToJson(*response));
+  return kExitOk;
+}
+
+// --model-name, --model-version, --version-label: which model answers (docs/model-repository.md).
+void AddModelSelectorFlags(CLI::App* sub, ModelSelector* model) {
+  sub->add_option("--model-name", model->model_name, "model to ask (default: the server's default model)");
+  CLI::Option* version =
+      sub->add_option("--model-version", model->model_version, "version of it (default 0: its newest ready one)")
+          ->check(CLI::NonNegativeNumber);
+  sub->add_option("--version-label", model->version_label, "an operator's label (stable, canary) instead of a version")
+      ->excludes(version);
+}
+
+// TLS and the token, as files (ApplyAccessFlags).
+void AddAccessFlags(CLI::App* sub, CommonFlags* flags) {
+  sub->add_flag("--tls", flags->tls, "connect with TLS, verified against the system's roots (or --tls-ca)");
+  sub->add_option("--tls-ca", flags->tls_ca, "PEM CA bundle that signed the server's certificate (implies --tls)");
+  sub->add_option("--tls-cert", flags->tls_cert, "PEM client certificate for mutual TLS (with --tls-key)");
+  sub->add_option("--tls-key", flags->tls_key, "PEM private key of --tls-cert");
+  sub->add_option("--token-file", flags->token_file,
+                  "file holding the server's bearer token (default: $SEAM_AUTH_TOKEN, if set)");
+}
+
+// `models` commands: one server, no retries (CallControl says why).
+void AddConnectionFlags(CLI::App* sub, CommonFlags* flags) {
+  sub->add_option("--target", flags->targets, "server address HOST:PORT (one server)")->required();
+  sub->add_option("--deadline-ms", flags->deadline_ms, "deadline of each call, in ms")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  AddAccessFlags(sub, flags);
+}
+
+constexpr char kModelsHelp[] = R"(ModelControl (docs/model-repository.md): seam-server serves it only with
+--model-control, behind the same TLS and token as inference. Every command talks to one
+--target and prints JSON; a refused call prints "seam-cli: CODE: message" and exits 3.
+  list [--model NAME]            every model and version: state, labels, message,
+                                 estimated_bytes, path; and the memory budget
+  load NAME [--version N]        asynchronous: answers once LOADING (0 = the highest on
+                                 disk); --wait-s S polls until READY (exit 0) or FAILED
+  unload NAME --version N        in-flight requests finish; the last ready version of a
+                                 model is refused (FAILED_PRECONDITION)
+  label NAME LABEL --version N   points LABEL at version N; --version 0 removes it
+  reload                         rescans the repository and the labels file now)";
+
 void AddCommonFlags(CLI::App* sub, CommonFlags* flags) {
   sub->add_option("--target", flags->targets,
                   "server address HOST:PORT (repeat for several replicas, round-robin)")
@@ -201,23 +427,20 @@ void AddCommonFlags(CLI::App* sub, CommonFlags* flags) {
                   "have run)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
-  sub->add_flag("--tls", flags->tls, "connect with TLS, verified against the system's roots (or --tls-ca)");
-  sub->add_option("--tls-ca", flags->tls_ca, "PEM CA bundle that signed the server's certificate (implies --tls)");
-  sub->add_option("--tls-cert", flags->tls_cert, "PEM client certificate for mutual TLS (with --tls-key)");
-  sub->add_option("--tls-key", flags->tls_key, "PEM private key of --tls-cert");
-  sub->add_option("--token-file", flags->token_file,
-                  "file holding the server's bearer token (default: $SEAM_AUTH_TOKEN, if set)");
+  AddAccessFlags(sub, flags);
 }
 
 int Main(int argc, char** argv) {
-  CLI::App app{"seam-cli: query a SEAM Server (metadata, health, one Infer call)"};
+  CLI::App app{"seam-cli: query a SEAM Server (metadata, health, one Infer call) and control its models"};
   app.require_subcommand(1);
   app.footer("Exit codes: 0 success, 1 not SERVING (health), 2 bad usage or input, "
              "3 the RPC failed.");
 
   CommonFlags metadata_flags;
+  ModelSelector metadata_model;
   CLI::App* metadata = app.add_subcommand("metadata", "print the model's metadata as JSON");
   AddCommonFlags(metadata, &metadata_flags);
+  AddModelSelectorFlags(metadata, &metadata_model);
 
   CommonFlags health_flags;
   std::string health_service;
@@ -251,7 +474,40 @@ int Main(int argc, char** argv) {
   infer->add_option("--steps", infer_flags.steps, "Euler steps N");
   infer->add_option("--request-id", infer_flags.request_id, "echoed back and logged")
       ->capture_default_str();
+  AddModelSelectorFlags(infer, &infer_flags.model);
   infer->footer(kObservationHelp);
+
+  ModelsFlags models_flags;
+  CLI::App* models = app.add_subcommand("models", "the server's model repository (seam.v1.ModelControl)");
+  models->require_subcommand(1);
+  models->footer(kModelsHelp);
+  CLI::App* models_list = models->add_subcommand("list", "every model and version, its state, and the budget");
+  AddConnectionFlags(models_list, &models_flags.common);
+  models_list->add_option("--model", models_flags.model_name, "only this model");
+  CLI::App* models_load = models->add_subcommand("load", "load a version (asynchronous: answers once LOADING)");
+  AddConnectionFlags(models_load, &models_flags.common);
+  models_load->add_option("NAME", models_flags.model_name, "model name")->required();
+  models_load->add_option("--version", models_flags.version, "version; 0 = the repository's highest")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  models_load
+      ->add_option("--wait-s", models_flags.wait_s,
+                   "wait up to this many seconds for READY (exit 0) or FAILED (exit 3); 0 = do not wait")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  CLI::App* models_unload = models->add_subcommand("unload", "unload a version (in-flight requests finish)");
+  AddConnectionFlags(models_unload, &models_flags.common);
+  models_unload->add_option("NAME", models_flags.model_name, "model name")->required();
+  models_unload->add_option("--version", models_flags.version, "version")->required()->check(CLI::PositiveNumber);
+  CLI::App* models_label = models->add_subcommand("label", "point a label at a version (--version 0 removes it)");
+  AddConnectionFlags(models_label, &models_flags.common);
+  models_label->add_option("NAME", models_flags.model_name, "model name")->required();
+  models_label->add_option("LABEL", models_flags.label, "label, e.g. stable or canary")->required();
+  models_label->add_option("--version", models_flags.version, "version the label points at; 0 removes the label")
+      ->required()
+      ->check(CLI::NonNegativeNumber);
+  CLI::App* models_reload = models->add_subcommand("reload", "rescan the repository and the labels file now");
+  AddConnectionFlags(models_reload, &models_flags.common);
 
   try {
     app.parse(argc, argv);
@@ -259,9 +515,14 @@ int Main(int argc, char** argv) {
     const int code = app.exit(e);
     return code == 0 ? kExitOk : kExitBadInput;
   }
-  if (metadata->parsed()) return RunMetadata(metadata_flags);
+  if (metadata->parsed()) return RunMetadata(metadata_flags, metadata_model);
   if (health->parsed()) return RunHealth(health_flags, health_service);
   if (infer->parsed()) return RunInfer(infer_common, infer_flags);
+  if (models_list->parsed()) return RunModelsList(models_flags);
+  if (models_load->parsed()) return RunModelsLoad(models_flags);
+  if (models_unload->parsed()) return RunModelsUnload(models_flags);
+  if (models_label->parsed()) return RunModelsLabel(models_flags);
+  if (models_reload->parsed()) return RunModelsReload(models_flags);
   return kExitBadInput;
 }
 

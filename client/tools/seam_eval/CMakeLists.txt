@@ -13,9 +13,10 @@ add_executable(seam-eval main.cc)
 seam_target_defaults(seam-eval)
 target_link_libraries(seam-eval PRIVATE seam_eval_support CLI11::CLI11)
 
+# rollout_runner_test drives episodes through the client library's fake server.
 seam_add_gtest(seam_eval_test
   SOURCES method_spec_test.cc eval_summary_test.cc eval_json_test.cc rollout_runner_test.cc
-  LIBS seam_eval_support)
+  LIBS seam_eval_support seam_client_testing)
 
 # Its end-to-end test starts a real seam-server, so it lives in tests/integration
 # (seam_eval_end_to_end_test.cc).

@@ -57,6 +57,7 @@ json MetadataToJson(const seam::v1::ModelMetadata& m) {
   return {{"name", m.model_name()},
           {"config", m.model_config()},
           {"version", m.model_version()},
+          {"repository_version", m.version()},
           {"server_version", m.server_version()},
           {"horizon", m.horizon()},
           {"action_dim", m.action_dim()},
@@ -65,6 +66,12 @@ json MetadataToJson(const seam::v1::ModelMetadata& m) {
           {"default_num_steps", m.default_num_steps()},
           {"default_execute_steps", m.default_execute_steps()},
           {"dim_groups", groups}};
+}
+
+json AnsweredVersionsJson(const MethodSummary& summary) {
+  json out = json::object();
+  for (const auto& [version, queries] : summary.answered_versions) out[std::to_string(version)] = queries;
+  return out;
 }
 
 }  // namespace
@@ -119,6 +126,8 @@ json MethodToJson(const PlannedMethod& method, const MethodSummary& summary) {
   json out = {{"kind", std::string(MethodKindName(method.spec.kind))},
               {"server_method", std::string(ServerMethodName(method.spec.kind))},
               {"groups", method.groups},
+              {"model_version", method.model_version},
+              {"answered_versions", AnsweredVersionsJson(summary)},
               {"params", ParamsToJson(method.spec)},
               {"effective", EffectiveToJson(method.params)},
               {"episodes_per_task", method.episodes_per_task},
@@ -218,30 +227,42 @@ json EvalToJson(const RunInfo& info, const EvalPlan& plan,
     episode_list.push_back(EpisodeToJson(episode, method, with_trajectory));
   }
   const double episodes_total = static_cast<double>(episodes.size());
-  return {{"tool", "seam-eval"},
-          {"schema_version", 1},
-          {"date", info.date},
-          {"target", info.target},
-          {"wall_s", info.wall_s},
-          {"episodes_total", episodes.size()},
-          {"episodes_per_s", info.wall_s > 0.0 ? episodes_total / info.wall_s : 0.0},
-          {"model", MetadataToJson(info.metadata)},
-          {"machine", {{"cpu", info.machine.cpu_model},
-                       {"hardware_threads", info.machine.hardware_threads}}},
-          {"settings", {{"seed", info.seed},
-                        {"execute_steps", info.execute_steps},
-                        {"num_steps", info.num_steps},
-                        {"delay_steps", info.delay_steps},
-                        {"camera", info.camera},
-                        {"parallel", info.parallel},
-                        {"episodes_per_task", info.episodes_per_task},
-                        {"ablation_episodes_per_task", info.ablation_episodes_per_task},
-                        {"ablations", ablations},
-                        {"deadline_ms", info.deadline_ms ? json(*info.deadline_ms) : json(nullptr)},
-                        {"trajectories", std::string(TrajectoryDetailName(info.trajectories))}}},
-          {"tasks", std::move(tasks)},
-          {"methods", std::move(methods)},
-          {"episodes", std::move(episode_list)}};
+  json out = {{"tool", "seam-eval"},
+              {"schema_version", 1},
+              {"date", info.date},
+              {"target", info.target},
+              {"wall_s", info.wall_s},
+              {"episodes_total", episodes.size()},
+              {"episodes_per_s", info.wall_s > 0.0 ? episodes_total / info.wall_s : 0.0},
+              {"model", MetadataToJson(info.metadata)}};
+  if (!plan.version_metadata.empty()) {
+    json models = json::object();
+    for (int64_t version : info.model_versions) {
+      const auto it = plan.version_metadata.find(version);
+      if (it != plan.version_metadata.end()) models[std::to_string(version)] = MetadataToJson(it->second);
+    }
+    out["models"] = std::move(models);
+  }
+  out["machine"] = {{"cpu", info.machine.cpu_model}, {"hardware_threads", info.machine.hardware_threads}};
+  out["settings"] = {{"seed", info.seed},
+                     {"execute_steps", info.execute_steps},
+                     {"num_steps", info.num_steps},
+                     {"delay_steps", info.delay_steps},
+                     {"camera", info.camera},
+                     {"parallel", info.parallel},
+                     {"episodes_per_task", info.episodes_per_task},
+                     {"ablation_episodes_per_task", info.ablation_episodes_per_task},
+                     {"ablations", ablations},
+                     {"deadline_ms", info.deadline_ms ? json(*info.deadline_ms) : json(nullptr)},
+                     {"trajectories", std::string(TrajectoryDetailName(info.trajectories))},
+                     {"model_name", info.model.model_name},
+                     {"model_version", info.model.model_version},
+                     {"version_label", info.model.version_label},
+                     {"model_versions", info.model_versions}};
+  out["tasks"] = std::move(tasks);
+  out["methods"] = std::move(methods);
+  out["episodes"] = std::move(episode_list);
+  return out;
 }
 
 }  // namespace seam::eval

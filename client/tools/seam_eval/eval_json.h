@@ -4,19 +4,25 @@
 // {
 //   "tool": "seam-eval", "schema_version": 1, "date": "2025-01-01T12:00:00Z",
 //   "target": "HOST:PORT", "wall_s", "episodes_total", "episodes_per_s",
-//   "model": {"name", "config", "version", "server_version", "horizon", "action_dim",
-//             "real_action_dim", "state_dim", "default_num_steps", "default_execute_steps",
-//             "dim_groups": {"position": [0, 1], ...}},
+//   "model": {"name", "config", "version", "repository_version", "server_version", "horizon",
+//             "action_dim", "real_action_dim", "state_dim", "default_num_steps",
+//             "default_execute_steps", "dim_groups": {"position": [0, 1], ...}}
+//            (with --model-versions, the first version's),
+//   "models": {"12": {as "model"}, "13": ...} (only with --model-versions),
 //   "machine": {"cpu", "hardware_threads"},
 //   "settings": {"seed", "execute_steps" (K), "num_steps" (N), "delay_steps" (d),
 //                "camera" ("top-view" | "none"), "parallel", "episodes_per_task", "ablation_episodes_per_task",
-//                "ablations": ["lambda-dims", ...], "deadline_ms", "trajectories"},
+//                "ablations": ["lambda-dims", ...], "deadline_ms", "trajectories",
+//                "model_name", "model_version", "version_label" (the requests' selector;
+//                "", 0, ""  = the server's default), "model_versions": [12, 13] ([] without)},
 //   "tasks": [{"index", "label": "T1", "name", "prompt", "kind": "reach" | "pick_place",
 //              "max_steps", "num_routes", "start": [x, y], "goal": [x, y], "goal_radius",
 //              "object": [x, y] (pick-place), "pillars": [[cx, cy, r]],
 //              "walls": [[x_min, y_min, x_max, y_max]]}],
-//   "methods": {"<key>": {
+//   "methods": {"<key>": {   (with --model-versions, "<key>@v<N>" per version)
 //       "kind": "seam", "server_method": "seam", "groups": ["main", "window", ...],
+//       "model_version" (the version pinned by --model-versions, else 0),
+//       "answered_versions": {"12": queries, ...} (InferResponse.model_version per query),
 //       "params": {explicit parameters}, "effective": {parameters after server defaults},
 //       "episodes_per_task", "episodes", "success_pct", "BJ", "IJ", "CD", "AV_b",
 //       "boundary_count", "interior_count", "failures": {"collision": 3, ...},
@@ -78,6 +84,8 @@ struct RunInfo {
   TrajectoryDetail trajectories = TrajectoryDetail::kAll;
   std::string date;  // ISO 8601, UTC
   MachineInfo machine;
+  ModelSelector model;                  // what every request names (rows may pin a version)
+  std::vector<int64_t> model_versions;  // --model-versions, in order; empty = none
   double wall_s = 0.0;
 };
 

@@ -1,5 +1,9 @@
 #include "client/tools/seam_eval/eval_json.h"
 
+#include <map>
+#include <string>
+#include <vector>
+
 #include <gtest/gtest.h>
 
 namespace seam::eval {
@@ -88,7 +92,7 @@ TEST_F(EvalJsonTest, TopLevelHoldsTheRunMetadata) {
     EXPECT_TRUE(out.contains(key)) << key;
   }
   EXPECT_EQ(out["model"]["name"], "bifurcation");
-  EXPECT_EQ(out["model"]["dim_groups"]["position"], json({0}));
+  EXPECT_EQ(out["model"]["dim_groups"]["position"], json::array({0}));
   EXPECT_EQ(out["settings"]["seed"], 7);
   EXPECT_EQ(out["settings"]["execute_steps"], 10);
   EXPECT_EQ(out["settings"]["ablations"], json({"window"}));
@@ -161,6 +165,71 @@ TEST_F(EvalJsonTest, MainTrajectoriesDropTheAblationRowsArrays) {
   EXPECT_FALSE(out["episodes"][1].contains("actions"));  // seam:window=4 is ablation only
   EXPECT_EQ(out["episodes"][1]["steps"], 12);
   EXPECT_EQ(out["settings"]["trajectories"], "main");
+}
+
+TEST_F(EvalJsonTest, AVersionedRunKeysEachRowByVersionAndListsEveryModel) {
+  // The fixture's rows at versions 12 and 13, as BuildVersionedPlan lays them out.
+  EvalPlan versioned;
+  std::vector<MethodSummary> summaries;
+  std::vector<EpisodeRecord> episodes;
+  for (int64_t version : {12, 13}) {
+    for (size_t m = 0; m < plan_.methods.size(); ++m) {
+      PlannedMethod method = plan_.methods[m];
+      method.spec.key = VersionedKey(method.spec.key, version);
+      method.model_version = version;
+      versioned.methods.push_back(method);
+      MethodSummary summary = summaries_[m];
+      summary.key = method.spec.key;
+      summary.answered_versions = {{version, 2}};
+      summaries.push_back(summary);
+    }
+    seam::v1::ModelMetadata metadata = info_.metadata;
+    metadata.set_version(version);
+    versioned.version_metadata[version] = metadata;
+  }
+  for (const EpisodeRecord& e : episodes_) {
+    for (size_t offset : {size_t{0}, plan_.methods.size()}) {
+      EpisodeRecord copy = e;
+      copy.job.method += offset;
+      episodes.push_back(copy);
+    }
+  }
+  info_.model.model_name = "bifurcation";
+  info_.model_versions = {12, 13};
+  info_.metadata.set_version(12);
+  const json out = EvalToJson(info_, versioned, summaries, episodes);
+
+  std::vector<std::string> keys;
+  for (const auto& item : out["methods"].items()) keys.push_back(item.key());
+  EXPECT_EQ(keys, (std::vector<std::string>{"baseline@v12", "seam:window=4@v12", "baseline@v13", "seam:window=4@v13"}));
+  EXPECT_EQ(out["methods"]["seam:window=4@v13"]["model_version"], 13);
+  EXPECT_EQ(out["methods"]["seam:window=4@v13"]["answered_versions"], json({{"13", 2}}));
+  EXPECT_EQ(out["methods"]["seam:window=4@v13"]["kind"], "seam");
+  // Paired: the same episode of the same task under both versions, same seeds.
+  std::map<std::string, std::vector<uint64_t>> seeds;
+  for (const json& e : out["episodes"]) seeds[e["method"].get<std::string>()].push_back(e["sim_seed"].get<uint64_t>());
+  EXPECT_EQ(seeds.at("baseline@v12"), seeds.at("baseline@v13"));
+  EXPECT_EQ(seeds.size(), 4u);
+
+  EXPECT_EQ(out["model"]["repository_version"], 12);
+  ASSERT_TRUE(out.contains("models"));
+  EXPECT_EQ(out["models"]["13"]["repository_version"], 13);
+  std::vector<std::string> top;
+  for (const auto& item : out.items()) top.push_back(item.key());
+  ASSERT_GE(top.size(), 9u);
+  EXPECT_EQ(top[7], "model");
+  EXPECT_EQ(top[8], "models");  // next to "model"
+  EXPECT_EQ(out["settings"]["model_name"], "bifurcation");
+  EXPECT_EQ(out["settings"]["model_versions"], json({12, 13}));
+  EXPECT_EQ(out["settings"]["model_version"], 0);
+  EXPECT_EQ(out["settings"]["version_label"], "");
+}
+
+TEST_F(EvalJsonTest, AnUnversionedRunHasNoModelsBlock) {
+  const json out = EvalToJson(info_, plan_, summaries_, episodes_);
+  EXPECT_FALSE(out.contains("models"));
+  EXPECT_EQ(out["settings"]["model_versions"], json::array());
+  EXPECT_EQ(out["methods"]["baseline"]["model_version"], 0);
 }
 
 TEST(PairedSeedsTest, DependOnTaskEpisodeAndRunSeedOnly) {

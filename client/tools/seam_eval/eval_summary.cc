@@ -117,6 +117,7 @@ MethodSummary SummarizeMethod(const std::string& key, seam::v1::GuidanceMethod r
     control_steps += episode->steps;
     for (const QueryRecord& q : episode->queries) {
       ++timing.queries;
+      ++summary.answered_versions[q.model_version];
       denoise_ms_sum += q.denoise_us / 1000.0;
       if (q.applied == requested) {
         ++timing.guided_queries;
@@ -160,6 +161,27 @@ void FillRelativeTiming(std::vector<MethodSummary>& summaries, size_t baseline_i
     }
     t.extra_ms_per_step = t.step_ms - base.step_ms;
     if (base.chunk_ms > 0.0) t.d_cost = t.chunk_ms / base.chunk_ms;
+  }
+}
+
+void FillRelativeTimingPerVersion(std::vector<MethodSummary>& summaries, const EvalPlan& plan) {
+  const size_t rows = std::min(summaries.size(), plan.methods.size());
+  std::map<int64_t, size_t> baseline_of;  // version -> its first baseline row
+  for (size_t i = 0; i < rows; ++i) {
+    if (plan.methods[i].spec.kind == MethodKind::kBaseline) baseline_of.emplace(plan.methods[i].model_version, i);
+  }
+  for (size_t i = 0; i < rows; ++i) {
+    const auto base = baseline_of.find(plan.methods[i].model_version);
+    if (base == baseline_of.end()) continue;
+    TimingSummary& t = summaries[i].timing;
+    if (i == base->second) {
+      t.extra_ms_per_step = 0.0;
+      t.d_cost = 1.0;
+      continue;
+    }
+    const TimingSummary& b = summaries[base->second].timing;
+    t.extra_ms_per_step = t.step_ms - b.step_ms;
+    if (b.chunk_ms > 0.0) t.d_cost = t.chunk_ms / b.chunk_ms;
   }
 }
 

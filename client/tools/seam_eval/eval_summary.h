@@ -14,7 +14,8 @@
 //   of an episode has no tail) ran the baseline loop, so the medians use only the queries
 //   that ran the requested method; all queries when none did. Extra = Step − the baseline
 //   row's Step and D-Cost = Chunk / the baseline row's Chunk (FillRelativeTiming; 0 and 1
-//   for the baseline itself, unset without a baseline row). Queries per control step shows
+//   for the baseline itself, unset without a baseline row; per model version with
+//   --model-versions). Queries per control step shows
 //   what a method really costs per step (1 for ACT temporal ensembling, 1/K chunked).
 // Thread-safety: pure functions on values.
 #pragma once
@@ -67,6 +68,7 @@ struct MethodSummary {
   std::map<std::string, int> failures;
   std::vector<TaskSummary> per_task;  // in `task_indices` order
   TimingSummary timing;
+  std::map<int64_t, int64_t> answered_versions;  // model version that answered -> queries
 };
 
 // `episodes` are the method's (any order); tasks without episodes get a zero row.
@@ -76,6 +78,12 @@ MethodSummary SummarizeMethod(const std::string& key, seam::v1::GuidanceMethod r
 
 // Sets Extra and D-Cost of every summary against summaries[baseline_index].
 void FillRelativeTiming(std::vector<MethodSummary>& summaries, size_t baseline_index);
+// The same per model version (summaries[i] belongs to plan.methods[i]): each row against
+// the first baseline row of its own version (PlannedMethod::model_version), so each
+// checkpoint's costs are relative to its own baseline; rows of a version without a
+// baseline row are left unset. With no pinned versions, FillRelativeTiming against the
+// first baseline row.
+void FillRelativeTimingPerVersion(std::vector<MethodSummary>& summaries, const EvalPlan& plan);
 
 // Fixed-width text tables for stdout: the main table (Table 1's columns plus queries per
 // step) and per-task success (Table 2's shape).

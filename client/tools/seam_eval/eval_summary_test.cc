@@ -1,6 +1,10 @@
 #include "client/tools/seam_eval/eval_summary.h"
 
 #include <cmath>
+#include <map>
+#include <string>
+#include <tuple>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -123,6 +127,57 @@ TEST(EvalSummaryTest, TimingUsesGuidedQueriesAndComparesToTheBaseline) {
   const std::string table = FormatMainTable(summaries);
   EXPECT_NE(table.find("seam"), std::string::npos);
   EXPECT_NE(table.find("1.82x"), std::string::npos) << table;
+}
+
+TEST(EvalSummaryTest, EachVersionIsTimedAgainstItsOwnBaselineAndCountsWhoAnswered) {
+  const auto kSeam = seam::v1::GUIDANCE_METHOD_SEAM;
+  const auto kNone = seam::v1::GUIDANCE_METHOD_NONE;
+  // v12's loop takes 1 ms (baseline) and 2 ms (SEAM); v13's, a bigger checkpoint, 4 and 6.
+  const auto episode = [&](int64_t denoise_us, seam::v1::GuidanceMethod applied, int64_t version) {
+    EpisodeRecord e = Episode(0, 0, sim::EpisodeStatus::kSuccess, {{0, 0}, {0, 0}});
+    e.queries = {Query(denoise_us, 0, applied), Query(denoise_us, 0, applied)};
+    for (QueryRecord& q : e.queries) q.model_version = version;
+    return e;
+  };
+  const EpisodeRecord b12 = episode(1000, kNone, 12), s12 = episode(2000, kSeam, 12);
+  const EpisodeRecord b13 = episode(4000, kNone, 13), s13 = episode(6000, kSeam, 13);
+  EvalPlan plan;
+  for (const auto& [key, kind, version] :
+       std::vector<std::tuple<std::string, MethodKind, int64_t>>{{"baseline@v12", MethodKind::kBaseline, 12},
+                                                                 {"seam@v12", MethodKind::kSeam, 12},
+                                                                 {"baseline@v13", MethodKind::kBaseline, 13},
+                                                                 {"seam@v13", MethodKind::kSeam, 13}}) {
+    PlannedMethod m;
+    m.spec.key = key;
+    m.spec.kind = kind;
+    m.model_version = version;
+    plan.methods.push_back(m);
+  }
+  std::vector<MethodSummary> summaries = {
+      SummarizeMethod("baseline@v12", kNone, {&b12}, {0}, 2), SummarizeMethod("seam@v12", kSeam, {&s12}, {0}, 2),
+      SummarizeMethod("baseline@v13", kNone, {&b13}, {0}, 2), SummarizeMethod("seam@v13", kSeam, {&s13}, {0}, 2)};
+  EXPECT_EQ(summaries[3].answered_versions, (std::map<int64_t, int64_t>{{13, 2}}));
+  FillRelativeTimingPerVersion(summaries, plan);
+  EXPECT_DOUBLE_EQ(*summaries[0].timing.d_cost, 1.0);
+  EXPECT_DOUBLE_EQ(*summaries[1].timing.d_cost, 2.0);
+  EXPECT_DOUBLE_EQ(*summaries[2].timing.d_cost, 1.0);  // v13's own baseline, not v12's
+  EXPECT_DOUBLE_EQ(*summaries[3].timing.d_cost, 1.5);
+  EXPECT_DOUBLE_EQ(*summaries[3].timing.extra_ms_per_step, 0.6 - 0.4);
+
+  // Without pinned versions: every row against the first baseline, as FillRelativeTiming.
+  for (PlannedMethod& m : plan.methods) m.model_version = 0;
+  for (MethodSummary& s : summaries) s.timing.d_cost.reset();
+  FillRelativeTimingPerVersion(summaries, plan);
+  EXPECT_DOUBLE_EQ(*summaries[2].timing.d_cost, 4.0);
+  EXPECT_DOUBLE_EQ(*summaries[3].timing.d_cost, 6.0);
+  // A version with no baseline row gets no relative timing.
+  plan.methods[0].model_version = 12;
+  plan.methods[1].model_version = 12;
+  plan.methods[2].spec.kind = MethodKind::kSeam;
+  for (MethodSummary& s : summaries) s.timing.d_cost.reset();
+  FillRelativeTimingPerVersion(summaries, plan);
+  EXPECT_TRUE(summaries[1].timing.d_cost.has_value());
+  EXPECT_FALSE(summaries[3].timing.d_cost.has_value());
 }
 
 TEST(EvalSummaryTest, PerTaskTableHasARowPerTaskAndTheOverall) {

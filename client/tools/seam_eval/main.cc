@@ -1,6 +1,7 @@
 // seam-eval: closed-loop evaluation of cross-chunk methods on the bifurcation suite,
 // through a running seam-server.
 //   seam-eval --target HOST:PORT --methods baseline,seam --episodes-per-task N --json FILE
+//             [--model-name NAME] [--model-version N | --version-label L | --model-versions A,B]
 // Progress goes to stderr, the summary tables to stdout, everything else to the JSON
 // (schema: client/tools/seam_eval/eval_json.h; tables and plots: scripts/eval_report.py).
 // Exit codes: 0 done, 2 bad usage or a server/model that cannot run the request,
@@ -48,7 +49,13 @@ Ablations (--ablations lambda-dims,window), SEAM only, with a baseline row each:
   lambda-dims  lambda in {0.05, 0.10, 0.15, 0.20} x dims in {all, position}, M = 20
   window       M in {2, 4, ..., 20}, lambda = 0.1, all dims
 Paired seeds: episode e of task k starts from the same state and draws the same chunk
-noise under every method (derived from --seed, the task and e).)";
+noise under every method (derived from --seed, the task and e).
+Model versions (docs/model-repository.md): --model-name, --model-version or --version-label
+pick what every request asks for. --model-versions 12,13 runs the whole method set (and the
+ablations) once per version, with the same seeds, so the episodes pair across versions too;
+rows are keyed "<method>@v<N>" (e.g. "seam@v13"), K and N are the first version's unless
+given, and Extra / D-Cost are against each version's own baseline row. A reply from a version
+other than the one named fails the run.)";
 
 struct Flags {
   std::string target;
@@ -67,6 +74,8 @@ struct Flags {
   std::string trajectories = "all";
   std::string camera = "top-view";
   bool quiet = false;
+  ModelSelector model;
+  std::string model_versions;
 };
 
 int Fail(const std::string& message, int exit_code) {
@@ -116,6 +125,22 @@ Status CheckModelFitsSimulator(const seam::v1::ModelMetadata& metadata) {
   return Status::Ok();
 }
 
+// The metadata of what `model` selects, checked to describe that version when it names one:
+// a server that ignores the field would otherwise answer every version with its own.
+Result<seam::v1::ModelMetadata> DescribeModel(PolicyClient& client, const ModelSelector& model,
+                                              const std::string& target) {
+  Result<seam::v1::ModelMetadata> metadata = client.GetMetadataFor(model);
+  if (!metadata.ok()) {
+    return metadata.status().WithContext("GetMetadata of " + DescribeModelSelector(model) + " from " + target);
+  }
+  if (model.model_version != 0 && metadata->version() != model.model_version) {
+    return FailedPreconditionError("asked " + target + " for " + DescribeModelSelector(model) +
+                                   ", but its metadata describes version " + std::to_string(metadata->version()) +
+                                   (metadata->version() == 0 ? " (a server that does not name versions)" : ""));
+  }
+  return metadata;
+}
+
 int Run(int argc, char** argv) {
   CLI::App app{"seam-eval: closed-loop evaluation of cross-chunk methods on the bifurcation "
                "suite, through a running seam-server"};
@@ -157,6 +182,18 @@ int Run(int argc, char** argv) {
                  "What the model's first camera sees: top-view (the simulator's top-down picture, "
                  "sent as raw pixels at the model's image_size) or none (masked)")
       ->capture_default_str();
+  app.add_option("--model-name", flags.model.model_name, "Model every request names (default: the server's default)");
+  CLI::Option* model_version =
+      app.add_option("--model-version", flags.model.model_version, "Version every request names; 0 = the newest ready")
+          ->capture_default_str()
+          ->check(CLI::NonNegativeNumber);
+  CLI::Option* version_label =
+      app.add_option("--version-label", flags.model.version_label, "An operator's label (stable, canary) instead")
+          ->excludes(model_version);
+  app.add_option("--model-versions", flags.model_versions,
+                 "Run every method once per version, paired: 12,13 (rows keyed <method>@v<N>)")
+      ->excludes(model_version)
+      ->excludes(version_label);
   app.add_flag("--quiet", flags.quiet, "No progress line on stderr (the tables still go to stdout)");
   app.footer(kMethodsHelp);
   CLI11_PARSE(app, argc, argv);
@@ -169,6 +206,13 @@ int Run(int argc, char** argv) {
   if (!camera.ok()) return Fail(camera.status().ToString(), kExitBadInput);
   Result<std::vector<int>> tasks = ParseTasks(flags.tasks);
   if (!tasks.ok()) return Fail(tasks.status().ToString(), kExitBadInput);
+  if (Status valid = ValidateModelSelector(flags.model); !valid.ok()) return Fail(valid.ToString(), kExitBadInput);
+  std::vector<int64_t> versions;
+  if (!flags.model_versions.empty()) {
+    Result<std::vector<int64_t>> parsed = ParseModelVersions(flags.model_versions);
+    if (!parsed.ok()) return Fail(parsed.status().ToString(), kExitBadInput);
+    versions = *parsed;
+  }
   const int ablation_episodes = flags.ablation_episodes_per_task > 0
                                     ? flags.ablation_episodes_per_task
                                     : flags.episodes_per_task;
@@ -183,26 +227,59 @@ int Run(int argc, char** argv) {
   client_options.default_deadline = std::chrono::milliseconds(flags.deadline_ms);
   Result<std::unique_ptr<PolicyClient>> client = PolicyClient::Create(client_options);
   if (!client.ok()) return Fail(client.status().ToString(), kExitBadInput);
-  Result<seam::v1::ModelMetadata> metadata = (*client)->GetMetadata();
-  if (!metadata.ok()) {
-    return Fail("GetMetadata from " + flags.target + ": " + metadata.status().ToString(),
-                kExitRunFailed);
+  // One model (as selected), or each version of --model-versions.
+  std::vector<ModelSelector> selected = {flags.model};
+  if (!versions.empty()) {
+    selected.clear();
+    for (int64_t version : versions) selected.push_back({flags.model.model_name, version, ""});
   }
-  if (Status fits = CheckModelFitsSimulator(*metadata); !fits.ok()) {
-    return Fail(fits.ToString(), kExitBadInput);
+  std::vector<std::pair<int64_t, seam::v1::ModelMetadata>> described;
+  for (const ModelSelector& model : selected) {
+    Result<seam::v1::ModelMetadata> m = DescribeModel(**client, model, flags.target);
+    if (!m.ok()) {
+      return Fail(m.status().ToString(),
+                  m.status().code() == StatusCode::kFailedPrecondition ? kExitBadInput : kExitRunFailed);
+    }
+    if (Status fits = CheckModelFitsSimulator(*m); !fits.ok()) {
+      return Fail(fits.WithContext(DescribeModelSelector(model)).ToString(), kExitBadInput);
+    }
+    // A camera the model cannot take is a usage error, found before any episode runs.
+    if (Status view = ObservationFor(sim::Episode(sim::TaskSuite()[0], 0), *camera, *m).status(); !view.ok()) {
+      return Fail(view.WithContext(DescribeModelSelector(model)).ToString(), kExitBadInput);
+    }
+    described.emplace_back(model.model_version, std::move(m).value());
   }
-  // A camera the model cannot take is a usage error, found before any episode runs.
-  if (Status view = ObservationFor(sim::Episode(sim::TaskSuite()[0], 0), *camera, *metadata).status();
-      !view.ok()) {
-    return Fail(view.ToString(), kExitBadInput);
-  }
-  Result<EvalPlan> plan = BuildEvalPlan(*specs, *ablations, flags.episodes_per_task,
-                                        ablation_episodes, *metadata);
+  const seam::v1::ModelMetadata* metadata = &described.front().second;
+  Result<EvalPlan> plan =
+      versions.empty() ? BuildEvalPlan(*specs, *ablations, flags.episodes_per_task, ablation_episodes, *metadata)
+                       : BuildVersionedPlan(*specs, *ablations, flags.episodes_per_task, ablation_episodes, described);
   if (!plan.ok()) return Fail(plan.status().ToString(), kExitBadInput);
 
   RolloutOptions rollout;
+  rollout.model = flags.model;
   rollout.execute_steps = flags.execute_steps;
   if (flags.num_steps > 0) rollout.num_steps = flags.num_steps;
+  if (!versions.empty()) {
+    // Paired versions run with one K and one N: the first version's defaults unless given,
+    // so a difference between them is the checkpoints', not their settings'.
+    rollout.execute_steps = flags.execute_steps > 0 ? flags.execute_steps : metadata->default_execute_steps();
+    rollout.num_steps = flags.num_steps > 0 ? flags.num_steps : metadata->default_num_steps();
+    for (const auto& [version, m] : described) {
+      if (rollout.execute_steps > m.horizon()) {
+        return Fail("K = " + std::to_string(rollout.execute_steps) + " exceeds version " + std::to_string(version) +
+                        "'s horizon H = " + std::to_string(m.horizon()),
+                    kExitBadInput);
+      }
+      if (m.default_execute_steps() != metadata->default_execute_steps() ||
+          m.default_num_steps() != metadata->default_num_steps()) {
+        std::fprintf(stderr,
+                     "seam-eval: note: version %lld's defaults (K = %d, N = %d) differ from version %lld's; "
+                     "every version runs K = %d, N = %d\n",
+                     static_cast<long long>(version), m.default_execute_steps(), m.default_num_steps(),
+                     static_cast<long long>(described.front().first), rollout.execute_steps, *rollout.num_steps);
+      }
+    }
+  }
   rollout.delay_steps = flags.delay;
   rollout.camera = *camera;
   rollout.deadline = std::chrono::milliseconds(flags.deadline_ms);
@@ -218,12 +295,17 @@ int Run(int argc, char** argv) {
     }
   }
   const std::vector<EpisodeJob> jobs = PlanJobs(*plan, *tasks, flags.seed);
+  std::string versions_note;
+  for (int64_t version : versions)
+    versions_note += (versions_note.empty() ? ", versions " : ",") + std::to_string(version);
+  if (versions.empty() && !flags.model.is_default())
+    versions_note = ", asking for " + DescribeModelSelector(flags.model);
   std::fprintf(stderr,
-               "seam-eval: %s (%s, version %s) at %s: %zu methods x %zu tasks, %zu episodes, "
+               "seam-eval: %s (%s, version %s) at %s%s: %zu methods x %zu tasks, %zu episodes, "
                "K = %d, N = %d, d = %d, %d in flight\n",
-               metadata->model_name().c_str(), metadata->model_config().c_str(),
-               metadata->model_version().c_str(), flags.target.c_str(), plan->methods.size(),
-               tasks->size(), jobs.size(), execute_steps, num_steps, flags.delay, flags.parallel);
+               metadata->model_name().c_str(), metadata->model_config().c_str(), metadata->model_version().c_str(),
+               flags.target.c_str(), versions_note.c_str(), plan->methods.size(), tasks->size(), jobs.size(),
+               execute_steps, num_steps, flags.delay, flags.parallel);
   ProgressLine progress("seam-eval", static_cast<int>(jobs.size()));
   const auto started = std::chrono::steady_clock::now();
   // A terminal's line is redrawn in place; a log gets a new line per update, so it gets one
@@ -249,18 +331,16 @@ int Run(int argc, char** argv) {
   if (!episodes.ok()) return Fail(episodes.status().ToString(), kExitRunFailed);
 
   std::vector<MethodSummary> summaries;
-  std::optional<size_t> baseline_index;
   for (size_t m = 0; m < plan->methods.size(); ++m) {
     const PlannedMethod& method = plan->methods[m];
     std::vector<const EpisodeRecord*> mine;
     for (const EpisodeRecord& episode : *episodes) {
       if (episode.job.method == m) mine.push_back(&episode);
     }
-    summaries.push_back(SummarizeMethod(method.spec.key, ServerGuidanceMethod(method.spec.kind),
-                                        mine, *tasks, execute_steps));
-    if (method.spec.kind == MethodKind::kBaseline && !baseline_index) baseline_index = m;
+    summaries.push_back(
+        SummarizeMethod(method.spec.key, ServerGuidanceMethod(method.spec.kind), mine, *tasks, execute_steps));
   }
-  if (baseline_index) FillRelativeTiming(summaries, *baseline_index);
+  FillRelativeTimingPerVersion(summaries, *plan);
 
   if (!flags.json_path.empty()) {
     RunInfo info;
@@ -283,6 +363,8 @@ int Run(int argc, char** argv) {
     info.date = UtcNowIso8601();
     info.machine = ReadMachineInfo();
     info.wall_s = wall_s;
+    info.model = flags.model;
+    info.model_versions = versions;
     std::ofstream json_out(flags.json_path, std::ios::trunc);
     json_out << EvalToJson(info, *plan, summaries, *episodes)
                     .dump(-1, ' ', false, nlohmann::ordered_json::error_handler_t::replace)

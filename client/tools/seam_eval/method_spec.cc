@@ -442,4 +442,56 @@ Result<EvalPlan> BuildEvalPlan(const std::vector<MethodSpec>& requested,
   return plan;
 }
 
+const seam::v1::ModelMetadata& MetadataFor(const EvalPlan& plan, const PlannedMethod& method,
+                                           const seam::v1::ModelMetadata& run_metadata) {
+  if (method.model_version == 0) return run_metadata;
+  const auto it = plan.version_metadata.find(method.model_version);
+  return it != plan.version_metadata.end() ? it->second : run_metadata;
+}
+
+Result<std::vector<int64_t>> ParseModelVersions(std::string_view text) {
+  const std::string whole(text);
+  if (Trim(text).empty()) return InvalidArgumentError("--model-versions is empty");
+  const auto bad = [&whole](const std::string& what) {
+    return InvalidArgumentError("--model-versions '" + whole + "': " + what);
+  };
+  std::vector<int64_t> versions;
+  for (std::string_view token : SplitTokens(text)) {
+    const std::string value(token);
+    // Digits only: strtoll would also take "+12" or " 12".
+    const bool digits = !value.empty() && value.find_first_not_of("0123456789") == std::string::npos;
+    errno = 0;
+    const long long version = digits ? std::strtoll(value.c_str(), nullptr, 10) : 0;
+    if (!digits || errno != 0 || version < 1) {
+      return bad("'" + value + "' is not a positive integer");
+    }
+    if (std::find(versions.begin(), versions.end(), version) != versions.end()) {
+      return bad("version " + value + " is listed twice");
+    }
+    versions.push_back(version);
+  }
+  return versions;
+}
+
+std::string VersionedKey(std::string_view key, int64_t version) {
+  return std::string(key) + "@v" + std::to_string(version);
+}
+
+Result<EvalPlan> BuildVersionedPlan(const std::vector<MethodSpec>& requested, const std::vector<Ablation>& ablations,
+                                    int episodes_per_task, int ablation_episodes_per_task,
+                                    const std::vector<std::pair<int64_t, seam::v1::ModelMetadata>>& versions) {
+  EvalPlan plan;
+  for (const auto& [version, metadata] : versions) {
+    Result<EvalPlan> one = BuildEvalPlan(requested, ablations, episodes_per_task, ablation_episodes_per_task, metadata);
+    if (!one.ok()) return one.status().WithContext("model version " + std::to_string(version));
+    for (PlannedMethod& method : one->methods) {
+      method.spec.key = VersionedKey(method.spec.key, version);
+      method.model_version = version;
+      plan.methods.push_back(std::move(method));
+    }
+    plan.version_metadata[version] = metadata;
+  }
+  return plan;
+}
+
 }  // namespace seam::eval

@@ -23,6 +23,10 @@
 // - Each spec's key is its text as written (trimmed), e.g. "seam:lambda=0.05,dims=position";
 //   it names the row in the JSON and in the tables. Keys must be unique.
 // - Errors are INVALID_ARGUMENT naming the offending token and the whole list.
+// - Model versions (--model-versions 12,13): the whole plan runs once per version with the
+//   same seeds, each row pinned to its version and keyed "<key>@v<N>" (VersionedKey).
+//   '@' never appears in a key the grammar accepts (a name with it is unknown), so a
+//   versioned key cannot collide with a written one.
 // - Ablations (--ablations lambda-dims,window): the seed paper's grids, SEAM only,
 //     lambda-dims: lambda in {0.05, 0.10, 0.15, 0.20} x dims in {all, position}, window 20
 //     window:      window in {2, 4, ..., 20}, lambda 0.1, dims all
@@ -32,9 +36,12 @@
 // Thread-safety: pure functions on values.
 #pragma once
 
+#include <cstdint>
+#include <map>
 #include <optional>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "seam/v1/policy.pb.h"
@@ -104,11 +111,27 @@ struct PlannedMethod {
   EffectiveParams params;
   int episodes_per_task = 0;
   std::vector<std::string> groups;
+  // The model version the row's requests name (--model-versions); 0 = the run's model
+  // selector (--model-version, --version-label, or the server's default).
+  int64_t model_version = 0;
 };
 
 struct EvalPlan {
   std::vector<PlannedMethod> methods;
+  // --model-versions: each version's metadata, for the rows pinned to it.
+  std::map<int64_t, seam::v1::ModelMetadata> version_metadata;
 };
+
+// The metadata a row runs against: its version's, or `run_metadata` for unpinned rows.
+const seam::v1::ModelMetadata& MetadataFor(const EvalPlan& plan, const PlannedMethod& method,
+                                           const seam::v1::ModelMetadata& run_metadata);
+
+// "12,13": positive integers (digits only), each once; INVALID_ARGUMENT naming
+// --model-versions and the bad token otherwise.
+Result<std::vector<int64_t>> ParseModelVersions(std::string_view text);
+
+// "seam:lambda=0.05" at version 12: "seam:lambda=0.05@v12".
+std::string VersionedKey(std::string_view key, int64_t version);
 
 // Requested specs first (group "main", `episodes_per_task` each), then each ablation's grid
 // (`ablation_episodes_per_task`, plus a baseline row for the grid's "none" line), merged as
@@ -117,5 +140,12 @@ Result<EvalPlan> BuildEvalPlan(const std::vector<MethodSpec>& requested,
                                const std::vector<Ablation>& ablations, int episodes_per_task,
                                int ablation_episodes_per_task,
                                const seam::v1::ModelMetadata& metadata);
+
+// BuildEvalPlan once per version against that version's metadata, version after version in
+// the order given: every row keyed VersionedKey and pinned to its version, and the
+// metadata kept in version_metadata. Errors name the version.
+Result<EvalPlan> BuildVersionedPlan(const std::vector<MethodSpec>& requested, const std::vector<Ablation>& ablations,
+                                    int episodes_per_task, int ablation_episodes_per_task,
+                                    const std::vector<std::pair<int64_t, seam::v1::ModelMetadata>>& versions);
 
 }  // namespace seam::eval

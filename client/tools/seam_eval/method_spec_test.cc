@@ -1,5 +1,7 @@
 #include "client/tools/seam_eval/method_spec.h"
 
+#include <set>
+
 #include <gtest/gtest.h>
 
 namespace seam::eval {
@@ -204,6 +206,75 @@ TEST(MethodSpecTest, PlanMergesAblationPointsThatEqualARequestedRow) {
   ASSERT_EQ(only->methods.size(), 11u);
   EXPECT_EQ(only->methods[0].spec.key, "baseline");
   EXPECT_EQ(only->methods[0].episodes_per_task, 20);
+}
+
+TEST(ModelVersionsTest, ParsesPositiveVersionsOnceEach) {
+  Result<std::vector<int64_t>> versions = ParseModelVersions("12, 13");
+  ASSERT_TRUE(versions.ok()) << versions.status().ToString();
+  EXPECT_EQ(*versions, (std::vector<int64_t>{12, 13}));
+  EXPECT_EQ(*ParseModelVersions("7"), std::vector<int64_t>{7});
+  for (const char* bad : {"", "0", "-1", "+3", "12,", "12,,13", "v12", "1.5", "99999999999999999999"}) {
+    const Result<std::vector<int64_t>> parsed = ParseModelVersions(bad);
+    EXPECT_EQ(parsed.status().code(), StatusCode::kInvalidArgument) << bad;
+    EXPECT_TRUE(FailsNaming(parsed.status(), "--model-versions")) << bad;
+  }
+  EXPECT_TRUE(FailsNaming(ParseModelVersions("12,13,12").status(), "version 12 is listed twice"));
+}
+
+TEST(ModelVersionsTest, VersionedKeysAppendTheVersionAndCannotBeWritten) {
+  EXPECT_EQ(VersionedKey("seam", 12), "seam@v12");
+  EXPECT_EQ(VersionedKey("seam:lambda=0.05,dims=position", 3), "seam:lambda=0.05,dims=position@v3");
+  // The grammar has no '@', so no written spec reads like a versioned key.
+  EXPECT_FALSE(ParseMethodList("seam@v12").ok());
+  EXPECT_FALSE(ParseMethodList("baseline,seam:lambda=0.05@v12").ok());
+}
+
+TEST(ModelVersionsTest, PlanRunsEveryRowOncePerVersionAgainstItsMetadata) {
+  seam::v1::ModelMetadata v12 = Metadata();
+  seam::v1::ModelMetadata v13 = Metadata();
+  v13.mutable_guidance_methods(1)->set_lambda(0.2);  // v13's SEAM default differs
+  const std::vector<MethodSpec> specs = *ParseMethodList("baseline,seam,seam:window=4");
+  Result<EvalPlan> plan = BuildVersionedPlan(specs, {Ablation::kWindow}, 30, 5, {{12, v12}, {13, v13}});
+  ASSERT_TRUE(plan.ok()) << plan.status().ToString();
+  // Each version's plan is the one BuildEvalPlan makes against that version alone. v13's
+  // SEAM default (0.2) no longer equals the window grid's lambda = 0.1, so there "seam" and
+  // "seam:window=4" stay apart from the grid's M = 20 and M = 4 points: two rows more.
+  Result<EvalPlan> one12 = BuildEvalPlan(specs, {Ablation::kWindow}, 30, 5, v12);
+  Result<EvalPlan> one13 = BuildEvalPlan(specs, {Ablation::kWindow}, 30, 5, v13);
+  ASSERT_TRUE(one12.ok() && one13.ok());
+  const size_t rows = one12->methods.size();
+  ASSERT_EQ(one13->methods.size(), rows + 2);
+  ASSERT_EQ(plan->methods.size(), rows + one13->methods.size());
+  std::set<std::string> keys;
+  for (size_t i = 0; i < plan->methods.size(); ++i) {
+    const bool first = i < rows;
+    const PlannedMethod& row = plan->methods[i];
+    const PlannedMethod& alone = first ? one12->methods[i] : one13->methods[i - rows];
+    EXPECT_EQ(row.spec.key, alone.spec.key + (first ? "@v12" : "@v13"));
+    EXPECT_EQ(row.model_version, first ? 12 : 13);
+    EXPECT_EQ(row.groups, alone.groups);
+    EXPECT_EQ(row.episodes_per_task, alone.episodes_per_task);
+    EXPECT_TRUE(row.params == alone.params);
+    keys.insert(row.spec.key);
+  }
+  EXPECT_EQ(keys.size(), plan->methods.size());  // every key unique
+  EXPECT_EQ(plan->methods[0].spec.key, "baseline@v12");
+  EXPECT_EQ(plan->methods[rows].spec.key, "baseline@v13");
+  EXPECT_EQ(plan->methods[rows + 2].spec.key, "seam:window=4@v13");  // the --methods rows come first in each
+  // Each version's defaults fill its own rows.
+  EXPECT_DOUBLE_EQ(plan->methods[1].params.lambda, 0.1);
+  EXPECT_DOUBLE_EQ(plan->methods[rows + 1].params.lambda, 0.2);
+  EXPECT_EQ(&MetadataFor(*plan, plan->methods[rows + 1], v12), &plan->version_metadata.at(13));
+  EXPECT_DOUBLE_EQ(MetadataFor(*plan, plan->methods[rows + 1], v12).guidance_methods(1).lambda(), 0.2);
+  PlannedMethod unpinned;
+  EXPECT_EQ(&MetadataFor(*plan, unpinned, v12), &v12);
+
+  // A version that cannot run a method is named.
+  seam::v1::ModelMetadata no_seam = Metadata();
+  no_seam.mutable_guidance_methods()->DeleteSubrange(1, 1);
+  const Result<EvalPlan> refused = BuildVersionedPlan(specs, {}, 30, 5, {{12, v12}, {14, no_seam}});
+  EXPECT_EQ(refused.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_TRUE(FailsNaming(refused.status(), "model version 14"));
 }
 
 }  // namespace

@@ -95,6 +95,15 @@ Result<seam::v1::Observation> ObservationFor(const sim::Episode& episode, Camera
   return observation;
 }
 
+ModelSelector SelectorFor(const PlannedMethod& method, const RolloutOptions& options) {
+  ModelSelector model = options.model;
+  if (method.model_version != 0) {
+    model.model_version = method.model_version;
+    model.version_label.clear();
+  }
+  return model;
+}
+
 Result<EpisodeRecord> RunEpisode(PolicyClient* client, const seam::v1::ModelMetadata& metadata,
                                  const PlannedMethod& method, const EpisodeJob& job,
                                  const RolloutOptions& options) {
@@ -111,6 +120,8 @@ Result<EpisodeRecord> RunEpisode(PolicyClient* client, const seam::v1::ModelMeta
   executor_options.base_seed = job.seeds.chunk_seed;
   executor_options.num_steps = options.num_steps;
   executor_options.deadline = options.deadline;
+  const ModelSelector model = SelectorFor(method, options);
+  executor_options.model = model;
   executor_options.request_id_prefix = method.spec.key + "/T" + std::to_string(job.task + 1) +
                                        "/" + std::to_string(job.episode) + "/";
   // Temporal ensembling queries every step; keep every record of the episode.
@@ -161,6 +172,12 @@ Result<EpisodeRecord> RunEpisode(PolicyClient* client, const seam::v1::ModelMeta
 
   const int num_steps = options.num_steps.value_or(metadata.default_num_steps());
   for (const ChunkRecord& chunk : executor->history()) {
+    if (model.model_version != 0 && chunk.model_version != model.model_version) {
+      return FailedPreconditionError("asked for model version " + std::to_string(model.model_version) + ", but chunk " +
+                                     std::to_string(chunk.index) + " came from version " +
+                                     std::to_string(chunk.model_version) +
+                                     (chunk.model_version == 0 ? " (a server that does not name versions)" : ""));
+    }
     QueryRecord query;
     query.request_step = chunk.request_step;
     query.queue_us = chunk.timing.queue_us();
@@ -175,6 +192,7 @@ Result<EpisodeRecord> RunEpisode(PolicyClient* client, const seam::v1::ModelMeta
     query.inference_delay = chunk.inference_delay;
     query.latency_ms = chunk.latency_ms;
     query.blocked_ms = chunk.blocked_ms;
+    query.model_version = chunk.model_version;
     record.queries.push_back(std::move(query));
   }
   record.outcome = episode.status();
@@ -211,7 +229,7 @@ Result<std::vector<EpisodeRecord>> RunRollouts(PolicyClient* client,
       const size_t i = next.fetch_add(1);
       if (i >= jobs.size()) break;
       const PlannedMethod& method = plan.methods[jobs[i].method];
-      Result<EpisodeRecord> result = RunEpisode(client, metadata, method, jobs[i], options);
+      Result<EpisodeRecord> result = RunEpisode(client, MetadataFor(plan, method, metadata), method, jobs[i], options);
       std::lock_guard<std::mutex> lock(mutex);
       if (result.ok()) {
         results[i] = std::move(result).value();

@@ -15,9 +15,14 @@
 // - Each episode gets its own ChunkExecutor (stateless mode): K = execute_steps (0 = the
 //   metadata's default), N = num_steps (unset = the server's), asynchronous with
 //   prefetch_steps = delay_steps when delay_steps > 0, temporal ensembling for act-te.
+// - Model: every request names options.model (model_selector.h); a row pinned to a version
+//   (PlannedMethod::model_version, --model-versions) names that version instead, and runs
+//   against that version's metadata (MetadataFor). When a request names a version, a reply
+//   from another one fails the episode (FAILED_PRECONDITION naming both): a comparison of
+//   checkpoints must not quietly compare one with itself.
 // - Recorded per episode: outcome, steps, the executed actions [T, kActionDim], the
 //   effector positions [T + 1, 2] (start included), and per query what the server reported
-//   (timing, guidance applied or why it was skipped, d).
+//   (timing, guidance applied or why it was skipped, d, the version that answered).
 // - RunRollouts runs the jobs on `parallel` threads sharing one PolicyClient; results come
 //   back in job order. The first failed episode (an RPC error, an executor error) stops
 //   new episodes from starting; episodes in flight finish, then its Status is returned,
@@ -36,6 +41,7 @@
 #include <string_view>
 #include <vector>
 
+#include "client/client_lib/model_selector.h"
 #include "client/client_lib/policy_client.h"
 #include "client/sim/bifurcation_sim.h"
 #include "client/tools/seam_eval/method_spec.h"
@@ -69,7 +75,11 @@ struct RolloutOptions {
   int delay_steps = 0;            // d: asynchronous, delay-compensated; 0 = synchronous
   std::optional<std::chrono::milliseconds> deadline;  // per request
   int parallel = 1;               // episodes in flight
+  ModelSelector model;            // which model answers; a pinned row's version overrides
 };
+
+// What a row's requests name: options.model, or its pinned version (with no label).
+ModelSelector SelectorFor(const PlannedMethod& method, const RolloutOptions& options);
 
 struct EpisodeJob {
   size_t method = 0;  // index into the plan's methods
@@ -93,6 +103,7 @@ struct QueryRecord {
   int inference_delay = 0;    // d sent
   double latency_ms = 0.0;    // client round trip
   double blocked_ms = 0.0;    // how long the control loop waited for it
+  int64_t model_version = 0;  // the version that answered (0: a server that does not say)
 };
 
 struct EpisodeRecord {
@@ -110,6 +121,7 @@ std::string_view GuidanceMethodLabel(seam::v1::GuidanceMethod method);
 
 seam::v1::Observation ObservationFor(const sim::Episode& episode);
 
+// `metadata` is the row's (MetadataFor).
 Result<EpisodeRecord> RunEpisode(PolicyClient* client, const seam::v1::ModelMetadata& metadata,
                                  const PlannedMethod& method, const EpisodeJob& job,
                                  const RolloutOptions& options);
@@ -117,6 +129,7 @@ Result<EpisodeRecord> RunEpisode(PolicyClient* client, const seam::v1::ModelMeta
 // Called after each finished episode with (finished, total).
 using ProgressCallback = std::function<void(int done, int total)>;
 
+// `metadata` is the run's: rows pinned to a version use plan.version_metadata's instead.
 Result<std::vector<EpisodeRecord>> RunRollouts(PolicyClient* client,
                                                const seam::v1::ModelMetadata& metadata,
                                                const EvalPlan& plan,

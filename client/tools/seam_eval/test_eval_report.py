@@ -1,5 +1,5 @@
 """scripts/eval_report.py on a small constructed seam-eval JSON: table rows, bold best values,
-the ablation tables, and that the PNGs are written."""
+the ablation tables, that the PNGs are written, and a --model-versions run's "@v" keys."""
 import importlib.util
 import json
 import os
@@ -168,3 +168,34 @@ def test_bad_pair_is_a_clear_error(run, tmp_path):
                             capture_output=True, text=True, check=False)
     assert result.returncode != 0
     assert "no task 'T9'" in result.stderr
+
+
+def versioned(run, versions=(12, 13)):
+    """The run as `seam-eval --model-versions 12,13` writes it: every row once per version, keyed
+    "<method>@v<N>", the episodes paired (same tasks and seeds) across versions."""
+    out = dict(run)
+    out["methods"] = {f"{key}@v{v}": dict(m, model_version=v) for v in versions for key, m in run["methods"].items()}
+    out["episodes"] = [dict(e, method=f"{e['method']}@v{v}") for v in versions for e in run["episodes"]]
+    out["settings"] = dict(run["settings"], model_versions=list(versions))
+    return out
+
+
+def test_versioned_keys_render_and_pair_across_versions(run, tmp_path):
+    two = versioned(run)
+    report = load_report_module()
+    text = report.markdown(two)
+    assert "+ seam@v13" in text and "baseline@v13" in text
+    # The paired table compares against the first version's baseline, so the second
+    # checkpoint's baseline gets a row of its own: the comparison of the two checkpoints.
+    paired = report.paired_table(two)
+    row = [line for line in paired.splitlines() if line.startswith("| baseline@v13 ")]
+    assert row and "| 2 |" in row[0]  # both tasks' episode 0 pair up
+    assert report.pick_pair(two, "baseline@v12", "baseline@v13")[0] == (1, 0)
+
+    path = tmp_path / "run.json"
+    path.write_text(json.dumps(two))
+    result = subprocess.run([sys.executable, SCRIPT, str(path), "--plots", str(tmp_path / "plots"),
+                             "--compare-methods", "baseline@v12,seam@v13"],
+                            capture_output=True, text=True, check=False)
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "plots" / "eval_joins_xy.png").stat().st_size > 10_000
