@@ -10,6 +10,7 @@
 #include <msgpack.hpp>
 #include <spdlog/spdlog.h>
 
+#include <array>
 #include <atomic>
 #include <condition_variable>
 #include <map>
@@ -294,7 +295,14 @@ class Connection final : public ConnectionBase, public std::enable_shared_from_t
     if (ec) {
       // message_too_big: Beast has already closed with 1009; anything else is the peer
       // leaving, a timeout or our own close.
-      if (ec == websocket::error::message_too_big) server_->CountRefusal(StatusCode::kResourceExhausted);
+      if (ec == websocket::error::message_too_big) {
+        server_->CountRefusal(StatusCode::kResourceExhausted);
+        // The client may still be sending the frame: closing now would reset the connection
+        // under it (EPIPE) and lose the 1009 it is owed. Read and drop what it sends until
+        // it closes, for a bounded time.
+        beast::get_lowest_layer(ws_).expires_after(std::chrono::seconds(3));
+        return Linger();
+      }
       return;
     }
     arrival_ = Clock::now();
@@ -366,6 +374,15 @@ class Connection final : public ConnectionBase, public std::enable_shared_from_t
 
   // openpi's error: the message as a text frame, then close 1011. `count`: a refusal the
   // endpoint found itself (the service counted its own).
+  void Linger() {
+    beast::get_lowest_layer(ws_).async_read_some(net::buffer(linger_buffer_),
+                                                 [self = this->shared_from_this()](beast::error_code ec, size_t) {
+                                                   if (!ec) return self->Linger();
+                                                   beast::error_code ignored;
+                                                   beast::get_lowest_layer(self->ws_).socket().close(ignored);
+                                                 });
+  }
+
   void Fail(const Status& status, bool count) {
     if (count) server_->CountRefusal(status.code());
     Write(status.ToString(), /*text=*/true,
@@ -406,6 +423,7 @@ class Connection final : public ConnectionBase, public std::enable_shared_from_t
   std::optional<http::request_parser<http::string_body>> parser_;
   std::optional<http::response<http::string_body>> response_;
   beast::flat_buffer in_;
+  std::array<char, 16384> linger_buffer_{};  // what a refused client still sends (Linger)
   std::string out_;
   std::shared_ptr<const ModelInfo> model_;
   OpenpiConnectionSettings settings_;
