@@ -18,6 +18,8 @@ projection is mixed_precision.Linear, so weights cast to bf16 by cast_for_comput
 - ``GemmaExpertModel.forward(x [B, H, W], cond [B, W], positions [B, H], K, V, prefix_mask)``
   returns the final-normed hidden states [B, H, W]. Suffix tokens attend to valid prefix
   tokens (layer l reads K[l], V[l]) and to all suffix tokens. K and V are read, never written.
+  It is ``forward_modulated(x, conditioning(cond), ...)``: ``conditioning`` stacks every
+  adaRMS modulation [2·depth + 1, B, 3W], which depends on the time only.
 """
 
 from typing import List, Tuple
@@ -50,15 +52,23 @@ class AdaRMSNorm(nn.Module):
         self.width = width
         self.dense = Linear(width, 3 * width)
 
-    def forward(self, x: Tensor, cond: Tensor) -> Tuple[Tensor, Tensor]:
+    def modulation(self, cond: Tensor) -> Tensor:
+        """dense(cond) [B, 3W]: depends on the time condition only, so it can be computed once
+        per denoising time and reused (ExpertModule.conditioning)."""
+        return self.dense(cond)
+
+    def modulate(self, x: Tensor, modulation: Tensor) -> Tuple[Tensor, Tensor]:
         xf = x.to(torch.float32)
         normed = xf * torch.rsqrt(xf.pow(2).mean(dim=-1, keepdim=True) + self.eps)
-        modulation = self.dense(cond)[:, None, :]  # [B, 1, 3W]
-        scale = modulation[:, :, : self.width]
-        shift = modulation[:, :, self.width : 2 * self.width]
-        gate = modulation[:, :, 2 * self.width :]
+        m = modulation[:, None, :]  # [B, 1, 3W]
+        scale = m[:, :, : self.width]
+        shift = m[:, :, self.width : 2 * self.width]
+        gate = m[:, :, 2 * self.width :]
         y = normed * (1.0 + scale.to(torch.float32)) + shift.to(torch.float32)
         return y.to(x.dtype), gate
+
+    def forward(self, x: Tensor, cond: Tensor) -> Tuple[Tensor, Tensor]:
+        return self.modulate(x, self.modulation(cond))
 
 
 class GemmaMLP(nn.Module):
@@ -159,17 +169,18 @@ class ExpertDecoderLayer(nn.Module):
         self.post_attention_layernorm = AdaRMSNorm(cfg.width, cfg.rms_eps)
         self.mlp = GemmaMLP(cfg.width, cfg.mlp_dim)
 
-    def forward(
+    def forward_modulated(
         self,
         x: Tensor,
-        cond: Tensor,
+        input_modulation: Tensor,
+        post_modulation: Tensor,
         cos: Tensor,
         sin: Tensor,
         k_cache: Tensor,
         v_cache: Tensor,
         cache_mask: Tensor,
     ) -> Tensor:
-        h, gate = self.input_layernorm(x, cond)
+        h, gate = self.input_layernorm.modulate(x, input_modulation)
         k, v = self.self_attn.project_kv(h, cos, sin)
         q = self.self_attn.project_q(h, cos, sin)
         # The attention's matmuls run in the layer's weight dtype, as openpi's bf16 model
@@ -179,7 +190,7 @@ class ExpertDecoderLayer(nn.Module):
         attn = mqa_attention_cached(q.to(w), k_cache.to(w), v_cache.to(w), cache_mask, k.to(w), v.to(w),
                                     self.self_attn.scale)
         x = x + self.self_attn.o_proj(attn) * gate
-        h, gate = self.post_attention_layernorm(x, cond)
+        h, gate = self.post_attention_layernorm.modulate(x, post_modulation)
         return x + self.mlp(h) * gate
 
 
@@ -192,6 +203,34 @@ class GemmaExpertModel(nn.Module):
         self.norm = AdaRMSNorm(cfg.width, cfg.rms_eps)
         self.rotary_emb = Rotary(cfg.head_dim, cfg.rope_theta)
 
+    def conditioning(self, cond: Tensor) -> Tensor:
+        """Every adaRMS modulation of the stack, [2·depth + 1, B, 3W] (layer l's input norm at
+        2l, its post-attention norm at 2l + 1, the final norm last). They depend on the time
+        condition only: for pi05 they are 37 matrix-vector products over 3·1024² float32
+        weights, ~0.47 GB read per call, which is why the server computes them once per time."""
+        mods: List[Tensor] = []
+        for layer in self.layers:
+            mods.append(layer.input_layernorm.modulation(cond))
+            mods.append(layer.post_attention_layernorm.modulation(cond))
+        mods.append(self.norm.modulation(cond))
+        return torch.stack(mods, dim=0)
+
+    def forward_modulated(
+        self,
+        x: Tensor,
+        modulations: Tensor,
+        positions: Tensor,
+        K: Tensor,
+        V: Tensor,
+        prefix_mask: Tensor,
+    ) -> Tensor:
+        cos, sin = self.rotary_emb.cos_sin(positions)
+        for i, layer in enumerate(self.layers):
+            x = layer.forward_modulated(x, modulations[2 * i], modulations[2 * i + 1], cos, sin, K[i], V[i],
+                                        prefix_mask)
+        y, _gate = self.norm.modulate(x, modulations[2 * len(self.layers)])
+        return y
+
     def forward(
         self,
         x: Tensor,
@@ -201,11 +240,7 @@ class GemmaExpertModel(nn.Module):
         V: Tensor,
         prefix_mask: Tensor,
     ) -> Tensor:
-        cos, sin = self.rotary_emb.cos_sin(positions)
-        for i, layer in enumerate(self.layers):
-            x = layer(x, cond, cos, sin, K[i], V[i], prefix_mask)
-        y, _gate = self.norm(x, cond)
-        return y
+        return self.forward_modulated(x, self.conditioning(cond), positions, K, V, prefix_mask)
 
 
 class GemmaExpert(nn.Module):

@@ -86,6 +86,22 @@ def test_round_trip_matches_eager(tiny_bundle, tiny_policy, tiny_inputs):
     assert (vs - v).abs().max() <= 1e-6
 
 
+def test_cached_conditioning_gives_the_same_velocity(tiny_bundle, tiny_inputs):
+    # The server computes conditioning(t) once per denoising time and reuses it; that must be
+    # exactly forward(), per row and broadcast from one row over a batch sharing its time.
+    K, V, mask = _load(tiny_bundle, "prefix")(*_prefix_args(tiny_inputs))
+    expert = _load(tiny_bundle, "expert")
+    x, t = tiny_inputs["x_t"], tiny_inputs["t"]
+    mods = expert.conditioning(t)
+    assert mods.shape == (2 * expert.num_layers + 1, x.shape[0], mods.shape[2]) and mods.dtype == torch.float32
+    assert torch.equal(expert.velocity_conditioned(x, t, mods, K, V, mask), expert(x, t, K, V, mask))
+    same_t = torch.full_like(t, 0.7)
+    one = expert.conditioning(same_t[:1])
+    assert torch.equal(expert.velocity_conditioned(x, same_t, one, K, V, mask), expert(x, same_t, K, V, mask))
+    with pytest.raises(Exception, match="modulations"):
+        expert.velocity_conditioned(x, t, mods[1:], K, V, mask)
+
+
 def test_scripted_expert_is_differentiable_and_read_only(tiny_bundle, tiny_inputs):
     K, V, mask = _load(tiny_bundle, "prefix")(*_prefix_args(tiny_inputs))
     K0, V0 = K.clone(), V.clone()
@@ -120,14 +136,20 @@ def test_fault_raise_bundle(bundle_factory, tiny_inputs):
     assert expert.horizon == 50
     with pytest.raises(Exception, match="injected fault"):
         expert(tiny_inputs["x_t"], tiny_inputs["t"], K, V, mask)
+    mods = expert.conditioning(tiny_inputs["t"])
+    with pytest.raises(Exception, match="injected fault"):
+        expert.velocity_conditioned(tiny_inputs["x_t"], tiny_inputs["t"], mods, K, V, mask)
 
 
 def test_fault_bad_shape_bundle(bundle_factory, tiny_inputs):
     bundle = bundle_factory(fault="bad-shape")
     validate_manifest(load_manifest(bundle), bundle)
     K, V, mask = _load(bundle, "prefix")(*_prefix_args(tiny_inputs))
-    v = _load(bundle, "expert")(tiny_inputs["x_t"], tiny_inputs["t"], K, V, mask)
+    expert = _load(bundle, "expert")
+    v = expert(tiny_inputs["x_t"], tiny_inputs["t"], K, V, mask)
     assert v.shape == (3, 49, 32)
+    mods = expert.conditioning(tiny_inputs["t"])
+    assert expert.velocity_conditioned(tiny_inputs["x_t"], tiny_inputs["t"], mods, K, V, mask).shape == (3, 49, 32)
 
 
 def test_cli_writes_byte_identical_bundles(tmp_path):

@@ -1,6 +1,8 @@
 #include "server/runtime/torchscript_modules.h"
 
+#include <cstring>
 #include <filesystem>
+#include <optional>
 #include <sstream>
 
 #include "server/runtime/torch_error.h"
@@ -27,6 +29,12 @@ std::string Dims(std::initializer_list<int64_t> dims) {
   }
   out << "]";
   return out.str();
+}
+
+uint32_t FloatBits(float value) {
+  uint32_t bits = 0;
+  std::memcpy(&bits, &value, sizeof bits);
+  return bits;
 }
 
 }  // namespace
@@ -100,10 +108,84 @@ Result<c10::IValue> TorchScriptModule::Forward(std::vector<c10::IValue> inputs) 
   return output;
 }
 
+bool TorchScriptModule::HasMethod(const std::string& name) const { return module_.find_method(name).has_value(); }
+
+Result<c10::IValue> TorchScriptModule::Call(const std::string& method, std::vector<c10::IValue> inputs) const {
+  c10::IValue output;
+  Status status =
+      GuardTorch(file_name_ + " " + method, [&] { output = module_.get_method(method)(std::move(inputs)); });
+  if (!status.ok()) return status;
+  return output;
+}
+
+TorchScriptActionExpert::TorchScriptActionExpert(TorchScriptModule module, ExpertShape shape)
+    : module_(std::move(module)), shape_(shape) {
+  if (module_.HasMethod("conditioning") && module_.HasMethod("velocity_conditioned")) {
+    conditioning_ = std::make_unique<ConditioningCache>();
+  }
+}
+
+size_t TorchScriptActionExpert::cached_times() const {
+  if (!conditioning_) return 0;
+  std::lock_guard lock(conditioning_->mu);
+  return conditioning_->by_time.size();
+}
+
+Result<at::Tensor> TorchScriptActionExpert::Conditioning(float t) const {
+  const uint32_t key = FloatBits(t);
+  {
+    std::lock_guard lock(conditioning_->mu);
+    const auto it = conditioning_->by_time.find(key);
+    if (it != conditioning_->by_time.end()) return it->second;
+  }
+  // Computed outside the lock: two workers may both compute a new time once; both results
+  // are the same tensor values, and the first stored wins.
+  // A normal tensor without grad, not an inference tensor: the RTC pullback runs the expert
+  // under autograd, which cannot save inference tensors, and the cache serves both.
+  c10::InferenceMode not_inference(false);
+  at::NoGradGuard no_grad;
+  at::Tensor time;
+  Status made = GuardTorch(module_.file_name() + " conditioning time", [&] {
+    time = at::full({1}, t, at::TensorOptions().dtype(at::kFloat).device(module_.device()));
+  });
+  if (!made.ok()) return made;
+  SEAM_ASSIGN_OR_RETURN(c10::IValue output, module_.Call("conditioning", {time}));
+  if (!output.isTensor() || output.toTensor().dim() != 3 || output.toTensor().size(1) != 1) {
+    return InternalError(module_.file_name() + " conditioning returned " +
+                         (output.isTensor() ? ShapeString(output.toTensor()) : output.tagKind()) +
+                         "; expected [2*num_layers+1, 1, 3*width]");
+  }
+  at::Tensor modulations = output.toTensor();
+  std::lock_guard lock(conditioning_->mu);
+  if (conditioning_->by_time.size() < kMaxCachedTimes) conditioning_->by_time.emplace(key, modulations);
+  return modulations;
+}
+
 Result<at::Tensor> TorchScriptActionExpert::Velocity(const at::Tensor& x_t, const at::Tensor& t,
                                                      const PrefixCache& prefix) const {
-  SEAM_ASSIGN_OR_RETURN(c10::IValue output,
-                        module_.Forward({x_t, t, prefix.keys, prefix.values, prefix.mask}));
+  // One shared time on the CPU: the cached conditioning (see the header).
+  std::optional<float> shared_time;
+  if (conditioning_ && t.device().is_cpu() && t.scalar_type() == at::kFloat && t.dim() == 1 && t.numel() > 0 &&
+      t.is_contiguous()) {
+    // Compared by bit pattern, the cache's key: the same time, not merely an equal one.
+    const float* times = t.data_ptr<float>();
+    const uint32_t first = FloatBits(times[0]);
+    shared_time = times[0];
+    for (int64_t i = 1; i < t.numel(); ++i) {
+      if (FloatBits(times[i]) != first) {
+        shared_time.reset();
+        break;
+      }
+    }
+  }
+  c10::IValue output;
+  if (shared_time) {
+    SEAM_ASSIGN_OR_RETURN(at::Tensor modulations, Conditioning(*shared_time));
+    SEAM_ASSIGN_OR_RETURN(
+        output, module_.Call("velocity_conditioned", {x_t, t, modulations, prefix.keys, prefix.values, prefix.mask}));
+  } else {
+    SEAM_ASSIGN_OR_RETURN(output, module_.Forward({x_t, t, prefix.keys, prefix.values, prefix.mask}));
+  }
   if (!output.isTensor()) {
     return InternalError(module_.file_name() + " returned " + output.tagKind() + ", not a tensor");
   }

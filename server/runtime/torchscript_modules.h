@@ -8,13 +8,24 @@
 //   (num_layers, head_dim, ...), so the bundle loader can check them against the manifest.
 // - Every forward call is wrapped by GuardTorch: a module that throws returns INTERNAL
 //   with the module's own message, and its output is checked for type, dtype and shape.
+// - TorchScriptActionExpert caches the expert's time conditioning: when expert.pt exports
+//   conditioning(t) and velocity_conditioned(...) (seam_export.expert, BUNDLE_FORMAT.md) and
+//   every row of a CPU call shares one t, the adaRMS modulations for that t are computed
+//   once and reused by every later step at that t (every request's loop visits the same
+//   times). They depend on t alone, so the velocity is the one forward() gives. For pi05
+//   they are 37 float32 matrix-vector products reading ~0.47 GB, ~40 ms of a CPU step.
+//   Other calls (per-row times, CUDA tensors, where a host read would break graph capture,
+//   bundles without the methods) take forward(). At most kMaxCachedTimes times are kept.
 // Thread-safety: after Load, Velocity / Encode are safe to call concurrently (TorchScript
-// modules support concurrent inference; no member is written after Load).
+// modules support concurrent inference; the conditioning cache has its own mutex).
 #pragma once
 
+#include <cstdint>
 #include <functional>
 #include <memory>
+#include <mutex>
 #include <string>
+#include <unordered_map>
 
 #include <torch/script.h>
 
@@ -35,6 +46,8 @@ class TorchScriptModule {
   const std::string& file_name() const { return file_name_; }
   c10::Device device() const { return device_; }
   Result<c10::IValue> Forward(std::vector<c10::IValue> inputs) const;
+  bool HasMethod(const std::string& name) const;
+  Result<c10::IValue> Call(const std::string& method, std::vector<c10::IValue> inputs) const;
 
   // Casts, in place, every floating-point parameter that `keep` does not claim to `dtype`
   // (the serve-time compute dtype: BundleLoadOptions::compute_dtype). Returns how many were
@@ -53,8 +66,9 @@ class TorchScriptModule {
 
 class TorchScriptActionExpert final : public ActionExpert {
  public:
-  TorchScriptActionExpert(TorchScriptModule module, ExpertShape shape)
-      : module_(std::move(module)), shape_(shape) {}
+  static constexpr size_t kMaxCachedTimes = 256;
+
+  TorchScriptActionExpert(TorchScriptModule module, ExpertShape shape);
 
   ExpertShape shape() const override { return shape_; }
   c10::Device device() const override { return module_.device(); }
@@ -62,10 +76,20 @@ class TorchScriptActionExpert final : public ActionExpert {
                               const PrefixCache& prefix) const override;
 
   const TorchScriptModule& module() const { return module_; }
+  bool caches_conditioning() const { return conditioning_ != nullptr; }
+  size_t cached_times() const;
 
  private:
+  struct ConditioningCache {
+    std::mutex mu;
+    std::unordered_map<uint32_t, at::Tensor> by_time;  // float bits of t -> [2L+1, 1, 3W]
+  };
+  // The modulations for time `t` (one row), from the cache or computed and stored.
+  Result<at::Tensor> Conditioning(float t) const;
+
   TorchScriptModule module_;
   ExpertShape shape_;
+  std::unique_ptr<ConditioningCache> conditioning_;  // null: the module lacks the methods
 };
 
 struct PrefixShape {

@@ -7,6 +7,7 @@
 #include "server/runtime/cpu_settings.h"
 #include "server/runtime/file_checksum.h"
 #include "server/runtime/model_bundle.h"
+#include "server/runtime/torchscript_modules.h"
 #include "tests/integration/test_data.h"
 
 namespace seam {
@@ -54,6 +55,38 @@ TEST(BundleLoadingTest, LoadsTinyBundleAndEncodesAnObservation) {
   auto cache = (*bundle)->prefix_encoder()->Encode((*bundle)->ZeroObservation(2));
   ASSERT_TRUE(cache.ok()) << cache.status().ToString();
   EXPECT_EQ(cache->keys.sizes(), (std::vector<int64_t>{m.num_layers, 2, m.prefix_len, m.head_dim}));
+}
+
+// The expert's time conditioning is computed once per time and reused: rows sharing a time
+// take the cached path, which gives forward()'s velocity; per-row times take forward().
+TEST(BundleLoadingTest, ExpertCachesItsTimeConditioningPerTime) {
+  auto bundle = ModelBundle::Load(TestDataPath("tiny"));
+  ASSERT_TRUE(bundle.ok()) << bundle.status().ToString();
+  const auto* expert = dynamic_cast<const TorchScriptActionExpert*>(&(*bundle)->expert());
+  ASSERT_NE(expert, nullptr);
+  ASSERT_TRUE(expert->caches_conditioning()) << "the exporter's expert.pt has conditioning()";
+  const size_t before = expert->cached_times();  // the load's dry run may have used one
+  torch::manual_seed(5);
+  ObservationBatch obs = (*bundle)->ZeroObservation(3);
+  obs.images = torch::rand_like(obs.images) * 2 - 1;
+  auto cache = (*bundle)->prefix_encoder()->Encode(obs);
+  ASSERT_TRUE(cache.ok()) << cache.status().ToString();
+  const auto& m = (*bundle)->manifest();
+  const at::Tensor x = torch::randn({3, m.horizon, m.action_dim});
+  const at::Tensor t = torch::full({3}, 0.37f);
+  auto cached = expert->Velocity(x, t, *cache);
+  auto again = expert->Velocity(x, t, *cache);
+  ASSERT_TRUE(cached.ok() && again.ok()) << cached.status().ToString();
+  EXPECT_EQ(expert->cached_times(), before + 1);
+  EXPECT_TRUE(torch::equal(*cached, *again));
+  auto direct = expert->module().Forward({x, t, cache->keys, cache->values, cache->mask});
+  ASSERT_TRUE(direct.ok()) << direct.status().ToString();
+  EXPECT_LT((*cached - direct->toTensor()).abs().max().item<double>(), 1e-6);
+  const at::Tensor mixed = torch::tensor({0.37f, 0.5f, 0.9f});
+  auto per_row = expert->Velocity(x, mixed, *cache);
+  ASSERT_TRUE(per_row.ok());
+  EXPECT_EQ(expert->cached_times(), before + 1) << "per-row times are not cached";
+  EXPECT_LT((per_row->select(0, 0) - cached->select(0, 0)).abs().max().item<double>(), 1e-6);
 }
 
 // A bf16 bundle (GPU weights, fp32 norms) keeps float32 inputs and outputs, so the runtime
