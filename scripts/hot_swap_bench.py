@@ -5,7 +5,8 @@ Builds a model repository with version 1 of a bundle, starts seam-server --model
 on it (--version-policy latest), and runs closed-loop-paced robots that send stateless,
 seeded requests (each with the previous reply's unexecuted tail) for --duration seconds.
 At --swap-at it stages version 2 and renames it into place, then SIGHUPs the server (the hot
-swap to 2); at --rollback-at it removes version 2 and SIGHUPs again (the rollback to 1). Every
+swap to 2); at --remove-old-at it deletes version 1's directory and SIGHUPs again; with
+--rollback-at it later removes version 2 and puts version 1 back (the rollback). Every
 request's start, latency, status code and answering version are written as JSON, with the
 events' times (gzipped); scripts/hot_swap_report.py turns it into a table and a plot.
 
@@ -66,10 +67,12 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--server", required=True)
     parser.add_argument("--bundle", required=True)
-    parser.add_argument("--robots", type=int, default=2)
-    parser.add_argument("--duration", type=float, default=30.0)
-    parser.add_argument("--swap-at", type=float, default=10.0)
-    parser.add_argument("--rollback-at", type=float, default=20.0)
+    parser.add_argument("--robots", type=int, default=8)
+    parser.add_argument("--duration", type=float, default=60.0)
+    parser.add_argument("--swap-at", type=float, default=20.0)
+    parser.add_argument("--remove-old-at", type=float, default=25.0)
+    parser.add_argument("--rollback-at", type=float, default=0.0, help="0 = no rollback")
+    parser.add_argument("--name", default="", help="suffix of the output file (default: the bundle's name)")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--out", required=True)
     args = parser.parse_args()
@@ -103,17 +106,23 @@ def main():
                    for i in range(args.robots)]
         for t in threads:
             t.start()
-        swapped = rolled_back = False
+        swapped = removed = rolled_back = False
         while (now := time.monotonic() - t0) < args.duration:
             if not swapped and now >= args.swap_at:
                 stage_version(repo, args.bundle, 2)
                 server.send_signal(signal.SIGHUP)
-                events.append({"t": round(time.monotonic() - t0, 4), "event": "version 2 staged, SIGHUP"})
+                events.append({"t": round(time.monotonic() - t0, 4), "event": "version 2 copied in, SIGHUP"})
                 swapped = True
-            if not rolled_back and now >= args.rollback_at:
+            if not removed and now >= args.remove_old_at:
+                shutil.rmtree(os.path.join(repo, "m", "1"))
+                server.send_signal(signal.SIGHUP)
+                events.append({"t": round(time.monotonic() - t0, 4), "event": "version 1 removed, SIGHUP"})
+                removed = True
+            if args.rollback_at > 0 and not rolled_back and now >= args.rollback_at:
+                stage_version(repo, args.bundle, 1)
                 shutil.rmtree(os.path.join(repo, "m", "2"))
                 server.send_signal(signal.SIGHUP)
-                events.append({"t": round(time.monotonic() - t0, 4), "event": "version 2 removed, SIGHUP"})
+                events.append({"t": round(time.monotonic() - t0, 4), "event": "rollback: version 2 removed, 1 back"})
                 rolled_back = True
             with lock:
                 done = len(records)
@@ -136,12 +145,13 @@ def main():
         "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(),
                     "OPENBLAS_CORETYPE": os.environ.get("OPENBLAS_CORETYPE", "")},
         "settings": {"bundle": args.bundle, "robots": args.robots, "duration_s": args.duration,
-                     "swap_at_s": args.swap_at, "rollback_at_s": args.rollback_at, "workers": args.workers,
+                     "swap_at_s": args.swap_at, "remove_old_at_s": args.remove_old_at,
+                     "rollback_at_s": args.rollback_at, "workers": args.workers,
                      "policy": "latest", "method": "seam", "mode": "tail"},
         "events": events, "server_log": server_log, "requests": sorted(records, key=lambda r: r["t"]),
     }
     os.makedirs(args.out, exist_ok=True)
-    name = os.path.basename(os.path.normpath(args.bundle))
+    name = args.name or os.path.basename(os.path.normpath(args.bundle))
     # Every request is a record: compact and gzipped (~5000 requests per 30 s run).
     path = os.path.join(args.out, f"hot_swap_{name}.json.gz")
     with gzip.open(path, "wt") as f:

@@ -87,6 +87,13 @@ seam_add_pytest(python_bad_input FILES ${CMAKE_CURRENT_SOURCE_DIR}/integration/t
   ENVIRONMENT "SEAM_SERVER_BINARY=$<TARGET_FILE:seam-server>" "SEAM_TEST_DATA_DIR=${SEAM_TEST_DATA_DIR}"
   PROPERTIES FIXTURES_REQUIRED test_bundles)
 
+# The repository's proto change is backwards compatible: a client of the old contract, and
+# seam-cli without version flags, against a repository server.
+seam_add_pytest(python_old_client FILES ${CMAKE_CURRENT_SOURCE_DIR}/integration/test_old_client.py
+  ENVIRONMENT "SEAM_SERVER_BINARY=$<TARGET_FILE:seam-server>" "SEAM_CLI_BINARY=$<TARGET_FILE:seam-cli>"
+              "SEAM_TEST_DATA_DIR=${SEAM_TEST_DATA_DIR}"
+  PROPERTIES FIXTURES_REQUIRED test_bundles)
+
 # openpi's WebSocket protocol: the test client, and the endpoint end to end.
 add_subdirectory(openpi)
 

@@ -19,12 +19,14 @@ import pytest
 
 
 @contextlib.contextmanager
-def running_server(startup_timeout_s: float = 60.0):
+def running_server(startup_timeout_s: float = 60.0, model_args=None):
+    """model_args: what to serve (default: --model with the tiny bundle)."""
     binary = os.environ["SEAM_SERVER_BINARY"]
     bundle = os.path.join(os.environ["SEAM_TEST_DATA_DIR"], "tiny")
+    model_args = list(model_args) if model_args else ["--model", bundle]
     with tempfile.TemporaryDirectory() as tmp:
         port_file = os.path.join(tmp, "port")
-        proc = subprocess.Popen([binary, "--model", bundle, "--listen", "127.0.0.1:0", "--metrics", "",
+        proc = subprocess.Popen([binary, *model_args, "--listen", "127.0.0.1:0", "--metrics", "",
                                  "--port-file", port_file, "--log-level", "warn"])
         deadline = time.monotonic() + startup_timeout_s
         while not (os.path.exists(port_file) and open(port_file).read().strip()):
