@@ -8,22 +8,14 @@
 #include <random>
 #include <thread>
 
+#include "server/repository/fake_engine_test_util.h"
+
 namespace seam {
 namespace {
 
 namespace fs = std::filesystem;
 
-class FakeEngine final : public PolicyEngine {
- public:
-  explicit FakeEngine(std::string name) { manifest_.name = std::move(name); }
-  const BundleManifest& manifest() const override { return manifest_; }
-  std::vector<Result<EngineResult>> RunBatch(const std::vector<EngineRow>& rows) override {
-    return std::vector<Result<EngineResult>>(rows.size(), Result<EngineResult>(EngineResult{}));
-  }
-
- private:
-  BundleManifest manifest_;
-};
+using testing::NamedFakeEngine;
 
 // A repository of fake bundles: a version directory with manifest.json and a weights file
 // of a chosen size; a file named FAIL makes the fake factory refuse it.
@@ -74,7 +66,7 @@ struct Harness {
     deps.make_engine = [this](const EngineConfig& config) -> Result<std::unique_ptr<PolicyEngine>> {
       ++loads;
       if (fs::exists(fs::path(config.model_dir) / "FAIL")) return DataLossError("sha256 of expert.pt does not match");
-      return std::unique_ptr<PolicyEngine>(std::make_unique<FakeEngine>(fs::path(config.model_dir).filename()));
+      return std::unique_ptr<PolicyEngine>(std::make_unique<NamedFakeEngine>(fs::path(config.model_dir).filename()));
     };
     deps.on_released = [this](const std::string&, int64_t) { ++released; };
     Result<std::unique_ptr<ModelManager>> created = ModelManager::Create(std::move(options), std::move(deps));

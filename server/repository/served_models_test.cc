@@ -5,27 +5,19 @@
 #include <memory>
 #include <string>
 
+#include "server/repository/fake_engine_test_util.h"
+
 namespace seam {
 namespace {
 
-class NamedEngine final : public PolicyEngine {
- public:
-  explicit NamedEngine(std::string name) { manifest_.name = std::move(name); }
-  const BundleManifest& manifest() const override { return manifest_; }
-  std::vector<Result<EngineResult>> RunBatch(const std::vector<EngineRow>& rows) override {
-    return std::vector<Result<EngineResult>>(rows.size(), Result<EngineResult>(EngineResult{}));
-  }
-
- private:
-  BundleManifest manifest_;
-};
+using testing::NamedFakeEngine;
 
 std::shared_ptr<ServedVersion> Version(const std::string& name, int64_t version, int* released = nullptr) {
   auto served = std::make_shared<ServedVersion>();
   served->name = name;
   served->version = version;
   served->estimated_bytes = 100 * version;
-  served->engine = std::make_unique<NamedEngine>(name);
+  served->engine = std::make_unique<NamedFakeEngine>(name);
   if (released) served->on_release = [released](const ServedVersion&) { ++*released; };
   return served;
 }

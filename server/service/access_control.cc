@@ -108,4 +108,13 @@ bool IsLoopbackListen(const std::string& listen) {
   return host == "localhost" || host == "[::1]" || host.rfind("127.", 0) == 0;
 }
 
+Status CheckCallToken(const grpc::ServerContextBase& context, const std::string& token) {
+  if (token.empty()) return Status::Ok();
+  const auto& metadata = context.client_metadata();
+  const auto it = metadata.find("authorization");
+  std::optional<std::string_view> authorization;
+  if (it != metadata.end()) authorization = std::string_view(it->second.data(), it->second.size());
+  return CheckBearerToken(authorization, token);
+}
+
 }  // namespace seam

@@ -27,6 +27,7 @@
 #include <string_view>
 
 #include <grpcpp/security/server_credentials.h>
+#include <grpcpp/server_context.h>
 
 #include "common/status.h"
 
@@ -47,6 +48,8 @@ Result<std::string> LoadAuthToken(const std::string& token_file);
 
 // `authorization`: the call's "authorization" metadata value, if it sent one.
 Status CheckBearerToken(std::optional<std::string_view> authorization, const std::string& token);
+// CheckBearerToken on a gRPC call's "authorization" metadata (every seam.v1 service).
+Status CheckCallToken(const grpc::ServerContextBase& context, const std::string& token);
 
 // The same check for openpi's clients, whose header is "Authorization: Api-Key <key>": OK
 // when `token` is empty or the key matches; UNAUTHENTICATED saying which is wrong otherwise.

@@ -33,12 +33,7 @@ ModelControlService::~ModelControlService() {
 }
 
 Status ModelControlService::Authenticate(grpc::CallbackServerContext* context) const {
-  if (auth_token_.empty()) return Status::Ok();
-  const auto& metadata = context->client_metadata();
-  const auto it = metadata.find("authorization");
-  std::optional<std::string_view> authorization;
-  if (it != metadata.end()) authorization = std::string_view(it->second.data(), it->second.size());
-  return CheckBearerToken(authorization, auth_token_);
+  return CheckCallToken(*context, auth_token_);
 }
 
 grpc::ServerUnaryReactor* ModelControlService::ListModels(grpc::CallbackServerContext* context,

@@ -192,12 +192,7 @@ Result<seam::v1::ModelMetadata> PolicyService::Metadata(const VersionSelector& s
 }
 
 Status PolicyService::Authenticate(grpc::CallbackServerContext* context) const {
-  if (options_.auth_token.empty()) return Status::Ok();
-  const auto& metadata = context->client_metadata();
-  const auto it = metadata.find("authorization");
-  std::optional<std::string_view> authorization;
-  if (it != metadata.end()) authorization = std::string_view(it->second.data(), it->second.size());
-  return CheckBearerToken(authorization, options_.auth_token);
+  return CheckCallToken(*context, options_.auth_token);
 }
 
 Status PolicyService::ResolvePrior(InferTask& task) {
