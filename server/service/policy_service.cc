@@ -361,7 +361,11 @@ void PolicyService::Admit(std::unique_ptr<InferTask> task, Clock::time_point dea
 }
 
 void PolicyService::WorkerLoop() {
-  for (auto batch = scheduler_.WaitForBatch(); !batch.closed; batch = scheduler_.WaitForBatch()) {
+  // One batch per iteration, destroyed at its end: its tasks hold their model versions, and
+  // a batch kept while waiting for the next would keep an unloaded version's memory.
+  while (true) {
+    auto batch = scheduler_.WaitForBatch();
+    if (batch.closed) break;
     const auto taken = Clock::now();
     if (metrics_) metrics_->SetQueueDepth(static_cast<int>(scheduler_.size()));
     for (auto& task : batch.expired) {

@@ -216,8 +216,16 @@ TEST_F(RepositoryTest, AHotSwapUnderLoadFailsNoRequest) {
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   AddVersion("tiny", 2);
   ASSERT_TRUE(Ok(Reload()));
-  // Version 2 answers from now on; version 1 goes once its last request finishes.
-  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  // Version 2 answers from now on; the robots go on until it has answered a few (bounded,
+  // as a sanitizer build can take a second per request).
+  for (const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+       std::chrono::steady_clock::now() < until;) {
+    {
+      std::lock_guard lock(mu);
+      if (answered[2] >= 4) break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
   stop = true;
   a.join();
   b.join();
@@ -227,6 +235,10 @@ TEST_F(RepositoryTest, AHotSwapUnderLoadFailsNoRequest) {
   seam::v1::InferResponse r;
   ASSERT_TRUE(Ok(Infer(BaseRequest(9), &r)));
   EXPECT_EQ(r.model_version(), 2);
+  // Version 1 goes once its last request is done with it, just after that request's reply.
+  for (int i = 0; i < 500 && States(List()).count(1) != 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
   EXPECT_EQ(States(List()), (std::map<int64_t, seam::v1::ModelVersionState>{{2, seam::v1::MODEL_VERSION_STATE_READY}}));
 }
 
