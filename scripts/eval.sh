@@ -2,9 +2,12 @@
 # Closed-loop evaluation on the bifurcation suite: starts seam-server on a bundle, runs
 # seam-eval against it, writes the report (tables + plots) and always stops the server.
 #
-#   scripts/eval.sh --quick            20 episodes per task, baseline vs SEAM (the demo)
+#   scripts/eval.sh --quick            20 episodes per task: the baseline, SEAM at the
+#                                      server's (recommended) setting and SEAM at the
+#                                      paper's (seam-paper), paired (the demo)
 #   scripts/eval.sh --full             the documented run: >= 50 episodes per task of
-#                                      baseline, act-te, rtc, rtc-nojac, bid and seam, plus
+#                                      baseline, act-te, rtc, rtc-nojac, bid, seam and
+#                                      seam-paper, plus
 #                                      the lambda-dims and window ablations at 20 per task;
 #                                      results in client/tools/seam_eval/results/
 #   scripts/eval.sh [options] [-- seam-eval flags]   anything else, e.g.
@@ -49,11 +52,11 @@ done
 case "$mode" in
   quick)
     out="${out:-$build/eval-quick}"
-    eval_args=(--methods baseline,seam --episodes-per-task 20 "${eval_args[@]}") ;;
+    eval_args=(--methods baseline,seam,seam-paper --episodes-per-task 20 "${eval_args[@]}") ;;
   full)
     out="${out:-$root/client/tools/seam_eval/results}"
     # Ablation rows keep only their summaries: their episodes' arrays would triple the file.
-    eval_args=(--methods baseline,act-te,rtc,rtc-nojac,bid,seam --episodes-per-task 50
+    eval_args=(--methods baseline,act-te,rtc,rtc-nojac,bid,seam,seam-paper --episodes-per-task 50
                --ablations lambda-dims,window --ablation-episodes-per-task 20
                --trajectories main "${eval_args[@]}") ;;
   custom)

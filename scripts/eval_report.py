@@ -101,15 +101,16 @@ def run_header(run):
 
 def display_name(key, m):
     names = {"baseline": "π0.5-bifurcation (Baseline)", "act-te": "+ ACT-TE", "rtc": "+ RTC",
-             "rtc-nojac": "+ RTC (no Jacobian)", "bid": "+ BID", "seam": "+ SEAM"}
+             "rtc-nojac": "+ RTC (no Jacobian)", "bid": "+ BID", "seam": "+ SEAM (server default)",
+             "seam-paper": "+ SEAM (paper's setting)"}
     if key in names:
         return names[key]
     return f"+ {key}" if m.get("kind") != "baseline" else key
 
 
 def short_name(key):
-    return {"baseline": "Base.", "seam": "SEAM", "rtc": "RTC", "rtc-nojac": "RTC (no Jac.)", "bid": "BID",
-            "act-te": "ACT-TE"}.get(key, key)
+    return {"baseline": "Base.", "seam": "SEAM", "seam-paper": "SEAM (paper)", "rtc": "RTC",
+            "rtc-nojac": "RTC (no Jac.)", "bid": "BID", "act-te": "ACT-TE"}.get(key, key)
 
 
 def main_table(run):

@@ -47,7 +47,7 @@ demos_dir="${SEAM_DEMOS_DIR:-$build/bifurcation}"
 demos="$demos_dir/demos.json"
 train_dir="${SEAM_TRAIN_DIR:-$demos_dir/train-$config}"
 case "$config" in
-  bifurcation-label-mlp)
+  bifurcation-label-mlp|bifurcation-label-mlp-h50)
     recipe=(--camera none --steps 80000 --batch 256 --draws 1 --log-every 500 --eval-every 2000
             --checkpoint-every 4000 --snapshot-every 8000) ;;
   bifurcation-mlp)
@@ -56,7 +56,7 @@ case "$config" in
   bifurcation)
     recipe=(--camera top-view --sim-lib "$build/client/sim/libseam_sim_c.so" --steps 28000 --batch 128
             --draws 8 --log-every 100 --eval-every 500 --checkpoint-every 1000 --snapshot-every 2000) ;;
-  *) echo "train_bifurcation.sh: --config must be bifurcation-label-mlp, bifurcation-mlp or bifurcation, got '$config'" >&2
+  *) echo "train_bifurcation.sh: --config must be bifurcation-label-mlp, bifurcation-label-mlp-h50, bifurcation-mlp or bifurcation, got '$config'" >&2
      exit 2 ;;
 esac
 
@@ -78,10 +78,23 @@ mkdir -p "$demos_dir"
 export OMP_NUM_THREADS=1
 export OPENBLAS_NUM_THREADS=1
 cd "$root/model_export"
-"$python" -m seam_export.train --demos "$demos" --out "$out" --config "$config" --seed 0 \
-  --state-bounds workspace --autocast bf16 --lr 1e-3 --warmup 500 --min-lr-ratio 0.05 \
-  --ema-decay 0.999 --weight-decay 1e-4 --grad-clip 1.0 --threads 1 --holdout 0.05 \
-  --checkpoint-dir "$train_dir" --resume "${recipe[@]}"
+common=(--demos "$demos" --out "$out" --config "$config" --seed 0
+  --state-bounds workspace --autocast bf16 --lr 1e-3 --warmup 500 --min-lr-ratio 0.05
+  --ema-decay 0.999 --weight-decay 1e-4 --grad-clip 1.0 --threads 1 --holdout 0.05
+  --checkpoint-dir "$train_dir" --resume)
+if [ "$config" = "bifurcation-label-mlp-h50" ]; then
+  # H = 50: the 80 000-step recipe of H = 30, then a warm restart to 160 000 steps (the
+  # learning rate follows a 160 000-step cosine from step 80 000 on). The first stage is
+  # marked done so that a resumed run goes straight to the second.
+  if [ ! -f "$train_dir/stage1-80000.done" ]; then
+    "$python" -m seam_export.train "${common[@]}" "${recipe[@]}"
+    touch "$train_dir/stage1-80000.done"
+  fi
+  recipe=("${recipe[@]/80000/160000}")
+  "$python" -m seam_export.train "${common[@]}" "${recipe[@]}" --extend-from 80000
+else
+  "$python" -m seam_export.train "${common[@]}" "${recipe[@]}"
+fi
 
 "$python" -m seam_export.train_curve --checkpoint-dir "$train_dir" --bundle "$out" --lib "$lib" \
   --episodes-per-task 20 --seed-base 2000000 --select

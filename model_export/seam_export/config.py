@@ -290,8 +290,17 @@ def _bifurcation_label_mlp() -> ModelConfig:
                    chunk_mlp_task_encoding="label_hash")
 
 
+def _bifurcation_label_mlp_h50() -> ModelConfig:
+    # bifurcation-label-mlp at the paper's geometry: H = 50 with N = 10 and K = 10, so the
+    # overlap is L = 40 rows and SEAM's M = 20 guides half of it, as on LIBERO-10, instead of
+    # the whole overlap as at H = 30.
+    return replace(_bifurcation_label_mlp(), name="bifurcation-label-mlp-h50",
+                   display_name="pi05-contract-bifurcation-label-mlp-h50", horizon=50)
+
+
 CONFIGS: Dict[str, ModelConfig] = {c.name: c for c in (_tiny(), _pi05_small(), _pi05(), _bifurcation(),
-                                                       _bifurcation_mlp(), _bifurcation_label_mlp())}
+                                                       _bifurcation_mlp(), _bifurcation_label_mlp(),
+                                                       _bifurcation_label_mlp_h50())}
 for _cfg in CONFIGS.values():
     _cfg.validate()
 

@@ -149,6 +149,9 @@ class TrainArgs:
     checkpoint_every: int = 0
     snapshot_every: int = 0
     resume: bool = False
+    # A warm restart: resume a finished run of `extend_from` steps and go on to `steps`, the
+    # learning rate following the cosine schedule of a `steps`-long run from there on.
+    extend_from: int = 0
 
 
 # glibc mallopt parameters (malloc.h).
@@ -465,7 +468,16 @@ def _resume_key(args: TrainArgs) -> Dict[str, Any]:
     """The arguments a checkpoint must agree with to be resumed (all but where files go and how
     often they are written)."""
     skip = {"out", "resume", "checkpoint_dir", "checkpoint_every", "snapshot_every", "log_every"}
+    if args.extend_from == 0:
+        skip.add("extend_from")  # so checkpoints written before the option existed still resume
     return {k: v for k, v in dataclasses.asdict(args).items() if k not in skip}
+
+
+def _extends(saved: Dict[str, Any], saved_step: int, args: TrainArgs) -> bool:
+    """True when ``saved`` is the finished ``extend_from``-step run this one extends."""
+    if args.extend_from <= 0 or saved.get("steps") != args.extend_from or saved_step != args.extend_from:
+        return False
+    return {**saved, "steps": args.steps, "extend_from": args.extend_from} == _resume_key(args)
 
 
 def _optimizer(params: List[torch.nn.Parameter], lr: float, weight_decay: float) -> torch.optim.Optimizer:
@@ -515,6 +527,8 @@ def train(args: TrainArgs, log: Optional[Callable[[str], None]] = None,
         raise ValueError(f"state_bounds must be one of {STATE_BOUNDS}, got {args.state_bounds!r}")
     if (args.checkpoint_every > 0 or args.snapshot_every > 0 or args.resume) and not args.checkpoint_dir:
         raise ValueError("checkpoint_every, snapshot_every and resume need checkpoint_dir")
+    if args.extend_from and (not args.resume or args.extend_from >= args.steps):
+        raise ValueError("extend_from needs resume and must be below steps")
     if args.resume and args.prefix_steps > 0:
         raise ValueError("resume continues the flow stage only: it needs prefix_steps 0")
     cfg = get_config(args.config)
@@ -562,7 +576,7 @@ def train(args: TrainArgs, log: Optional[Callable[[str], None]] = None,
     resumed: Optional[Dict[str, Any]] = None
     if args.resume and checkpoint_path and os.path.isfile(checkpoint_path):
         resumed = torch.load(checkpoint_path)
-        if resumed["args"] != _resume_key(args):
+        if resumed["args"] != _resume_key(args) and not _extends(resumed["args"], int(resumed["step"]), args):
             raise ValueError(f"checkpoint {checkpoint_path} was written by a run with other arguments: "
                              f"{resumed['args']} (this run: {_resume_key(args)})")
         log(f"[train] resuming from {checkpoint_path} at flow step {resumed['step']}/{args.steps}")
@@ -716,7 +730,8 @@ def train(args: TrainArgs, log: Optional[Callable[[str], None]] = None,
             done = step + 1
             if args.snapshot_every > 0 and done % args.snapshot_every == 0:
                 save_snapshot(done)
-            if args.checkpoint_every > 0 and done % args.checkpoint_every == 0 and done < args.steps:
+            # The last step is checkpointed too, so a finished run can be extended (extend_from).
+            if args.checkpoint_every > 0 and (done % args.checkpoint_every == 0 or done == args.steps):
                 save_checkpoint(done)
         stage_seconds["flow"] = time.perf_counter() - t0
         if average is not None:
@@ -810,7 +825,7 @@ def _parse(argv: Optional[Sequence[str]]) -> TrainArgs:
     parser.add_argument("--resume", action="store_true",
                         help="continue from checkpoint-dir/checkpoint.pt if it exists (same arguments)")
     for name in ("seed", "steps", "batch", "draws", "warmup", "threads", "log_every", "eval_every", "eval_batch",
-                 "prefix_steps", "prefix_batch", "prefix_warmup"):
+                 "prefix_steps", "prefix_batch", "prefix_warmup", "extend_from"):
         parser.add_argument("--" + name.replace("_", "-"), type=int, default=getattr(defaults, name))
     for name in ("lr", "min_lr_ratio", "weight_decay", "grad_clip", "holdout", "prefix_lr", "readout_weight",
                  "ema_decay"):

@@ -72,11 +72,22 @@ Result<MethodPlan> PlanMethod(const InferenceRequest& request, const std::option
         break;
       }
       VlsOptions options{g.lambda, g.window, g.dims, request.inference_delay};
+      options.window_start = g.window_start;
+      options.profile = g.row_profile;
+      options.taper = g.taper;
+      options.schedule = g.seam_schedule;
+      options.late_steps = g.late_steps;
+      options.gate = g.gate;
       SEAM_ASSIGN_OR_RETURN(auto vls, VlsGuidance::Create(options, geometry, prior->normalized, prior->rows));
       outcome.lambda = vls->lambda();
       outcome.window = vls->effective_window();
       outcome.dims = vls->dims();
-      outcome.schedule = "linear";
+      outcome.schedule = std::string(VlsTimeScheduleName(options.schedule));
+      outcome.row_profile = std::string(VlsRowProfileName(options.profile));
+      outcome.taper = options.profile == VlsRowProfile::kFlat ? 0.0 : options.taper;
+      outcome.window_start = options.window_start;
+      outcome.gate = options.gate;
+      outcome.late_steps = options.schedule == VlsTimeSchedule::kLate ? options.late_steps : 0;
       plan.guidance = std::move(vls);
       break;
     }

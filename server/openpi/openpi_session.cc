@@ -15,8 +15,11 @@ struct NamedMethod {
   seam::v1::GuidanceMethod method;
 };
 constexpr NamedMethod kMethods[] = {
-    {"baseline", seam::v1::GUIDANCE_METHOD_NONE}, {"seam", seam::v1::GUIDANCE_METHOD_SEAM},
-    {"rtc", seam::v1::GUIDANCE_METHOD_RTC},       {"rtc-nojac", seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN},
+    {"baseline", seam::v1::GUIDANCE_METHOD_NONE},
+    {"seam", seam::v1::GUIDANCE_METHOD_SEAM},
+    {"seam-paper", seam::v1::GUIDANCE_METHOD_SEAM_PAPER},
+    {"rtc", seam::v1::GUIDANCE_METHOD_RTC},
+    {"rtc-nojac", seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN},
     {"bid", seam::v1::GUIDANCE_METHOD_BID},
 };
 
@@ -108,14 +111,34 @@ Result<OpenpiConnectionOptions> ParseOpenpiQuery(std::string_view target) {
     } else if (key == "dims") {
       if (value.empty()) return InvalidArgumentError("URI option 'dims' is empty");
       options.dims = value;
+    } else if (key == "profile") {
+      if (value != "flat" && value != "linear" && value != "cosine" && value != "exp") {
+        return InvalidArgumentError("URI option 'profile' must be flat, linear, cosine or exp, got '" + value + "'");
+      }
+      options.profile = value;
+    } else if (key == "taper") {
+      SEAM_ASSIGN_OR_RETURN(options.taper, ParseDouble(value, key, 1e-6, 1e6));
+    } else if (key == "start") {
+      SEAM_ASSIGN_OR_RETURN(options.window_start, ParseInt(value, key, 0, 1 << 20));
+    } else if (key == "schedule") {
+      if (value != "linear" && value != "quadratic" && value != "late") {
+        return InvalidArgumentError("URI option 'schedule' must be linear, quadratic or late, got '" + value + "'");
+      }
+      options.schedule = value;
+    } else if (key == "late_steps") {
+      SEAM_ASSIGN_OR_RETURN(options.late_steps, ParseInt(value, key, 1, 1000));
+    } else if (key == "gate") {
+      SEAM_ASSIGN_OR_RETURN(options.gate, ParseDouble(value, key, 0.0, 1e6));
     } else if (key == "steps") {
       SEAM_ASSIGN_OR_RETURN(options.steps, ParseInt(value, key, 1, 1000));
     } else if (key == "gap_ms") {
       SEAM_ASSIGN_OR_RETURN(const int gap, ParseInt(value, key, 0, 24 * 3600 * 1000));
       options.gap = std::chrono::milliseconds(gap);
     } else {
-      return InvalidArgumentError("unknown URI option '" + key +
-                                  "' (known: method, execute, lambda, window, dims, steps, gap_ms)");
+      return InvalidArgumentError(
+          "unknown URI option '" + key +
+          "' (known: method, execute, lambda, window, dims, profile, taper, start, schedule, late_steps, "
+          "gate, steps, gap_ms)");
     }
   }
   return options;
@@ -170,6 +193,12 @@ Result<OpenpiConnectionSettings> ResolveOpenpiSettings(const OpenpiSessionDefaul
   s.lambda = uri.lambda;
   s.window = uri.window;
   s.dims = uri.dims.value_or("");
+  s.profile = uri.profile.value_or("");
+  s.taper = uri.taper;
+  s.window_start = uri.window_start;
+  s.schedule = uri.schedule.value_or("");
+  s.late_steps = uri.late_steps;
+  s.gate = uri.gate;
   s.steps = uri.steps;
   s.gap = uri.gap.value_or(defaults.episode_gap);
   return s;
@@ -191,6 +220,12 @@ Result<seam::v1::InferRequest> BuildOpenpiInferRequest(OpenpiDecoded decoded, co
   if (settings.lambda) g->set_lambda(*settings.lambda);
   if (settings.window) g->set_window(*settings.window);
   g->set_dims(settings.dims);
+  g->set_row_profile(settings.profile);
+  if (settings.taper) g->set_taper(*settings.taper);
+  if (settings.window_start) g->set_window_start(*settings.window_start);
+  g->set_schedule(settings.schedule);
+  if (settings.late_steps) g->set_late_steps(*settings.late_steps);
+  if (settings.gate) g->set_gate(*settings.gate);
   if (settings.steps) request.set_num_steps(*settings.steps);
   if (decoded.seam.seed) request.set_seed(*decoded.seam.seed);
   const int executed = decoded.seam.executed.value_or(settings.execute_steps);

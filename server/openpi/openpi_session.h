@@ -4,9 +4,11 @@
 //
 // Contract
 // - ParseOpenpiQuery(target): the upgrade request's target, "/path?method=seam&execute=5".
-//   Keys: method (baseline, seam, rtc, rtc-nojac, bid), execute (K, >= 0), lambda (SEAM
-//   λ in [0, 0.5]), window (M >= 1), dims (as GuidanceParams.dims), steps (Euler steps
-//   >= 1), gap_ms (the episode gap, >= 0). Values are percent-decoded. An unknown key, a
+//   Keys: method (baseline, seam, seam-paper, rtc, rtc-nojac, bid), execute (K, >= 0),
+//   lambda (SEAM λ in [0, 0.5]), window (M >= 1), dims (as GuidanceParams.dims), SEAM's
+//   schedules profile (flat, linear, cosine, exp), taper (rows > 0), start (first guided
+//   row >= 0), schedule (linear, quadratic, late), late_steps (>= 1) and gate (>= 0),
+//   steps (Euler steps >= 1), gap_ms (the episode gap, >= 0). Values are percent-decoded. An unknown key, a
 //   repeated key or a value that does not parse is INVALID_ARGUMENT naming the key. The
 //   path is ignored: openpi clients connect to "/".
 // - OpenpiEpisode::Next decides, per request, whether it starts a new episode: the first
@@ -49,6 +51,12 @@ struct OpenpiConnectionOptions {
   std::optional<double> lambda;
   std::optional<int> window;
   std::optional<std::string> dims;
+  std::optional<std::string> profile;  // SEAM row profile
+  std::optional<double> taper;
+  std::optional<int> window_start;      // "start"
+  std::optional<std::string> schedule;  // SEAM time schedule
+  std::optional<int> late_steps;
+  std::optional<double> gate;
   std::optional<int> steps;
   std::optional<std::chrono::milliseconds> gap;
 };
@@ -88,6 +96,12 @@ struct OpenpiConnectionSettings {
   std::optional<double> lambda;
   std::optional<int> window;
   std::string dims;
+  std::string profile;  // SEAM's schedules; empty / unset = the server's defaults
+  std::optional<double> taper;
+  std::optional<int> window_start;
+  std::string schedule;
+  std::optional<int> late_steps;
+  std::optional<double> gate;
   std::optional<int> steps;
   std::chrono::milliseconds gap{0};
 };

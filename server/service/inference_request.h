@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "server/guidance/prefix_weights.h"
+#include "server/guidance/vls_guidance.h"
 #include "server/preprocess/observation_preprocessor.h"
 
 namespace seam {
@@ -46,6 +47,13 @@ struct GuidanceRequest {
   double beta = 5.0;      // RTC β
   PrefixSchedule schedule = PrefixSchedule::kExp;  // RTC and BID prefix weights
   int num_candidates = 16;  // BID n
+  // SEAM's schedules (VlsOptions; the paper's: start 0, flat, linear, no gate).
+  int window_start = 0;
+  VlsRowProfile row_profile = VlsRowProfile::kFlat;
+  double taper = 0.0;
+  VlsTimeSchedule seam_schedule = VlsTimeSchedule::kLinear;
+  int late_steps = 0;
+  double gate = 0.0;
 };
 
 struct SessionRef {

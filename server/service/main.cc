@@ -187,11 +187,47 @@ int Run(int argc, char** argv) {
                  "Keep freed activations in the heap for the next request instead of returning them to the "
                  "kernel (glibc thresholds; faster, RSS stays at the peak)")
       ->capture_default_str();
+  // SEAM's defaults are the benchmark's recommended setting (docs/methods.md); the flags
+  // below start from it and --default-method seam-paper switches to the paper's.
+  o.service.defaults = RecommendedSeamDefaults(o.service.defaults);
+  std::string seam_profile(VlsRowProfileName(o.service.defaults.row_profile));
+  std::string seam_schedule(VlsTimeScheduleName(o.service.defaults.seam_schedule));
   app.add_option("--default-method", default_method,
-                 "Guidance when a request leaves it unset: baseline, seam, rtc, rtc-nojac or bid")
-      ->capture_default_str()->check(CLI::IsMember({"baseline", "seam", "rtc", "rtc-nojac", "bid"}));
-  app.add_option("--lambda", o.service.defaults.lambda, "Default SEAM lambda")->capture_default_str()->check(CLI::Range(0.0, 0.5));
-  app.add_option("--window", o.service.defaults.window, "Default SEAM window M; 0 = the paper's 20, capped at the horizon")->capture_default_str();
+                 "Guidance when a request leaves it unset: baseline, seam, seam-paper (SEAM at the paper's "
+                 "setting, whatever the --seam-* defaults), rtc, rtc-nojac or bid")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"baseline", "seam", "seam-paper", "rtc", "rtc-nojac", "bid"}));
+  std::vector<CLI::Option*> seam_flags;
+  seam_flags.push_back(app.add_option("--lambda", o.service.defaults.lambda, "Default SEAM lambda")
+                           ->capture_default_str()
+                           ->check(CLI::Range(0.0, 0.5)));
+  seam_flags.push_back(app.add_option("--window", o.service.defaults.window,
+                                      "Default SEAM window M; 0 = the paper's 20, capped at the horizon")
+                           ->capture_default_str());
+  seam_flags.push_back(app.add_option("--seam-window-start", o.service.defaults.window_start,
+                                      "Default first SEAM-guided row (0-based; rows before it are not guided)")
+                           ->capture_default_str()
+                           ->check(CLI::NonNegativeNumber));
+  seam_flags.push_back(app.add_option("--seam-profile", seam_profile,
+                                      "Default SEAM row profile by distance from the join: flat (the paper's), "
+                                      "linear, cosine or exp")
+                           ->capture_default_str()
+                           ->check(CLI::IsMember({"flat", "linear", "cosine", "exp"})));
+  seam_flags.push_back(app.add_option("--seam-taper", o.service.defaults.taper,
+                                      "Default length in rows of the SEAM row profile (> 0 unless flat)")
+                           ->capture_default_str());
+  seam_flags.push_back(
+      app.add_option("--seam-schedule", seam_schedule,
+                     "Default SEAM time schedule: linear (the paper's lambda*(1-t)), quadratic or late")
+          ->capture_default_str()
+          ->check(CLI::IsMember({"linear", "quadratic", "late"})));
+  seam_flags.push_back(app.add_option("--seam-late-steps", o.service.defaults.late_steps,
+                                      "Final Euler steps the 'late' schedule guides (>= 1)")
+                           ->capture_default_str());
+  seam_flags.push_back(app.add_option("--seam-gate", o.service.defaults.gate,
+                                      "Default SEAM disagreement gate in normalized action units; 0 = off")
+                           ->capture_default_str()
+                           ->check(CLI::NonNegativeNumber));
   app.add_option("--dims", o.service.defaults.dims, "Default guided dims (SEAM, RTC) and scored dims (BID): all, a dim group, or 0,1,2")
       ->capture_default_str();
   app.add_option("--rtc-beta", o.service.defaults.beta, "Default RTC maximum guidance weight beta (> 0; the paper's 5)")
@@ -214,6 +250,22 @@ int Run(int argc, char** argv) {
     return 106;  // CLI11's RequiredError exit code, as when --model was required on its own
   }
   o.max_message_bytes = max_message_mb << 20;
+  o.service.defaults.row_profile = ParseVlsRowProfile(seam_profile, "--seam-profile").value();
+  o.service.defaults.seam_schedule = ParseVlsTimeSchedule(seam_schedule, "--seam-schedule").value();
+  if (default_method == "seam-paper") {
+    // The paper's values, except for the SEAM flags the operator gave explicitly.
+    ServiceDefaults given = o.service.defaults;
+    o.service.defaults = PaperSeamDefaults(o.service.defaults);
+    if (seam_flags[0]->count() > 0) o.service.defaults.lambda = given.lambda;
+    if (seam_flags[1]->count() > 0) o.service.defaults.window = given.window;
+    if (seam_flags[2]->count() > 0) o.service.defaults.window_start = given.window_start;
+    if (seam_flags[3]->count() > 0) o.service.defaults.row_profile = given.row_profile;
+    if (seam_flags[4]->count() > 0) o.service.defaults.taper = given.taper;
+    if (seam_flags[5]->count() > 0) o.service.defaults.seam_schedule = given.seam_schedule;
+    if (seam_flags[6]->count() > 0) o.service.defaults.late_steps = given.late_steps;
+    if (seam_flags[7]->count() > 0) o.service.defaults.gate = given.gate;
+    default_method = "seam";
+  }
   o.service.defaults.method = GuidanceKindFromName(default_method).value_or(GuidanceKind::kSeam);
   o.service.defaults.schedule = ParsePrefixSchedule(rtc_schedule).value();
   ConfigureLogging(log_format, log_level);

@@ -71,6 +71,12 @@ struct GuidanceOutcome {
   int inference_delay = 0;  // the d the applied method used
   int num_candidates = 0;   // BID n
   int chosen_candidate = 0;  // BID: index of the returned candidate
+  // SEAM's schedules as applied (schedule above holds its time schedule).
+  std::string row_profile;
+  double taper = 0.0;
+  int window_start = 0;
+  double gate = 0.0;
+  int late_steps = 0;
 };
 
 struct EngineTimings {

@@ -161,18 +161,33 @@ Result<seam::v1::ModelMetadata> PolicyService::Metadata(const VersionSelector& s
   }
   ServiceDefaults d = options_.defaults;
   d.window = ResolveAutoWindow(d.window, m.horizon);
+  // SEAM's entry carries the effective parameters a request with no guidance fields gets.
+  auto fill_seam = [&m](const ServiceDefaults& s, seam::v1::GuidanceDefaults* g) {
+    g->set_lambda(s.lambda);
+    g->set_window(ResolveAutoWindow(s.window, m.horizon));
+    g->set_dims(s.dims);
+    g->set_schedule(std::string(VlsTimeScheduleName(s.seam_schedule)));
+    g->set_row_profile(std::string(VlsRowProfileName(s.row_profile)));
+    g->set_taper(s.row_profile == VlsRowProfile::kFlat ? 0.0 : s.taper);
+    g->set_window_start(s.window_start);
+    g->set_gate(s.gate);
+    g->set_late_steps(s.seam_schedule == VlsTimeSchedule::kLate ? s.late_steps : 0);
+  };
   for (GuidanceKind kind : kAllGuidanceKinds) {
     auto* g = response->add_guidance_methods();
     g->set_method(ToProto(kind));
     g->set_name(GuidanceKindName(kind));
     switch (kind) {
       case GuidanceKind::kNone: break;
-      case GuidanceKind::kSeam:
-        g->set_lambda(d.lambda);
-        g->set_window(d.window);
-        g->set_dims(d.dims);
-        g->set_schedule("linear");
+      case GuidanceKind::kSeam: {
+        fill_seam(d, g);
+        // The paper's setting, one name away (GUIDANCE_METHOD_SEAM_PAPER).
+        auto* paper = response->add_guidance_methods();
+        paper->set_method(seam::v1::GUIDANCE_METHOD_SEAM_PAPER);
+        paper->set_name("seam-paper");
+        fill_seam(PaperSeamDefaults(d), paper);
         break;
+      }
       case GuidanceKind::kRtc:
       case GuidanceKind::kRtcNoJacobian:
         g->set_beta(d.beta);
@@ -446,6 +461,11 @@ void PolicyService::Respond(InferTask& task, EngineResult& r) {
   g->set_inference_delay(r.guidance.inference_delay);
   g->set_num_candidates(r.guidance.num_candidates);
   g->set_chosen_candidate(r.guidance.chosen_candidate);
+  g->set_row_profile(r.guidance.row_profile);
+  g->set_taper(r.guidance.taper);
+  g->set_window_start(r.guidance.window_start);
+  g->set_gate(r.guidance.gate);
+  g->set_late_steps(r.guidance.late_steps);
   if (task.lease) {
     if (metrics_ && !task.last_executed.empty() && task.join_row + 1 < m.horizon) {
       // The robot switches from the previous chunk's last executed action to the first two

@@ -171,46 +171,91 @@ Status CheckNumCandidates(int n, const std::string& field) {
   return Status::Ok();
 }
 
+Status ValidateSeamSchedules(const seam::v1::GuidanceParams& g, const ServiceDefaults& d, GuidanceRequest& out) {
+  out.window_start = g.has_window_start() ? g.window_start() : d.window_start;
+  if (out.window_start < 0 || out.window_start >= out.window) {
+    return InvalidArgumentError("guidance.window_start must be in [0, window " + std::to_string(out.window) +
+                                "), got " + std::to_string(out.window_start));
+  }
+  out.row_profile = d.row_profile;
+  if (!g.row_profile().empty()) {
+    SEAM_ASSIGN_OR_RETURN(out.row_profile, ParseVlsRowProfile(g.row_profile(), "guidance.row_profile"));
+  }
+  out.taper = g.has_taper() ? g.taper() : d.taper;
+  if (out.row_profile != VlsRowProfile::kFlat && !(std::isfinite(out.taper) && out.taper > 0.0)) {
+    return InvalidArgumentError("guidance.taper must be a finite number of rows > 0 for the '" +
+                                std::string(VlsRowProfileName(out.row_profile)) + "' row profile, got " +
+                                std::to_string(out.taper));
+  }
+  out.late_steps = g.has_late_steps() ? g.late_steps() : d.late_steps;
+  if (out.seam_schedule == VlsTimeSchedule::kLate && out.late_steps < 1) {
+    return InvalidArgumentError("guidance.late_steps must be >= 1 for the 'late' schedule, got " +
+                                std::to_string(out.late_steps));
+  }
+  out.gate = g.has_gate() ? g.gate() : d.gate;
+  if (!std::isfinite(out.gate) || out.gate < 0.0) {
+    return InvalidArgumentError("guidance.gate must be a finite threshold >= 0 (0 = off), got " +
+                                std::to_string(out.gate));
+  }
+  return Status::Ok();
+}
+
 Status ValidateGuidance(const seam::v1::GuidanceParams& g, const BundleManifest& m,
                         const ServiceDefaults& defaults, GuidanceRequest& out) {
+  bool paper = false;
   switch (g.method()) {
     case seam::v1::GUIDANCE_METHOD_UNSPECIFIED: out.method = defaults.method; break;
     case seam::v1::GUIDANCE_METHOD_NONE: out.method = GuidanceKind::kNone; break;
     case seam::v1::GUIDANCE_METHOD_SEAM: out.method = GuidanceKind::kSeam; break;
+    case seam::v1::GUIDANCE_METHOD_SEAM_PAPER:
+      out.method = GuidanceKind::kSeam;
+      paper = true;
+      break;
     case seam::v1::GUIDANCE_METHOD_RTC: out.method = GuidanceKind::kRtc; break;
     case seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN: out.method = GuidanceKind::kRtcNoJacobian; break;
     case seam::v1::GUIDANCE_METHOD_BID: out.method = GuidanceKind::kBid; break;
     default:
       return InvalidArgumentError("guidance.method " + std::to_string(g.method()) +
-                                  " is unknown; this server offers NONE, SEAM, RTC, RTC_NO_JACOBIAN and BID");
+                                  " is unknown; this server offers NONE, SEAM, SEAM_PAPER, RTC, RTC_NO_JACOBIAN "
+                                  "and BID");
   }
-  out.lambda = g.has_lambda() ? g.lambda() : defaults.lambda;
+  // SEAM_PAPER fills what the request leaves unset from the paper's setting, not the server's.
+  const ServiceDefaults paper_defaults = paper ? PaperSeamDefaults(defaults) : ServiceDefaults{};
+  const ServiceDefaults& d = paper ? paper_defaults : defaults;
+  out.lambda = g.has_lambda() ? g.lambda() : d.lambda;
   if (!std::isfinite(out.lambda) || out.lambda < 0.0 || out.lambda > 0.5) {
     return InvalidArgumentError("guidance.lambda must be in [0, 0.5], got " + std::to_string(out.lambda));
   }
-  out.window = g.has_window() ? g.window() : ResolveAutoWindow(defaults.window, m.horizon);
+  out.window = g.has_window() ? g.window() : ResolveAutoWindow(d.window, m.horizon);
   if (out.window < 1 || out.window > m.horizon) {
     return InvalidArgumentError("guidance.window must be in [1, " + std::to_string(m.horizon) + "], got " +
                                 std::to_string(out.window));
   }
-  out.dims_spec = g.dims().empty() ? defaults.dims : g.dims();
+  out.dims_spec = g.dims().empty() ? d.dims : g.dims();
   Result<std::vector<int>> dims = ResolveGuidedDims(m, out.dims_spec);
   if (!dims.ok()) return dims.status().WithContext("guidance.dims");
   out.dims = std::move(dims).value();
   SEAM_RETURN_IF_ERROR(CheckDistinctDims(out.dims, out.dims_spec, "guidance.dims"));
-  out.beta = g.has_beta() ? g.beta() : defaults.beta;
+  out.beta = g.has_beta() ? g.beta() : d.beta;
   SEAM_RETURN_IF_ERROR(CheckBeta(out.beta, "guidance.beta"));
-  out.num_candidates = g.has_num_candidates() ? g.num_candidates() : defaults.num_candidates;
+  out.num_candidates = g.has_num_candidates() ? g.num_candidates() : d.num_candidates;
   SEAM_RETURN_IF_ERROR(CheckNumCandidates(out.num_candidates, "guidance.num_candidates"));
-  out.schedule = defaults.schedule;
+  // `schedule` is SEAM's time schedule for SEAM and the prefix-weight schedule for RTC and
+  // BID; the baseline ignores it but still refuses a name that is neither.
+  out.schedule = d.schedule;
+  out.seam_schedule = d.seam_schedule;
   if (!g.schedule().empty()) {
-    if (out.method == GuidanceKind::kSeam && g.schedule() != "linear") {
-      return InvalidArgumentError("guidance.schedule '" + g.schedule() +
-                                  "' is not SEAM's; SEAM uses 'linear' (λ·(1 − t))");
+    if (out.method == GuidanceKind::kSeam) {
+      SEAM_ASSIGN_OR_RETURN(out.seam_schedule, ParseVlsTimeSchedule(g.schedule(), "guidance.schedule"));
+    } else if (out.method == GuidanceKind::kNone) {
+      if (!ParseVlsTimeSchedule(g.schedule(), "guidance.schedule").ok()) {
+        SEAM_RETURN_IF_ERROR(ParsePrefixSchedule(g.schedule()).status());
+      }
+    } else {
+      SEAM_ASSIGN_OR_RETURN(out.schedule, ParsePrefixSchedule(g.schedule()));
     }
-    SEAM_ASSIGN_OR_RETURN(PrefixSchedule schedule, ParsePrefixSchedule(g.schedule()));
-    if (out.method != GuidanceKind::kSeam) out.schedule = schedule;
   }
+  if (out.method == GuidanceKind::kSeam) SEAM_RETURN_IF_ERROR(ValidateSeamSchedules(g, d, out));
   return Status::Ok();
 }
 
@@ -225,6 +270,27 @@ const char* GuidanceKindName(GuidanceKind kind) {
     case GuidanceKind::kBid: return "bid";
   }
   return "unknown";
+}
+
+ServiceDefaults PaperSeamDefaults(const ServiceDefaults& base) {
+  ServiceDefaults d = base;
+  d.lambda = 0.1;
+  d.window = ServiceDefaults::kAutoWindow;
+  d.dims = "all";
+  d.window_start = 0;
+  d.row_profile = VlsRowProfile::kFlat;
+  d.taper = 0.0;
+  d.seam_schedule = VlsTimeSchedule::kLinear;
+  d.late_steps = 0;
+  d.gate = 0.0;
+  return d;
+}
+
+ServiceDefaults RecommendedSeamDefaults(const ServiceDefaults& base) {
+  // Chosen on the benchmark's development seeds (docs/methods.md, "Choosing SEAM's
+  // setting"); the reported seeds are disjoint from them.
+  ServiceDefaults d = PaperSeamDefaults(base);
+  return d;
 }
 
 std::optional<GuidanceKind> GuidanceKindFromName(std::string_view name) {
@@ -246,6 +312,23 @@ Status ValidateServiceDefaults(const ServiceDefaults& defaults, const BundleMani
   SEAM_RETURN_IF_ERROR(CheckDistinctDims(*dims, defaults.dims, "--dims"));
   SEAM_RETURN_IF_ERROR(CheckBeta(defaults.beta, "--rtc-beta"));
   SEAM_RETURN_IF_ERROR(CheckNumCandidates(defaults.num_candidates, "--bid-candidates"));
+  if (const int window = ResolveAutoWindow(defaults.window, m.horizon);
+      defaults.window_start < 0 || defaults.window_start >= window) {
+    return InvalidArgumentError("--seam-window-start must be in [0, window " + std::to_string(window) + "), got " +
+                                std::to_string(defaults.window_start));
+  }
+  if (defaults.row_profile != VlsRowProfile::kFlat && !(std::isfinite(defaults.taper) && defaults.taper > 0.0)) {
+    return InvalidArgumentError("--seam-taper must be > 0 rows for the '" +
+                                std::string(VlsRowProfileName(defaults.row_profile)) + "' profile, got " +
+                                std::to_string(defaults.taper));
+  }
+  if (defaults.seam_schedule == VlsTimeSchedule::kLate && defaults.late_steps < 1) {
+    return InvalidArgumentError("--seam-late-steps must be >= 1 for the 'late' schedule, got " +
+                                std::to_string(defaults.late_steps));
+  }
+  if (!std::isfinite(defaults.gate) || defaults.gate < 0.0) {
+    return InvalidArgumentError("--seam-gate must be a finite threshold >= 0, got " + std::to_string(defaults.gate));
+  }
   return Status::Ok();
 }
 

@@ -9,8 +9,11 @@
 // - Fills defaults from ServiceDefaults (method, λ, M, dims, β, schedule, n, N) for
 //   fields left unset. Ranges: λ in [0, 0.5], M in [1, H], β > 0 finite, n in [1, 64],
 //   N in [1, max_num_steps], inference_delay in [0, H] and, with a previous_tail, at most
-//   its rows. schedule: SEAM takes only "linear" (its default); RTC and BID take "exp"
-//   (default), "linear", "ones", "zeros"; the baseline accepts any of those names.
+//   its rows. schedule: SEAM takes "linear", "quadratic" or "late"; RTC and BID take "exp"
+//   (default), "linear", "ones", "zeros"; the baseline accepts any of those names. SEAM's
+//   row_profile, taper, window_start, gate and late_steps are checked as VlsOptions are
+//   (errors name guidance.FIELD); GUIDANCE_METHOD_SEAM_PAPER is SEAM whose unset fields
+//   take PaperSeamDefaults instead of the server's.
 //   guidance.dims may not name a dim twice. A tensor's dims are each in [1, 2^24] and
 //   its element count at most 2^32 (checked before any multiplication can wrap).
 //   initial_noise is in the model's normalized space: each value within
@@ -47,7 +50,23 @@ struct ServiceDefaults {
   PrefixSchedule schedule = PrefixSchedule::kExp;     // RTC / BID prefix weights
   int num_candidates = 16;                            // BID n
   int max_num_steps = 128;  // a request may not ask for more Euler steps than this
+  // SEAM's schedules (--seam-window-start, --seam-profile, --seam-taper, --seam-schedule,
+  // --seam-late-steps, --seam-gate); the member initializers are the paper's setting.
+  int window_start = 0;
+  VlsRowProfile row_profile = VlsRowProfile::kFlat;
+  double taper = 0.0;
+  VlsTimeSchedule seam_schedule = VlsTimeSchedule::kLinear;
+  int late_steps = 0;
+  double gate = 0.0;
 };
+
+// The seed paper's SEAM setting (λ 0.1, M 20 capped at H, all dims, flat rows, the linear
+// schedule, no gate), for GUIDANCE_METHOD_SEAM_PAPER and --default-method seam-paper; the
+// other methods' fields are taken from `base`.
+ServiceDefaults PaperSeamDefaults(const ServiceDefaults& base);
+// SEAM's setting recommended by the bifurcation benchmark (docs/methods.md): what the
+// server's SEAM uses unless its flags say otherwise.
+ServiceDefaults RecommendedSeamDefaults(const ServiceDefaults& base);
 
 // The window to use for the bundle: `window` itself unless it is kAutoWindow.
 inline int ResolveAutoWindow(int window, int horizon) {

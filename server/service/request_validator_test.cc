@@ -54,6 +54,7 @@ TEST(RequestValidatorTest, EveryProtoMethodMapsToItsKind) {
   const std::pair<seam::v1::GuidanceMethod, GuidanceKind> cases[] = {
       {seam::v1::GUIDANCE_METHOD_NONE, GuidanceKind::kNone},
       {seam::v1::GUIDANCE_METHOD_SEAM, GuidanceKind::kSeam},
+      {seam::v1::GUIDANCE_METHOD_SEAM_PAPER, GuidanceKind::kSeam},
       {seam::v1::GUIDANCE_METHOD_RTC, GuidanceKind::kRtc},
       {seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN, GuidanceKind::kRtcNoJacobian},
       {seam::v1::GUIDANCE_METHOD_BID, GuidanceKind::kBid}};
@@ -67,7 +68,7 @@ TEST(RequestValidatorTest, EveryProtoMethodMapsToItsKind) {
   EXPECT_EQ(Validate(Request(seam::v1::GUIDANCE_METHOD_UNSPECIFIED), d)->guidance.method, GuidanceKind::kBid);
   auto unknown = Validate(Request(static_cast<seam::v1::GuidanceMethod>(42)));
   ASSERT_FALSE(unknown.ok());
-  EXPECT_NE(unknown.status().message().find("NONE, SEAM, RTC, RTC_NO_JACOBIAN and BID"), std::string::npos);
+  EXPECT_NE(unknown.status().message().find("NONE, SEAM, SEAM_PAPER, RTC, RTC_NO_JACOBIAN and BID"), std::string::npos);
 }
 
 TEST(RequestValidatorTest, NamesRoundTrip) {
@@ -131,10 +132,15 @@ TEST(RequestValidatorTest, CandidatesMustBeOneToSixtyFour) {
 TEST(RequestValidatorTest, SchedulesDependOnTheMethod) {
   auto seam_exp = Request(seam::v1::GUIDANCE_METHOD_SEAM);
   seam_exp.mutable_guidance()->set_schedule("exp");
-  ExpectInvalid(seam_exp, "guidance.schedule 'exp'");
-  auto seam_linear = Request(seam::v1::GUIDANCE_METHOD_SEAM);
-  seam_linear.mutable_guidance()->set_schedule("linear");
-  EXPECT_TRUE(Validate(seam_linear).ok());
+  ExpectInvalid(seam_exp, "guidance.schedule must be linear, quadratic or late for SEAM, got 'exp'");
+  for (const char* name : {"linear", "quadratic", "late"}) {
+    auto seam_schedule = Request(seam::v1::GUIDANCE_METHOD_SEAM);
+    seam_schedule.mutable_guidance()->set_schedule(name);
+    seam_schedule.mutable_guidance()->set_late_steps(2);
+    auto v = Validate(seam_schedule);
+    ASSERT_TRUE(v.ok()) << name << ": " << v.status().ToString();
+    EXPECT_EQ(VlsTimeScheduleName(v->guidance.seam_schedule), name);
+  }
   for (auto method : {seam::v1::GUIDANCE_METHOD_RTC, seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN,
                       seam::v1::GUIDANCE_METHOD_BID, seam::v1::GUIDANCE_METHOD_NONE}) {
     for (const char* name : {"exp", "linear", "ones", "zeros"}) {
@@ -150,6 +156,55 @@ TEST(RequestValidatorTest, SchedulesDependOnTheMethod) {
     bad.mutable_guidance()->set_schedule("cosine");
     ExpectInvalid(bad, "guidance.schedule 'cosine'");
   }
+}
+
+TEST(RequestValidatorTest, SeamSchedulesAreCheckedAndNamedAndDefaultToTheServers) {
+  ServiceDefaults d;
+  d.row_profile = VlsRowProfile::kExponential;
+  d.taper = 2.0;
+  d.lambda = 0.3;
+  d.gate = 0.3;
+  auto plain = Validate(Request(seam::v1::GUIDANCE_METHOD_SEAM), d);
+  ASSERT_TRUE(plain.ok()) << plain.status().ToString();
+  EXPECT_EQ(plain->guidance.row_profile, VlsRowProfile::kExponential);
+  EXPECT_DOUBLE_EQ(plain->guidance.taper, 2.0);
+  EXPECT_DOUBLE_EQ(plain->guidance.gate, 0.3);
+  EXPECT_DOUBLE_EQ(plain->guidance.lambda, 0.3);
+  // SEAM_PAPER ignores the server's SEAM defaults, but not what the request sets.
+  auto paper_request = Request(seam::v1::GUIDANCE_METHOD_SEAM_PAPER);
+  paper_request.mutable_guidance()->set_window(4);
+  auto paper = Validate(paper_request, d);
+  ASSERT_TRUE(paper.ok()) << paper.status().ToString();
+  EXPECT_EQ(paper->guidance.method, GuidanceKind::kSeam);
+  EXPECT_EQ(paper->guidance.row_profile, VlsRowProfile::kFlat);
+  EXPECT_DOUBLE_EQ(paper->guidance.gate, 0.0);
+  EXPECT_DOUBLE_EQ(paper->guidance.lambda, 0.1);
+  EXPECT_EQ(paper->guidance.window, 4);
+  // Each bad value is refused naming its field.
+  auto bad_profile = Request(seam::v1::GUIDANCE_METHOD_SEAM);
+  bad_profile.mutable_guidance()->set_row_profile("gauss");
+  ExpectInvalid(bad_profile, "guidance.row_profile");
+  auto no_taper = Request(seam::v1::GUIDANCE_METHOD_SEAM);
+  no_taper.mutable_guidance()->set_row_profile("cosine");
+  ExpectInvalid(no_taper, "guidance.taper");
+  auto bad_start = Request(seam::v1::GUIDANCE_METHOD_SEAM);
+  bad_start.mutable_guidance()->set_window(4);
+  bad_start.mutable_guidance()->set_window_start(4);
+  ExpectInvalid(bad_start, "guidance.window_start");
+  auto bad_gate = Request(seam::v1::GUIDANCE_METHOD_SEAM);
+  bad_gate.mutable_guidance()->set_gate(-1.0);
+  ExpectInvalid(bad_gate, "guidance.gate");
+  auto late_without_steps = Request(seam::v1::GUIDANCE_METHOD_SEAM);
+  late_without_steps.mutable_guidance()->set_schedule("late");
+  ExpectInvalid(late_without_steps, "guidance.late_steps");
+  // The paper's defaults are the struct's, and the recommended setting passes its own checks.
+  EXPECT_TRUE(ValidateServiceDefaults(PaperSeamDefaults(ServiceDefaults{}), Manifest()).ok());
+  EXPECT_TRUE(ValidateServiceDefaults(RecommendedSeamDefaults(ServiceDefaults{}), Manifest()).ok());
+  ServiceDefaults bad = d;
+  bad.taper = 0.0;
+  auto refused = ValidateServiceDefaults(bad, Manifest());
+  ASSERT_FALSE(refused.ok());
+  EXPECT_NE(refused.message().find("--seam-taper"), std::string::npos);
 }
 
 TEST(RequestValidatorTest, InferenceDelayStaysWithinTheTailOrTheHorizon) {

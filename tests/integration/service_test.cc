@@ -60,24 +60,31 @@ TEST_F(ServiceTest, MetadataDescribesTheBundle) {
   EXPECT_EQ(m.cameras_size(), 3);
   EXPECT_EQ(m.state_dim(), 8);
   EXPECT_EQ(m.default_guidance(), seam::v1::GUIDANCE_METHOD_SEAM);
-  ASSERT_EQ(m.guidance_methods_size(), 5);
-  const char* names[] = {"baseline", "seam", "rtc", "rtc-nojac", "bid"};
-  const seam::v1::GuidanceMethod methods[] = {seam::v1::GUIDANCE_METHOD_NONE, seam::v1::GUIDANCE_METHOD_SEAM,
-                                              seam::v1::GUIDANCE_METHOD_RTC, seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN,
+  ASSERT_EQ(m.guidance_methods_size(), 6);
+  const char* names[] = {"baseline", "seam", "seam-paper", "rtc", "rtc-nojac", "bid"};
+  const seam::v1::GuidanceMethod methods[] = {seam::v1::GUIDANCE_METHOD_NONE,
+                                              seam::v1::GUIDANCE_METHOD_SEAM,
+                                              seam::v1::GUIDANCE_METHOD_SEAM_PAPER,
+                                              seam::v1::GUIDANCE_METHOD_RTC,
+                                              seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN,
                                               seam::v1::GUIDANCE_METHOD_BID};
-  for (int i = 0; i < 5; ++i) {
+  for (int i = 0; i < 6; ++i) {
     EXPECT_EQ(m.guidance_methods(i).name(), names[i]);
     EXPECT_EQ(m.guidance_methods(i).method(), methods[i]);
   }
-  EXPECT_DOUBLE_EQ(m.guidance_methods(1).lambda(), 0.1);
-  EXPECT_EQ(m.guidance_methods(1).schedule(), "linear");
-  for (int i : {2, 3}) {
+  for (int i : {1, 2}) {  // this fixture's defaults are the paper's, so both entries agree
+    EXPECT_DOUBLE_EQ(m.guidance_methods(i).lambda(), 0.1);
+    EXPECT_EQ(m.guidance_methods(i).schedule(), "linear");
+    EXPECT_EQ(m.guidance_methods(i).row_profile(), "flat");
+    EXPECT_DOUBLE_EQ(m.guidance_methods(i).gate(), 0.0);
+  }
+  for (int i : {3, 4}) {
     EXPECT_DOUBLE_EQ(m.guidance_methods(i).beta(), 5.0);
     EXPECT_EQ(m.guidance_methods(i).schedule(), "exp");
     EXPECT_EQ(m.guidance_methods(i).dims(), "all");
   }
-  EXPECT_EQ(m.guidance_methods(4).num_candidates(), 16);
-  EXPECT_EQ(m.guidance_methods(4).schedule(), "exp");
+  EXPECT_EQ(m.guidance_methods(5).num_candidates(), 16);
+  EXPECT_EQ(m.guidance_methods(5).schedule(), "exp");
   EXPECT_EQ(m.dim_groups().at("position").dims_size(), 3);
   EXPECT_EQ(m.model_version().size(), 16u);
 }

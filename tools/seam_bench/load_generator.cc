@@ -24,8 +24,8 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-constexpr LoadMethod kAllMethods[] = {LoadMethod::kBaseline, LoadMethod::kSeam, LoadMethod::kRtc,
-                                      LoadMethod::kRtcNoJacobian, LoadMethod::kBid};
+constexpr LoadMethod kAllMethods[] = {LoadMethod::kBaseline, LoadMethod::kSeam,          LoadMethod::kSeamPaper,
+                                      LoadMethod::kRtc,      LoadMethod::kRtcNoJacobian, LoadMethod::kBid};
 constexpr int kMaxCameras = 3;
 constexpr double kMixTolerance = 1e-6;
 
@@ -424,6 +424,7 @@ std::string_view LoadMethodName(LoadMethod method) {
   switch (method) {
     case LoadMethod::kBaseline: return "baseline";
     case LoadMethod::kSeam: return "seam";
+    case LoadMethod::kSeamPaper: return "seam-paper";
     case LoadMethod::kRtc: return "rtc";
     case LoadMethod::kRtcNoJacobian: return "rtc-nojac";
     case LoadMethod::kBid: return "bid";
@@ -435,6 +436,7 @@ seam::v1::GuidanceMethod ToGuidanceMethod(LoadMethod method) {
   switch (method) {
     case LoadMethod::kBaseline: return seam::v1::GUIDANCE_METHOD_NONE;
     case LoadMethod::kSeam: return seam::v1::GUIDANCE_METHOD_SEAM;
+    case LoadMethod::kSeamPaper: return seam::v1::GUIDANCE_METHOD_SEAM_PAPER;
     case LoadMethod::kRtc: return seam::v1::GUIDANCE_METHOD_RTC;
     case LoadMethod::kRtcNoJacobian: return seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN;
     case LoadMethod::kBid: return seam::v1::GUIDANCE_METHOD_BID;

@@ -80,9 +80,10 @@
 
 namespace seam::load {
 
-enum class LoadMethod { kBaseline, kSeam, kRtc, kRtcNoJacobian, kBid };
+enum class LoadMethod { kBaseline, kSeam, kSeamPaper, kRtc, kRtcNoJacobian, kBid };
 
-// "baseline", "seam", "rtc", "rtc-nojac", "bid", as ModelMetadata.guidance_methods names them.
+// "baseline", "seam", "seam-paper", "rtc", "rtc-nojac", "bid", as ModelMetadata.guidance_methods
+// names them.
 std::string_view LoadMethodName(LoadMethod method);
 seam::v1::GuidanceMethod ToGuidanceMethod(LoadMethod method);
 

@@ -39,6 +39,8 @@ struct DenoiseFlags {
   std::string device = "cpu";
   std::string dims = "all";
   std::string schedule = "exp";
+  std::string seam_profile = "flat";
+  std::string seam_schedule = "linear";
   int steps = 0;  // 0 = manifest default
   int execute_steps = 0;
   bool skip_prefix = false;
@@ -142,6 +144,12 @@ nlohmann::ordered_json ReportJson(const DenoiseBenchmarkReport& report, const Mo
       {"guidance",
        {{"lambda", o.vls.lambda},
         {"window", o.vls.window},
+        {"seam_window_start", o.vls.window_start},
+        {"seam_profile", std::string(VlsRowProfileName(o.vls.profile))},
+        {"seam_taper", o.vls.taper},
+        {"seam_schedule", std::string(VlsTimeScheduleName(o.vls.schedule))},
+        {"seam_late_steps", o.vls.late_steps},
+        {"seam_gate", o.vls.gate},
         {"dims", flags.dims},
         {"beta", o.rtc.beta},
         {"schedule", std::string(PrefixScheduleName(o.rtc.schedule))},
@@ -193,6 +201,14 @@ int RunDenoise(DenoiseFlags& flags) {
   }
   o.rtc.schedule = *schedule;
   o.vls.inference_delay = o.rtc.inference_delay;
+  Result<VlsRowProfile> profile = ParseVlsRowProfile(flags.seam_profile, "--seam-profile");
+  Result<VlsTimeSchedule> seam_schedule = ParseVlsTimeSchedule(flags.seam_schedule, "--seam-schedule");
+  if (!profile.ok() || !seam_schedule.ok()) {
+    spdlog::error("{}", (!profile.ok() ? profile.status() : seam_schedule.status()).ToString());
+    return 2;
+  }
+  o.vls.profile = *profile;
+  o.vls.schedule = *seam_schedule;
   o.num_steps = flags.steps > 0 ? flags.steps : m.default_num_steps;
   o.execute_steps = flags.execute_steps > 0 ? flags.execute_steps : m.default_execute_steps;
 
@@ -307,6 +323,18 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   denoise->add_option("--lambda", flags.bench.vls.lambda, "SEAM lambda")->capture_default_str();
   denoise->add_option("--window", flags.bench.vls.window, "SEAM window M")->capture_default_str();
+  denoise->add_option("--seam-window-start", flags.bench.vls.window_start, "First SEAM-guided row (0-based)")
+      ->capture_default_str();
+  denoise->add_option("--seam-profile", flags.seam_profile, "SEAM row profile: flat, linear, cosine or exp")
+      ->capture_default_str();
+  denoise->add_option("--seam-taper", flags.bench.vls.taper, "SEAM row profile length in rows (> 0 unless flat)")
+      ->capture_default_str();
+  denoise->add_option("--seam-schedule", flags.seam_schedule, "SEAM time schedule: linear, quadratic or late")
+      ->capture_default_str();
+  denoise->add_option("--seam-late-steps", flags.bench.vls.late_steps, "Final Euler steps 'late' guides")
+      ->capture_default_str();
+  denoise->add_option("--seam-gate", flags.bench.vls.gate, "SEAM disagreement gate (normalized units; 0 = off)")
+      ->capture_default_str();
   denoise->add_option("--dims", flags.dims, "Guided dims: all, a manifest dim group, or indices 0,1,2")
       ->capture_default_str();
   denoise->add_option("--beta", flags.bench.rtc.beta, "RTC maximum guidance weight beta")->capture_default_str();

@@ -78,6 +78,7 @@ const char* MethodName(seam::v1::GuidanceMethod method) {
   switch (method) {
     case seam::v1::GUIDANCE_METHOD_NONE: return "baseline";
     case seam::v1::GUIDANCE_METHOD_SEAM: return "seam";
+    case seam::v1::GUIDANCE_METHOD_SEAM_PAPER: return "seam-paper";
     case seam::v1::GUIDANCE_METHOD_RTC: return "rtc";
     case seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN: return "rtc-nojac";
     case seam::v1::GUIDANCE_METHOD_BID: return "bid";
@@ -87,8 +88,8 @@ const char* MethodName(seam::v1::GuidanceMethod method) {
 
 seam::v1::GuidanceMethod MethodFromName(std::string_view name) {
   for (seam::v1::GuidanceMethod m :
-       {seam::v1::GUIDANCE_METHOD_NONE, seam::v1::GUIDANCE_METHOD_SEAM, seam::v1::GUIDANCE_METHOD_RTC,
-        seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN, seam::v1::GUIDANCE_METHOD_BID}) {
+       {seam::v1::GUIDANCE_METHOD_NONE, seam::v1::GUIDANCE_METHOD_SEAM, seam::v1::GUIDANCE_METHOD_SEAM_PAPER,
+        seam::v1::GUIDANCE_METHOD_RTC, seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN, seam::v1::GUIDANCE_METHOD_BID}) {
     if (name == MethodName(m)) return m;
   }
   return seam::v1::GUIDANCE_METHOD_UNSPECIFIED;

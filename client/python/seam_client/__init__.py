@@ -74,7 +74,7 @@ _DTYPES = {
 }
 _DTYPE_CODES = {(d.kind, d.itemsize): code for code, d in _DTYPES.items()}
 
-METHODS = {"default": 0, "baseline": 1, "seam": 2}
+METHODS = {"default": 0, "baseline": 1, "seam": 2, "seam-paper": 6}
 
 
 # --------------------------------------------------------------------------- stubs
@@ -226,13 +226,16 @@ def build_infer_request(pb2, *, prompt: str = "", images: Optional[Mapping[str, 
                         state=None, method: str = "default", seed: Optional[int] = None,
                         previous_tail=None, session=None, num_steps: Optional[int] = None,
                         lam: Optional[float] = None, window: Optional[int] = None,
-                        dims: str = "", request_id: str = ""):
+                        dims: str = "", request_id: str = "", seam_schedules: Optional[Mapping] = None):
     """A seam.v1.InferRequest from numpy inputs.
 
     images: camera name -> uint8 [H, W, 3] RGB array (sent as pixels) or PNG/JPEG bytes (sent
     as encoded). state: [state_dim] (float32 or float64 keeps its width; other types become
     float32). previous_tail: [L, real_action_dim], robot units. session: (session_id,
-    chunk_id, executed_actions) instead of a tail.
+    chunk_id, executed_actions) instead of a tail. method "seam-paper" is SEAM at the seed
+    paper's setting whatever the server's defaults. seam_schedules: SEAM's schedules beyond the
+    paper as GuidanceParams fields (window_start, row_profile, taper, schedule, late_steps,
+    gate); those left out take the server's defaults.
     """
     if method not in METHODS:
         raise ValueError(f"method: {method!r} is not one of {sorted(METHODS)}")
@@ -274,6 +277,11 @@ def build_infer_request(pb2, *, prompt: str = "", images: Optional[Mapping[str, 
     if window is not None:
         request.guidance.window = window
     request.guidance.dims = dims
+    allowed = ("window_start", "row_profile", "taper", "schedule", "late_steps", "gate")
+    for name, value in (seam_schedules or {}).items():
+        if name not in allowed:
+            raise ValueError(f"seam_schedules: {name!r} is not one of {list(allowed)}")
+        setattr(request.guidance, name, value)
     if seed is not None:
         request.seed = seed
     if num_steps is not None:

@@ -276,6 +276,7 @@ std::string_view GuidanceMethodName(seam::v1::GuidanceMethod method) {
       return "baseline";
     case seam::v1::GUIDANCE_METHOD_SEAM:
       return "seam";
+    case seam::v1::GUIDANCE_METHOD_SEAM_PAPER: return "seam-paper";
     default:
       return "default";
   }
@@ -284,9 +285,10 @@ std::string_view GuidanceMethodName(seam::v1::GuidanceMethod method) {
 Result<seam::v1::GuidanceMethod> ParseGuidanceMethod(std::string_view name) {
   if (name == "baseline" || name == "none") return seam::v1::GUIDANCE_METHOD_NONE;
   if (name == "seam") return seam::v1::GUIDANCE_METHOD_SEAM;
+  if (name == "seam-paper") return seam::v1::GUIDANCE_METHOD_SEAM_PAPER;
   if (name == "default" || name.empty()) return seam::v1::GUIDANCE_METHOD_UNSPECIFIED;
   return InvalidArgumentError("--method: '" + std::string(name) +
-                              "' is not one of baseline, seam, default");
+                              "' is not one of baseline, seam, seam-paper, default");
 }
 
 Result<nlohmann::json> ResponseToJson(const seam::v1::InferResponse& response,
@@ -320,7 +322,13 @@ Result<nlohmann::json> ResponseToJson(const seam::v1::InferResponse& response,
         {"skipped_reason", g.skipped_reason()},
         {"lambda", g.lambda()},
         {"window", g.window()},
-        {"dims", std::vector<int>(g.dims().begin(), g.dims().end())}}},
+        {"dims", std::vector<int>(g.dims().begin(), g.dims().end())},
+        {"window_start", g.window_start()},
+        {"row_profile", g.row_profile()},
+        {"taper", g.taper()},
+        {"schedule", g.schedule()},
+        {"late_steps", g.late_steps()},
+        {"gate", g.gate()}}},
       {"timing",
        {{"queue_us", t.queue_us()},
         {"preprocess_us", t.preprocess_us()},

@@ -77,6 +77,12 @@ struct InferFlags {
   std::optional<double> lambda;
   std::optional<int> window;
   std::string dims;
+  std::optional<int> window_start;  // SEAM's schedules; unset = the server's defaults
+  std::string profile;
+  std::optional<double> taper;
+  std::string schedule;
+  std::optional<int> late_steps;
+  std::optional<double> gate;
   std::optional<int> steps;
   std::string request_id = "seam-cli";
 };
@@ -188,6 +194,12 @@ Result<seam::v1::InferRequest> BuildInferRequest(const InferFlags& flags) {
   if (flags.lambda) guidance->set_lambda(*flags.lambda);
   if (flags.window) guidance->set_window(*flags.window);
   guidance->set_dims(flags.dims);
+  if (flags.window_start) guidance->set_window_start(*flags.window_start);
+  guidance->set_row_profile(flags.profile);
+  if (flags.taper) guidance->set_taper(*flags.taper);
+  guidance->set_schedule(flags.schedule);
+  if (flags.late_steps) guidance->set_late_steps(*flags.late_steps);
+  if (flags.gate) guidance->set_gate(*flags.gate);
   if (flags.seed) request.set_seed(*flags.seed);
   if (flags.steps) request.set_num_steps(*flags.steps);
   request.set_request_id(flags.request_id);
@@ -456,9 +468,11 @@ int Main(int argc, char** argv) {
   infer->add_option("--observation", infer_flags.observation, "observation JSON file")
       ->required()
       ->check(CLI::ExistingFile);
-  infer->add_option("--method", infer_flags.method, "guidance: baseline, seam or default")
+  infer
+      ->add_option("--method", infer_flags.method,
+                   "guidance: baseline, seam, seam-paper (SEAM at the paper's setting) or default")
       ->capture_default_str()
-      ->check(CLI::IsMember({"baseline", "seam", "default"}));
+      ->check(CLI::IsMember({"baseline", "seam", "seam-paper", "default"}));
   infer->add_option("--seed", infer_flags.seed,
                     "noise seed (default: the server draws one, and a call lost with its "
                     "replica is not retried)");
@@ -471,6 +485,12 @@ int Main(int argc, char** argv) {
   infer->add_option("--lambda", infer_flags.lambda, "SEAM strength in [0, 0.5]");
   infer->add_option("--window", infer_flags.window, "SEAM window M");
   infer->add_option("--dims", infer_flags.dims, "guided dims: all, a dim group, or 0,1,2");
+  infer->add_option("--seam-window-start", infer_flags.window_start, "first SEAM-guided row (0-based)");
+  infer->add_option("--seam-profile", infer_flags.profile, "SEAM row profile: flat, linear, cosine or exp");
+  infer->add_option("--seam-taper", infer_flags.taper, "SEAM row profile length in rows");
+  infer->add_option("--seam-schedule", infer_flags.schedule, "SEAM time schedule: linear, quadratic or late");
+  infer->add_option("--seam-late-steps", infer_flags.late_steps, "final Euler steps the late schedule guides");
+  infer->add_option("--seam-gate", infer_flags.gate, "SEAM disagreement gate, normalized action units (0 = off)");
   infer->add_option("--steps", infer_flags.steps, "Euler steps N");
   infer->add_option("--request-id", infer_flags.request_id, "echoed back and logged")
       ->capture_default_str();

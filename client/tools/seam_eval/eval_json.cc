@@ -94,13 +94,22 @@ json ParamsToJson(const MethodSpec& spec) {
   if (!spec.schedule.empty()) params["schedule"] = spec.schedule;
   if (spec.num_candidates) params["n"] = *spec.num_candidates;
   if (spec.ensemble_k) params["k"] = *spec.ensemble_k;
+  if (spec.paper) params["paper"] = true;
+  if (spec.window_start) params["start"] = *spec.window_start;
+  if (!spec.profile.empty()) params["profile"] = spec.profile;
+  if (spec.taper) params["taper"] = *spec.taper;
+  if (spec.late_steps) params["late"] = *spec.late_steps;
+  if (spec.gate) params["gate"] = *spec.gate;
   return params;
 }
 
 json EffectiveToJson(const EffectiveParams& p) {
   switch (p.kind) {
     case MethodKind::kBaseline: return json::object();
-    case MethodKind::kSeam: return {{"lambda", p.lambda}, {"window", p.window}, {"dims", p.dims}};
+    case MethodKind::kSeam:
+      return {{"lambda", p.lambda},      {"window", p.window},   {"dims", p.dims},
+              {"start", p.window_start}, {"profile", p.profile}, {"taper", p.taper},
+              {"schedule", p.schedule},  {"late", p.late_steps}, {"gate", p.gate}};
     case MethodKind::kRtc:
     case MethodKind::kRtcNoJacobian: return {{"beta", p.beta}, {"schedule", p.schedule}};
     case MethodKind::kBid: return {{"n", p.num_candidates}, {"schedule", p.schedule}};

@@ -12,6 +12,8 @@
 namespace seam::eval {
 namespace {
 
+constexpr std::string_view kSeamPaperName = "seam-paper";
+
 constexpr MethodKind kAllKinds[] = {MethodKind::kBaseline, MethodKind::kSeam,
                                     MethodKind::kRtc,      MethodKind::kRtcNoJacobian,
                                     MethodKind::kBid,      MethodKind::kActTe};
@@ -54,6 +56,12 @@ Result<int> ParseInt(std::string_view value, std::string_view token, std::string
   return static_cast<int>(parsed);
 }
 
+bool IsSeamSchedule(std::string_view value) { return value == "linear" || value == "quadratic" || value == "late"; }
+
+bool IsSeamProfile(std::string_view value) {
+  return value == "flat" || value == "linear" || value == "cosine" || value == "exp";
+}
+
 bool IsSchedule(std::string_view value) {
   return value == "exp" || value == "linear" || value == "ones" || value == "zeros";
 }
@@ -76,7 +84,7 @@ Status ApplyParam(std::string_view token, std::string_view spec_text, MethodSpec
     std::string takes;
     switch (kind) {
       case MethodKind::kBaseline: takes = "takes no parameters"; break;
-      case MethodKind::kSeam: takes = "takes lambda, window, dims"; break;
+      case MethodKind::kSeam: takes = "takes lambda, window, dims, start, profile, taper, schedule, late, gate"; break;
       case MethodKind::kRtc:
       case MethodKind::kRtcNoJacobian: takes = "takes beta, schedule"; break;
       case MethodKind::kBid: takes = "takes n, schedule"; break;
@@ -107,12 +115,33 @@ Status ApplyParam(std::string_view token, std::string_view spec_text, MethodSpec
                        "dims is 'all', a dim group name, or indices joined by '+'");
     }
     spec.dims = std::move(dims);
+  } else if (kind == MethodKind::kSeam && key == "start") {
+    SEAM_ASSIGN_OR_RETURN(const int start, ParseInt(value, token, spec_text));
+    if (start < 0) return SpecError(token, spec_text, "start must be >= 0");
+    spec.window_start = start;
+  } else if (kind == MethodKind::kSeam && key == "profile") {
+    if (!IsSeamProfile(value)) return SpecError(token, spec_text, "profile must be flat, linear, cosine or exp");
+    spec.profile = std::string(value);
+  } else if (kind == MethodKind::kSeam && key == "taper") {
+    SEAM_ASSIGN_OR_RETURN(const double taper, ParseDouble(value, token, spec_text));
+    if (taper <= 0.0) return SpecError(token, spec_text, "taper must be > 0 rows");
+    spec.taper = taper;
+  } else if (kind == MethodKind::kSeam && key == "schedule") {
+    if (!IsSeamSchedule(value)) return SpecError(token, spec_text, "SEAM's schedule must be linear, quadratic or late");
+    spec.schedule = std::string(value);
+  } else if (kind == MethodKind::kSeam && key == "late") {
+    SEAM_ASSIGN_OR_RETURN(const int late, ParseInt(value, token, spec_text));
+    if (late < 1) return SpecError(token, spec_text, "late must be >= 1 steps");
+    spec.late_steps = late;
+  } else if (kind == MethodKind::kSeam && key == "gate") {
+    SEAM_ASSIGN_OR_RETURN(const double gate, ParseDouble(value, token, spec_text));
+    if (gate < 0.0) return SpecError(token, spec_text, "gate must be >= 0");
+    spec.gate = gate;
   } else if ((kind == MethodKind::kRtc || kind == MethodKind::kRtcNoJacobian) && key == "beta") {
     SEAM_ASSIGN_OR_RETURN(const double beta, ParseDouble(value, token, spec_text));
     if (beta <= 0.0) return SpecError(token, spec_text, "beta must be > 0");
     spec.beta = beta;
-  } else if ((kind == MethodKind::kRtc || kind == MethodKind::kRtcNoJacobian ||
-              kind == MethodKind::kBid) &&
+  } else if ((kind == MethodKind::kRtc || kind == MethodKind::kRtcNoJacobian || kind == MethodKind::kBid) &&
              key == "schedule") {
     if (!IsSchedule(value)) {
       return SpecError(token, spec_text, "schedule must be exp, linear, ones or zeros");
@@ -210,9 +239,14 @@ Result<MethodSpec> ParseMethodSpec(std::string_view text) {
       known = true;
     }
   }
+  if (name == kSeamPaperName) {
+    spec.kind = MethodKind::kSeam;
+    spec.paper = true;
+    known = true;
+  }
   if (!known) {
-    return InvalidArgumentError("method spec '" + std::string(spec_text) + "': unknown method '" +
-                                std::string(name) + "'; known: " + KnownMethodNames());
+    return InvalidArgumentError("method spec '" + std::string(spec_text) + "': unknown method '" + std::string(name) +
+                                "'; known: " + KnownMethodNames() + ", " + std::string(kSeamPaperName));
   }
   if (colon == std::string_view::npos) return spec;
   const std::string_view params = spec_text.substr(colon + 1);
@@ -273,7 +307,12 @@ Result<std::vector<MethodSpec>> ParseMethodList(std::string_view text) {
 
 seam::v1::GuidanceParams ToGuidanceParams(const MethodSpec& spec) {
   seam::v1::GuidanceParams params;
-  params.set_method(ServerGuidanceMethod(spec.kind));
+  params.set_method(spec.paper ? seam::v1::GUIDANCE_METHOD_SEAM_PAPER : ServerGuidanceMethod(spec.kind));
+  if (spec.window_start) params.set_window_start(*spec.window_start);
+  if (!spec.profile.empty()) params.set_row_profile(spec.profile);
+  if (spec.taper) params.set_taper(*spec.taper);
+  if (spec.late_steps) params.set_late_steps(*spec.late_steps);
+  if (spec.gate) params.set_gate(*spec.gate);
   if (spec.lambda) params.set_lambda(*spec.lambda);
   if (spec.window) params.set_window(*spec.window);
   if (!spec.dims.empty()) params.set_dims(spec.dims);
@@ -316,6 +355,7 @@ std::vector<MethodSpec> AblationSpecs(Ablation ablation) {
   const auto add = [&specs](double lambda, const std::string& dims, int window) {
     MethodSpec spec;
     spec.kind = MethodKind::kSeam;
+    spec.paper = true;  // the paper's grid: everything it does not vary is the paper's
     spec.lambda = lambda;
     spec.dims = dims;
     spec.window = window;
@@ -334,14 +374,15 @@ std::vector<MethodSpec> AblationSpecs(Ablation ablation) {
 }
 
 bool EffectiveParams::operator==(const EffectiveParams& other) const {
-  return kind == other.kind && lambda == other.lambda && window == other.window &&
-         dims == other.dims && beta == other.beta && schedule == other.schedule &&
-         num_candidates == other.num_candidates && ensemble_k == other.ensemble_k;
+  return kind == other.kind && lambda == other.lambda && window == other.window && dims == other.dims &&
+         beta == other.beta && schedule == other.schedule && num_candidates == other.num_candidates &&
+         ensemble_k == other.ensemble_k && window_start == other.window_start && profile == other.profile &&
+         taper == other.taper && late_steps == other.late_steps && gate == other.gate;
 }
 
 Result<EffectiveParams> ResolveParams(const MethodSpec& spec,
                                       const seam::v1::ModelMetadata& metadata) {
-  const std::string_view server_name = ServerMethodName(spec.kind);
+  const std::string_view server_name = spec.paper ? kSeamPaperName : ServerMethodName(spec.kind);
   const seam::v1::GuidanceDefaults* defaults = FindDefaults(metadata, server_name);
   if (defaults == nullptr) {
     std::string offered;
@@ -364,6 +405,14 @@ Result<EffectiveParams> ResolveParams(const MethodSpec& spec,
       params.window = spec.window.value_or(defaults->window());
       params.dims = !spec.dims.empty() ? spec.dims : defaults->dims();
       if (params.dims.empty()) params.dims = "all";
+      params.window_start = spec.window_start.value_or(defaults->window_start());
+      params.profile = !spec.profile.empty() ? spec.profile : defaults->row_profile();
+      if (params.profile.empty()) params.profile = "flat";
+      params.taper = params.profile == "flat" ? 0.0 : spec.taper.value_or(defaults->taper());
+      params.schedule = !spec.schedule.empty() ? spec.schedule : defaults->schedule();
+      if (params.schedule.empty()) params.schedule = "linear";
+      params.late_steps = params.schedule == "late" ? spec.late_steps.value_or(defaults->late_steps()) : 0;
+      params.gate = spec.gate.value_or(defaults->gate());
       if (params.window > metadata.horizon()) {
         return InvalidArgumentError("method '" + spec.key + "': window " +
                                     std::to_string(params.window) + " exceeds the horizon H = " +

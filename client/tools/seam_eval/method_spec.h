@@ -13,7 +13,14 @@
 //     baseline                 the plain policy (no parameters)
 //     seam                     lambda in [0, 0.5], window (M) >= 1,
 //                              dims = all | a metadata dim group | indices joined by "+"
-//                              (dims=0+1; "+" because "," separates parameters)
+//                              (dims=0+1; "+" because "," separates parameters);
+//                              SEAM's schedules: start (first guided row >= 0),
+//                              profile = flat | linear | cosine | exp, taper (rows > 0),
+//                              schedule = linear | quadratic | late, late (steps >= 1),
+//                              gate (>= 0, normalized action units)
+//     seam-paper               SEAM whose unset parameters are the paper's setting
+//                              (GUIDANCE_METHOD_SEAM_PAPER), not the server's defaults;
+//                              takes seam's parameters
 //     rtc, rtc-nojac           beta > 0, schedule = exp | linear | ones | zeros
 //     bid                      n (candidates) in [1, 64], schedule as RTC's
 //     act-te                   k (ensemble decay) >= 0; client-side ACT temporal
@@ -30,7 +37,8 @@
 // - Ablations (--ablations lambda-dims,window): the seed paper's grids, SEAM only,
 //     lambda-dims: lambda in {0.05, 0.10, 0.15, 0.20} x dims in {all, position}, window 20
 //     window:      window in {2, 4, ..., 20}, lambda 0.1, dims all
-//   with canonical keys "seam:lambda=0.05,dims=all,window=20". BuildEvalPlan merges them with
+//   at the paper's setting otherwise (seam-paper rows), with canonical keys
+//   "seam:lambda=0.05,dims=all,window=20". BuildEvalPlan merges them with
 //   the requested specs: a grid point whose effective parameters (after the server's
 //   defaults) equal an existing row reuses that row, which then carries both groups.
 // Thread-safety: pure functions on values.
@@ -69,6 +77,13 @@ struct MethodSpec {
   std::string schedule;
   std::optional<int> num_candidates;
   std::optional<double> ensemble_k;
+  // SEAM's schedules; `schedule` above is SEAM's time schedule for SEAM specs.
+  bool paper = false;  // "seam-paper": unset fields take the paper's setting
+  std::optional<int> window_start;
+  std::string profile;
+  std::optional<double> taper;
+  std::optional<int> late_steps;
+  std::optional<double> gate;
 };
 
 inline constexpr double kDefaultEnsembleK = 0.01;
@@ -95,6 +110,11 @@ struct EffectiveParams {
   std::string schedule;
   int num_candidates = 0;
   double ensemble_k = 0.0;
+  int window_start = 0;  // SEAM's schedules, as resolved
+  std::string profile;
+  double taper = 0.0;
+  int late_steps = 0;
+  double gate = 0.0;
   bool operator==(const EffectiveParams& other) const;
 };
 

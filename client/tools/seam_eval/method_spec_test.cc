@@ -32,6 +32,13 @@ seam::v1::ModelMetadata Metadata() {
   seam::v1::GuidanceDefaults& bid = add("bid");
   bid.set_num_candidates(16);
   bid.set_schedule("exp");
+  // Last, so the indices above stay the tests' (the server lists it right after "seam").
+  seam::v1::GuidanceDefaults& paper = add("seam-paper");
+  paper.set_lambda(0.1);
+  paper.set_window(20);
+  paper.set_dims("all");
+  paper.set_schedule("linear");
+  paper.set_row_profile("flat");
   return m;
 }
 
