@@ -21,7 +21,7 @@ RUN apt-get update -qq && apt-get install -y -qq --no-install-recommends \
       libturbojpeg0 libpng16-16 libssl3 libcpp-httplib0.11 libsentencepiece0 libprometheus-cpp-core1.0 \
     && rm -rf /var/lib/apt/lists/*
 COPY --from=build /src/build/server/service/seam-server /usr/local/bin/seam-server
-COPY --from=build /src/build/client/tools/seam-cli /usr/local/bin/seam-cli
+COPY --from=build /src/build/client/seam_cli/seam-cli /usr/local/bin/seam-cli
 # Found beside ../lib of the binary: SentencePiece bundles (imported checkpoints) need it.
 COPY --from=build /src/build/lib/libseam_sentencepiece_plugin.so /usr/local/lib/
 COPY --from=build /opt/seam/models /opt/seam/models

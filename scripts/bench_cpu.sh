@@ -6,11 +6,11 @@
 # Then the bifurcation policy closed loop, float32 against --compute-dtype bfloat16 on paired
 # seeds (20 episodes per task, baseline and SEAM). Everything in one session, so the figures
 # compare as ratios. ~12 minutes on 2 cores.
-#   scripts/bench_cpu.sh [OUT_DIR] (default tools/seam_bench/results/cpu)
+#   scripts/bench_cpu.sh [OUT_DIR] (default tools/results/bench/cpu)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${SEAM_BUILD_DIR:-$root/build}"
-out="${1:-$root/tools/seam_bench/results/cpu}"
+out="${1:-$root/tools/results/bench/cpu}"
 "$root/scripts/deps.sh"
 "$root/scripts/build.sh"
 models="$build/models/cpu-bench"

@@ -2,11 +2,11 @@
 # Reproduces the denoise table of docs/performance.md: exports pi05-small and the full pi05 expert (if
 # not there yet), runs `seam-bench denoise` on each, then writes the Markdown table and the
 # plot. Takes ~10 minutes on 2 cores; needs ~4 GB of disk and ~3 GB of memory.
-#   scripts/bench_denoise.sh [OUT_DIR] (default tools/seam_bench/results)
+#   scripts/bench_denoise.sh [OUT_DIR] (default tools/results/bench)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${SEAM_BUILD_DIR:-$root/build}"
-out="${1:-$root/tools/seam_bench/results}"
+out="${1:-$root/tools/results/bench}"
 device="${SEAM_DEVICE:-cpu}"
 "$root/scripts/deps.sh"
 "$root/scripts/build.sh"

@@ -3,13 +3,13 @@
 # batching on (--max-batch-size 8) and off (1), swept by `seam-bench load` at concurrency
 # 1 and 8 (tail mode, half SEAM and half baseline), then the Markdown tables and the
 # latency-throughput plot. ~15 minutes on 2 cores; run it on an idle machine.
-#   scripts/bench_load.sh [OUT_DIR] (default tools/seam_bench/results)
+#   scripts/bench_load.sh [OUT_DIR] (default tools/results/bench)
 # Environment: SEAM_LOAD_MODELS (default "bifurcation pi05-small"), SEAM_LOAD_CONCURRENCY
 # (default 1,8), SEAM_LOAD_WORKERS (default 1).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${SEAM_BUILD_DIR:-$root/build}"
-out="${1:-$root/tools/seam_bench/results}"
+out="${1:-$root/tools/results/bench}"
 models="${SEAM_LOAD_MODELS:-bifurcation pi05-small}"
 concurrency="${SEAM_LOAD_CONCURRENCY:-1,8}"
 workers="${SEAM_LOAD_WORKERS:-1}"

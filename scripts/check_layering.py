@@ -79,6 +79,8 @@ RULES = [
 ] + [
     Rule("client", "client/ is what a robot installs: nothing from server/ or tools/ (common/ and proto/ only)",
          TORCH + ("server/", "tools/", "tests/"), tests_may=("tests/testing/",)),
+    Rule("server", "the product never includes the lab: nothing of server/ includes tools/ (the simulator, "
+         "seam-eval, seam-bench, the smoothness metrics)", ("tools/",)),
 ]
 
 
@@ -121,6 +123,7 @@ def self_test():
         "server/engine/f.cc": "#include \"server/service/policy_service.h\"\n",
         "client/g/h.cc": "#include \"server/service/seam_server.h\"\n",
         "client/g/i.cc": "#include \"tests/testing/command_runner.h\"\n",
+        "server/metrics/j.cc": "#include \"tools/metrics/smoothness_metrics.h\"\n",
     }
     clean = {
         "server/service/ok.cc": "#include \"server/runtime/bundle_manifest.h\"\n#include <grpcpp/grpcpp.h>\n",

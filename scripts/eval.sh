@@ -9,7 +9,7 @@
 #                                      baseline, act-te, rtc, rtc-nojac, bid, seam and
 #                                      seam-paper, plus
 #                                      the lambda-dims and window ablations at 20 per task;
-#                                      results in client/tools/seam_eval/results/
+#                                      results in tools/results/eval/
 #   scripts/eval.sh [options] [-- seam-eval flags]   anything else, e.g.
 #   scripts/eval.sh --out /tmp/e -- --methods baseline,seam:lambda=0.2 --episodes-per-task 5
 #
@@ -54,7 +54,7 @@ case "$mode" in
     out="${out:-$build/eval-quick}"
     eval_args=(--methods baseline,seam,seam-paper --episodes-per-task 20 "${eval_args[@]}") ;;
   full)
-    out="${out:-$root/client/tools/seam_eval/results}"
+    out="${out:-$root/tools/results/eval}"
     # Ablation rows keep only their summaries: their episodes' arrays would triple the file.
     eval_args=(--methods baseline,act-te,rtc,rtc-nojac,bid,seam,seam-paper --episodes-per-task 50
                --ablations lambda-dims,window --ablation-episodes-per-task 20
@@ -68,7 +68,7 @@ if [ ! -f "$bundle/manifest.json" ]; then
   exit 1
 fi
 server_bin="$build/server/service/seam-server"
-eval_bin="$build/client/tools/seam_eval/seam-eval"
+eval_bin="$build/tools/seam_eval/seam-eval"
 if [ ! -x "$server_bin" ] || [ ! -x "$eval_bin" ]; then
   if [ -f "$build/CMakeCache.txt" ]; then
     cmake --build "$build" --target seam-server seam-eval -j "${SEAM_JOBS:-$cores}"

@@ -11,7 +11,7 @@ request's start, latency, status code and answering version are written as JSON,
 events' times (gzipped); scripts/hot_swap_report.py turns it into a table and a plot.
 
     scripts/hot_swap_bench.py --server build/server/service/seam-server \\
-        --bundle model_export/bundles/bifurcation --out tools/seam_bench/results/repository
+        --bundle model_export/bundles/bifurcation --out tools/results/bench/repository
 Needs Debian's python3-grpcio and numpy (the repository's Python client, client/python).
 """
 import argparse

@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """The hot-swap run (scripts/hot_swap_bench.py's JSON) as a Markdown table and a plot.
 
-    scripts/hot_swap_report.py tools/seam_bench/results/repository/hot_swap_bifurcation.json.gz
+    scripts/hot_swap_report.py tools/results/bench/repository/hot_swap_bifurcation.json.gz
 writes hot_swap_<bundle>.md and .png beside the JSON: requests, failures by code and
 latency percentiles per phase (before the swap, between swap and rollback, after) and per
 answering version; the plot is every request's latency over time, coloured by version,

@@ -9,7 +9,7 @@ writes the figures as JSON and a Markdown table.
 
     scripts/repository_memory.py --server build/server/service/seam-server \\
         --bundle model_export/bundles/bifurcation --bundle build/models/pi05-small \\
-        --out tools/seam_bench/results/repository
+        --out tools/results/bench/repository
 Standard library only; Linux (/proc).
 """
 import argparse

@@ -2,8 +2,7 @@
 # The sanitizer stage of CI (docs/testing.md "Sanitizers", "Fuzzing"): three instrumented trees,
 # each built with only the targets its tests need, then run. Exits non-zero on any failure.
 #   asan  (build-asan, gcc, ASan + UBSan): the C++ unit and integration tests, seam-server
-#         included; the Python and package tests and the tools' tests (tools/ and
-#         client/tools/) are left out.
+#         included; the Python and package tests and XX#         client/tools/) are left out.
 #   tsan  (build-tsan, gcc, TSan): the scheduler, session store, metrics and model manager
 #         tests, which run those classes from many threads at once (requests racing loads,
 #         unloads and reloads of model versions included).
@@ -27,9 +26,9 @@ source "$root/scripts/threads.sh"
 generator=()
 if command -v ninja >/dev/null 2>&1; then generator=(-G Ninja); fi
 
-# Every test binary under ASan except the tools' (seam-bench and -demo in tools/, -cli and
-# -eval in client/tools/: the slowest to compile, and they drive the same server code the
-# service tests do).
+# Every test binary under ASan except the tools' (seam-bench, -demo and -eval in tools/,
+# seam-cli in client/seam_cli/: the slowest to compile, and they drive the same server code
+# the service tests do).
 asan_targets=(
   seam_common_test seam_guidance_test seam_runtime_test seam_scheduler_test seam_sessions_test
   seam_preprocess_test seam_sentencepiece_test seam_server_metrics_test seam_metrics_test
@@ -41,7 +40,7 @@ asan_targets=(
 asan_leak_checked=(
   common/seam_common_test server/scheduler/seam_scheduler_test
   server/sessions/seam_sessions_test server/preprocess/seam_preprocess_test
-  server/metrics/seam_server_metrics_test client/metrics/seam_metrics_test
+  server/metrics/seam_server_metrics_test tools/metrics/seam_metrics_test
   server/repository/seam_repository_test server/repository/seam_model_manager_test
 )
 tsan_targets=(seam_scheduler_test seam_sessions_test seam_server_metrics_test seam_model_manager_test)

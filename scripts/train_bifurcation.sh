@@ -17,7 +17,7 @@
 #     reading the chunk as one token, the 16-px top view); 28 000 steps of 128 x 8 samples,
 #     about 85 minutes on one core.
 # Both: workspace state bounds, bf16 autocast, AdamW with warm-up and cosine decay, an EMA,
-# one thread. Demos: $SEAM_BUILD_DIR/client/sim/seam-demos (SEAM_BUILD_DIR defaults to
+# one thread. Demos: $SEAM_BUILD_DIR/tools/sim/seam-demos (SEAM_BUILD_DIR defaults to
 # build/; it and libseam_sim_c.so are built first), seed 1, 200 episodes per task, in
 # $SEAM_DEMOS_DIR/demos.json (default $SEAM_BUILD_DIR/bifurcation). Resumable: checkpoints
 # go to $SEAM_TRAIN_DIR (default $SEAM_DEMOS_DIR/train-CONFIG) and running the script again
@@ -26,7 +26,7 @@
 # demos by SHA-256). Snapshots are measured by seam_export.train_curve on development seeds
 # (disjoint from seam-eval's) and the best becomes the bundle. --ceiling also trains
 # seam_export.mlp_ceiling (about 20 minutes) and writes its report to
-# client/tools/seam_eval/results/ceiling.json, where scripts/eval.sh --full picks it up.
+# tools/results/eval/ceiling.json, where scripts/eval.sh --full picks it up.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 root="$here/.."
@@ -54,14 +54,14 @@ case "$config" in
     recipe=(--camera none --steps 56000 --batch 256 --draws 1 --log-every 500 --eval-every 2000
             --checkpoint-every 4000 --snapshot-every 4000) ;;
   bifurcation)
-    recipe=(--camera top-view --sim-lib "$build/client/sim/libseam_sim_c.so" --steps 28000 --batch 128
+    recipe=(--camera top-view --sim-lib "$build/tools/sim/libseam_sim_c.so" --steps 28000 --batch 128
             --draws 8 --log-every 100 --eval-every 500 --checkpoint-every 1000 --snapshot-every 2000) ;;
   *) echo "train_bifurcation.sh: --config must be bifurcation-label-mlp, bifurcation-label-mlp-h50, bifurcation-mlp or bifurcation, got '$config'" >&2
      exit 2 ;;
 esac
 
-seam_demos="$build/client/sim/seam-demos"
-lib="$build/client/sim/libseam_sim_c.so"
+seam_demos="$build/tools/sim/seam-demos"
+lib="$build/tools/sim/libseam_sim_c.so"
 if [[ ! -f "$build/CMakeCache.txt" ]]; then
   cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release
 fi
@@ -102,6 +102,6 @@ fi
 echo "bundle ready in $out"
 if [ $ceiling -eq 1 ]; then
   "$python" -m seam_export.mlp_ceiling --demos "$demos" --lib "$lib" \
-    --out "$root/client/tools/seam_eval/results/ceiling.json" --steps 64000 --batch 256 --log-every 2000 \
+    --out "$root/tools/results/eval/ceiling.json" --steps 64000 --batch 256 --log-every 2000 \
     --episodes-per-task 50
 fi

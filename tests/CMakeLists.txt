@@ -63,7 +63,7 @@ target_compile_definitions(seam_replica_failover_test PRIVATE
                            SEAM_SERVER_BINARY="$<TARGET_FILE:seam-server>")
 add_dependencies(seam_replica_failover_test seam-server)
 
-# The real seam-eval binary (client/tools/seam_eval) against an in-process seam-server on the
+# The real seam-eval binary (tools/seam_eval) against an in-process seam-server on the
 # committed bifurcation bundle, and against a fake server for the metadata checks.
 seam_add_gtest(seam_eval_end_to_end_test
   SOURCES integration/seam_eval_end_to_end_test.cc

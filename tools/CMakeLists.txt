@@ -1,8 +1,18 @@
-# tools/: the developer tools that need the server's internals, apart from client/ (what a
-# robot installs). seam-bench (denoise: the runtime's Euler loop in-process; service: the
-# engine in-process against a SeamServer on loopback; load: virtual robots against a
-# running seam-server) and seam-demo (chains of chunks sampled in-process). They may link
-# anything; nothing in server/ or client/ links them.
+# tools/: the lab, apart from the product (server/, client/): the bifurcation simulator and
+# its demonstrations (sim/), the smoothness metrics (metrics/), the closed-loop evaluator
+# seam-eval (seam_eval/), seam-bench (denoise: the runtime's Euler loop in-process; service:
+# the engine in-process against a SeamServer on loopback; load: virtual robots against a
+# running seam-server), seam-demo (chains of chunks sampled in-process), and every measured
+# result (results/). They may link anything; nothing in server/ or client/ links them
+# (scripts/check_layering.py).
+
+# seam_tool_common (progress line, machine description): no LibTorch and no gRPC.
+add_library(seam_tool_common common/progress.cc common/machine_info.cc)
+seam_target_defaults(seam_tool_common)
+
+add_subdirectory(sim)
+add_subdirectory(metrics)
+add_subdirectory(seam_eval)
 
 # tool_model: loads a bundle and reports it for the in-process tools (LibTorch runtime).
 add_library(seam_tool_support common/tool_model.cc)

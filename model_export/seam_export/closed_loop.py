@@ -9,9 +9,9 @@ A development check, not the official evaluation (that is ``seam-eval`` through 
 server). It runs the bundle's TorchScript modules in-process with the reference sampler.
 
 Contract
-- The simulator is libseam_sim_c.so (client/sim/sim_c_api.h) through ctypes; ``--lib``
+- The simulator is libseam_sim_c.so (tools/sim/sim_c_api.h) through ctypes; ``--lib``
   defaults to $SEAM_SIM_C_LIB, then $SEAM_BUILD_DIR (default: the repository's build/)
-  /client/sim/libseam_sim_c.so, then the path named in /tmp/seam_demos/LIB_PATH.
+  /tools/sim/libseam_sim_c.so, then the path named in /tmp/seam_demos/LIB_PATH.
 - Each observation is preprocessed as the server does it (prompt.py): state quantile-
   normalized with the manifest's stats and discretized into the π0.5 prompt; the camera is
   the simulator's top view (sim_lib.TopViewCamera) when the bundle was trained with it

@@ -6,7 +6,7 @@ Contract
   and ``bifurcation-label-mlp`` (the same with the task keyed on the whole label) to a frozen
   ``ModelConfig``. ``tiny`` (< 1M params) is for tests, ``pi05-small`` (about 1/20 of the real
   compute) for CPU benchmarking, ``pi05`` has the real pi0.5 sizes (about 3.3B parameters),
-  ``bifurcation`` is the policy trained on the bifurcation suite (train.py; client/sim):
+  ``bifurcation`` is the policy trained on the bifurcation suite (train.py; tools/sim):
   3 real action dims (dx, dy, dgrip), a 4-dim state in the prompt, one camera (the
   simulator's top view), sized to train on a 2-core CPU in minutes.
 - ``ModelConfig.validate()`` raises ``ValueError`` on an inconsistent config; every registry

@@ -2,7 +2,7 @@
 
 Contract
 - ``load_demos(path)`` reads a ``seam-demos/1`` JSON file (written by ``seam-demos``,
-  client/sim) and returns a ``DemoSet``; any violation of the format raises ``ValueError``
+  tools/sim) and returns a ``DemoSet``; any violation of the format raises ``ValueError``
   naming the field, e.g. ``episodes[12].actions[3]``. The format:
     {"format": "seam-demos/1", "generator": {...}, "state_names": [...], "action_names": [...],
      "dim_groups": {"position": [0, 1], ...},
@@ -272,7 +272,7 @@ def robust_quantiles(data: np.ndarray, names: Sequence[str]) -> Tuple[List[float
     return lo_out, hi_out, notes
 
 
-# The bifurcation simulator's workspace per state name (client/sim/bifurcation_sim.h): the
+# The bifurcation simulator's workspace per state name (tools/sim/bifurcation_sim.h): the
 # effector lives in the square [−1, 1]², the gripper opening and the holding flag in [0, 1].
 WORKSPACE_BOUNDS: Dict[str, Tuple[float, float]] = {
     "x": (-1.0, 1.0), "y": (-1.0, 1.0), "gripper": (0.0, 1.0), "holding": (0.0, 1.0)}

@@ -1,11 +1,11 @@
-"""ctypes bindings of the bifurcation simulator (libseam_sim_c.so, client/sim/sim_c_api.h).
+"""ctypes bindings of the bifurcation simulator (libseam_sim_c.so, tools/sim/sim_c_api.h).
 
 Contract
 - ``SimLibrary(path)`` loads the library; ``default_lib_path()`` finds it: $SEAM_SIM_C_LIB,
-  then $SEAM_BUILD_DIR (default: the repository's build/)/client/sim/libseam_sim_c.so, then
+  then $SEAM_BUILD_DIR (default: the repository's build/)/tools/sim/libseam_sim_c.so, then
   the path named in /tmp/seam_demos/LIB_PATH; None when none exists.
 - ``SimEpisode`` is one live episode (status codes as seam::sim::EpisodeStatus).
-- ``TopViewCamera(sim, size)`` renders the suite's top-view camera (client/sim/top_view.h)
+- ``TopViewCamera(sim, size)`` renders the suite's top-view camera (tools/sim/top_view.h)
   for a batch of (task, raw state) pairs: uint8 [B, size, size, 3], the very bytes the
   evaluator sends the server; ``model_pixels`` turns them into the prefix's float input
   [B, 1, 3, size, size] exactly as the server does for an image already at the model's size

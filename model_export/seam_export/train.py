@@ -27,7 +27,7 @@ Contract
   the prefix once for ``batch`` observations and the expert on ``draws`` (t, ε) pairs per
   observation (the K/V cache is repeated), amortizing the prefix pass.
 - The camera (``camera``): "top-view" (the default) renders each sample's task and raw
-  state with the simulator's own top-view camera (client/sim/top_view.h through
+  state with the simulator's own top-view camera (tools/sim/top_view.h through
   sim_lib.TopViewCamera, the bytes seam-eval sends) at the model's image size, scaled as
   the server scales an image it need not resize; "none" masks it (pixels −1, image_mask
   false), as the server does for a request without images. Why a camera: the prompt's
@@ -812,7 +812,7 @@ def _parse(argv: Optional[Sequence[str]]) -> TrainArgs:
     parser.add_argument("--camera", default=defaults.camera, choices=CAMERAS,
                         help="the first camera: the simulator's top view (default), or masked")
     parser.add_argument("--sim-lib", default=None, help="libseam_sim_c.so for the top view (default: "
-                        "$SEAM_SIM_C_LIB, then $SEAM_BUILD_DIR/client/sim/libseam_sim_c.so)")
+                        "$SEAM_SIM_C_LIB, then $SEAM_BUILD_DIR/tools/sim/libseam_sim_c.so)")
     parser.add_argument("--state-bounds", default=defaults.state_bounds, choices=STATE_BOUNDS,
                         help="state normalization bounds: the demos' q01/q99 (default) or the simulator's workspace")
     parser.add_argument("--autocast", default=defaults.autocast, choices=AUTOCASTS,

@@ -9,7 +9,7 @@
 //   executes), the same units for every method, or the means below compare nothing.
 // - Per join: boundary jerk j_t = ‖a_{t+1} − 2a_t + a_{t−1}‖₂ and discontinuity
 //   c_t = ‖a_t − a_{t−1}‖₂. These are exactly the per-boundary samples that the paper's
-//   BJ and CD average (client/metrics/smoothness_metrics.h), so the running means here
+//   BJ and CD average (tools/metrics/smoothness_metrics.h), so the running means here
 //   are BJ and CD pooled over every join this server has seen for that method.
 // - a_{t−2} is not taken: both definitions are centred at the boundary t and use only
 //   a_{t−1}, a_t, a_{t+1}. (The jerk centred at t−1 would need it, but the paper does not

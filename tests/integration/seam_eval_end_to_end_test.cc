@@ -18,7 +18,7 @@
 #include <nlohmann/json.hpp>
 
 #include "client/client_lib/testing/fake_policy_server.h"
-#include "client/sim/bifurcation_sim.h"
+#include "tools/sim/bifurcation_sim.h"
 #include "server/engine/engine_loader.h"
 #include "server/service/seam_server.h"
 #include "tests/testing/command_runner.h"

@@ -12,8 +12,8 @@
 #include <memory>
 
 #include "client/client_lib/policy_client.h"
-#include "client/tools/common/machine_info.h"
-#include "client/tools/common/progress.h"
+#include "tools/common/machine_info.h"
+#include "tools/common/progress.h"
 #include "common/host_port.h"
 #include "tools/seam_bench/load_generator.h"
 #include "tools/seam_bench/load_report.h"

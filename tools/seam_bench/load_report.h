@@ -46,7 +46,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "client/tools/common/machine_info.h"
+#include "tools/common/machine_info.h"
 #include "common/status.h"
 
 namespace seam::load {

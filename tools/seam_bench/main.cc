@@ -19,8 +19,8 @@
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
 
-#include "client/tools/common/machine_info.h"
-#include "client/tools/common/progress.h"
+#include "tools/common/machine_info.h"
+#include "tools/common/progress.h"
 #include "server/runtime/cpu_settings.h"
 #include "server/runtime/model_bundle.h"
 #include "server/runtime/thread_config.h"

@@ -5,7 +5,7 @@
 
 #include "client/client_lib/policy_client.h"
 #include "client/client_lib/tensor_codec.h"
-#include "client/tools/common/progress.h"
+#include "tools/common/progress.h"
 #include "common/median.h"
 #include "server/engine/engine_loader.h"
 #include "server/service/request_validator.h"

@@ -13,8 +13,8 @@
 #include <spdlog/spdlog.h>
 #include <torch/torch.h>
 
-#include "client/metrics/smoothness_metrics.h"
-#include "client/tools/common/progress.h"
+#include "tools/metrics/smoothness_metrics.h"
+#include "tools/common/progress.h"
 #include "server/guidance/vls_guidance.h"
 #include "server/runtime/euler_sampler.h"
 #include "server/runtime/model_bundle.h"
