@@ -24,9 +24,8 @@
 //   comes out all black; openpi would fail there, and ObservationPreprocessor refuses it.
 // Preconditions (checked by the caller, asserted in debug builds): non-null pointers,
 // 1 ≤ width, height, size ≤ 4096, `out_chw` does not overlap the input.
-// Cost: O(size²) plus one horizontal pass per source row used; about 0.2 ms for
-// 640×480 -> 224 on one core of the 2-core dev machine. Allocates only the tap tables and two
-// row buffers.
+// Cost: O(size²) plus one horizontal pass per source row used (preprocess_benchmark times
+// it). Allocates only the tap tables and two row buffers.
 // Thread-safety: pure function; safe to call concurrently.
 #pragma once
 

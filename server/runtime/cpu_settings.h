@@ -7,15 +7,16 @@
 // - ChooseAtenCapability is pure: the user's $ATEN_CPU_CAPABILITY wins; else "avx512" when
 //   the CPU has AVX-512 F, BW, VL and DQ (what ATen's AVX-512 kernels need); else nothing is
 //   set and ATen picks (AVX2 or its default). Why: Debian's LibTorch 1.13 picks AVX2 even on
-//   AVX-512 machines, and its elementwise kernels (softmax, GELU, casts) run ~1.2-2x faster
-//   with AVX-512 on the development CPU.
+//   AVX-512 machines, and its elementwise kernels (softmax, GELU, casts) run faster with
+//   AVX-512 (docs/performance.md, "CPU settings").
 // - ApplyCpuCapability sets $ATEN_CPU_CAPABILITY accordingly. ATen reads it once, at its
 //   first dispatch, so call it before any tensor op.
 // - ApplyAllocatorSettings(retain): glibc returns freed blocks above its mmap threshold to
 //   the kernel at once, so every request faults its large activations in again (pi05-small's
-//   prefix allocates blocks of 10-40 MB). With `retain`, the mmap and trim thresholds are
-//   raised to 1 GiB: freed activations stay in the heap for the next request (RSS keeps the
-//   peak activation footprint) and the bf16 prefix runs ~1.5x faster here.
+//   prefix allocates many blocks of several MB). With `retain`, the mmap and trim thresholds
+//   are raised to 1 GiB: freed activations stay in the heap for the next request (RSS keeps
+//   the peak activation footprint) and the prefix runs faster (measured in
+//   tools/results/bench/cpu/cpu.md).
 // - BF16 support: SupportsBf16 is true when the CPU has AVX512_BF16 or AMX_BF16, the
 //   instructions oneDNN uses for bf16 matmuls; without them it emulates bf16, slower than
 //   float32.

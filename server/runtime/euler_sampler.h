@@ -24,7 +24,7 @@
 //   path, unchanged). The prefix cache comes from an inference-mode pass, and inference
 //   tensors cannot be saved for backward, so before the loop the sampler copies the
 //   gradient rows of the cache outside inference mode (PrefixForAutograd): once per call,
-//   2·layers·rows·P·head_dim floats (pi05: 36 MB per row, a few ms on CPU), against a
+//   2·layers·rows·P·head_dim floats (pi05: 36 MB per row), against a
 //   backward pass per step (about one more forward). The prefix cache is never modified.
 // - Errors (bad shapes, expert failures) come back as a Status naming the tensor or step.
 // Cost: besides the expert calls, one tensor add per step; guidance works in place on the

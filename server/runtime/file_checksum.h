@@ -1,6 +1,6 @@
 // File checksums for bundle integrity (manifest `files.*.sha256`).
-// Streams the file in 1 MiB blocks through OpenSSL's SHA-256, so a 1.7 GB expert is
-// hashed in a few seconds without holding it in memory. Thread-safe.
+// Streams the file in 1 MiB blocks through OpenSSL's SHA-256, so a multi-GB expert is
+// hashed without holding it in memory. Thread-safe.
 #pragma once
 
 #include <string>

@@ -2,10 +2,10 @@
 //
 // Why: Debian's LibTorch runs GEMMs through OpenBLAS (pthread build) and elementwise ops
 // through OpenMP. Both pools spin while waiting, so on a small machine running both at
-// full width makes them fight. Measured on the 2-core development machine (docs/performance.md,
-// "Thread settings"): OpenBLAS at 2 threads speeds GEMMs up ~1.8x, while 2 OpenMP threads
-// add nothing to GEMMs and slow elementwise ops ~4x when OpenBLAS is also at 2. Default:
-// OpenBLAS = all cores, OpenMP intra-op = 1, inter-op = 1.
+// full width makes them fight (docs/performance.md, "Thread settings"): OpenBLAS at one
+// thread per core speeds GEMMs up, while more OpenMP threads add nothing to GEMMs and slow
+// elementwise ops when OpenBLAS is also wide. Default: OpenBLAS = all cores, OpenMP
+// intra-op = 1, inter-op = 1.
 //
 // Contract: ApplyThreadSettings is called once at process start, before any model runs.
 // It reports what it actually applied (OpenBLAS is controlled only if its

@@ -13,7 +13,8 @@
 //   every row of a CPU call shares one t, the adaRMS modulations for that t are computed
 //   once and reused by every later step at that t (every request's loop visits the same
 //   times). They depend on t alone, so the velocity is the one forward() gives. For pi05
-//   they are 37 float32 matrix-vector products reading ~0.47 GB, ~40 ms of a CPU step.
+//   they are 37 float32 matrix-vector products reading ~0.47 GB of weights per step
+//   (docs/performance.md, "CPU settings").
 //   Other calls (per-row times, CUDA tensors, where a host read would break graph capture,
 //   bundles without the methods) take forward(). At most kMaxCachedTimes times are kept.
 // Thread-safety: after Load, Velocity / Encode are safe to call concurrently (TorchScript

@@ -121,9 +121,9 @@ class PolicyEngine {
 struct EngineOptions {
   // Rows per prefix pass: a batch's observations are encoded in passes of at most this
   // many rows, then their caches are joined for the loop. 0 = automatic: 1 on CPU, where a
-  // batched prefix pass costs more per row than single ones (pi05-small on 2 cores: 3.5 s
-  // against 2.25 s per row at batch 5; the large activations spill the caches), and the
-  // whole batch on CUDA. The loop is always batched: that is where CPU batching pays.
+  // batched prefix pass of a large model costs more per row than single ones (its large
+  // activations spill the caches; docs/batching.md, "Throughput"), and the whole batch on
+  // CUDA. The loop is always batched: that is where CPU batching pays.
   int max_prefix_rows = 0;
   // Baseline and SEAM loops on the device with VLS as tensor ops (DeviceLoopSampler), so
   // guided steps never stage the state through the host. kAuto: on for CUDA, off on CPU,
