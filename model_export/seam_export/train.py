@@ -152,6 +152,9 @@ class TrainArgs:
     # A warm restart: resume a finished run of `extend_from` steps and go on to `steps`, the
     # learning rate following the cosine schedule of a `steps`-long run from there on.
     extend_from: int = 0
+    # Stop after this many flow steps in this invocation (0 = run to the end): the run is
+    # checkpointed and left unfinished, to be resumed later (time-sliced training).
+    stop_after: int = 0
 
 
 # glibc mallopt parameters (malloc.h).
@@ -467,7 +470,7 @@ class _StageLog:
 def _resume_key(args: TrainArgs) -> Dict[str, Any]:
     """The arguments a checkpoint must agree with to be resumed (all but where files go and how
     often they are written)."""
-    skip = {"out", "resume", "checkpoint_dir", "checkpoint_every", "snapshot_every", "log_every"}
+    skip = {"out", "resume", "checkpoint_dir", "checkpoint_every", "snapshot_every", "log_every", "stop_after"}
     if args.extend_from == 0:
         skip.add("extend_from")  # so checkpoints written before the option existed still resume
     return {k: v for k, v in dataclasses.asdict(args).items() if k not in skip}
@@ -527,6 +530,8 @@ def train(args: TrainArgs, log: Optional[Callable[[str], None]] = None,
         raise ValueError(f"state_bounds must be one of {STATE_BOUNDS}, got {args.state_bounds!r}")
     if (args.checkpoint_every > 0 or args.snapshot_every > 0 or args.resume) and not args.checkpoint_dir:
         raise ValueError("checkpoint_every, snapshot_every and resume need checkpoint_dir")
+    if args.stop_after and not args.checkpoint_dir:
+        raise ValueError("stop_after needs checkpoint_dir")
     if args.extend_from and (not args.resume or args.extend_from >= args.steps):
         raise ValueError("extend_from needs resume and must be below steps")
     if args.resume and args.prefix_steps > 0:
@@ -541,7 +546,9 @@ def train(args: TrainArgs, log: Optional[Callable[[str], None]] = None,
             f"demos have state_dim {demos.state_dim} / action dims {demos.action_dim}, config {cfg.name} expects "
             f"{cfg.state_dim} / {cfg.real_action_dim}"
         )
-    longest = longest_prompt_tokens([t.prompt for t in demos.tasks], cfg.state_dim, cfg.state_input)
+    # The task labels, in the suite's order: the bundle lists them as its example prompts.
+    task_prompts = [t.prompt for t in demos.tasks]
+    longest = longest_prompt_tokens(task_prompts, cfg.state_dim, cfg.state_input)
     if longest > cfg.max_tokens:
         raise ValueError(f"the longest task prompt needs {longest} tokens > max_tokens {cfg.max_tokens}")
     stats = norm_stats(demos, args.state_bounds)
@@ -613,6 +620,7 @@ def train(args: TrainArgs, log: Optional[Callable[[str], None]] = None,
         return {"held_out_readout_loss": float(err.square().mean()),
                 "held_out_rmse_bins": (err.square().mean(dim=0).sqrt() * 128.0).tolist()}
 
+    stopped_at: Optional[int] = None
     try:
         if args.prefix_steps > 0:
             # Stage 1, prefix pre-training (see the contract).
@@ -686,7 +694,7 @@ def train(args: TrainArgs, log: Optional[Callable[[str], None]] = None,
                         p.copy_(avg)
             snap_dir = os.path.join(args.checkpoint_dir, SNAPSHOT_DIR, f"step_{done:06d}")
             write_bundle(snap, args.seed, snap_dir, name=cfg.display_name, normalization=stats.manifest_entry(),
-                         log=lambda _msg: None)
+                         log=lambda _msg: None, example_prompts=task_prompts)
             # The evaluators read how the bundle sees (args.camera) from its training record.
             with open(os.path.join(snap_dir, CONFIG_NAME), "w") as f:
                 json.dump({"args": dataclasses.asdict(args), "snapshot_step": done}, f, indent=2)
@@ -733,6 +741,10 @@ def train(args: TrainArgs, log: Optional[Callable[[str], None]] = None,
             # The last step is checkpointed too, so a finished run can be extended (extend_from).
             if args.checkpoint_every > 0 and (done % args.checkpoint_every == 0 or done == args.steps):
                 save_checkpoint(done)
+            if args.stop_after > 0 and done - first_step >= args.stop_after and done < args.steps:
+                save_checkpoint(done)
+                stopped_at = done
+                break
         stage_seconds["flow"] = time.perf_counter() - t0
         if average is not None:
             average.swap()  # the policy now holds the averaged weights, which are exported
@@ -742,13 +754,17 @@ def train(args: TrainArgs, log: Optional[Callable[[str], None]] = None,
             readout_after = held_readout()
     finally:
         progress.close()
+    if stopped_at is not None:
+        log(f"[train] stopped after flow step {stopped_at}/{args.steps} (stop_after {args.stop_after}); "
+            "resume to continue")
+        return {"stopped_at": stopped_at}
     records = progress.records
     flow_records = [r for r in records if r["stage"] == "flow"]
     train_seconds = sum(stage_seconds.values())
 
     t_export = time.perf_counter()
     manifest = write_bundle(trainer.policy, args.seed, args.out, name=cfg.display_name,
-                            normalization=stats.manifest_entry(), log=log)
+                            normalization=stats.manifest_entry(), log=log, example_prompts=task_prompts)
     export_seconds = time.perf_counter() - t_export
     summary: Dict[str, Any] = {
         "command": "/usr/bin/python3 -m seam_export.train " + " ".join(shlex.quote(a) for a in (argv or [])),
@@ -825,7 +841,7 @@ def _parse(argv: Optional[Sequence[str]]) -> TrainArgs:
     parser.add_argument("--resume", action="store_true",
                         help="continue from checkpoint-dir/checkpoint.pt if it exists (same arguments)")
     for name in ("seed", "steps", "batch", "draws", "warmup", "threads", "log_every", "eval_every", "eval_batch",
-                 "prefix_steps", "prefix_batch", "prefix_warmup", "extend_from"):
+                 "prefix_steps", "prefix_batch", "prefix_warmup", "extend_from", "stop_after"):
         parser.add_argument("--" + name.replace("_", "-"), type=int, default=getattr(defaults, name))
     for name in ("lr", "min_lr_ratio", "weight_decay", "grad_clip", "holdout", "prefix_lr", "readout_weight",
                  "ema_decay"):

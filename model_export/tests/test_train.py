@@ -274,9 +274,15 @@ def test_trained_export_path_matches_the_eager_policy(demo_file, tmp_path):
                         generator=torch.Generator().manual_seed(1))
     loss.backward()
     opt.step()
-    manifest = write_bundle(trainer.policy, 5, str(tmp_path), normalization=stats.manifest_entry(), log=_quiet)
+    prompts = [t.prompt for t in demos.tasks]
+    manifest = write_bundle(trainer.policy, 5, str(tmp_path), normalization=stats.manifest_entry(), log=_quiet,
+                            example_prompts=prompts)
     validate_manifest(manifest, str(tmp_path))
     assert manifest["normalization"]["state"]["q01"] == stats.state_q01
+    assert manifest["example_prompts"] == prompts
+    too_long = dict(manifest, example_prompts=["x" * manifest["max_tokens"]])
+    with pytest.raises(ValueError, match="max_tokens"):
+        validate_manifest(too_long)
     assert not any(p.requires_grad for p in trainer.policy.parameters())
     prompts, states, chunks = sampler.sample(3, torch.Generator().manual_seed(4))
     obs = trainer.observation(prompts, states)
@@ -343,11 +349,13 @@ def test_a_resumed_run_reproduces_the_uninterrupted_one_bit_for_bit(demo_file, t
     common = dict(prefix_steps=0, steps=6, ema_decay=0.9, autocast="bf16", state_bounds="workspace")
     whole = tmp_path / "whole"
     train(_args(demo_file, whole, **common), log=_quiet)
-    # The same run, stopped after its step-3 checkpoint (steps=3 would change the LR schedule,
-    # so the interruption is simulated by resuming from a checkpoint of the full-length run).
+    # The same run, stopped after its step-3 checkpoint (stop_after; steps=3 would change the
+    # LR schedule), then resumed.
     ck = tmp_path / "ck"
     first = tmp_path / "first"
-    train(_args(demo_file, first, checkpoint_dir=str(ck), checkpoint_every=3, **common), log=_quiet)
+    stopped = train(_args(demo_file, first, checkpoint_dir=str(ck), checkpoint_every=3, stop_after=3, **common),
+                    log=_quiet)
+    assert stopped == {"stopped_at": 3}
     assert os.path.isfile(ck / "checkpoint.pt")
     state = torch.load(ck / "checkpoint.pt")
     assert state["step"] == 3 and len(state["log"]["records"]) == 3
@@ -366,6 +374,31 @@ def test_a_resumed_run_reproduces_the_uninterrupted_one_bit_for_bit(demo_file, t
     with pytest.raises(ValueError, match="checkpoint.pt was written by a run with other arguments"):
         train(_args(demo_file, tmp_path / "x", checkpoint_dir=str(ck), resume=True, **dict(common, lr=5e-4)),
               log=_quiet)
+
+
+def test_a_finished_run_is_extended_with_the_longer_runs_schedule(demo_file, tmp_path):
+    common = dict(prefix_steps=0, ema_decay=0.9, autocast="bf16", state_bounds="workspace", warmup=1)
+    ck = tmp_path / "ck"
+    train(_args(demo_file, tmp_path / "short", checkpoint_dir=str(ck), checkpoint_every=100, steps=4, **common),
+          log=_quiet)
+    assert torch.load(ck / "checkpoint.pt")["step"] == 4, "the last step is checkpointed"
+    out = tmp_path / "long"
+    train(_args(demo_file, out, checkpoint_dir=str(ck), checkpoint_every=100, steps=6, resume=True, extend_from=4,
+                **common), log=_quiet)
+    with open(out / LOG_NAME) as f:
+        log = [json.loads(line) for line in f]
+    assert [r["step"] for r in log] == list(range(1, 7))
+    # Steps 5 and 6 follow the 6-step cosine, steps 1-4 the 4-step one they were run with.
+    args = _args(demo_file, out, **common)
+    for r in log[4:]:
+        assert r["lr"] == pytest.approx(learning_rate(r["step"] - 1, 6, args.warmup, args.lr, args.min_lr_ratio))
+    assert log[3]["lr"] == pytest.approx(learning_rate(3, 4, args.warmup, args.lr, args.min_lr_ratio))
+    # Extending from a step count the checkpoint was not written at, or without resume, is refused.
+    with pytest.raises(ValueError, match="other arguments"):
+        train(_args(demo_file, tmp_path / "x", checkpoint_dir=str(ck), steps=8, resume=True, extend_from=5, **common),
+              log=_quiet)
+    with pytest.raises(ValueError, match="extend_from needs resume"):
+        train(_args(demo_file, tmp_path / "y", checkpoint_dir=str(ck), steps=8, extend_from=4, **common), log=_quiet)
 
 
 def test_snapshots_are_bundles_of_the_averaged_weights(demo_file, tmp_path):
