@@ -118,8 +118,12 @@ def write_bundle(
     stages: Optional[_Stages] = None,
     dtype: str = "float32",
     manifest_fields: Optional[Dict[str, Any]] = None,
+    example_prompts: Optional[Sequence[str]] = None,
 ) -> Dict[str, Any]:
     """Script + save ``policy``'s parts into ``out``, then write the manifest (returned).
+
+    ``example_prompts``: the task prompts the policy was trained on (the manifest's
+    ``example_prompts``, which clients default to); a random-weight bundle has none.
 
     ``manifest_fields`` (checkpoint_import: tokenizer, camera_sources, source) are merged
     into the manifest before it is written, so no manifest ever names the wrong values.
@@ -167,7 +171,7 @@ def write_bundle(
         name = cfg.display_name if fault == "none" else f"{cfg.display_name}-fault-{fault}"
     manifest = build_manifest(
         cfg, seed, {"prefix": prefix_count, "expert": expert_count}, files, name=name,
-        normalization=normalization, dtype=dtype,
+        normalization=normalization, dtype=dtype, example_prompts=example_prompts,
     )
     manifest.update(manifest_fields or {})
     write_manifest(out, manifest)

@@ -1,8 +1,10 @@
 """manifest.json construction, checksums, and a reader-side check.
 
 Contract (BUNDLE_FORMAT.md, "manifest.json")
-- ``build_manifest(cfg, seed, param_count, files, name=None, normalization=None)`` returns a dict holding every
-  field of format version 1. ``files`` is {"prefix": entry or None, "expert": entry} with
+- ``build_manifest(cfg, seed, param_count, files, name=None, normalization=None,
+  example_prompts=None)`` returns a dict holding every field of format version 1, and
+  ``example_prompts`` (the task prompts a trained policy knows; clients default to the
+  first) when given a non-empty list. ``files`` is {"prefix": entry or None, "expert": entry} with
   entry = {"path": relative file name, "sha256": lowercase hex}. ``normalization`` is the
   manifest's ``normalization`` object; without it (random init has no data statistics) the
   stats are the identity-ish quantiles q01 = −1, q99 = +1. A trained policy passes the
@@ -12,7 +14,9 @@ Contract (BUNDLE_FORMAT.md, "manifest.json")
   atomically via a temporary file + rename; ``load_manifest(bundle_dir)`` reads it back.
 - ``validate_manifest(manifest, bundle_dir)`` raises ValueError naming the first missing or
   bad field (normalization stats included: lengths, finite, q99 ≥ q01 for ``quantile``,
-  std ≥ 0 for ``mean_std``; the optional ``tokenizer``: type, path, sha256), or a checksum
+  std ≥ 0 for ``mean_std``; the optional ``tokenizer``: type, path, sha256; the optional
+  ``example_prompts``: non-blank strings that, under the byte tokenizer, fit max_tokens with
+  the widest state), or a checksum
   mismatch (module files, and a SentencePiece tokenizer file whose entry has a sha256);
   used by the tests and the parity fixture.
 - Normalization modes: ``quantile`` (``{"q01", "q99"}`` per key), ``lerobot_quantiles``
@@ -25,10 +29,11 @@ import hashlib
 import json
 import math
 import os
-from typing import Any, Dict, Optional
+from typing import Any, Dict, Optional, Sequence
 
 from . import FORMAT_VERSION
 from .config import ModelConfig
+from .prompt import longest_prompt_tokens
 
 MANIFEST_NAME = "manifest.json"
 # normalization.mode -> the per-key stats it needs
@@ -92,6 +97,7 @@ def build_manifest(
     name: Optional[str] = None,
     normalization: Optional[Dict[str, Any]] = None,
     dtype: str = "float32",
+    example_prompts: Optional[Sequence[str]] = None,
 ) -> Dict[str, Any]:
     if normalization is None:
         normalization = {
@@ -99,7 +105,7 @@ def build_manifest(
             "state": _identity_quantiles(cfg.state_dim),
             "actions": _identity_quantiles(cfg.real_action_dim),
         }
-    return {
+    manifest = {
         "format_version": FORMAT_VERSION,
         "name": name or cfg.display_name,
         "config": cfg.name,
@@ -127,6 +133,9 @@ def build_manifest(
         "tokenizer": {"type": "byte"},
         "normalization": normalization,
     }
+    if example_prompts:
+        manifest["example_prompts"] = [str(p) for p in example_prompts]
+    return manifest
 
 
 def write_manifest(bundle_dir: str, manifest: Dict[str, Any]) -> str:
@@ -174,6 +183,20 @@ def _validate_tokenizer(tokenizer: Any, bundle_dir: Optional[str]) -> None:
         raise ValueError(f"manifest: tokenizer.sha256 does not match {path!r}")
 
 
+def _validate_example_prompts(manifest: Dict[str, Any]) -> None:
+    """The optional ``example_prompts``: what the server's manifest reader also checks."""
+    prompts = manifest.get("example_prompts")
+    if prompts is None:
+        return
+    if not isinstance(prompts, list) or not all(isinstance(p, str) and p.strip() for p in prompts):
+        raise ValueError("manifest: example_prompts must be a list of non-blank strings")
+    tokenizer = manifest.get("tokenizer") or {"type": "byte"}
+    if prompts and tokenizer.get("type") == "byte":
+        longest = longest_prompt_tokens(prompts, manifest["state_dim"], manifest["state_input"])
+        if longest > manifest["max_tokens"]:
+            raise ValueError(f"manifest: an example prompt needs {longest} tokens > max_tokens {manifest['max_tokens']}")
+
+
 def validate_manifest(manifest: Dict[str, Any], bundle_dir: Optional[str] = None) -> None:
     for field in REQUIRED_FIELDS:
         if field not in manifest:
@@ -209,6 +232,7 @@ def validate_manifest(manifest: Dict[str, Any], bundle_dir: Optional[str] = None
         if mode == "mean_std" and any(v < 0 for v in norm[key]["std"]):
             raise ValueError(f"manifest: normalization.{key}.std must be >= 0 in every dim")
     _validate_tokenizer(manifest.get("tokenizer"), bundle_dir)
+    _validate_example_prompts(manifest)
     files = manifest["files"]
     if "prefix" not in files or "expert" not in files or files["expert"] is None:
         raise ValueError("manifest: files needs 'prefix' (entry or null) and 'expert'")

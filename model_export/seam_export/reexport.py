@@ -52,7 +52,8 @@ def main(argv=None):
     policy.prefix_module.load_state_dict(old_prefix.state_dict(), strict=False)
     policy.expert_module.load_state_dict(old_expert.state_dict(), strict=False)
     written = write_bundle(policy.eval(), manifest["seed"], args.out, name=manifest["name"],
-                           normalization=manifest.get("normalization"))
+                           normalization=manifest.get("normalization"),
+                           example_prompts=manifest.get("example_prompts"))
     new_prefix = torch.jit.load(os.path.join(args.out, written["files"]["prefix"]["path"])).eval()
     new_expert = torch.jit.load(os.path.join(args.out, written["files"]["expert"]["path"])).eval()
     if not torch.equal(_velocity(old_prefix, old_expert, manifest), _velocity(new_prefix, new_expert, manifest)):

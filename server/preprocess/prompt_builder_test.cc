@@ -1,7 +1,10 @@
 #include "server/preprocess/prompt_builder.h"
 
+#include "server/runtime/bundle_manifest.h"
+
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <mutex>
 #include <string>
@@ -222,6 +225,27 @@ TEST(PromptBuilderTest, CreateValidates) {
   auto zero = PromptBuilder::Create(std::make_shared<ByteTokenizer>(), StateInput::kNone, 0);
   ASSERT_FALSE(zero.ok());
   EXPECT_NE(zero.status().message().find("max_tokens"), std::string::npos);
+}
+
+// The manifest's bound on an example prompt's tokens is the builder's worst case: exact for
+// state tokens and "none", reached under discrete_in_prompt by states whose bins have three
+// digits.
+TEST(PromptBuilderTest, TheManifestsByteTokenizerBoundIsTheWorstCase) {
+  const std::string prompt = "reach_past pillar";
+  for (const char* mode : {"state_tokens", "discrete_in_prompt", "none"}) {
+    BundleManifest manifest;
+    manifest.state_input = mode;
+    manifest.state_dim = 4;
+    auto builder = PromptBuilder::Create(std::make_shared<ByteTokenizer>(), *ParseStateInput(mode), 512);
+    ASSERT_TRUE(builder.ok());
+    size_t most = 0;
+    for (float s : {-1.0f, -0.9f, 0.0f, 0.5f, 1.0f}) {
+      auto ids = builder->Tokenize(prompt, std::vector<float>(4, s).data(), 4);
+      ASSERT_TRUE(ids.ok());
+      most = std::max(most, ids->size());
+    }
+    EXPECT_EQ(ByteTokenizerPromptBound(manifest, prompt.size()), static_cast<int>(most)) << mode;
+  }
 }
 
 TEST(ParseStateInputTest, ManifestSpellings) {

@@ -1,5 +1,6 @@
 #include "server/runtime/bundle_manifest.h"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -231,6 +232,27 @@ Status CheckDimGroups(const BundleManifest& m) {
   return Status::Ok();
 }
 
+// Every example prompt has something besides whitespace in it (the JSON parser has already
+// refused invalid UTF-8), and under the byte tokenizer fits max_tokens whatever the state
+// (a sentencepiece vocabulary would need the tokenizer loaded, which this reader does not do).
+Status CheckExamplePrompts(const BundleManifest& m) {
+  for (size_t i = 0; i < m.example_prompts.size(); ++i) {
+    const std::string& prompt = m.example_prompts[i];
+    const std::string field = "manifest field 'example_prompts[" + std::to_string(i) + "]'";
+    if (prompt.find_first_not_of(" \t\n\r\f\v") == std::string::npos) {
+      return InvalidArgumentError(field + " must not be blank");
+    }
+    if (m.tokenizer_type == "byte") {
+      const int bound = ByteTokenizerPromptBound(m, prompt.size());
+      if (bound > m.max_tokens) {
+        return InvalidArgumentError(field + " \"" + prompt + "\" can take " + std::to_string(bound) +
+                                    " tokens with the state, more than max_tokens " + std::to_string(m.max_tokens));
+      }
+    }
+  }
+  return Status::Ok();
+}
+
 }  // namespace
 
 Result<BundleManifest> ParseBundleManifest(const std::string& json_text) {
@@ -294,6 +316,11 @@ Result<BundleManifest> ParseBundleManifest(const std::string& json_text) {
   if (auto profile = root.find("robot_profile"); profile != root.end() && !profile->is_null()) {
     m.robot_profile = r.String("robot_profile", {"libero", "droid", "aloha"});
   }
+  // Optional, and an empty list reads as none: exporters of models without task labels.
+  if (auto prompts = root.find("example_prompts");
+      prompts != root.end() && !prompts->is_null() && !(prompts->is_array() && prompts->empty())) {
+    m.example_prompts = r.Strings("example_prompts");
+  }
   m.num_layers = r.Int("num_layers", 1, 1024);
   m.num_kv_heads = r.Int("num_kv_heads", 1, 1);
   m.head_dim = r.Int("head_dim", 1, kMaxDim);
@@ -320,6 +347,7 @@ Result<BundleManifest> ParseBundleManifest(const std::string& json_text) {
         "follow the byte vocabulary), but 'tokenizer.type' is \"" + m.tokenizer_type + "\"");
   }
   SEAM_RETURN_IF_ERROR(CheckActionDims(m));  // the stats' sizes below depend on the dims
+  SEAM_RETURN_IF_ERROR(CheckExamplePrompts(m));
 
   if (const json* norm = r.Object("normalization")) {
     FieldReader n(*norm, "normalization");
@@ -338,6 +366,22 @@ Result<BundleManifest> ParseBundleManifest(const std::string& json_text) {
   if (!r.status().ok()) return r.status();
   SEAM_RETURN_IF_ERROR(CheckDimGroups(m));
   return m;
+}
+
+int ByteTokenizerPromptBound(const BundleManifest& manifest, size_t prompt_bytes) {
+  // PromptBuilder's texts: "Task: " + prompt + ", State: " ... ";\nAction: ", or the prompt
+  // and "\n" alone for state_input "none".
+  constexpr size_t kBos = 1, kHead = 6, kStateLabel = 9, kTail = 10;
+  const size_t state = static_cast<size_t>(std::max(manifest.state_dim, 0));
+  size_t tokens = kBos + prompt_bytes;
+  if (manifest.state_input == "none") {
+    tokens += 1;
+  } else if (manifest.state_input == "state_tokens") {
+    tokens += kHead + kStateLabel + state + kTail;
+  } else {
+    tokens += kHead + kStateLabel + (state == 0 ? 0 : 4 * state - 1) + kTail;
+  }
+  return static_cast<int>(std::min<size_t>(tokens, std::numeric_limits<int>::max()));
 }
 
 Result<std::vector<int>> ResolveGuidedDims(const BundleManifest& manifest, const std::string& spec) {

@@ -6,6 +6,10 @@
 //   cross-field rules (real dims within the padded width, dim groups within the real
 //   dims, normalization stats of the right length). Every error message names the
 //   field, e.g. "manifest field 'horizon' must be an integer in [1, 4096], got "ten"".
+// - `example_prompts` (optional): task prompts the model was trained on, which clients use
+//   for a default observation. Each must be a string that is not blank, and under the byte
+//   tokenizer must fit max_tokens for every state (ByteTokenizerPromptBound); a
+//   sentencepiece bundle's prompts are not tokenized here.
 // - No LibTorch here: the service and tools can read a manifest without loading models.
 // Thread-safety: plain value type.
 #pragma once
@@ -60,6 +64,7 @@ struct BundleManifest {
   int state_dim = 0;
   std::string state_input;  // "discrete_in_prompt", "state_tokens" (byte tokenizer only) or "none"
   std::string robot_profile;  // optional: "libero", "droid" or "aloha" (openpi key layouts); "" = none
+  std::vector<std::string> example_prompts;  // optional: prompts the model accepts, first = the default
 
   int num_layers = 0;
   int num_kv_heads = 0;
@@ -86,6 +91,12 @@ struct BundleManifest {
 // VlsOptions reads as "all"), a manifest dim group ("position"), or explicit indices
 // "0,1,2". INVALID_ARGUMENT naming the spec and the known groups otherwise.
 Result<std::vector<int>> ResolveGuidedDims(const BundleManifest& manifest, const std::string& spec);
+
+// The tokens a prompt of `prompt_bytes` bytes takes at most under the byte tokenizer, for
+// any state: BOS, the prompt's bytes, and the text (or state tokens) PromptBuilder puts
+// around it; a state bin written as text takes at most three digits and a space. Cleaning
+// only ever shortens a prompt, so the bound holds for the cleaned prompt too.
+int ByteTokenizerPromptBound(const BundleManifest& manifest, size_t prompt_bytes);
 
 // `json_text` is the content of manifest.json.
 Result<BundleManifest> ParseBundleManifest(const std::string& json_text);

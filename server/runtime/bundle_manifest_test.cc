@@ -100,6 +100,38 @@ TEST(BundleManifestTest, RobotProfileIsOptional) {
   EXPECT_NE(unknown.status().message().find("'robot_profile'"), std::string::npos) << unknown.status().message();
 }
 
+TEST(BundleManifestTest, ExamplePromptsAreOptionalAndMustFitMaxTokens) {
+  json j = ValidManifest();
+  j["max_tokens"] = 67;
+  auto none = ParseBundleManifest(j.dump());
+  ASSERT_TRUE(none.ok()) << none.status().ToString();
+  EXPECT_TRUE(none->example_prompts.empty());
+  j["example_prompts"] = json::array();
+  ASSERT_TRUE(ParseBundleManifest(j.dump()).ok());
+
+  // discrete_in_prompt, 8 state values: 1 + 6 + len + 9 + (4 * 8 - 1) + 10 = 57 + len.
+  j["example_prompts"] = {"reach past", "pick up"};
+  auto listed = ParseBundleManifest(j.dump());
+  ASSERT_TRUE(listed.ok()) << listed.status().ToString();
+  EXPECT_EQ(listed->example_prompts, (std::vector<std::string>{"reach past", "pick up"}));
+  EXPECT_EQ(ByteTokenizerPromptBound(*listed, 7), 64);
+
+  j["example_prompts"] = {"pick up", "reach past it"};  // 70 tokens at most; "reach past" takes 67
+  auto too_long = ParseBundleManifest(j.dump());
+  ASSERT_FALSE(too_long.ok());
+  EXPECT_NE(too_long.status().message().find("'example_prompts[1]'"), std::string::npos) << too_long.status().message();
+  EXPECT_NE(too_long.status().message().find("max_tokens 67"), std::string::npos) << too_long.status().message();
+
+  // A sentencepiece bundle's prompts are not tokenized here: only their text is checked.
+  j["tokenizer"] = {{"type", "sentencepiece"}, {"path", "tokenizer.model"}};
+  ASSERT_TRUE(ParseBundleManifest(j.dump()).ok());
+  for (const json& bad : {json{"ok", "  \t"}, json{""}, json{1}, json("one string")}) {
+    j["example_prompts"] = bad;
+    EXPECT_NE(ParseBundleManifest(j.dump()).status().message().find("'example_prompts"), std::string::npos)
+        << bad.dump();
+  }
+}
+
 TEST(BundleManifestTest, ReadsBfloat16Weights) {
   json j = ValidManifest();
   j["dtype"] = "bfloat16";
