@@ -30,3 +30,10 @@ add_library(seam_grpc_status grpc_status.cc)
 seam_target_defaults(seam_grpc_status)
 target_link_libraries(seam_grpc_status PUBLIC seam_common gRPC::grpc++)
 seam_add_gtest(seam_grpc_status_test SOURCES grpc_status_test.cc LIBS seam_grpc_status)
+
+# The one table of guidance methods (names, wire values, costs) that everything parsing or
+# printing a method uses.
+add_library(seam_guidance_methods guidance_methods.cc)
+seam_target_defaults(seam_guidance_methods)
+target_link_libraries(seam_guidance_methods PUBLIC seam_proto)
+seam_add_gtest(seam_guidance_methods_test SOURCES guidance_methods_test.cc LIBS seam_guidance_methods)

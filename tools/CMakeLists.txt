@@ -55,6 +55,9 @@ target_compile_definitions(seam_load_support PUBLIC MSGPACK_NO_BOOST BOOST_BEAST
 set_source_files_properties(seam_bench/openpi_transport.cc seam_bench/openpi_transport_test.cc
                             PROPERTIES COMPILE_OPTIONS "-Wno-null-dereference")
 
+# --mix names and the openpi transport's method names come from the one method table.
+target_link_libraries(seam_load_support PUBLIC seam_guidance_methods)
+
 add_executable(seam-bench seam_bench/main.cc)
 seam_target_defaults(seam-bench)
 target_link_libraries(seam-bench PRIVATE seam_denoise_benchmark seam_service_benchmark

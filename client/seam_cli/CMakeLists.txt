@@ -2,7 +2,7 @@
 # Infer call). Nothing here links server code or the lab in tools/.
 add_library(seam_cli_support cli_json.cc)
 seam_target_defaults(seam_cli_support)
-target_link_libraries(seam_cli_support PUBLIC seam_client seam_proto nlohmann_json::nlohmann_json)
+target_link_libraries(seam_cli_support PUBLIC seam_client seam_proto seam_guidance_methods nlohmann_json::nlohmann_json)
 
 add_executable(seam-cli main.cc)
 seam_target_defaults(seam-cli)

@@ -9,10 +9,16 @@
 
 #include <google/protobuf/util/json_util.h>
 
+#include "proto/guidance_methods.h"
 #include "client/client_lib/tensor_codec.h"
 
 namespace seam {
 namespace {
+
+// The methods `seam-cli infer --method` offers: its flags set SEAM's parameters, not RTC's or
+// BID's (names from proto/guidance_methods.h).
+constexpr seam::v1::GuidanceMethod kCliMethods[] = {seam::v1::GUIDANCE_METHOD_NONE, seam::v1::GUIDANCE_METHOD_SEAM,
+                                                    seam::v1::GUIDANCE_METHOD_SEAM_PAPER};
 
 using nlohmann::json;
 
@@ -270,25 +276,26 @@ Result<seam::v1::Tensor> TailFromJson(const nlohmann::json& value, int skip_rows
   return MakeFloatTensor(values, shape, "InferRequest.previous_tail");
 }
 
-std::string_view GuidanceMethodName(seam::v1::GuidanceMethod method) {
-  switch (method) {
-    case seam::v1::GUIDANCE_METHOD_NONE:
-      return "baseline";
-    case seam::v1::GUIDANCE_METHOD_SEAM:
-      return "seam";
-    case seam::v1::GUIDANCE_METHOD_SEAM_PAPER: return "seam-paper";
-    default:
-      return "default";
-  }
+std::string_view GuidanceMethodName(seam::v1::GuidanceMethod method) { return GuidanceMethodNameOr(method, "default"); }
+
+std::vector<std::string> CliGuidanceMethodNames() {
+  std::vector<std::string> names;
+  for (seam::v1::GuidanceMethod method : kCliMethods) names.emplace_back(GuidanceMethodName(method));
+  names.emplace_back("default");
+  return names;
 }
 
 Result<seam::v1::GuidanceMethod> ParseGuidanceMethod(std::string_view name) {
-  if (name == "baseline" || name == "none") return seam::v1::GUIDANCE_METHOD_NONE;
-  if (name == "seam") return seam::v1::GUIDANCE_METHOD_SEAM;
-  if (name == "seam-paper") return seam::v1::GUIDANCE_METHOD_SEAM_PAPER;
+  if (name == "none") return seam::v1::GUIDANCE_METHOD_NONE;  // the wire enum's own word
   if (name == "default" || name.empty()) return seam::v1::GUIDANCE_METHOD_UNSPECIFIED;
-  return InvalidArgumentError("--method: '" + std::string(name) +
-                              "' is not one of baseline, seam, seam-paper, default");
+  if (const GuidanceMethodInfo* m = FindServerGuidanceMethod(name)) {
+    for (seam::v1::GuidanceMethod method : kCliMethods) {
+      if (method == m->method) return method;
+    }
+  }
+  std::string known;
+  for (const std::string& n : CliGuidanceMethodNames()) known += (known.empty() ? "" : ", ") + n;
+  return InvalidArgumentError("--method: '" + std::string(name) + "' is not one of " + known);
 }
 
 Result<nlohmann::json> ResponseToJson(const seam::v1::InferResponse& response,

@@ -23,6 +23,7 @@
 
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -47,9 +48,14 @@ Result<seam::v1::Observation> ObservationFromJson(const nlohmann::json& json,
 
 Result<seam::v1::Tensor> TailFromJson(const nlohmann::json& json, int skip_rows);
 
-// "baseline", "seam" or "default" (unspecified), and back; INVALID_ARGUMENT otherwise.
+// A method's name from proto/guidance_methods.h ("baseline", "seam", "rtc", ...), "default"
+// for UNSPECIFIED and unknown values.
 std::string_view GuidanceMethodName(seam::v1::GuidanceMethod method);
+// What `seam-cli infer --method` takes: "baseline" (or "none"), "seam", "seam-paper" or
+// "default" (unspecified); INVALID_ARGUMENT listing them otherwise.
 Result<seam::v1::GuidanceMethod> ParseGuidanceMethod(std::string_view name);
+// The names ParseGuidanceMethod takes, "default" last (for --help and CLI11's check).
+std::vector<std::string> CliGuidanceMethodNames();
 
 // The response with actions as a [H][D] array; `client_round_trip_us` is what the caller
 // measured around the call.

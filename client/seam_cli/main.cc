@@ -472,7 +472,7 @@ int Main(int argc, char** argv) {
       ->add_option("--method", infer_flags.method,
                    "guidance: baseline, seam, seam-paper (SEAM at the paper's setting) or default")
       ->capture_default_str()
-      ->check(CLI::IsMember({"baseline", "seam", "seam-paper", "default"}));
+      ->check(CLI::IsMember(CliGuidanceMethodNames()));
   infer->add_option("--seed", infer_flags.seed,
                     "noise seed (default: the server draws one, and a call lost with its "
                     "replica is not retried)");

@@ -4,6 +4,8 @@
 
 #include <string_view>
 
+#include "proto/guidance_methods.h"
+
 namespace seam {
 namespace {
 
@@ -38,14 +40,8 @@ void FloatArray(Packer& p, const std::string& bytes, const std::vector<int64_t>&
 }  // namespace
 
 const char* OpenpiMethodName(seam::v1::GuidanceMethod method) {
-  switch (method) {
-    case seam::v1::GUIDANCE_METHOD_NONE: return "baseline";
-    case seam::v1::GUIDANCE_METHOD_SEAM: return "seam";
-    case seam::v1::GUIDANCE_METHOD_RTC: return "rtc";
-    case seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN: return "rtc-nojac";
-    case seam::v1::GUIDANCE_METHOD_BID: return "bid";
-    default: return "unspecified";
-  }
+  // The table's names are string literals, so data() ends in a NUL.
+  return GuidanceMethodNameOr(method, "unspecified").data();
 }
 
 std::string EncodeOpenpiMetadata(const OpenpiMetadataInfo& info) {

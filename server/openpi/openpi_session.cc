@@ -7,21 +7,10 @@
 #include <set>
 #include <utility>
 
+#include "proto/guidance_methods.h"
+
 namespace seam {
 namespace {
-
-struct NamedMethod {
-  const char* name;
-  seam::v1::GuidanceMethod method;
-};
-constexpr NamedMethod kMethods[] = {
-    {"baseline", seam::v1::GUIDANCE_METHOD_NONE},
-    {"seam", seam::v1::GUIDANCE_METHOD_SEAM},
-    {"seam-paper", seam::v1::GUIDANCE_METHOD_SEAM_PAPER},
-    {"rtc", seam::v1::GUIDANCE_METHOD_RTC},
-    {"rtc-nojac", seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN},
-    {"bid", seam::v1::GUIDANCE_METHOD_BID},
-};
 
 int HexValue(char c) {
   if (c >= '0' && c <= '9') return c - '0';
@@ -75,12 +64,9 @@ Result<double> ParseDouble(const std::string& value, std::string_view key, doubl
 }  // namespace
 
 Result<seam::v1::GuidanceMethod> OpenpiMethodFromName(std::string_view name, std::string_view key) {
-  std::string known;
-  for (const NamedMethod& m : kMethods) {
-    if (name == m.name) return m.method;
-    known += known.empty() ? m.name : std::string(", ") + m.name;
-  }
-  return InvalidArgumentError(std::string(key) + ": unknown method '" + std::string(name) + "' (known: " + known + ")");
+  if (const GuidanceMethodInfo* m = FindServerGuidanceMethod(name)) return m->method;
+  return InvalidArgumentError(std::string(key) + ": unknown method '" + std::string(name) +
+                              "' (known: " + JoinedGuidanceMethodNames() + ")");
 }
 
 Result<OpenpiConnectionOptions> ParseOpenpiQuery(std::string_view target) {

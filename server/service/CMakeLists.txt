@@ -18,7 +18,7 @@ add_library(seam_policy_service
   request_validator.cc)
 seam_target_defaults(seam_policy_service)
 target_link_libraries(seam_policy_service PUBLIC
-  seam_engine_api seam_proto seam_grpc_status seam_guidance seam_preprocess seam_scheduler seam_sessions
+  seam_engine_api seam_proto seam_guidance_methods seam_grpc_status seam_guidance seam_preprocess seam_scheduler seam_sessions
   seam_server_metrics seam_model_manager gRPC::grpc++ gRPC::grpc++_reflection spdlog::spdlog)
 
 # The server assembly: gRPC, the openpi WebSocket endpoint (server/openpi) and /metrics

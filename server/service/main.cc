@@ -22,6 +22,7 @@
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
+#include "proto/guidance_methods.h"
 #include "common/json_escape.h"
 #include "server/engine/engine_loader.h"
 #include "server/runtime/bundle_manifest.h"
@@ -196,7 +197,7 @@ int Run(int argc, char** argv) {
                  "Guidance when a request leaves it unset: baseline, seam, seam-paper (SEAM at the paper's "
                  "setting, whatever the --seam-* defaults), rtc, rtc-nojac or bid")
       ->capture_default_str()
-      ->check(CLI::IsMember({"baseline", "seam", "seam-paper", "rtc", "rtc-nojac", "bid"}));
+      ->check(CLI::IsMember(GuidanceMethodNames()));
   std::vector<CLI::Option*> seam_flags;
   seam_flags.push_back(app.add_option("--lambda", o.service.defaults.lambda, "Default SEAM lambda")
                            ->capture_default_str()

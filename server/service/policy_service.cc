@@ -8,6 +8,7 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#include "proto/guidance_methods.h"
 #include "common/micros.h"
 #include "server/preprocess/quantile_normalizer.h"
 #include "server/service/access_control.h"
@@ -185,7 +186,7 @@ Result<seam::v1::ModelMetadata> PolicyService::Metadata(const VersionSelector& s
         // The paper's setting, one name away (GUIDANCE_METHOD_SEAM_PAPER).
         auto* paper = response->add_guidance_methods();
         paper->set_method(seam::v1::GUIDANCE_METHOD_SEAM_PAPER);
-        paper->set_name("seam-paper");
+        paper->set_name(std::string(GuidanceMethodNameOr(seam::v1::GUIDANCE_METHOD_SEAM_PAPER, "seam-paper")));
         fill_seam(PaperSeamDefaults(d), paper);
         break;
       }

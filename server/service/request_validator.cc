@@ -3,8 +3,13 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <optional>
 #include <set>
+#include <string>
+#include <utility>
+#include <vector>
 
+#include "proto/guidance_methods.h"
 #include "server/guidance/bid_selection.h"
 
 namespace seam {
@@ -200,24 +205,53 @@ Status ValidateSeamSchedules(const seam::v1::GuidanceParams& g, const ServiceDef
   return Status::Ok();
 }
 
+// The service's kind of each wire method (proto/guidance_methods.h names them):
+// SEAM_PAPER runs as SEAM with the paper's defaults (PaperSeamDefaults).
+constexpr std::pair<seam::v1::GuidanceMethod, GuidanceKind> kKindOfMethod[] = {
+    {seam::v1::GUIDANCE_METHOD_NONE, GuidanceKind::kNone},
+    {seam::v1::GUIDANCE_METHOD_SEAM, GuidanceKind::kSeam},
+    {seam::v1::GUIDANCE_METHOD_SEAM_PAPER, GuidanceKind::kSeam},
+    {seam::v1::GUIDANCE_METHOD_RTC, GuidanceKind::kRtc},
+    {seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN, GuidanceKind::kRtcNoJacobian},
+    {seam::v1::GUIDANCE_METHOD_BID, GuidanceKind::kBid},
+};
+
+std::optional<GuidanceKind> GuidanceKindOf(seam::v1::GuidanceMethod method) {
+  for (const auto& [m, kind] : kKindOfMethod) {
+    if (m == method) return kind;
+  }
+  return std::nullopt;
+}
+
+// "NONE, SEAM, SEAM_PAPER, RTC, RTC_NO_JACOBIAN and BID": the wire names of the table's
+// server-side methods, without the enum's prefix.
+std::string OfferedWireNames() {
+  std::vector<std::string> names;
+  for (const GuidanceMethodInfo& m : kGuidanceMethods) {
+    if (m.client_side) continue;
+    const std::string full = seam::v1::GuidanceMethod_Name(m.method);
+    const std::string_view prefix = "GUIDANCE_METHOD_";
+    names.push_back(full.rfind(prefix, 0) == 0 ? full.substr(prefix.size()) : full);
+  }
+  std::string out;
+  for (size_t i = 0; i < names.size(); ++i) {
+    out += i == 0 ? "" : (i + 1 == names.size() ? " and " : ", ");
+    out += names[i];
+  }
+  return out;
+}
+
 Status ValidateGuidance(const seam::v1::GuidanceParams& g, const BundleManifest& m,
                         const ServiceDefaults& defaults, GuidanceRequest& out) {
   bool paper = false;
-  switch (g.method()) {
-    case seam::v1::GUIDANCE_METHOD_UNSPECIFIED: out.method = defaults.method; break;
-    case seam::v1::GUIDANCE_METHOD_NONE: out.method = GuidanceKind::kNone; break;
-    case seam::v1::GUIDANCE_METHOD_SEAM: out.method = GuidanceKind::kSeam; break;
-    case seam::v1::GUIDANCE_METHOD_SEAM_PAPER:
-      out.method = GuidanceKind::kSeam;
-      paper = true;
-      break;
-    case seam::v1::GUIDANCE_METHOD_RTC: out.method = GuidanceKind::kRtc; break;
-    case seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN: out.method = GuidanceKind::kRtcNoJacobian; break;
-    case seam::v1::GUIDANCE_METHOD_BID: out.method = GuidanceKind::kBid; break;
-    default:
-      return InvalidArgumentError("guidance.method " + std::to_string(g.method()) +
-                                  " is unknown; this server offers NONE, SEAM, SEAM_PAPER, RTC, RTC_NO_JACOBIAN "
-                                  "and BID");
+  if (g.method() == seam::v1::GUIDANCE_METHOD_UNSPECIFIED) {
+    out.method = defaults.method;
+  } else if (std::optional<GuidanceKind> kind = GuidanceKindOf(g.method())) {
+    out.method = *kind;
+    paper = g.method() == seam::v1::GUIDANCE_METHOD_SEAM_PAPER;
+  } else {
+    return InvalidArgumentError("guidance.method " + std::to_string(g.method()) + " is unknown; this server offers " +
+                                OfferedWireNames());
   }
   // SEAM_PAPER fills what the request leaves unset from the paper's setting, not the server's.
   const ServiceDefaults paper_defaults = paper ? PaperSeamDefaults(defaults) : ServiceDefaults{};
@@ -262,12 +296,10 @@ Status ValidateGuidance(const seam::v1::GuidanceParams& g, const BundleManifest&
 }  // namespace
 
 const char* GuidanceKindName(GuidanceKind kind) {
-  switch (kind) {
-    case GuidanceKind::kNone: return "baseline";
-    case GuidanceKind::kSeam: return "seam";
-    case GuidanceKind::kRtc: return "rtc";
-    case GuidanceKind::kRtcNoJacobian: return "rtc-nojac";
-    case GuidanceKind::kBid: return "bid";
+  // The first wire method of the kind is its own (SEAM before SEAM_PAPER); the table's
+  // names are string literals, so data() ends in a NUL.
+  for (const auto& [method, k] : kKindOfMethod) {
+    if (k == kind) return GuidanceMethodNameOr(method, "unknown").data();
   }
   return "unknown";
 }

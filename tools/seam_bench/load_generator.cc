@@ -18,6 +18,7 @@
 #include "common/host_port.h"
 #include "common/strings.h"
 #include "tools/seam_bench/openpi_transport.h"
+#include "proto/guidance_methods.h"
 
 namespace seam::load {
 namespace {
@@ -41,18 +42,10 @@ std::vector<std::string_view> SplitCommas(std::string_view text) {
   return out;
 }
 
-std::string KnownMethodNames() {
-  std::string names;
-  for (LoadMethod m : kAllMethods) {
-    if (!names.empty()) names += ", ";
-    names += LoadMethodName(m);
-  }
-  return names;
-}
-
 std::optional<LoadMethod> MethodByName(std::string_view name) {
+  const GuidanceMethodInfo* info = FindServerGuidanceMethod(name);
   for (LoadMethod m : kAllMethods) {
-    if (LoadMethodName(m) == name) return m;
+    if (info != nullptr && ToGuidanceMethod(m) == info->method) return m;
   }
   return std::nullopt;
 }
@@ -421,15 +414,7 @@ class Robot {
 }  // namespace
 
 std::string_view LoadMethodName(LoadMethod method) {
-  switch (method) {
-    case LoadMethod::kBaseline: return "baseline";
-    case LoadMethod::kSeam: return "seam";
-    case LoadMethod::kSeamPaper: return "seam-paper";
-    case LoadMethod::kRtc: return "rtc";
-    case LoadMethod::kRtcNoJacobian: return "rtc-nojac";
-    case LoadMethod::kBid: return "bid";
-  }
-  return "baseline";
+  return GuidanceMethodNameOr(ToGuidanceMethod(method), "baseline");
 }
 
 seam::v1::GuidanceMethod ToGuidanceMethod(LoadMethod method) {
@@ -458,7 +443,7 @@ Result<std::vector<MixEntry>> ParseMix(std::string_view text) {
     const std::string_view name = Trim(token.substr(0, eq));
     const std::optional<LoadMethod> method = MethodByName(name);
     if (!method.has_value()) {
-      return error(token, "unknown method '" + std::string(name) + "' (known: " + KnownMethodNames() + ")");
+      return error(token, "unknown method '" + std::string(name) + "' (known: " + JoinedGuidanceMethodNames() + ")");
     }
     for (const MixEntry& earlier : mix) {
       if (earlier.method == *method) return error(token, "method listed twice");

@@ -56,7 +56,8 @@ TEST(LoadMixTest, UnknownNameIsAClearError) {
   ASSERT_FALSE(mix.ok());
   EXPECT_EQ(mix.status().code(), StatusCode::kInvalidArgument);
   EXPECT_NE(mix.status().message().find("unknown method 'vls'"), std::string::npos) << mix.status().message();
-  EXPECT_NE(mix.status().message().find("baseline, seam, rtc, rtc-nojac, bid"), std::string::npos);
+  EXPECT_NE(mix.status().message().find("baseline, seam, seam-paper, rtc, rtc-nojac, bid"), std::string::npos)
+      << mix.status().message();
 }
 
 TEST(LoadMixTest, FractionsMustSumToOne) {

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "client/client_lib/tensor_codec.h"
+#include "proto/guidance_methods.h"
 
 namespace seam::load {
 namespace {
@@ -73,26 +74,17 @@ const char* NumpyDtype(seam::v1::DataType dtype) {
   }
 }
 
-// The names docs/openpi.md gives the methods ("seam/method", the URI's method=).
+// The names docs/openpi.md gives the methods ("seam/method", the URI's method=), from
+// proto/guidance_methods.h; nullptr for UNSPECIFIED and unknown values. The table's names
+// are string literals, so data() ends in a NUL.
 const char* MethodName(seam::v1::GuidanceMethod method) {
-  switch (method) {
-    case seam::v1::GUIDANCE_METHOD_NONE: return "baseline";
-    case seam::v1::GUIDANCE_METHOD_SEAM: return "seam";
-    case seam::v1::GUIDANCE_METHOD_SEAM_PAPER: return "seam-paper";
-    case seam::v1::GUIDANCE_METHOD_RTC: return "rtc";
-    case seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN: return "rtc-nojac";
-    case seam::v1::GUIDANCE_METHOD_BID: return "bid";
-    default: return nullptr;
-  }
+  const GuidanceMethodInfo* m = FindGuidanceMethod(method);
+  return m != nullptr ? m->name.data() : nullptr;
 }
 
 seam::v1::GuidanceMethod MethodFromName(std::string_view name) {
-  for (seam::v1::GuidanceMethod m :
-       {seam::v1::GUIDANCE_METHOD_NONE, seam::v1::GUIDANCE_METHOD_SEAM, seam::v1::GUIDANCE_METHOD_SEAM_PAPER,
-        seam::v1::GUIDANCE_METHOD_RTC, seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN, seam::v1::GUIDANCE_METHOD_BID}) {
-    if (name == MethodName(m)) return m;
-  }
-  return seam::v1::GUIDANCE_METHOD_UNSPECIFIED;
+  const GuidanceMethodInfo* m = FindServerGuidanceMethod(name);
+  return m != nullptr ? m->method : seam::v1::GUIDANCE_METHOD_UNSPECIFIED;
 }
 
 // What openpi's observation cannot carry is refused, so that a benchmark never measures a

@@ -6,7 +6,7 @@ add_library(seam_eval_support
   eval_summary.cc
   eval_json.cc)
 seam_target_defaults(seam_eval_support)
-target_link_libraries(seam_eval_support PUBLIC seam_client seam_sim seam_metrics seam_tool_common
+target_link_libraries(seam_eval_support PUBLIC seam_client seam_guidance_methods seam_sim seam_metrics seam_tool_common
                       nlohmann_json::nlohmann_json Threads::Threads)
 
 add_executable(seam-eval main.cc)

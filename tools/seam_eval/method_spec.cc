@@ -8,24 +8,18 @@
 #include <utility>
 
 #include "common/strings.h"
+#include "proto/guidance_methods.h"
 
 namespace seam::eval {
 namespace {
 
-constexpr std::string_view kSeamPaperName = "seam-paper";
-
+// seam-eval's kinds; "seam-paper" parses as kSeam with `paper` set.
 constexpr MethodKind kAllKinds[] = {MethodKind::kBaseline, MethodKind::kSeam,
                                     MethodKind::kRtc,      MethodKind::kRtcNoJacobian,
                                     MethodKind::kBid,      MethodKind::kActTe};
 
-std::string KnownMethodNames() {
-  std::string names;
-  for (MethodKind kind : kAllKinds) {
-    if (!names.empty()) names += ", ";
-    names += MethodKindName(kind);
-  }
-  return names;
-}
+// "seam-paper", the name of SEAM at the paper's setting in the method table.
+std::string_view SeamPaperName() { return GuidanceMethodNameOr(seam::v1::GUIDANCE_METHOD_SEAM_PAPER, "seam-paper"); }
 
 Status SpecError(std::string_view token, std::string_view spec, const std::string& why) {
   return InvalidArgumentError("method spec '" + std::string(spec) + "': '" + std::string(token) +
@@ -199,15 +193,11 @@ const seam::v1::GuidanceDefaults* FindDefaults(const seam::v1::ModelMetadata& me
 }  // namespace
 
 std::string_view MethodKindName(MethodKind kind) {
-  switch (kind) {
-    case MethodKind::kBaseline: return "baseline";
-    case MethodKind::kSeam: return "seam";
-    case MethodKind::kRtc: return "rtc";
-    case MethodKind::kRtcNoJacobian: return "rtc-nojac";
-    case MethodKind::kBid: return "bid";
-    case MethodKind::kActTe: return "act-te";
+  if (kind == MethodKind::kActTe) {
+    const GuidanceMethodInfo* act_te = FindGuidanceMethod("act-te");
+    return act_te != nullptr ? act_te->name : "act-te";
   }
-  return "?";
+  return GuidanceMethodNameOr(ServerGuidanceMethod(kind), "?");
 }
 
 std::string_view ServerMethodName(MethodKind kind) {
@@ -239,14 +229,14 @@ Result<MethodSpec> ParseMethodSpec(std::string_view text) {
       known = true;
     }
   }
-  if (name == kSeamPaperName) {
+  if (name == SeamPaperName()) {
     spec.kind = MethodKind::kSeam;
     spec.paper = true;
     known = true;
   }
   if (!known) {
     return InvalidArgumentError("method spec '" + std::string(spec_text) + "': unknown method '" + std::string(name) +
-                                "'; known: " + KnownMethodNames() + ", " + std::string(kSeamPaperName));
+                                "'; known: " + JoinedGuidanceMethodNames(", ", /*with_client_side=*/true));
   }
   if (colon == std::string_view::npos) return spec;
   const std::string_view params = spec_text.substr(colon + 1);
@@ -382,7 +372,7 @@ bool EffectiveParams::operator==(const EffectiveParams& other) const {
 
 Result<EffectiveParams> ResolveParams(const MethodSpec& spec,
                                       const seam::v1::ModelMetadata& metadata) {
-  const std::string_view server_name = spec.paper ? kSeamPaperName : ServerMethodName(spec.kind);
+  const std::string_view server_name = spec.paper ? SeamPaperName() : ServerMethodName(spec.kind);
   const seam::v1::GuidanceDefaults* defaults = FindDefaults(metadata, server_name);
   if (defaults == nullptr) {
     std::string offered;

@@ -7,6 +7,7 @@
 #include <thread>
 #include <utility>
 
+#include "proto/guidance_methods.h"
 #include "client/client_lib/chunk_executor.h"
 #include "client/client_lib/tensor_codec.h"
 #include "tools/sim/top_view.h"
@@ -43,14 +44,7 @@ PairedSeeds PairedSeedsFor(uint64_t run_seed, int task_index, int episode) {
 }
 
 std::string_view GuidanceMethodLabel(seam::v1::GuidanceMethod method) {
-  switch (method) {
-    case seam::v1::GUIDANCE_METHOD_NONE: return "baseline";
-    case seam::v1::GUIDANCE_METHOD_SEAM: return "seam";
-    case seam::v1::GUIDANCE_METHOD_RTC: return "rtc";
-    case seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN: return "rtc-nojac";
-    case seam::v1::GUIDANCE_METHOD_BID: return "bid";
-    default: return "unspecified";
-  }
+  return GuidanceMethodNameOr(method, "unspecified");
 }
 
 Result<CameraMode> ParseCameraMode(std::string_view text) {
