@@ -82,6 +82,14 @@ seam_add_pytest(python_client_e2e FILES ${CMAKE_CURRENT_SOURCE_DIR}/integration/
   ENVIRONMENT "SEAM_SERVER_BINARY=$<TARGET_FILE:seam-server>" "SEAM_TEST_DATA_DIR=${SEAM_TEST_DATA_DIR}"
   PROPERTIES FIXTURES_REQUIRED test_bundles)
 
+# Every client tool with its defaults (seam-bench load and service, seam-cli infer, seam-eval,
+# the Python example) against the real server binary on the committed bifurcation bundle.
+seam_add_pytest(tool_defaults FILES ${CMAKE_CURRENT_SOURCE_DIR}/integration/test_tool_defaults.py
+  ENVIRONMENT "SEAM_SERVER_BINARY=$<TARGET_FILE:seam-server>" "SEAM_BENCH_BINARY=$<TARGET_FILE:seam-bench>"
+              "SEAM_CLI_BINARY=$<TARGET_FILE:seam-cli>" "SEAM_EVAL_BINARY=$<TARGET_FILE:seam-eval>"
+              "SEAM_TEST_DATA_DIR=${SEAM_TEST_DATA_DIR}"
+              "SEAM_BIFURCATION_BUNDLE=${PROJECT_SOURCE_DIR}/model_export/bundles/bifurcation")
+
 # The bad-input matrix through the Python client's stubs, against the real server binary.
 seam_add_pytest(python_bad_input FILES ${CMAKE_CURRENT_SOURCE_DIR}/integration/test_python_bad_input.py
   ENVIRONMENT "SEAM_SERVER_BINARY=$<TARGET_FILE:seam-server>" "SEAM_TEST_DATA_DIR=${SEAM_TEST_DATA_DIR}"

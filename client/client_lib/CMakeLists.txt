@@ -31,7 +31,8 @@ add_library(seam_client
   retry_policy.cc
   tensor_codec.cc
   policy_client.cc
-  chunk_executor.cc)
+  chunk_executor.cc
+  default_observation.cc)
 seam_target_defaults(seam_client)
 target_link_libraries(seam_client PUBLIC seam_common seam_proto seam_grpc_status gRPC::grpc++
                       PRIVATE seam_health_proto Threads::Threads)
@@ -44,7 +45,7 @@ if(SEAM_BUILD_TESTS)
 
   seam_add_gtest(seam_client_test
     SOURCES channel_config_test.cc retry_policy_test.cc tensor_codec_test.cc policy_client_test.cc
-            chunk_executor_test.cc
+            chunk_executor_test.cc default_observation_test.cc
     LIBS seam_client seam_client_testing
     PROPERTIES TIMEOUT 120)
 endif()
@@ -56,7 +57,7 @@ include(CMakePackageConfigHelpers)
 install(TARGETS seam_client seam_proto seam_grpc_status seam_common seam_health_proto
         EXPORT seam_clientTargets
         ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
-install(FILES channel_config.h chunk_executor.h model_selector.h policy_client.h retry_policy.h tensor_codec.h
+install(FILES channel_config.h chunk_executor.h default_observation.h model_selector.h policy_client.h retry_policy.h tensor_codec.h
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/seam/client/client_lib)
 install(FILES ${PROJECT_SOURCE_DIR}/common/status.h
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/seam/common)

@@ -11,6 +11,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "client/client_lib/default_observation.h"
 #include "client/client_lib/tensor_codec.h"
 #include "client/client_lib/testing/fake_policy_server.h"
 #include "client/seam_cli/cli_json.h"
@@ -119,6 +120,39 @@ TEST_F(CliEndToEndTest, InferSendsTheObservationAndPrintsTheChunk) {
   EXPECT_EQ(r.seed(), 11u);
   EXPECT_EQ(r.num_steps(), 5);
   EXPECT_EQ(ShapeOf(r.previous_tail()), (std::vector<int64_t>{2, 2}));
+}
+
+TEST_F(CliEndToEndTest, InferWithoutAnObservationBuildsOneFromTheMetadata) {
+  seam::v1::ModelMetadata m = server_->service().metadata();
+  m.set_image_size(16);
+  m.add_example_prompts("reach past pillar");
+  m.add_example_prompts("carry past block");
+  server_->service().set_metadata(m);
+  CliRun run = RunCli("infer --target " + server_->address() + " --method baseline");
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_EQ(ParseOutput(run)["shape"], (json{6, 2}));
+  auto requests = server_->service().infer_requests();
+  ASSERT_EQ(requests.size(), 1u);
+  const seam::v1::Observation& obs = requests[0].observation();
+  EXPECT_EQ(obs.prompt(), "reach past pillar");
+  ASSERT_EQ(obs.images_size(), m.cameras_size());
+  for (int c = 0; c < obs.images_size(); ++c) {
+    EXPECT_EQ(obs.images(c).camera(), m.cameras(c));
+    EXPECT_EQ(ShapeOf(obs.images(c).pixels()), (std::vector<int64_t>{16, 16, 3}));
+  }
+  EXPECT_EQ(ShapeOf(obs.state()), (std::vector<int64_t>{m.state_dim()}));
+
+  // --prompt replaces it; a model listing no prompts gets the short fallback.
+  m.clear_example_prompts();
+  server_->service().set_metadata(m);
+  run = RunCli("infer --target " + server_->address());
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  run = RunCli("infer --target " + server_->address() + " --prompt 'stack the blocks'");
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  requests = server_->service().infer_requests();
+  ASSERT_EQ(requests.size(), 3u);
+  EXPECT_EQ(requests[1].observation().prompt(), kFallbackPrompt);
+  EXPECT_EQ(requests[2].observation().prompt(), "stack the blocks");
 }
 
 TEST_F(CliEndToEndTest, InferAndMetadataNameTheModel) {

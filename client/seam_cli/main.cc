@@ -1,8 +1,9 @@
 // seam-cli: talks to a running SEAM Server.
 //   seam-cli metadata --target HOST:PORT               the model's metadata, as JSON
 //   seam-cli health   --target HOST:PORT               exit 0 when SERVING, 1 otherwise
-//   seam-cli infer    --target HOST:PORT --observation FILE.json [--method baseline|seam]
-//                     [--seed N] [--tail FILE.json [--executed K]] ...
+//   seam-cli infer    --target HOST:PORT [--observation FILE.json] [--prompt TEXT]
+//                     [--method baseline|seam] [--seed N] [--tail FILE.json [--executed K]] ...
+//                     (without --observation: a synthetic one built from the model's metadata)
 //   (metadata and infer take --model-name, --model-version or --version-label)
 //   seam-cli models list|load|unload|label|reload --target HOST:PORT ...
 //                     the server's model repository, over seam.v1.ModelControl
@@ -24,6 +25,7 @@
 #include <grpcpp/client_context.h>
 #include <nlohmann/json.hpp>
 
+#include "client/client_lib/default_observation.h"
 #include "client/client_lib/model_selector.h"
 #include "client/client_lib/policy_client.h"
 #include "client/seam_cli/cli_json.h"
@@ -38,7 +40,12 @@ constexpr int kExitNotServing = 1;
 constexpr int kExitBadInput = 2;
 constexpr int kExitRpcFailed = 3;
 
-constexpr char kObservationHelp[] = R"(Observation file (JSON, robot units):
+constexpr char kObservationHelp[] = R"(Without --observation, infer sends a synthetic observation built from the model's
+  metadata: a fixed-pattern RGB image per camera at the model's image_size, a zero state of
+  its state_dim, and its first example prompt (ModelMetadata.example_prompts; "do the
+  task" when it lists none). It checks the server end to end; the actions mean nothing.
+  --prompt replaces the prompt of either observation.
+Observation file (JSON, robot units):
   {"prompt": "pick up the cube",
    "state": [0.1, -0.2, 0.3],
    "images": [
@@ -69,7 +76,8 @@ struct ModelsFlags {
 
 struct InferFlags {
   ModelSelector model;
-  std::string observation;
+  std::string observation;  // "" = a synthetic observation from the model's metadata
+  std::optional<std::string> prompt;
   std::string method = "default";
   std::optional<uint64_t> seed;
   std::string tail;
@@ -174,14 +182,27 @@ int RunHealth(const CommonFlags& flags, const std::string& service) {
   return all_serving ? kExitOk : kExitNotServing;
 }
 
-Result<seam::v1::InferRequest> BuildInferRequest(const InferFlags& flags) {
+// The observation: the --observation file, or without one a synthetic observation from the
+// model's metadata (fetched for the model the request names).
+Result<seam::v1::Observation> InferObservation(const InferFlags& flags, PolicyClient& client) {
+  seam::v1::Observation observation;
+  if (flags.observation.empty()) {
+    Result<seam::v1::ModelMetadata> metadata = client.GetMetadataFor(flags.model);
+    if (!metadata.ok()) return metadata.status().WithContext("GetMetadata for the synthetic observation");
+    SEAM_ASSIGN_OR_RETURN(observation, SyntheticObservation(*metadata));
+  } else {
+    SEAM_ASSIGN_OR_RETURN(const nlohmann::json observation_json, ReadJsonFile(flags.observation));
+    const std::string base_dir = std::filesystem::path(flags.observation).parent_path().string();
+    SEAM_ASSIGN_OR_RETURN(observation, ObservationFromJson(observation_json, base_dir));
+  }
+  if (flags.prompt) observation.set_prompt(*flags.prompt);
+  return observation;
+}
+
+Result<seam::v1::InferRequest> BuildInferRequest(const InferFlags& flags, seam::v1::Observation observation) {
   SEAM_RETURN_IF_ERROR(ValidateModelSelector(flags.model));
-  SEAM_ASSIGN_OR_RETURN(const nlohmann::json observation_json,
-                        ReadJsonFile(flags.observation));
-  const std::string base_dir = std::filesystem::path(flags.observation).parent_path().string();
   seam::v1::InferRequest request;
-  SEAM_ASSIGN_OR_RETURN(*request.mutable_observation(),
-                        ObservationFromJson(observation_json, base_dir));
+  *request.mutable_observation() = std::move(observation);
   if (!flags.tail.empty()) {
     SEAM_ASSIGN_OR_RETURN(const nlohmann::json tail_json, ReadJsonFile(flags.tail));
     SEAM_ASSIGN_OR_RETURN(*request.mutable_previous_tail(),
@@ -208,10 +229,17 @@ Result<seam::v1::InferRequest> BuildInferRequest(const InferFlags& flags) {
 }
 
 int RunInfer(const CommonFlags& common, const InferFlags& flags) {
-  Result<seam::v1::InferRequest> request = BuildInferRequest(flags);
-  if (!request.ok()) return Fail(request.status(), kExitBadInput);
+  if (Status valid = ValidateModelSelector(flags.model); !valid.ok()) return Fail(valid, kExitBadInput);
   Result<std::unique_ptr<PolicyClient>> client = MakeClient(common);
   if (!client.ok()) return Fail(client.status(), kExitBadInput);
+  Result<seam::v1::Observation> observation = InferObservation(flags, **client);
+  if (!observation.ok()) {
+    // A file that cannot be read or parsed is the user's input; metadata that cannot be had
+    // is the RPC's failure.
+    return Fail(observation.status(), flags.observation.empty() ? kExitRpcFailed : kExitBadInput);
+  }
+  Result<seam::v1::InferRequest> request = BuildInferRequest(flags, std::move(observation).value());
+  if (!request.ok()) return Fail(request.status(), kExitBadInput);
   const auto start = std::chrono::steady_clock::now();
   Result<seam::v1::InferResponse> response = (*client)->Infer(*request);
   const int64_t round_trip_us = std::chrono::duration_cast<std::chrono::microseconds>(
@@ -465,9 +493,11 @@ int Main(int argc, char** argv) {
   InferFlags infer_flags;
   CLI::App* infer = app.add_subcommand("infer", "one Infer call; prints the chunk as JSON");
   AddCommonFlags(infer, &infer_common);
-  infer->add_option("--observation", infer_flags.observation, "observation JSON file")
-      ->required()
+  infer
+      ->add_option("--observation", infer_flags.observation,
+                   "observation JSON file (default: a synthetic one from the model's metadata)")
       ->check(CLI::ExistingFile);
+  infer->add_option("--prompt", infer_flags.prompt, "task prompt, replacing the observation's");
   infer
       ->add_option("--method", infer_flags.method,
                    "guidance: baseline, seam, seam-paper (SEAM at the paper's setting) or default")

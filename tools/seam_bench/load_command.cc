@@ -45,7 +45,12 @@ version with those weights (positive, normalized; reproducible from --seed, and 
 and noise draws stay those of a run without it; needs --mode tail). The report then breaks
 each level down by the version that answered (InferResponse.model_version; a failed request
 by the version it named), and the table gets a row per level and version.
-Exit codes: 0 done, 1 server unreachable / run or output failed, 2 bad usage.)";
+Defaults: images at the model's image_size, and its first example prompt (the task labels
+its bundle lists in ModelMetadata.example_prompts; "do the task" when it lists none).
+Failed requests are counted by status code, and the first message of each code goes to
+stderr after the table.
+Exit codes: 0 done, 1 server unreachable / run or output failed / every request failed,
+2 bad usage.)";
 
 int Fail(const std::string& message, int exit_code) {
   std::fprintf(stderr, "seam-bench load: %s\n", message.c_str());
@@ -181,16 +186,21 @@ CLI::App* AddLoadCommand(CLI::App& app, LoadFlags& flags) {
       ->capture_default_str()
       ->check(CLI::Range(0, 100));
   load->add_option("--seed", flags.seed, "Seeds each robot's method draws and noise seeds")->capture_default_str();
-  load->add_option("--image-size", flags.image_size, "Width and height of the raw RGB images")
+  load->add_option("--image-size", flags.image_size, "Width and height of the raw RGB images; 0 = the model's")
       ->capture_default_str()
-      ->check(CLI::Range(1, 4096));
-  load->add_option("--prompt", flags.prompt, "Task instruction sent with every observation")->capture_default_str();
+      ->check(CLI::Range(0, 4096));
+  load->add_option("--prompt", flags.prompt,
+                   "Task instruction sent with every observation (default: the model's first example prompt)");
   load->add_option("--protocol", flags.protocol,
                    "Transport of the Infer requests: grpc (--target) or openpi (--openpi-target)")
       ->capture_default_str()
       ->check(CLI::IsMember({"grpc", "openpi"}));
   load->add_option("--openpi-target", flags.openpi_target,
                    "HOST:PORT of seam-server's --openpi-listen, for --protocol openpi");
+  load->add_option("--openpi-batch", flags.openpi_batch,
+                   "Rows per openpi frame: each connection sends {\"batch\": [...]} frames of this many rows")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1024));
   load->add_option("--model-name", flags.model_name, "Model every request names (default: the server's default)");
   auto* model_version = load->add_option("--model-version", flags.model_version,
                                          "Version every request names (default 0: the newest ready one)")
@@ -234,6 +244,10 @@ int RunLoadCommand(const LoadFlags& flags) {
   if (!protocol.ok()) return Fail(protocol.status().ToString(), kExitBadUsage);
   options.protocol = *protocol;
   options.openpi_target = flags.openpi_target;
+  options.openpi_batch = flags.openpi_batch;
+  if (flags.openpi_batch > 1 && options.protocol != LoadProtocol::kOpenpi) {
+    return Fail("--openpi-batch is for --protocol openpi", kExitBadUsage);
+  }
   if (options.protocol == LoadProtocol::kOpenpi) {
     if (flags.openpi_target.empty()) {
       return Fail("--protocol openpi needs --openpi-target HOST:PORT (seam-server's --openpi-listen)", kExitBadUsage);
@@ -302,11 +316,12 @@ int RunLoadCommand(const LoadFlags& flags) {
       openpi ? "openpi (the connection is the session)" : "gRPC, mode " + std::string(ChainModeName(options.mode));
   std::fprintf(stderr,
                "seam-bench load: %s (%s) at %s: concurrency %s, %s per level, %d warm-up per robot, "
-               "%s, mix %s, K = %d, %s%s\n",
+               "%s, mix %s, K = %d, %s%s; %dx%d images, prompt \"%s\"\n",
                metadata->model_name().c_str(), metadata->model_config().c_str(), where.c_str(),
                flags.concurrency.c_str(), per_level.c_str(), options.warmup, chaining.c_str(),
                MixString(options.mix).c_str(), EffectiveExecuteSteps(options, *metadata), rate,
-               VersionsNote(options).c_str());
+               VersionsNote(options).c_str(), EffectiveImageSize(options, *metadata),
+               EffectiveImageSize(options, *metadata), EffectivePrompt(options, *metadata).c_str());
 
   LevelProgressLine progress(options, flags.quiet);
   RunHooks hooks;
@@ -317,6 +332,9 @@ int RunLoadCommand(const LoadFlags& flags) {
 
   std::printf("\n%s", LevelsTable(*stats).c_str());
   std::fflush(stdout);
+  if (const std::string why = FirstErrorsText(*stats); !why.empty()) {
+    std::fprintf(stderr, "seam-bench load: failed requests, the first message of each status code:\n%s", why.c_str());
+  }
   if (!flags.json_path.empty()) {
     nlohmann::ordered_json model = ModelJson(*metadata);
     if (!options.version_mix.empty()) {
@@ -340,6 +358,7 @@ int RunLoadCommand(const LoadFlags& flags) {
     }
     std::fprintf(stderr, "seam-bench load: wrote %s\n", flags.csv_path.c_str());
   }
+  if (EveryRequestFailed(*stats)) return Fail("every request failed (see the messages above)", kExitRunFailed);
   return kExitOk;
 }
 

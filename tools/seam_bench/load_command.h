@@ -16,9 +16,14 @@
 //   the run).
 // - The token: $SEAM_AUTH_TOKEN, when set, goes to gRPC as the bearer token and to openpi as
 //   the Api-Key (never a flag's value, which `ps` would show).
-// - Exit codes: 0 done (even if some requests failed: they are counted by status code),
-//   1 the server could not be reached, a level could not run, or an output not written,
-//   2 bad usage.
+// - Defaults: images at the model's image_size and its first example prompt
+//   (ModelMetadata.example_prompts; DefaultPrompt), so a run with no flags but --target
+//   sends what the model accepts.
+// - Failed requests: after the table, stderr gets each level's status codes with the first
+//   message of each ("INVALID_ARGUMENT (2100 requests): observation.prompt needs ...").
+// - Exit codes: 0 done (even if some requests failed: they are counted by status code and
+//   their first messages printed), 1 the server could not be reached, a level could not
+//   run, an output not written, or not one request of the run succeeded, 2 bad usage.
 // Thread-safety: one call per process, from main.
 #pragma once
 
@@ -45,10 +50,11 @@ struct LoadFlags {
   int deadline_ms = 30000;
   int retries = 0;
   uint64_t seed = 0;
-  int image_size = 224;
-  std::string prompt = "pick up the red block and place it in the bowl";
+  int image_size = 0;  // 0 = the model's image_size
+  std::string prompt;  // "" = the model's first example prompt
   std::string protocol = "grpc";
   std::string openpi_target;
+  int openpi_batch = 1;
   bool quiet = false;
   std::string model_name;
   int64_t model_version = 0;

@@ -14,11 +14,12 @@
 #include <thread>
 #include <utility>
 
+#include "client/client_lib/default_observation.h"
 #include "client/client_lib/tensor_codec.h"
 #include "common/host_port.h"
 #include "common/strings.h"
-#include "tools/seam_bench/openpi_transport.h"
 #include "proto/guidance_methods.h"
+#include "tools/seam_bench/openpi_transport.h"
 
 namespace seam::load {
 namespace {
@@ -99,6 +100,7 @@ struct LevelState {
   std::atomic<int64_t> measured_done{0};
   std::atomic<int64_t> ok{0};
   std::atomic<int64_t> errors{0};
+  ErrorDigest failures;  // every failed request's code, and the first message of each
 
   // Waits until every robot has warmed up; the last to arrive opens the window.
   void ArriveAndWait() {
@@ -136,6 +138,7 @@ class Robot {
         horizon_(level.metadata.horizon()),
         real_dims_(level.metadata.real_action_dim()),
         execute_steps_(EffectiveExecuteSteps(level.options, level.metadata)),
+        image_size_(EffectiveImageSize(level.options, level.metadata)),
         rng_(RobotSeed(options_.seed, level.level_index, index)),
         versions_(options_.version_mix, VersionDrawSeed(options_.seed, level.level_index, index)) {}
 
@@ -162,8 +165,8 @@ class Robot {
   Status Prepare() {
     ApplyModelSelector(options_.model, &request_);
     auto* obs = request_.mutable_observation();
-    obs->set_prompt(options_.prompt);
-    const int size = options_.image_size;
+    obs->set_prompt(EffectivePrompt(options_, level_.metadata));
+    const int size = image_size_;
     const int cameras = std::min(kMaxCameras, level_.metadata.cameras_size());
     std::vector<uint8_t> pixels(static_cast<size_t>(size) * static_cast<size_t>(size) * 3);
     for (int c = 0; c < cameras; ++c) {
@@ -202,6 +205,11 @@ class Robot {
     Result<std::unique_ptr<OpenpiTransport>> transport = OpenpiTransport::Connect(connect);
     if (!transport.ok()) return transport.status().WithContext("robot " + std::to_string(index_));
     openpi_ = std::move(transport).value();
+    if (options_.openpi_batch > openpi_->server_info().max_batch) {
+      return FailedPreconditionError("robot " + std::to_string(index_) + ": --openpi-batch " +
+                                     std::to_string(options_.openpi_batch) + " is more than the server takes (" +
+                                     std::to_string(openpi_->server_info().max_batch) + " rows per frame)");
+    }
     return Status::Ok();
   }
 
@@ -222,7 +230,7 @@ class Robot {
   Status VaryObservation() {
     const uint64_t n = request_counter_;
     auto* obs = request_.mutable_observation();
-    const size_t size = static_cast<size_t>(options_.image_size);
+    const size_t size = static_cast<size_t>(image_size_);
     const size_t row = n % size;
     const size_t pixels_changed = std::min<size_t>(size, 8);
     for (int c = 0; c < obs->images_size(); ++c) {
@@ -314,6 +322,7 @@ class Robot {
       const Status started = openpi() ? ConnectOpenpi() : StartNewSession();
       if (!started.ok()) {
         last_reply_ = Clock::now();
+        level_.failures.Record(started);
         sample.code = started.code();
         sample.latency_ms = std::chrono::duration<double, std::milli>(*last_reply_ - start).count();
         Record(measured, samples, std::move(sample));
@@ -321,6 +330,7 @@ class Robot {
       }
     }
     SetPrior();
+    if (openpi() && options_.openpi_batch > 1) return StepBatch(measured, samples, sample, guidance);
 
     const Clock::time_point start = Clock::now();
     Result<seam::v1::InferResponse> response =
@@ -338,6 +348,7 @@ class Robot {
       sample.model_version = response->model_version();
       SEAM_RETURN_IF_ERROR(TakeChunk(*response).WithContext("robot " + std::to_string(index_)));
     } else {
+      level_.failures.Record(response.status());
       sample.code = response.status().code();
       // The server no longer has the chunk this robot reports against (the session was
       // evicted, another replica answered, or a reply the client gave up on moved it on):
@@ -348,6 +359,35 @@ class Robot {
       }
     }
     Record(measured, samples, std::move(sample));
+    return Status::Ok();
+  }
+
+  // --openpi-batch N: N copies of the request, each with its own seed and id, as one
+  // batched frame; each row is a sample with the frame's latency.
+  Status StepBatch(bool measured, std::vector<RequestSample>* samples, const RequestSample& base,
+                   seam::v1::GuidanceMethod guidance) {
+    std::vector<seam::v1::InferRequest> rows(static_cast<size_t>(options_.openpi_batch), request_);
+    for (size_t i = 1; i < rows.size(); ++i) {
+      rows[i].set_seed(rng_());
+      rows[i].set_request_id(request_.request_id() + "-" + std::to_string(i));
+    }
+    const Clock::time_point start = Clock::now();
+    Result<std::vector<seam::v1::InferResponse>> responses = openpi_->InferBatch(rows, options_.deadline);
+    const Clock::time_point end = Clock::now();
+    last_reply_ = end;
+    for (size_t i = 0; i < rows.size(); ++i) {
+      RequestSample sample = base;
+      sample.latency_ms = std::chrono::duration<double, std::milli>(end - start).count();
+      if (responses.ok()) {
+        const seam::v1::InferResponse& r = (*responses)[i];
+        const seam::v1::ServerTiming& t = r.timing();
+        sample.server = ServerTimingUs{0, 0, 0, 0, 0, t.total_us(), t.batch_size()};
+        sample.guidance_skipped = r.guidance().applied() != guidance || !r.guidance().skipped_reason().empty();
+      } else {
+        sample.code = responses.status().code();
+      }
+      Record(measured, samples, std::move(sample));
+    }
     return Status::Ok();
   }
 
@@ -372,7 +412,9 @@ class Robot {
     }
     while (true) {
       if (by_count) {
-        if (level_.claimed.fetch_add(1) >= options_.requests_per_level) break;
+        // A batched openpi frame claims its rows.
+        const int64_t rows = openpi() ? options_.openpi_batch : 1;
+        if (level_.claimed.fetch_add(rows) >= options_.requests_per_level) break;
       } else {
         const std::optional<Clock::time_point> send = PacedSend();
         if (send.has_value() && *send >= window_end) {
@@ -393,6 +435,7 @@ class Robot {
   const int horizon_;
   const int real_dims_;
   const int execute_steps_;
+  const int image_size_;
   std::mt19937_64 rng_;
   VersionSampler versions_;  // --version-mix draws, a stream apart from rng_
 
@@ -625,6 +668,14 @@ int EffectiveExecuteSteps(const LoadOptions& options, const seam::v1::ModelMetad
   return options.execute_steps > 0 ? options.execute_steps : metadata.default_execute_steps();
 }
 
+int EffectiveImageSize(const LoadOptions& options, const seam::v1::ModelMetadata& metadata) {
+  return options.image_size != 0 ? options.image_size : metadata.image_size();
+}
+
+std::string EffectivePrompt(const LoadOptions& options, const seam::v1::ModelMetadata& metadata) {
+  return options.prompt.empty() ? DefaultPrompt(metadata) : options.prompt;
+}
+
 Status ValidateModelOptions(const LoadOptions& o) {
   SEAM_RETURN_IF_ERROR(ValidateModelSelector(o.model).WithContext("--model-version"));
   if (o.protocol == LoadProtocol::kOpenpi && (!o.model.is_default() || !o.version_mix.empty())) {
@@ -667,8 +718,9 @@ Status ValidateLoadOptions(const LoadOptions& o, const seam::v1::ModelMetadata& 
   if (!(o.control_hz >= 0 && std::isfinite(o.control_hz))) {
     return InvalidArgumentError("--control-hz must be >= 0 (0 = as fast as possible)");
   }
-  if (o.image_size < 1 || o.image_size > 4096) {
-    return InvalidArgumentError("--image-size must be in [1, 4096]");
+  if (const int size = EffectiveImageSize(o, m); size < 1 || size > 4096) {
+    return InvalidArgumentError("--image-size must be in [1, 4096], got " + std::to_string(size) +
+                                (o.image_size == 0 ? " (the model's image_size; pass --image-size)" : ""));
   }
   if (o.deadline.count() <= 0) return InvalidArgumentError("--deadline-ms must be positive");
   if (o.mix.empty()) return InvalidArgumentError("--mix is empty");
@@ -679,6 +731,10 @@ Status ValidateLoadOptions(const LoadOptions& o, const seam::v1::ModelMetadata& 
       return InvalidArgumentError(
           "--mode session is gRPC's: over openpi the connection is the session (leave --mode out)");
     }
+  }
+  if (o.openpi_batch < 1 || o.openpi_batch > 1024) return InvalidArgumentError("--openpi-batch must be in [1, 1024]");
+  if (o.openpi_batch > 1 && o.protocol != LoadProtocol::kOpenpi) {
+    return InvalidArgumentError("--openpi-batch is for --protocol openpi");
   }
   SEAM_RETURN_IF_ERROR(ValidateModelOptions(o));
   const int k = EffectiveExecuteSteps(o, m);
@@ -714,6 +770,7 @@ nlohmann::ordered_json SettingsJson(const LoadOptions& o, const seam::v1::ModelM
   return {{"targets", targets},
           {"protocol", std::string(LoadProtocolName(o.protocol))},
           {"openpi_target", openpi ? nlohmann::ordered_json(o.openpi_target) : nlohmann::ordered_json()},
+          {"openpi_batch", openpi ? nlohmann::ordered_json(o.openpi_batch) : nlohmann::ordered_json()},
           {"mode", openpi ? std::string("connection") : std::string(ChainModeName(o.mode))},
           {"concurrency", o.concurrency},
           {"duration_s", o.requests_per_level > 0 ? nlohmann::ordered_json() : nlohmann::ordered_json(o.duration_s)},
@@ -725,9 +782,9 @@ nlohmann::ordered_json SettingsJson(const LoadOptions& o, const seam::v1::ModelM
           {"mix", mix},
           {"deadline_ms", o.deadline.count()},
           {"seed", o.seed},
-          {"image_size", o.image_size},
+          {"image_size", EffectiveImageSize(o, m)},
           {"cameras", cameras},
-          {"prompt", o.prompt},
+          {"prompt", EffectivePrompt(o, m)},
           {"percentiles", "linear interpolation (numpy 'linear'), over OK requests"},
           {"model_name", o.model.model_name},
           {"model_version", o.model.model_version},
@@ -810,6 +867,9 @@ Result<LevelStats> RunLevel(PolicyClient& client, const seam::v1::ModelMetadata&
   LevelStats stats = SummarizeLevel(robots, samples, Seconds(stop - level.window_start), method_order);
   stats.warmup_requests = level.warmup_done.load();
   stats.warmup_errors = level.warmup_errors.load();
+  for (const ErrorDigest::Entry& e : level.failures.Entries()) {
+    stats.first_errors.push_back({std::string(StatusCodeName(e.code)), e.count, e.first_message});
+  }
   return stats;
 }
 

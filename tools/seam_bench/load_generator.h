@@ -5,9 +5,10 @@
 // Contract
 // - A level of concurrency C runs C virtual robots, each on its own thread, each with one
 //   blocking Infer in flight at a time. A robot's request is what a robot sends: one uint8
-//   RGB image of image_size × image_size per camera the metadata lists (up to 3), a few
-//   pixels changed on every request so nothing upstream can cache it; the state (metadata
-//   state_dim floats, drifting a little per request); the prompt; a seed from the robot's
+//   RGB image of image_size × image_size (0 = the metadata's image_size) per camera the
+//   metadata lists (up to 3), a few pixels changed on every request so nothing upstream can
+//   cache it; the state (metadata state_dim floats, drifting a little per request); the
+//   prompt ("" = the model's first example prompt, DefaultPrompt); a seed from the robot's
 //   RNG; and, over gRPC, the previous chunk:
 //     tail mode:    previous_tail = rows [K, H) of the robot's last chunk (robot units), none
 //                   before the first reply or when K = H. Stateless: any replica can answer.
@@ -30,8 +31,11 @@
 //   connects again, and while it cannot, its requests count as failed with the connect's
 //   code. A robot that cannot connect at the level's start fails the run. `mode` does not
 //   apply (session is refused). The metadata still comes from gRPC's GetMetadata, and a
-//   sample's server timing is only the total (openpi's infer_ms: frame received to result
-//   ready).
+//   sample's server timing is the total (openpi's infer_ms: frame received to result
+//   ready) and the model batch (model_batch). With openpi_batch = N > 1 each robot's
+//   connection sends batched frames of N rows (copies of its request, each its own seed;
+//   one method draw per frame): every row is a sample with the frame's latency, and
+//   requests_per_level counts rows.
 // - Control rate: with control_hz > 0, a robot sends its next request K / control_hz
 //   seconds after the previous reply (it executes K actions meanwhile); 0 = as fast as
 //   possible (closed loop, back to back). Over openpi the connection asks for an episode
@@ -55,7 +59,8 @@
 //   for a robot waiting out its control period).
 // - Errors: RunLevel / RunLoad return INVALID_ARGUMENT for options that cannot run on the
 //   model (ValidateLoadOptions), and a robot's failed StartSession or openpi connect as its
-//   error. Failed requests are never errors of the run: they are counted by status code.
+//   error. Failed requests are never errors of the run: they are counted by status code,
+//   and LevelStats::first_errors keeps the first message of each code (warm-up included).
 // Thread-safety: ParseMix and friends are pure. RunLevel / RunLoad block the calling thread
 // until the level(s) end; they use `client` from several threads (PolicyClient is
 // thread-safe; each openpi connection belongs to its robot's thread) and call `progress` on
@@ -160,11 +165,12 @@ struct LoadOptions {
   ChainMode mode = ChainMode::kTail;
   std::chrono::milliseconds deadline{30000};
   uint64_t seed = 0;
-  int image_size = 224;
-  std::string prompt = "pick up the red block and place it in the bowl";
+  int image_size = 0;  // pixels per side; 0 = the metadata's image_size
+  std::string prompt;  // "" = DefaultPrompt(metadata): its first example prompt
   LoadProtocol protocol = LoadProtocol::kGrpc;
   std::string openpi_target;   // HOST:PORT of seam-server's --openpi-listen; openpi only
   std::string openpi_api_key;  // sent as "Authorization: Api-Key <key>"; "" = none
+  int openpi_batch = 1;        // rows per openpi frame; > 1 sends {"batch": [...]} frames
   // Which model answers (gRPC only): sent with every request; with a version_mix, its
   // model_version is replaced by each request's draw (and must be 0).
   ModelSelector model;
@@ -172,7 +178,7 @@ struct LoadOptions {
 };
 
 // INVALID_ARGUMENT for options out of range (no levels, non-positive duration, negative
-// warm-up or rate, an image size outside [1, 4096], K outside [1, H], an empty mix; over
+// warm-up or rate, an effective image size outside [1, 4096], K outside [1, H], an empty mix; over
 // openpi, an openpi_target that is not HOST:PORT, session mode, or a model or version
 // named; an invalid model selector, a version mix with a model version or label too, a
 // version or weight out of range in it, or with session mode) and
@@ -191,6 +197,10 @@ Status CheckSameRequestShape(const seam::v1::ModelMetadata& first, int64_t first
 
 // K after the default: options.execute_steps, or the metadata's.
 int EffectiveExecuteSteps(const LoadOptions& options, const seam::v1::ModelMetadata& metadata);
+// The image side after the default: options.image_size, or the metadata's.
+int EffectiveImageSize(const LoadOptions& options, const seam::v1::ModelMetadata& metadata);
+// The prompt after the default: options.prompt, or DefaultPrompt(metadata).
+std::string EffectivePrompt(const LoadOptions& options, const seam::v1::ModelMetadata& metadata);
 
 // The settings block of the JSON report: every option, with K resolved; "protocol", and
 // "openpi_target" (null over gRPC). Over openpi "mode" is "connection". "model_name",

@@ -3,6 +3,8 @@
 // carries in tail and session mode, error counting, pacing, reproducible method draws).
 #include "tools/seam_bench/load_generator.h"
 
+#include "client/client_lib/default_observation.h"
+
 #include <algorithm>
 #include <atomic>
 #include <cstring>
@@ -231,9 +233,27 @@ TEST(LoadOptionsTest, ChecksAgainstTheModel) {
   EXPECT_FALSE(ValidateLoadOptions(o, m).ok());
   o.requests_per_level = 5;  // a request count needs no duration
   EXPECT_TRUE(ValidateLoadOptions(o, m).ok());
+  // 0 is the model's image size, which must itself be in range.
   o.image_size = 0;
-  EXPECT_FALSE(ValidateLoadOptions(o, m).ok());
-  o.image_size = 224;
+  EXPECT_TRUE(ValidateLoadOptions(o, m).ok());
+  EXPECT_EQ(EffectiveImageSize(o, m), 224);
+  m.set_image_size(0);
+  EXPECT_EQ(ValidateLoadOptions(o, m).code(), StatusCode::kInvalidArgument);
+  o.image_size = 32;
+  EXPECT_TRUE(ValidateLoadOptions(o, m).ok());
+  EXPECT_EQ(EffectiveImageSize(o, m), 32);
+  o.image_size = -1;
+  EXPECT_EQ(ValidateLoadOptions(o, m).code(), StatusCode::kInvalidArgument);
+  m.set_image_size(224);
+  o.image_size = 0;
+
+  // The prompt defaults to the model's first example prompt.
+  EXPECT_EQ(EffectivePrompt(o, m), kFallbackPrompt);
+  m.add_example_prompts("reach past pillar");
+  EXPECT_EQ(EffectivePrompt(o, m), "reach past pillar");
+  o.prompt = "mine";
+  EXPECT_EQ(EffectivePrompt(o, m), "mine");
+  o.prompt.clear();
 
   m.clear_guidance_methods();
   m.add_guidance_methods()->set_name("baseline");

@@ -184,6 +184,27 @@ std::string LevelsTable(const std::vector<LevelStats>& levels) {
   return out.str();
 }
 
+std::string FirstErrorsText(const std::vector<LevelStats>& levels) {
+  std::ostringstream out;
+  for (const LevelStats& l : levels) {
+    if (l.first_errors.empty()) continue;
+    out << "concurrency " << l.concurrency << ":\n";
+    for (const LevelStats::FirstError& e : l.first_errors) {
+      out << "  " << e.code << " (" << e.count << (e.count == 1 ? " request): " : " requests): ") << e.message << "\n";
+    }
+  }
+  return out.str();
+}
+
+bool EveryRequestFailed(const std::vector<LevelStats>& levels) {
+  int64_t sent = 0, ok = 0;
+  for (const LevelStats& l : levels) {
+    sent += l.requests + l.warmup_requests;
+    ok += l.ok + (l.warmup_requests - l.warmup_errors);
+  }
+  return sent > 0 && ok == 0;
+}
+
 std::string VersionsTable(const std::vector<LevelStats>& levels) {
   // Failed requests that named no version count as 0 next to the version that answered the
   // rest: that alone is one version, not a comparison worth a table.
@@ -263,6 +284,11 @@ nlohmann::ordered_json LevelJson(const LevelStats& l) {
   }
   j["versions"] = std::move(versions);
   j["version_mismatches"] = l.version_mismatches;
+  nlohmann::ordered_json first_errors = nlohmann::ordered_json::object();
+  for (const LevelStats::FirstError& e : l.first_errors) {
+    first_errors[e.code] = {{"count", e.count}, {"message", e.message}};
+  }
+  j["first_errors"] = first_errors;
   return j;
 }
 

@@ -118,6 +118,14 @@ struct LevelStats {
   // Filled by the generator, not by SummarizeLevel: warm-up requests left out of the above.
   int64_t warmup_requests = 0;
   int64_t warmup_errors = 0;
+  // Filled by the generator: per status code of a failed request (warm-up included), how
+  // many failed with it and the first one's message, in code order. Why, not only how many.
+  struct FirstError {
+    std::string code;  // "INVALID_ARGUMENT", ...
+    int64_t count = 0;
+    std::string message;
+  };
+  std::vector<FirstError> first_errors;
 };
 
 // Linear-interpolation percentile (see the contract) of `sorted` (ascending); p in [0, 100].
@@ -140,6 +148,13 @@ std::string VersionsTable(const std::vector<LevelStats>& levels);
 
 nlohmann::ordered_json LevelJson(const LevelStats& level);
 
+// What failed, for stderr: per level with failed requests, a line "concurrency C:" and then
+// per status code "  CODE (N requests): first message". "" when no request failed.
+std::string FirstErrorsText(const std::vector<LevelStats>& levels);
+// True when requests were sent and not one succeeded, warm-up included: a run that measured
+// nothing but errors.
+bool EveryRequestFailed(const std::vector<LevelStats>& levels);
+
 // {"benchmark": "load", "schema_version": 1, "date": ISO-8601 UTC,
 //  "settings": `settings` (the run's flags, as the command builds them),
 //  "model": `model`, "machine": {"cpu", "hardware_threads"},
@@ -153,7 +168,8 @@ nlohmann::ordered_json LevelJson(const LevelStats& level);
 //   "warmup_requests", "warmup_errors",
 //   "versions": {"12": {"requests", "ok", "errors", "requested", "status_codes": {...},
 //                "mean_ms", "min_ms", "p50_ms", "p90_ms", "p95_ms", "p99_ms", "max_ms"}, ...}
-//   (keys are decimal versions, ascending; "0" as in the contract), "version_mismatches"}.
+//   (keys are decimal versions, ascending; "0" as in the contract), "version_mismatches",
+//   "first_errors": {"INVALID_ARGUMENT": {"count", "message"}, ...} (warm-up included)}.
 nlohmann::ordered_json LoadReportJson(const std::vector<LevelStats>& levels, const nlohmann::ordered_json& settings,
                                       const nlohmann::ordered_json& model, const MachineInfo& machine,
                                       const std::string& date);

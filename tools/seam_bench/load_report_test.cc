@@ -395,7 +395,8 @@ TEST(LoadVersionStatsTest, JsonBreaksEachLevelDownAndKeepsTheOldFields) {
                                              "warmup_requests",
                                              "warmup_errors",
                                              "versions",
-                                             "version_mismatches"};
+                                             "version_mismatches",
+                                             "first_errors"};
   EXPECT_EQ(keys, expected);
 }
 
@@ -424,6 +425,47 @@ TEST(LoadVersionStatsTest, TableShowsVersionsOnlyWhenThereAreSeveral) {
   EXPECT_EQ(both[3], "");
   EXPECT_EQ(both[4], table[0]);
   EXPECT_EQ(both[8], table[4]);
+}
+
+TEST(LoadFirstErrorsTest, SaysWhyPerLevelAndCodeAndInTheJson) {
+  LevelStats quiet;
+  quiet.concurrency = 1;
+  quiet.requests = 10;
+  quiet.ok = 10;
+  LevelStats failing;
+  failing.concurrency = 8;
+  failing.requests = 5;
+  failing.errors = 5;
+  failing.warmup_requests = 2;
+  failing.warmup_errors = 2;
+  failing.first_errors = {{"INVALID_ARGUMENT", 6, "observation.prompt needs 70 tokens"},
+                          {"UNAVAILABLE", 1, "server gone"}};
+  EXPECT_EQ(FirstErrorsText({quiet}), "");
+  EXPECT_EQ(FirstErrorsText({quiet, failing}),
+            "concurrency 8:\n"
+            "  INVALID_ARGUMENT (6 requests): observation.prompt needs 70 tokens\n"
+            "  UNAVAILABLE (1 request): server gone\n");
+  const nlohmann::ordered_json j = LevelJson(failing);
+  EXPECT_EQ(j["first_errors"]["INVALID_ARGUMENT"]["count"], 6);
+  EXPECT_EQ(j["first_errors"]["UNAVAILABLE"]["message"], "server gone");
+  EXPECT_TRUE(LevelJson(quiet)["first_errors"].empty());
+}
+
+TEST(LoadFirstErrorsTest, ARunFailsOnlyWhenNoRequestSucceeded) {
+  LevelStats failing;
+  failing.requests = 5;
+  failing.errors = 5;
+  failing.warmup_requests = 2;
+  failing.warmup_errors = 2;
+  EXPECT_TRUE(EveryRequestFailed({failing}));
+  LevelStats warm_ok = failing;
+  warm_ok.warmup_errors = 1;  // one warm-up request succeeded
+  EXPECT_FALSE(EveryRequestFailed({warm_ok}));
+  LevelStats some_ok;
+  some_ok.requests = 5;
+  some_ok.ok = 1;
+  EXPECT_FALSE(EveryRequestFailed({failing, some_ok}));
+  EXPECT_FALSE(EveryRequestFailed({LevelStats{}}));  // nothing sent is not a failed run
 }
 
 TEST(LoadUtcNowTest, IsIso8601) {

@@ -361,7 +361,8 @@ int main(int argc, char** argv) {
   std::string service_json;
   seam::ThreadSettings service_threads;
   CLI::App* service = app.add_subcommand(
-      "service", "Server-side total vs the in-process engine for the same request (three 224x224 images)");
+      "service",
+      "Server-side total vs the in-process engine for the same request (an image per camera at the model's size)");
   service->add_option("--model", service_options.model_dir, "Model bundle directory")
       ->required()
       ->check(CLI::ExistingDirectory);

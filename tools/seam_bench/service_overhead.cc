@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cstring>
 
+#include "client/client_lib/default_observation.h"
 #include "client/client_lib/policy_client.h"
 #include "client/client_lib/tensor_codec.h"
 #include "tools/common/progress.h"
@@ -17,18 +18,21 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+// What a robot of this model sends: an image per camera at the model's image size, the
+// state, and a prompt the model accepts (its first example prompt).
 Result<seam::v1::InferRequest> MakeRequest(const BundleManifest& m, const std::string& method) {
   seam::v1::InferRequest r;
   auto* obs = r.mutable_observation();
-  obs->set_prompt("pick up the red block and place it in the bowl");
+  obs->set_prompt(m.example_prompts.empty() ? std::string(kFallbackPrompt) : m.example_prompts.front());
   std::vector<float> state(static_cast<size_t>(m.state_dim), 0.1f);
   SEAM_ASSIGN_OR_RETURN(*obs->mutable_state(), MakeFloatTensor(state, {m.state_dim}, "observation.state"));
-  std::vector<uint8_t> pixels(224 * 224 * 3);
+  const int size = m.image_size;
+  std::vector<uint8_t> pixels(static_cast<size_t>(size) * static_cast<size_t>(size) * 3);
   for (size_t i = 0; i < pixels.size(); ++i) pixels[i] = static_cast<uint8_t>((i * 31) % 253);
   for (const auto& camera : m.cameras) {
     auto* image = obs->add_images();
     image->set_camera(camera);
-    SEAM_ASSIGN_OR_RETURN(*image->mutable_pixels(), MakeImageTensor(pixels, 224, 224, "observation.images"));
+    SEAM_ASSIGN_OR_RETURN(*image->mutable_pixels(), MakeImageTensor(pixels, size, size, "observation.images"));
   }
   const int rows = m.horizon - m.default_execute_steps;
   std::vector<float> tail(static_cast<size_t>(rows * m.real_action_dim));
@@ -79,11 +83,11 @@ Result<ServiceOverheadReport> RunServiceOverheadBenchmark(const ServiceOverheadO
     auto start = Clock::now();
     Result<EngineResult> local = engine->Run(typed, prior, [] { return Status::Ok(); });
     const double local_ms = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
-    if (!local.ok()) return local.status();
+    if (!local.ok()) return local.status().WithContext("the in-process engine on the benchmark's request");
     start = Clock::now();
     Result<seam::v1::InferResponse> remote = client->Infer(request);
     const double rtt_ms = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
-    if (!remote.ok()) return remote.status();
+    if (!remote.ok()) return remote.status().WithContext("Infer through the server");
     progress.Update(round + 1, round < options.warmup ? "warm-up" : "measuring");
     if (round < options.warmup) continue;
     const auto& t = remote->timing();

@@ -1,8 +1,9 @@
 // The service-overhead benchmark: what the gRPC service adds on top of the model.
 //
 // Contract
-// - Runs the same request (three 224×224 raw camera images, state, prompt; fixed seed)
-//   round by round, alternating two paths on one machine:
+// - Runs the same request (a raw RGB image per camera of the bundle at its image_size, the
+//   state, the bundle's first example prompt or kFallbackPrompt; fixed seed) round by
+//   round, alternating two paths on one machine:
 //     in-process: TorchPolicyEngine::Run (preprocess + prefix + guided loop), no gRPC;
 //     served:     PolicyClient::Infer against a SeamServer on loopback, which reports its
 //                 own timing breakdown.
@@ -10,6 +11,8 @@
 //   their ratios, and the absolute service overhead = server total − (prefix + denoise),
 //   i.e. queueing, validation, preprocessing and response building, plus the wire cost =
 //   round trip − server total (serialization and loopback transport).
+// - Errors: the first failed call ends the run with its status (which path failed in its
+//   context), so a request the model refuses is reported, not measured.
 // Thread-safety: runs on the calling thread.
 #pragma once
 

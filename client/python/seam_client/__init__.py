@@ -441,10 +441,25 @@ def timing_line(result: InferResult) -> str:
             f"  client {result.round_trip_ms:8.2f}  ms")
 
 
-def random_observation(meta, rng: np.random.Generator) -> Dict[str, object]:
+# What the example sends when the model lists no example prompts: short, because the
+# model's tokenizer and its max_tokens budget are the server's business.
+FALLBACK_PROMPT = "do the task"
+
+
+def default_prompt(meta) -> str:
+    """The model's first example prompt (ModelMetadata.example_prompts), else FALLBACK_PROMPT."""
+    for prompt in getattr(meta, "example_prompts", ()):
+        if prompt:
+            return prompt
+    return FALLBACK_PROMPT
+
+
+def random_observation(meta, rng: np.random.Generator, prompt: str = "") -> Dict[str, object]:
+    """Random images per camera at the model's image size, a random state, and ``prompt``
+    (default: default_prompt(meta), a prompt the model accepts)."""
     size = meta.image_size or 224
     return {
-        "prompt": "pick up the cube",
+        "prompt": prompt or default_prompt(meta),
         "images": {camera: rng.integers(0, 256, (size, size, 3), dtype=np.uint8)
                    for camera in meta.cameras},
         "state": rng.standard_normal(meta.state_dim).astype(np.float32),
@@ -458,6 +473,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--deadline", type=float, default=DEFAULT_DEADLINE_S, help="seconds per call")
     parser.add_argument("--stub-dir", type=Path, default=None, help="where generated stubs are cached")
+    parser.add_argument("--prompt", default="",
+                        help="task prompt (default: the model's first example prompt from its metadata)")
     args = parser.parse_args(argv)
 
     import grpc
@@ -480,7 +497,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             for i in range(args.requests):
                 try:
                     result = client.infer(method=method, seed=args.seed + i, previous_tail=tail,
-                                          request_id=f"py-{method}-{i}", **random_observation(meta, rng))
+                                          request_id=f"py-{method}-{i}",
+                                          **random_observation(meta, rng, args.prompt))
                 except grpc.RpcError as e:
                     print(f"error: {e.code().name}: {e.details()}", file=sys.stderr)
                     return 3
