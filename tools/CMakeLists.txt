@@ -29,9 +29,9 @@ target_link_libraries(seam_service_benchmark PUBLIC seam_service seam_engine sea
                       seam_tool_support)
 
 # seam-bench load: virtual robots against a running seam-server, on the client library
-# only (no LibTorch, no server code). Its openpi transport speaks the WebSocket protocol
-# itself, on Boost.Beast (header-only in Boost 1.74) and msgpack-c++, which
-# server/openpi/CMakeLists.txt finds GLOBAL.
+# (no LibTorch, no server internals). Its openpi transport speaks the WebSocket protocol on
+# Boost.Beast (header-only in Boost 1.74), with the server's own openpi wire library
+# (seam_openpi_wire: msgpack-c++ only), so client and server share one codec.
 find_package(Boost 1.74 REQUIRED)
 if(NOT TARGET msgpackc-cxx)
   find_package(msgpack 4.1 CONFIG REQUIRED GLOBAL)
@@ -43,8 +43,8 @@ add_library(seam_load_support
   seam_bench/openpi_transport.cc)
 seam_target_defaults(seam_load_support)
 target_link_libraries(seam_load_support PUBLIC seam_client seam_tool_common CLI11::CLI11
-                      nlohmann_json::nlohmann_json Threads::Threads
-                      PRIVATE Boost::headers msgpackc-cxx)
+                      nlohmann_json::nlohmann_json Threads::Threads seam_openpi_wire
+                      PRIVATE Boost::headers)
 # PUBLIC, and the same as server/openpi's: the end-to-end test links the server's openpi
 # code too, and Beast's and msgpack's templates are laid out by these macros, so a binary
 # whose translation units disagree breaks the one-definition rule (a Beast HTTP parser built

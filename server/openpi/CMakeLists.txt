@@ -1,5 +1,5 @@
-# The torch-free half of the openpi endpoint (openpi's WebSocket/msgpack protocol): decoding
-# an openpi observation (msgpack_numpy arrays) into a seam.v1 Observation. No LibTorch, no
+# The torch-free half of the openpi endpoint (openpi's WebSocket/msgpack protocol): the wire
+# format, and decoding an openpi observation into a seam.v1 Observation. No LibTorch, no
 # gRPC server code; the WebSocket server links it.
 if(NOT TARGET msgpackc-cxx)
   # Debian's libmsgpack-cxx-dev installs its config as cmake/msgpackc-cxx/msgpack-config.cmake
@@ -7,14 +7,21 @@ if(NOT TARGET msgpackc-cxx)
   find_package(msgpack 4.1 CONFIG REQUIRED GLOBAL)
 endif()
 
-add_library(seam_openpi_codec openpi_arrays.cc openpi_observation.cc)
-seam_target_defaults(seam_openpi_codec)
-target_link_libraries(seam_openpi_codec PUBLIC seam_common seam_proto msgpackc-cxx)
+# openpi's wire format (msgpack_numpy arrays, the metadata, observation and result frames)
+# for every C++ party to it: the endpoint, seam-bench's openpi transport and the tests.
+# msgpack-c++ and common/ only: no proto, no gRPC, no LibTorch.
+add_library(seam_openpi_wire openpi_wire.cc)
+seam_target_defaults(seam_openpi_wire)
+target_link_libraries(seam_openpi_wire PUBLIC seam_common msgpackc-cxx)
 # Only msgpack-c++'s optional Boost adaptors need Boost, and nothing here uses them. PUBLIC:
 # every translation unit that includes <msgpack.hpp> through this library must agree.
-target_compile_definitions(seam_openpi_codec PUBLIC MSGPACK_NO_BOOST)
+target_compile_definitions(seam_openpi_wire PUBLIC MSGPACK_NO_BOOST)
 
-seam_add_gtest(seam_openpi_codec_test SOURCES openpi_arrays_test.cc openpi_observation_test.cc
+add_library(seam_openpi_codec openpi_observation.cc)
+seam_target_defaults(seam_openpi_codec)
+target_link_libraries(seam_openpi_codec PUBLIC seam_openpi_wire seam_common seam_proto)
+
+seam_add_gtest(seam_openpi_codec_test SOURCES openpi_wire_test.cc openpi_observation_test.cc
                LIBS seam_openpi_codec)
 
 # The endpoint: per-connection SEAM state and the frames it sends (openpi_session,

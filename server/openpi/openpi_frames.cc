@@ -1,40 +1,23 @@
 #include "server/openpi/openpi_frames.h"
 
-#include <msgpack.hpp>
-
-#include <string_view>
-
 #include "proto/guidance_methods.h"
+#include "server/openpi/openpi_wire.h"
 
 namespace seam {
 namespace {
 
-using Packer = msgpack::packer<msgpack::sbuffer>;
-
-void Str(Packer& p, std::string_view s) {
-  p.pack_str(static_cast<uint32_t>(s.size()));
-  p.pack_str_body(s.data(), static_cast<uint32_t>(s.size()));
-}
-
-// openpi's packer writes the array map's keys as bytes (msgpack bin), and its unpacker
-// looks for b"__ndarray__": text keys would not be recognised.
-void BinKey(Packer& p, std::string_view s) {
-  p.pack_bin(static_cast<uint32_t>(s.size()));
-  p.pack_bin_body(s.data(), static_cast<uint32_t>(s.size()));
-}
-
-void FloatArray(Packer& p, const std::string& bytes, const std::vector<int64_t>& shape) {
-  p.pack_map(4);
-  BinKey(p, "__ndarray__");
-  p.pack_true();
-  BinKey(p, "data");
-  p.pack_bin(static_cast<uint32_t>(bytes.size()));
-  p.pack_bin_body(bytes.data(), static_cast<uint32_t>(bytes.size()));
-  BinKey(p, "dtype");
-  Str(p, "<f4");
-  BinKey(p, "shape");
-  p.pack_array(static_cast<uint32_t>(shape.size()));
-  for (int64_t d : shape) p.pack(d);
+OpenpiResultRow RowOf(const seam::v1::InferResponse& response, const std::string& episode) {
+  OpenpiResultRow row;
+  row.chunk_id = response.chunk_id();
+  row.model_batch = response.timing().batch_size();
+  const seam::v1::GuidanceReport& g = response.guidance();
+  row.seam.requested = OpenpiMethodName(g.requested());
+  row.seam.applied = OpenpiMethodName(g.applied());
+  row.seam.skipped_reason = g.skipped_reason();
+  row.seam.lambda = g.lambda();
+  row.seam.window = g.window();
+  row.seam.episode = episode;
+  return row;
 }
 
 }  // namespace
@@ -46,86 +29,52 @@ const char* OpenpiMethodName(seam::v1::GuidanceMethod method) {
 
 std::string EncodeOpenpiMetadata(const OpenpiMetadataInfo& info) {
   const seam::v1::ModelMetadata& m = *info.model;
-  msgpack::sbuffer buffer;
-  Packer p(&buffer);
-  p.pack_map(12);
-  Str(p, "model_name");
-  Str(p, m.model_name());
-  Str(p, "model_version");
-  Str(p, m.model_version());
-  Str(p, "horizon");
-  p.pack(m.horizon());
-  Str(p, "action_dim");
-  p.pack(m.real_action_dim());
-  Str(p, "execute_steps");
-  p.pack(info.execute_steps);
-  Str(p, "num_steps");
-  p.pack(m.default_num_steps());
-  Str(p, "methods");
-  p.pack_array(static_cast<uint32_t>(m.guidance_methods_size()));
-  for (const auto& g : m.guidance_methods()) Str(p, g.name());
-  Str(p, "default_method");
-  Str(p, info.default_method);
-  Str(p, "robot_profile");
-  Str(p, info.robot_profile);
-  Str(p, "observation_keys");
-  p.pack_map(static_cast<uint32_t>(info.keys->size()));
-  for (const OpenpiKey& key : *info.keys) {
-    Str(p, key.name);
-    p.pack_map(3);
-    Str(p, "shape");
-    p.pack_array(static_cast<uint32_t>(key.shape.size()));
-    for (int64_t d : key.shape) p.pack(d);
-    Str(p, "dtype");
-    Str(p, key.dtype);
-    Str(p, "required");
-    if (key.required) {
-      p.pack_true();
-    } else {
-      p.pack_false();
-    }
-  }
-  Str(p, "server");
-  Str(p, "seam-server " + m.server_version());
-  Str(p, "protocol");
-  Str(p, "openpi");
-  return std::string(buffer.data(), buffer.size());
+  OpenpiMetadataFrame frame;
+  frame.model_name = m.model_name();
+  frame.model_version = m.model_version();
+  frame.horizon = m.horizon();
+  frame.action_dim = m.real_action_dim();
+  frame.execute_steps = info.execute_steps;
+  frame.num_steps = m.default_num_steps();
+  for (const auto& g : m.guidance_methods()) frame.methods.push_back(g.name());
+  frame.default_method = info.default_method;
+  frame.robot_profile = info.robot_profile;
+  for (const OpenpiKey& key : *info.keys)
+    frame.observation_keys.push_back({key.name, key.shape, key.dtype, key.required});
+  frame.max_batch = info.max_batch;
+  frame.server = "seam-server " + m.server_version();
+  frame.protocol = "openpi";
+  return EncodeOpenpiMetadataFrame(frame);
 }
 
 std::string EncodeOpenpiResult(const seam::v1::InferResponse& response, const OpenpiResultTiming& timing,
                                const std::string& episode) {
-  msgpack::sbuffer buffer;
-  Packer p(&buffer);
-  p.pack_map(4);
-  Str(p, "actions");
+  OpenpiResultFrame frame;
   const auto& shape = response.actions().shape();
-  FloatArray(p, response.actions().data(), std::vector<int64_t>(shape.begin(), shape.end()));
-  Str(p, "server_timing");
-  p.pack_map(timing.prev_total_ms ? 2 : 1);
-  Str(p, "infer_ms");
-  p.pack_double(timing.infer_ms);
-  if (timing.prev_total_ms) {
-    Str(p, "prev_total_ms");
-    p.pack_double(*timing.prev_total_ms);
+  frame.action_shape.assign(shape.begin(), shape.end());
+  frame.actions = response.actions().data();
+  frame.infer_ms = timing.infer_ms;
+  frame.prev_total_ms = timing.prev_total_ms;
+  frame.rows.push_back(RowOf(response, episode));
+  return EncodeOpenpiResultFrame(frame);
+}
+
+std::string EncodeOpenpiBatchResult(const std::vector<seam::v1::InferResponse>& responses,
+                                    const std::vector<std::string>& episodes, const OpenpiResultTiming& timing) {
+  OpenpiResultFrame frame;
+  frame.batched = true;
+  frame.action_shape.push_back(static_cast<int64_t>(responses.size()));
+  if (!responses.empty()) {
+    const auto& shape = responses.front().actions().shape();
+    frame.action_shape.insert(frame.action_shape.end(), shape.begin(), shape.end());
   }
-  Str(p, "chunk_id");
-  p.pack(response.chunk_id());
-  const seam::v1::GuidanceReport& g = response.guidance();
-  Str(p, "seam");
-  p.pack_map(6);
-  Str(p, "requested");
-  Str(p, OpenpiMethodName(g.requested()));
-  Str(p, "applied");
-  Str(p, OpenpiMethodName(g.applied()));
-  Str(p, "skipped_reason");
-  Str(p, g.skipped_reason());
-  Str(p, "lambda");
-  p.pack_double(g.lambda());
-  Str(p, "window");
-  p.pack(g.window());
-  Str(p, "episode");
-  Str(p, episode);
-  return std::string(buffer.data(), buffer.size());
+  for (size_t i = 0; i < responses.size(); ++i) {
+    frame.actions += responses[i].actions().data();
+    frame.rows.push_back(RowOf(responses[i], episodes[i]));
+  }
+  frame.infer_ms = timing.infer_ms;
+  frame.prev_total_ms = timing.prev_total_ms;
+  return EncodeOpenpiResultFrame(frame);
 }
 
 }  // namespace seam

@@ -1,16 +1,20 @@
-// The frames seam-server sends on an openpi connection, as msgpack bytes: the metadata frame
-// sent first, and the result map answering each observation (docs/openpi.md).
+// The frames seam-server sends on an openpi connection, from the service's messages: the
+// metadata frame sent first, and the result map answering each observation, single or
+// batched (docs/openpi.md). The wire layout is openpi_wire.h's; this file only fills it.
 //
 // Contract
-// - EncodeOpenpiMetadata: a map with "model_name", "model_version", "horizon" (H),
-//   "action_dim" (the robot's real dims), "execute_steps" (K on this connection),
-//   "num_steps", "methods" (names), "default_method", "robot_profile",
-//   "observation_keys" ({key: {"shape", "dtype", "required"}}; images' -1 dims mean "any
-//   size"), "server" and "protocol": "openpi".
-// - EncodeOpenpiResult: "actions" as openpi's msgpack_numpy array (a map with byte-string
-//   keys __ndarray__, data, dtype "<f4", shape [H, real_action_dim]) in robot units;
-//   "server_timing": {"infer_ms", and "prev_total_ms" when given}; "chunk_id"; "seam": the
-//   guidance report (requested, applied, skipped_reason, lambda, window, episode).
+// - EncodeOpenpiMetadata: OpenpiMetadataFrame from the model's metadata: "model_name",
+//   "model_version", "horizon" (H), "action_dim" (the robot's real dims), "execute_steps"
+//   (K on this connection), "num_steps", "methods" (names), "default_method",
+//   "robot_profile", "observation_keys" ({key: {"shape", "dtype", "required"}}; images' -1
+//   dims mean "any size"), "max_batch" (rows a batched frame may hold), "server" and
+//   "protocol": "openpi".
+// - EncodeOpenpiResult: "actions" float32 [H, real_action_dim] in robot units;
+//   "server_timing": {"infer_ms", "prev_total_ms" when given, "model_batch"}; "chunk_id";
+//   "seam": the guidance report (requested, applied, skipped_reason, lambda, window, episode).
+// - EncodeOpenpiBatchResult: the same for B responses: "actions" [B, H, real_action_dim],
+//   and "chunk_id", "server_timing.model_batch" and "seam" lists of B in row order. Every
+//   response's actions must share one shape.
 // Thread-safety: pure functions.
 #pragma once
 
@@ -29,6 +33,7 @@ struct OpenpiMetadataInfo {
   std::string robot_profile;
   std::string default_method;
   int execute_steps = 0;
+  int max_batch = 0;
 };
 
 std::string EncodeOpenpiMetadata(const OpenpiMetadataInfo& info);
@@ -42,6 +47,10 @@ struct OpenpiResultTiming {
 // or "the prompt changed".
 std::string EncodeOpenpiResult(const seam::v1::InferResponse& response, const OpenpiResultTiming& timing,
                                const std::string& episode);
+
+// `responses` and `episodes` have one entry per row, in row order (the same count).
+std::string EncodeOpenpiBatchResult(const std::vector<seam::v1::InferResponse>& responses,
+                                    const std::vector<std::string>& episodes, const OpenpiResultTiming& timing);
 
 // The name openpi clients and the URI use for a method ("seam", "baseline", ...).
 const char* OpenpiMethodName(seam::v1::GuidanceMethod method);

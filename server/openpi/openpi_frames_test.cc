@@ -92,6 +92,7 @@ TEST(OpenpiFramesTest, MetadataListsTheKeysAClientMustSend) {
   info.robot_profile = "libero";
   info.default_method = "seam";
   info.execute_steps = 5;
+  info.max_batch = 16;
   const std::string frame = EncodeOpenpiMetadata(info);
   msgpack::object_handle handle = msgpack::unpack(frame.data(), frame.size());
   auto top = Entries(handle.get(), msgpack::type::STR);
@@ -102,6 +103,7 @@ TEST(OpenpiFramesTest, MetadataListsTheKeysAClientMustSend) {
   EXPECT_EQ(top.at("methods").as<std::vector<std::string>>(), (std::vector<std::string>{"baseline", "seam"}));
   EXPECT_EQ(Text(top.at("robot_profile")), "libero");
   EXPECT_EQ(Text(top.at("protocol")), "openpi");
+  EXPECT_EQ(top.at("max_batch").as<int>(), 16);  // batched frames accepted, up to 16 rows
   auto keys = Entries(top.at("observation_keys"), msgpack::type::STR);
   ASSERT_EQ(keys.size(), spec->keys().size());
   auto state = Entries(keys.at("observation/state"), msgpack::type::STR);
@@ -110,6 +112,44 @@ TEST(OpenpiFramesTest, MetadataListsTheKeysAClientMustSend) {
   EXPECT_TRUE(state.at("required").as<bool>());
   auto image = Entries(keys.at("observation/image"), msgpack::type::STR);
   EXPECT_EQ(image.at("shape").as<std::vector<int64_t>>(), (std::vector<int64_t>{-1, -1, 3}));
+}
+
+TEST(OpenpiFramesTest, ABatchedResultStacksTheRowsAndListsTheirExtras) {
+  std::vector<seam::v1::InferResponse> responses(3);
+  for (size_t i = 0; i < responses.size(); ++i) {
+    const float row[4] = {static_cast<float>(i), 1.0f, 2.0f, 3.0f};
+    responses[i].mutable_actions()->set_dtype(seam::v1::DATA_TYPE_FLOAT32);
+    responses[i].mutable_actions()->add_shape(2);
+    responses[i].mutable_actions()->add_shape(2);
+    responses[i].mutable_actions()->set_data(std::string(reinterpret_cast<const char*>(row), sizeof(row)));
+    responses[i].set_chunk_id(10 + i);
+    responses[i].mutable_timing()->set_batch_size(3);
+    responses[i].mutable_guidance()->set_requested(seam::v1::GUIDANCE_METHOD_SEAM);
+    responses[i].mutable_guidance()->set_applied(i == 1 ? seam::v1::GUIDANCE_METHOD_SEAM
+                                                        : seam::v1::GUIDANCE_METHOD_NONE);
+  }
+  OpenpiResultTiming timing;
+  timing.infer_ms = 7.0;
+  const std::string frame =
+      EncodeOpenpiBatchResult(responses, {"first request of the row", "continue", "seam/reset"}, timing);
+  msgpack::object_handle handle = msgpack::unpack(frame.data(), frame.size());
+  auto top = Entries(handle.get(), msgpack::type::STR);
+  auto array = Entries(top.at("actions"), msgpack::type::BIN);
+  EXPECT_EQ(array.at("shape").as<std::vector<int64_t>>(), (std::vector<int64_t>{3, 2, 2}));
+  ASSERT_EQ(array.at("data").via.bin.size, 3 * 4 * sizeof(float));
+  float first[3];
+  for (int i = 0; i < 3; ++i) std::memcpy(&first[i], array.at("data").via.bin.ptr + i * 16, sizeof(float));
+  EXPECT_EQ(first[0], 0.0f);
+  EXPECT_EQ(first[2], 2.0f);  // row 2's block starts with its own first value
+  EXPECT_EQ(top.at("chunk_id").as<std::vector<uint64_t>>(), (std::vector<uint64_t>{10, 11, 12}));
+  auto server_timing = Entries(top.at("server_timing"), msgpack::type::STR);
+  EXPECT_EQ(server_timing.at("model_batch").as<std::vector<int>>(), (std::vector<int>{3, 3, 3}));
+  const msgpack::object& seam_list = top.at("seam");
+  ASSERT_EQ(seam_list.type, msgpack::type::ARRAY);
+  ASSERT_EQ(seam_list.via.array.size, 3u);
+  EXPECT_EQ(Text(Entries(seam_list.via.array.ptr[0], msgpack::type::STR).at("episode")), "first request of the row");
+  EXPECT_EQ(Text(Entries(seam_list.via.array.ptr[1], msgpack::type::STR).at("applied")), "seam");
+  EXPECT_EQ(Text(Entries(seam_list.via.array.ptr[2], msgpack::type::STR).at("episode")), "seam/reset");
 }
 
 }  // namespace

@@ -7,7 +7,7 @@
 #include <set>
 
 #include "common/utf8.h"
-#include "server/openpi/openpi_arrays.h"
+#include "server/openpi/openpi_wire.h"
 
 namespace seam {
 namespace {
@@ -375,6 +375,28 @@ Result<OpenpiDecoded> OpenpiObservationSpec::Decode(const msgpack::object& map) 
   tensor->set_data(reinterpret_cast<const char*>(state.data()), state.size() * sizeof(float));
   SEAM_RETURN_IF_ERROR(DecodeSeamKeys(map, &decoded.seam));
   return decoded;
+}
+
+Result<OpenpiDecodedFrame> OpenpiObservationSpec::DecodeFrame(const msgpack::object& root, int max_batch) const {
+  OpenpiDecodedFrame frame;
+  SEAM_ASSIGN_OR_RETURN(std::optional<std::vector<const msgpack::object*>> rows, OpenpiBatchRows(root));
+  if (!rows) {
+    SEAM_ASSIGN_OR_RETURN(OpenpiDecoded decoded, Decode(root));
+    frame.rows.push_back(std::move(decoded));
+    return frame;
+  }
+  if (rows->size() > static_cast<size_t>(max_batch)) {
+    return InvalidArgumentError("batch: " + std::to_string(rows->size()) + " observations, more than this server's " +
+                                "--openpi-max-batch " + std::to_string(max_batch));
+  }
+  frame.batched = true;
+  frame.rows.reserve(rows->size());
+  for (size_t i = 0; i < rows->size(); ++i) {
+    Result<OpenpiDecoded> decoded = Decode(*(*rows)[i]);
+    if (!decoded.ok()) return decoded.status().WithContext("batch[" + std::to_string(i) + "]");
+    frame.rows.push_back(std::move(decoded).value());
+  }
+  return frame;
 }
 
 }  // namespace seam

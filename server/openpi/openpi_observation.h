@@ -1,6 +1,7 @@
 // OpenpiObservationSpec: which keys an openpi client sends for a bundle, and how one decoded
 // openpi observation (the msgpack map openpi-client's WebsocketClientPolicy sends, arrays in
-// its msgpack_numpy encoding: openpi_arrays.h) becomes a seam::v1::Observation.
+// its msgpack_numpy encoding: openpi_wire.h) becomes a seam::v1::Observation; and a batched
+// frame ({"batch": [obs_0, ...]}) becomes one per row.
 //
 // Contract
 // - Profiles name openpi's client layouts (openpi's libero/droid/aloha input transforms):
@@ -32,6 +33,11 @@
 // - Errors are INVALID_ARGUMENT; the message starts with the key and says what was expected
 //   and what came, e.g. "observation/state: missing (this bundle expects <f4 [8])". The first
 //   bad key, in keys() order, then the SEAM keys, is reported.
+// - DecodeFrame: a map whose only key is "batch" is a batched frame: a non-empty list of at
+//   most `max_batch` observation maps, each decoded as above. The whole frame is refused at
+//   its first bad row, the message prefixed with the element ("batch[3]: observation/state:
+//   missing ..."); a batch over the limit names --openpi-max-batch. Any other map is one
+//   observation.
 // Thread-safety: an OpenpiObservationSpec is immutable after Create; Decode may run
 // concurrently from any thread. Decode copies everything it keeps: the msgpack object need
 // only live for the call. No function here throws (msgpack's convert() is never used).
@@ -88,6 +94,11 @@ struct OpenpiDecoded {
   OpenpiSeamKeys seam;
 };
 
+struct OpenpiDecodedFrame {
+  bool batched = false;
+  std::vector<OpenpiDecoded> rows;  // 1 for a single observation
+};
+
 class OpenpiObservationSpec {
  public:
   // `cameras`: the bundle's cameras in slot order; `state_dim`: its state size.
@@ -100,6 +111,8 @@ class OpenpiObservationSpec {
   const std::vector<OpenpiKey>& keys() const { return keys_; }
 
   Result<OpenpiDecoded> Decode(const msgpack::object& map) const;
+  // One frame, single (one row, batched false) or batched (its rows in order).
+  Result<OpenpiDecodedFrame> DecodeFrame(const msgpack::object& root, int max_batch) const;
 
  private:
   OpenpiObservationSpec(OpenpiProfile profile, int state_dim, std::vector<OpenpiKey> keys)

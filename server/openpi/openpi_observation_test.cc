@@ -1,4 +1,5 @@
 #include "server/openpi/openpi_observation.h"
+#include "server/openpi/openpi_wire.h"
 
 #include <cmath>
 #include <cstring>
@@ -36,15 +37,8 @@ class Writer : public Packer {
 using Value = std::function<void(Writer&)>;
 using Entries = std::vector<std::pair<std::string, Value>>;
 
-void PackStr(Writer& pk, std::string_view s) {
-  pk.pack_str(static_cast<uint32_t>(s.size()));
-  pk.pack_str_body(s.data(), static_cast<uint32_t>(s.size()));
-}
-
-void PackBin(Writer& pk, std::string_view s) {
-  pk.pack_bin(static_cast<uint32_t>(s.size()));
-  pk.pack_bin_body(s.data(), static_cast<uint32_t>(s.size()));
-}
+void PackStr(Writer& pk, std::string_view s) { PackMsgpackStr(pk, s); }
+void PackBin(Writer& pk, std::string_view s) { PackMsgpackBin(pk, s); }
 
 Value Str(std::string s) {
   return [s = std::move(s)](Writer& pk) { PackStr(pk, s); };
@@ -86,7 +80,8 @@ Value Map(Entries entries) {
 // An ndarray map with explicit bytes, for malformed cases. `bin_keys` false sends STR keys.
 Value ArrayBytes(std::string dtype, std::vector<int64_t> shape, std::string data, bool bin_keys = true) {
   return [dtype = std::move(dtype), shape = std::move(shape), data = std::move(data), bin_keys](Writer& pk) {
-    auto key = [&](std::string_view k) { bin_keys ? PackBin(pk, k) : PackStr(pk, k); };
+    if (bin_keys) return PackNumpyArray(pk, dtype, shape, data);  // the wire library's encoder
+    auto key = [&](std::string_view k) { PackStr(pk, k); };
     pk.pack_map(4);
     key("__ndarray__");
     pk.pack_true();
@@ -625,6 +620,68 @@ TEST(OpenpiSeamKeysTest, Errors) {
   EXPECT_EQ(error("seam/method", Int(1)), "seam/method: expected a str (or UTF-8 bytes); got int");
   EXPECT_EQ(error("seam/excuted", Int(1)),
             "seam/excuted: unknown SEAM key (known: seam/executed, seam/method, seam/reset, seam/seed)");
+}
+
+// --- batched frames --------------------------------------------------------------------
+
+Result<OpenpiDecodedFrame> DecodeFrame(const OpenpiObservationSpec& spec, const Value& value, int max_batch = 8) {
+  msgpack::sbuffer buffer;
+  Writer pk(buffer);
+  value(pk);
+  msgpack::object_handle handle = msgpack::unpack(buffer.data(), buffer.size());
+  return spec.DecodeFrame(handle.get(), max_batch);
+}
+
+Value Batch(const std::vector<Obs>& rows) {
+  std::vector<Value> items;
+  for (const Obs& obs : rows) items.push_back(Map(obs.entries));
+  return Map({{"batch", List(std::move(items))}});
+}
+
+TEST(OpenpiFrameDecodeTest, ABatchDecodesEveryRowInOrder) {
+  const OpenpiObservationSpec spec = Spec(OpenpiProfile::kLibero, 8);
+  std::vector<Obs> rows(4, LiberoObs());
+  for (size_t i = 0; i < rows.size(); ++i) {
+    rows[i].Set("prompt", Str("task " + std::to_string(i))).Set("seam/seed", UInt(i));
+  }
+  rows[2].Set("seam/reset", Bool(true));
+  Result<OpenpiDecodedFrame> frame = DecodeFrame(spec, Batch(rows));
+  ASSERT_TRUE(frame.ok()) << frame.status().ToString();
+  EXPECT_TRUE(frame->batched);
+  ASSERT_EQ(frame->rows.size(), 4u);
+  for (size_t i = 0; i < 4; ++i) {
+    EXPECT_EQ(frame->rows[i].observation.prompt(), "task " + std::to_string(i));
+    EXPECT_EQ(frame->rows[i].seam.seed, i);
+    EXPECT_EQ(frame->rows[i].seam.reset, i == 2);
+  }
+  // A single observation is one row, not batched.
+  frame = DecodeFrame(spec, Map(LiberoObs().entries));
+  ASSERT_TRUE(frame.ok()) << frame.status().ToString();
+  EXPECT_FALSE(frame->batched);
+  EXPECT_EQ(frame->rows.size(), 1u);
+}
+
+TEST(OpenpiFrameDecodeTest, RefusalsNameTheElementAndTheLimit) {
+  const OpenpiObservationSpec spec = Spec(OpenpiProfile::kLibero, 8);
+  std::vector<Obs> rows(4, LiberoObs());
+  rows[3].Erase("observation/state");
+  auto error = [&](const Value& v, int max_batch = 8) {
+    Result<OpenpiDecodedFrame> r = DecodeFrame(spec, v, max_batch);
+    if (r.ok()) return std::string("<decoded OK>");
+    EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
+    return r.status().message();
+  };
+  EXPECT_EQ(error(Batch(rows)), "batch[3]: observation/state: missing (this bundle expects <f4 [8])");
+  rows[3] = LiberoObs();
+  rows[1].Set("seam/excuted", Int(5));
+  EXPECT_EQ(error(Batch(rows)).rfind("batch[1]: seam/excuted: unknown SEAM key", 0), 0u);
+  rows[1] = LiberoObs();
+  EXPECT_EQ(error(Batch(rows), 3), "batch: 4 observations, more than this server's --openpi-max-batch 3");
+  EXPECT_EQ(error(Batch(rows), 4), "<decoded OK>");
+  EXPECT_EQ(error(Batch({})), "batch: empty (send at least one observation)");
+  EXPECT_EQ(error(Map({{"batch", Str("x")}})), "batch: expected a list of observation maps; got str");
+  EXPECT_EQ(error(Map({{"batch", List({Map(LiberoObs().entries), Int(3)})}})),
+            "batch[1]: expected an observation map; got int");
 }
 
 }  // namespace

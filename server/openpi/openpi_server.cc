@@ -18,10 +18,12 @@
 #include <optional>
 #include <thread>
 #include <utility>
+#include <vector>
 
 #include "common/host_port.h"
 #include "server/openpi/openpi_frames.h"
 #include "server/openpi/openpi_observation.h"
+#include "server/openpi/openpi_wire.h"
 
 namespace seam {
 namespace {
@@ -35,12 +37,6 @@ using tcp = boost::asio::ip::tcp;
 using Clock = std::chrono::steady_clock;
 
 constexpr size_t kUpgradeRequestLimit = 16 * 1024;  // an upgrade has no body; headers only
-
-// msgpack's own limits are 2^32 - 1 elements: a header that claims 4 billion entries would
-// be allocated before anything is checked. An observation is a few dozen keys of short
-// arrays; bytes (images) are bounded by the frame size already.
-const msgpack::unpack_limit kUnpackLimit(/*array=*/1 << 16, /*map=*/1 << 12, /*str=*/1 << 20, /*bin=*/0xffffffff,
-                                         /*ext=*/0, /*depth=*/16);
 
 double MillisSince(Clock::time_point start) {
   return std::chrono::duration<double, std::milli>(Clock::now() - start).count();
@@ -146,6 +142,9 @@ class Connection final : public ConnectionBase, public std::enable_shared_from_t
       server_->ConnectionsChanged();
     }
     if (!session_id_.empty()) (void)server_->deps.service->EndLocalSession(session_id_);
+    for (const Row& row : rows_) {
+      if (!row.session_id.empty()) (void)server_->deps.service->EndLocalSession(row.session_id);
+    }
     if (id_ != 0) server_->Unregister(id_);
   }
 
@@ -270,6 +269,7 @@ class Connection final : public ConnectionBase, public std::enable_shared_from_t
     info.robot_profile = model_->profile;
     info.default_method = OpenpiMethodName(settings_.method.value_or(model_->metadata.default_guidance()));
     info.execute_steps = settings_.execute_steps;
+    info.max_batch = server_->options.max_batch;
     Write(EncodeOpenpiMetadata(info), /*text=*/false, [](Connection& self) { self.Read(); });
   }
 
@@ -312,18 +312,18 @@ class Connection final : public ConnectionBase, public std::enable_shared_from_t
                   true);
     }
     const auto data = in_.cdata();
-    msgpack::object_handle handle;
-    try {
-      handle = msgpack::unpack(static_cast<const char*>(data.data()), data.size(), nullptr, nullptr, kUnpackLimit);
-    } catch (const std::exception& e) {
-      return Fail(InvalidArgumentError(std::string("the message is not msgpack (") + e.what() +
-                                       "); openpi clients send one msgpack map per frame"),
+    Result<msgpack::object_handle> handle =
+        UnpackOpenpiFrame(std::string_view(static_cast<const char*>(data.data()), data.size()));
+    if (!handle.ok()) {
+      return Fail(InvalidArgumentError(handle.status().message() + "; openpi clients send one msgpack map per frame"),
                   true);
     }
-    Result<OpenpiDecoded> decoded = model_->spec.Decode(handle.get());
-    if (!decoded.ok()) return Fail(decoded.status(), true);
+    Result<OpenpiDecodedFrame> frame = model_->spec.DecodeFrame(handle->get(), server_->options.max_batch);
+    if (!frame.ok()) return Fail(frame.status(), true);
+    if (frame->batched) return OnBatch(std::move(frame->rows));
+    OpenpiDecoded decoded = std::move(frame->rows.front());
     const bool had_chunk = episode_.last_chunk_id() != 0;
-    boundary_ = episode_.Next(decoded->observation.prompt(), decoded->seam.reset, arrival_);
+    boundary_ = episode_.Next(decoded.observation.prompt(), decoded.seam.reset, arrival_);
     if (boundary_ != OpenpiBoundary::kContinue && had_chunk) {
       // A new episode in a fresh server session: the old one's last chunk is never joined.
       (void)server_->deps.service->EndLocalSession(session_id_);
@@ -335,7 +335,7 @@ class Connection final : public ConnectionBase, public std::enable_shared_from_t
       session_id_ = std::move(session).value();
     }
     Result<seam::v1::InferRequest> request = BuildOpenpiInferRequest(
-        std::move(decoded).value(), settings_, session_id_, episode_.last_chunk_id(), model_->metadata.horizon(),
+        std::move(decoded), settings_, session_id_, episode_.last_chunk_id(), model_->metadata.horizon(),
         "openpi-" + std::to_string(id_) + "-" + std::to_string(++calls_));
     if (!request.ok()) return Fail(request.status(), true);
 
@@ -368,6 +368,106 @@ class Connection final : public ConnectionBase, public std::enable_shared_from_t
       const Clock::time_point sent = Clock::now();
       self.prev_total_ms_ = std::chrono::duration<double, std::milli>(sent - self.arrival_).count();
       self.episode_.ChunkSent(chunk_id, sent);
+      self.Read();
+    });
+  }
+
+  // A batched frame. Every row's request is built against copies of the rows' episodes
+  // first, so a refusal (a bad seam/method, seam/executed past H) leaves every row as it
+  // was; only then do the episodes move and the sessions of rows starting fresh renew.
+  void OnBatch(std::vector<OpenpiDecoded> decoded) {
+    const size_t n = decoded.size();
+    std::vector<OpenpiEpisode> episodes;
+    std::vector<OpenpiBoundary> boundaries;
+    std::vector<bool> renew;  // the row needs a new server session
+    std::vector<seam::v1::InferRequest> requests;
+    const uint64_t call = ++calls_;
+    for (size_t i = 0; i < n; ++i) {
+      OpenpiEpisode episode = i < rows_.size() ? rows_[i].episode : OpenpiEpisode(settings_.gap);
+      const bool had_chunk = episode.last_chunk_id() != 0;
+      const OpenpiBoundary boundary = episode.Next(decoded[i].observation.prompt(), decoded[i].seam.reset, arrival_);
+      // The session id is filled in below, once nothing can be refused any more.
+      Result<seam::v1::InferRequest> request = BuildOpenpiInferRequest(
+          std::move(decoded[i]), settings_, "pending", episode.last_chunk_id(), model_->metadata.horizon(),
+          "openpi-" + std::to_string(id_) + "-" + std::to_string(call) + "-" + std::to_string(i));
+      if (!request.ok()) return Fail(request.status().WithContext("batch[" + std::to_string(i) + "]"), true);
+      renew.push_back(i >= rows_.size() || (boundary != OpenpiBoundary::kContinue && had_chunk));
+      episodes.push_back(std::move(episode));
+      boundaries.push_back(boundary);
+      requests.push_back(std::move(request).value());
+    }
+
+    // Rows past this batch's size end their episodes.
+    for (size_t i = n; i < rows_.size(); ++i) (void)server_->deps.service->EndLocalSession(rows_[i].session_id);
+    if (rows_.size() > n) rows_.erase(rows_.begin() + static_cast<std::ptrdiff_t>(n), rows_.end());
+    for (size_t i = 0; i < n; ++i) {
+      if (renew[i]) {
+        // A new episode in a fresh server session: the old one's last chunk is never joined.
+        if (i < rows_.size()) (void)server_->deps.service->EndLocalSession(rows_[i].session_id);
+        Result<std::string> session = server_->deps.service->StartLocalSession();
+        if (!session.ok()) {
+          if (i < rows_.size()) rows_[i].session_id.clear();  // ended above; the connection closes
+          return Fail(session.status().WithContext("batch[" + std::to_string(i) + "]"), false);
+        }
+        if (i < rows_.size()) {
+          rows_[i].session_id = std::move(session).value();
+        } else {
+          rows_.push_back(Row{episodes[i], std::move(session).value(), boundaries[i]});
+        }
+      }
+      rows_[i].episode = std::move(episodes[i]);
+      rows_[i].boundary = boundaries[i];
+      requests[i].mutable_session()->set_session_id(rows_[i].session_id);
+    }
+
+    phase_ = Phase::kComputing;
+    batch_.responses.assign(n, seam::v1::InferResponse());
+    batch_.statuses.assign(n, Status::Ok());
+    batch_.pending = n;
+    for (size_t i = 0; i < n; ++i) {
+      auto row_call = std::make_unique<LocalInferCall>();
+      row_call->request = std::move(requests[i]);
+      row_call->protocol = "openpi";
+      row_call->done = [self = this->shared_from_this(), i](const Status& status, seam::v1::InferResponse& response) {
+        net::post(self->ws_.get_executor(), [self, i, status, response = std::move(response)]() mutable {
+          self->OnRowResult(i, status, std::move(response));
+        });
+      };
+      server_->deps.service->SubmitInfer(std::move(row_call));
+    }
+  }
+
+  // One row's answer; the frame's reply goes once every row has one.
+  void OnRowResult(size_t row, const Status& status, seam::v1::InferResponse response) {
+    batch_.statuses[row] = status;
+    batch_.responses[row] = std::move(response);
+    if (--batch_.pending > 0) return;
+    for (size_t i = 0; i < batch_.statuses.size(); ++i) {
+      const Status& s = batch_.statuses[i];
+      if (s.ok()) continue;
+      if (s.code() == StatusCode::kUnavailable && server_->draining.load()) {
+        return Close(websocket::close_code::going_away, "server shutting down");
+      }
+      return Fail(s.WithContext("batch[" + std::to_string(i) + "]"), false);
+    }
+    OpenpiResultTiming timing;
+    timing.infer_ms = MillisSince(arrival_);
+    timing.prev_total_ms = prev_total_ms_;
+    std::vector<std::string> episodes;
+    std::vector<uint64_t> chunks;
+    for (size_t i = 0; i < rows_.size(); ++i) {
+      // A row's first request: the connection's name for it would mislead for rows added later.
+      episodes.push_back(rows_[i].boundary == OpenpiBoundary::kFirst ? "first request of the row"
+                                                                     : OpenpiBoundaryName(rows_[i].boundary));
+      chunks.push_back(batch_.responses[i].chunk_id());
+    }
+    std::string frame = EncodeOpenpiBatchResult(batch_.responses, episodes, timing);
+    batch_.responses.clear();
+    Write(std::move(frame), /*text=*/false, [chunks = std::move(chunks)](Connection& self) {
+      const Clock::time_point sent = Clock::now();
+      self.prev_total_ms_ = std::chrono::duration<double, std::milli>(sent - self.arrival_).count();
+      for (size_t i = 0; i < chunks.size() && i < self.rows_.size(); ++i)
+        self.rows_[i].episode.ChunkSent(chunks[i], sent);
       self.Read();
     });
   }
@@ -430,6 +530,20 @@ class Connection final : public ConnectionBase, public std::enable_shared_from_t
   OpenpiEpisode episode_;
   OpenpiBoundary boundary_ = OpenpiBoundary::kFirst;
   std::string session_id_;
+  // Batched frames: row i's environment (its episode and server session), and the frame
+  // in flight.
+  struct Row {
+    OpenpiEpisode episode;
+    std::string session_id;
+    OpenpiBoundary boundary = OpenpiBoundary::kFirst;
+  };
+  std::vector<Row> rows_;
+  struct PendingBatch {
+    std::vector<seam::v1::InferResponse> responses;
+    std::vector<Status> statuses;
+    size_t pending = 0;
+  };
+  PendingBatch batch_;
   bool counted_ = false;
   uint64_t calls_ = 0;
   Clock::time_point arrival_;
@@ -487,6 +601,7 @@ Result<std::unique_ptr<OpenpiServer>> OpenpiServer::Start(const OpenpiServerOpti
   if (deps.service == nullptr) return InvalidArgumentError("the openpi endpoint needs the policy service");
   if (options.max_connections < 1) return InvalidArgumentError("--openpi-max-connections must be at least 1");
   if (options.io_threads < 1) return InvalidArgumentError("the openpi endpoint needs at least one I/O thread");
+  if (options.max_batch < 1) return InvalidArgumentError("--openpi-max-batch must be at least 1");
   SEAM_ASSIGN_OR_RETURN(const HostPort host_port,
                         SplitHostPort(options.listen, "--openpi-listen '" + options.listen + "' is not HOST:PORT", 0));
   auto impl = std::make_shared<Impl>();

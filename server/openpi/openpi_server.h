@@ -17,6 +17,12 @@
 //   chunk last sent on it, unless an episode boundary rule says it starts fresh
 //   (OpenpiEpisodeRules). The result's "actions" are float32 [H, real_action_dim] in robot
 //   units.
+// - A batched frame ({"batch": [obs_0, ...]}, at most `max_batch` rows) is answered with
+//   actions [B, H, real_action_dim]. Row i of a connection's batched frames is environment i,
+//   with its own server session, last chunk and episode rules, apart from the single frames'
+//   episode. Its rows are submitted to the service as separate requests (so they batch with
+//   each other and with gRPC traffic), and the reply waits for all of them. A refused frame
+//   moves no row's episode state; a batch of B rows ends the episodes of rows B and up.
 // - Errors are openpi's: a text frame with the message, then close code 1011. A frame over
 //   `max_message_bytes` is closed with 1009. Other connections are not affected.
 // - Drain(timeout) (BeginDrain is its first half, which returns at once): stops accepting; connections waiting for
@@ -47,6 +53,8 @@ struct OpenpiServerOptions {
   std::string listen;
   OpenpiSessionDefaults session;  // K, the episode gap
   int max_connections = 64;
+  // Rows a batched frame may hold (--openpi-max-batch); each row holds a server session.
+  int max_batch = 32;
   std::chrono::milliseconds handshake_timeout{10000};  // TCP accept to the upgrade's end
   // No frame and no pong for this long closes the connection; Beast pings at half of it,
   // so a half-open TCP connection cannot hold a slot. openpi's client answers pings.

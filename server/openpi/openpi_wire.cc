@@ -1,7 +1,10 @@
-#include "server/openpi/openpi_arrays.h"
+#include "server/openpi/openpi_wire.h"
 
+#include <cmath>
 #include <cstring>
 #include <limits>
+#include <type_traits>
+#include <utility>
 
 namespace seam {
 namespace {
@@ -277,6 +280,392 @@ Result<NumericScalar> ReadNumericScalar(const msgpack::object& obj) {
       return s;
     default: return InvalidArgumentError("expected a number; got " + DescribeMsgpack(obj));
   }
+}
+
+// ---------------------------------------------------------------------------------------
+// Writing
+
+void PackMsgpackStr(MsgpackPacker& p, std::string_view s) {
+  p.pack_str(static_cast<uint32_t>(s.size()));
+  p.pack_str_body(s.data(), static_cast<uint32_t>(s.size()));
+}
+
+void PackMsgpackBin(MsgpackPacker& p, std::string_view s) {
+  p.pack_bin(static_cast<uint32_t>(s.size()));
+  p.pack_bin_body(s.data(), static_cast<uint32_t>(s.size()));
+}
+
+void PackNumpyArray(MsgpackPacker& p, std::string_view dtype, const std::vector<int64_t>& shape,
+                    std::string_view data) {
+  p.pack_map(4);
+  PackMsgpackBin(p, "__ndarray__");
+  p.pack_true();
+  PackMsgpackBin(p, "data");
+  PackMsgpackBin(p, data);
+  PackMsgpackBin(p, "dtype");
+  PackMsgpackStr(p, dtype);
+  PackMsgpackBin(p, "shape");
+  p.pack_array(static_cast<uint32_t>(shape.size()));
+  for (int64_t d : shape) p.pack_int64(d);
+}
+
+void PackOpenpiBatchHead(MsgpackPacker& p, uint32_t rows) {
+  p.pack_map(1);
+  PackMsgpackStr(p, "batch");
+  p.pack_array(rows);
+}
+
+// ---------------------------------------------------------------------------------------
+// Frames
+
+namespace {
+
+const msgpack::unpack_limit kUnpackLimit(/*array=*/1 << 16, /*map=*/1 << 12, /*str=*/1 << 20, /*bin=*/0xffffffff,
+                                         /*ext=*/0, /*depth=*/16);
+
+void PackBool(MsgpackPacker& p, bool v) {
+  if (v) {
+    p.pack_true();
+  } else {
+    p.pack_false();
+  }
+}
+
+bool Integer(const msgpack::object& o, int64_t* out) {
+  if (o.type == msgpack::type::POSITIVE_INTEGER && o.via.u64 <= static_cast<uint64_t>(INT64_MAX)) {
+    *out = static_cast<int64_t>(o.via.u64);
+    return true;
+  }
+  if (o.type == msgpack::type::NEGATIVE_INTEGER) {
+    *out = o.via.i64;
+    return true;
+  }
+  return false;
+}
+
+bool Number(const msgpack::object& o, double* out) {
+  int64_t i = 0;
+  if (Integer(o, &i)) {
+    *out = static_cast<double>(i);
+    return true;
+  }
+  if (o.type == msgpack::type::FLOAT32 || o.type == msgpack::type::FLOAT64) {
+    *out = o.via.f64;
+    return true;
+  }
+  return false;
+}
+
+// The value under `key`, or nullptr when absent or nil (a key a server leaves out).
+const msgpack::object* Optional(const msgpack::object& map, std::string_view key) {
+  const msgpack::object* v = FindMsgpackKey(map, key);
+  return v != nullptr && v->type != msgpack::type::NIL ? v : nullptr;
+}
+
+Status WrongType(std::string_view what, std::string_view key, std::string_view expected, const msgpack::object& v) {
+  return InternalError(std::string(what) + " \"" + std::string(key) + "\": expected " + std::string(expected) +
+                       ", got " + DescribeMsgpack(v));
+}
+
+Status ReadText(const msgpack::object& map, std::string_view key, std::string* out, std::string_view what) {
+  const msgpack::object* v = Optional(map, key);
+  if (v == nullptr) return Status::Ok();
+  std::string_view text;
+  if (!MsgpackBytes(*v, &text)) return WrongType(what, key, "a string", *v);
+  out->assign(text);
+  return Status::Ok();
+}
+
+template <typename T>
+Status ReadInteger(const msgpack::object& value, std::string_view key, T* out, std::string_view what) {
+  int64_t i = 0;
+  if (!Integer(value, &i)) return WrongType(what, key, "an integer", value);
+  // Every T here fits int64 except uint64_t, whose values above INT64_MAX no server sends.
+  const bool fits = std::is_signed_v<T> ? i >= static_cast<int64_t>(std::numeric_limits<T>::min()) &&
+                                              i <= static_cast<int64_t>(std::numeric_limits<T>::max())
+                                        : i >= 0 && static_cast<uint64_t>(i) <= std::numeric_limits<T>::max();
+  if (!fits) {
+    return WrongType(what, key, "an integer", value);
+  }
+  *out = static_cast<T>(i);
+  return Status::Ok();
+}
+
+template <typename T>
+Status ReadIntegerKey(const msgpack::object& map, std::string_view key, T* out, std::string_view what) {
+  const msgpack::object* v = Optional(map, key);
+  return v == nullptr ? Status::Ok() : ReadInteger(*v, key, out, what);
+}
+
+Status ReadNumber(const msgpack::object& map, std::string_view key, double* out, std::string_view what) {
+  const msgpack::object* v = Optional(map, key);
+  if (v == nullptr) return Status::Ok();
+  if (!Number(*v, out)) return WrongType(what, key, "a number", *v);
+  return Status::Ok();
+}
+
+void PackSeamReport(MsgpackPacker& p, const OpenpiSeamReport& s) {
+  p.pack_map(6);
+  PackMsgpackStr(p, "requested");
+  PackMsgpackStr(p, s.requested);
+  PackMsgpackStr(p, "applied");
+  PackMsgpackStr(p, s.applied);
+  PackMsgpackStr(p, "skipped_reason");
+  PackMsgpackStr(p, s.skipped_reason);
+  PackMsgpackStr(p, "lambda");
+  p.pack_double(s.lambda);
+  PackMsgpackStr(p, "window");
+  p.pack(s.window);
+  PackMsgpackStr(p, "episode");
+  PackMsgpackStr(p, s.episode);
+}
+
+Status ReadSeamReport(const msgpack::object& o, OpenpiSeamReport* out) {
+  constexpr std::string_view kWhat = "openpi result seam";
+  if (o.type != msgpack::type::MAP)
+    return InternalError("openpi result \"seam\": not a map (" + DescribeMsgpack(o) + ")");
+  SEAM_RETURN_IF_ERROR(ReadText(o, "requested", &out->requested, kWhat));
+  SEAM_RETURN_IF_ERROR(ReadText(o, "applied", &out->applied, kWhat));
+  SEAM_RETURN_IF_ERROR(ReadText(o, "skipped_reason", &out->skipped_reason, kWhat));
+  SEAM_RETURN_IF_ERROR(ReadNumber(o, "lambda", &out->lambda, kWhat));
+  SEAM_RETURN_IF_ERROR(ReadIntegerKey(o, "window", &out->window, kWhat));
+  return ReadText(o, "episode", &out->episode, kWhat);
+}
+
+// A batched result's per-row value: a list of exactly `rows` entries.
+Status RowList(const msgpack::object& v, std::string_view key, size_t rows) {
+  if (v.type != msgpack::type::ARRAY || v.via.array.size != rows) {
+    return InternalError("openpi result \"" + std::string(key) + "\": expected a list of " + std::to_string(rows) +
+                         " (one per row), got " + DescribeMsgpack(v));
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+Result<msgpack::object_handle> UnpackOpenpiFrame(std::string_view frame) {
+  msgpack::object_handle handle;
+  try {
+    handle = msgpack::unpack(frame.data(), frame.size(), nullptr, nullptr, kUnpackLimit);
+  } catch (const std::exception& e) {
+    return InvalidArgumentError(std::string("the message is not msgpack (") + e.what() + ")");
+  }
+  if (handle.get().type != msgpack::type::MAP) {
+    return InvalidArgumentError("the message is not a msgpack map (got " + DescribeMsgpack(handle.get()) + ")");
+  }
+  return handle;
+}
+
+Result<std::optional<std::vector<const msgpack::object*>>> OpenpiBatchRows(const msgpack::object& root) {
+  using Rows = std::optional<std::vector<const msgpack::object*>>;
+  // openpi's rule: exactly the one key "batch"; a map with other keys too is one observation.
+  if (root.type != msgpack::type::MAP || root.via.map.size != 1) return Rows();
+  const msgpack::object* batch = FindMsgpackKey(root, "batch");
+  if (batch == nullptr) return Rows();
+  if (batch->type != msgpack::type::ARRAY) {
+    return InvalidArgumentError("batch: expected a list of observation maps; got " + DescribeMsgpack(*batch));
+  }
+  if (batch->via.array.size == 0) return InvalidArgumentError("batch: empty (send at least one observation)");
+  std::vector<const msgpack::object*> rows;
+  rows.reserve(batch->via.array.size);
+  for (uint32_t i = 0; i < batch->via.array.size; ++i) {
+    const msgpack::object& row = batch->via.array.ptr[i];
+    if (row.type != msgpack::type::MAP) {
+      return InvalidArgumentError("batch[" + std::to_string(i) + "]: expected an observation map; got " +
+                                  DescribeMsgpack(row));
+    }
+    rows.push_back(&row);
+  }
+  return Rows(std::move(rows));
+}
+
+std::string EncodeOpenpiMetadataFrame(const OpenpiMetadataFrame& m) {
+  msgpack::sbuffer buffer;
+  MsgpackPacker p(&buffer);
+  p.pack_map(13);
+  PackMsgpackStr(p, "model_name");
+  PackMsgpackStr(p, m.model_name);
+  PackMsgpackStr(p, "model_version");
+  PackMsgpackStr(p, m.model_version);
+  PackMsgpackStr(p, "horizon");
+  p.pack(m.horizon);
+  PackMsgpackStr(p, "action_dim");
+  p.pack(m.action_dim);
+  PackMsgpackStr(p, "execute_steps");
+  p.pack(m.execute_steps);
+  PackMsgpackStr(p, "num_steps");
+  p.pack(m.num_steps);
+  PackMsgpackStr(p, "methods");
+  p.pack_array(static_cast<uint32_t>(m.methods.size()));
+  for (const std::string& name : m.methods) PackMsgpackStr(p, name);
+  PackMsgpackStr(p, "default_method");
+  PackMsgpackStr(p, m.default_method);
+  PackMsgpackStr(p, "robot_profile");
+  PackMsgpackStr(p, m.robot_profile);
+  PackMsgpackStr(p, "observation_keys");
+  p.pack_map(static_cast<uint32_t>(m.observation_keys.size()));
+  for (const OpenpiKeyInfo& key : m.observation_keys) {
+    PackMsgpackStr(p, key.name);
+    p.pack_map(3);
+    PackMsgpackStr(p, "shape");
+    p.pack_array(static_cast<uint32_t>(key.shape.size()));
+    for (int64_t d : key.shape) p.pack(d);
+    PackMsgpackStr(p, "dtype");
+    PackMsgpackStr(p, key.dtype);
+    PackMsgpackStr(p, "required");
+    PackBool(p, key.required);
+  }
+  PackMsgpackStr(p, "max_batch");
+  p.pack(m.max_batch);
+  PackMsgpackStr(p, "server");
+  PackMsgpackStr(p, m.server);
+  PackMsgpackStr(p, "protocol");
+  PackMsgpackStr(p, m.protocol);
+  return std::string(buffer.data(), buffer.size());
+}
+
+Result<OpenpiMetadataFrame> DecodeOpenpiMetadataFrame(std::string_view frame) {
+  constexpr std::string_view kWhat = "openpi metadata";
+  Result<msgpack::object_handle> handle = UnpackOpenpiFrame(frame);
+  if (!handle.ok()) return InternalError("openpi metadata: " + handle.status().message());
+  const msgpack::object& root = handle->get();
+  OpenpiMetadataFrame m;
+  SEAM_RETURN_IF_ERROR(ReadText(root, "model_name", &m.model_name, kWhat));
+  SEAM_RETURN_IF_ERROR(ReadText(root, "model_version", &m.model_version, kWhat));
+  SEAM_RETURN_IF_ERROR(ReadIntegerKey(root, "horizon", &m.horizon, kWhat));
+  SEAM_RETURN_IF_ERROR(ReadIntegerKey(root, "action_dim", &m.action_dim, kWhat));
+  SEAM_RETURN_IF_ERROR(ReadIntegerKey(root, "execute_steps", &m.execute_steps, kWhat));
+  SEAM_RETURN_IF_ERROR(ReadIntegerKey(root, "num_steps", &m.num_steps, kWhat));
+  SEAM_RETURN_IF_ERROR(ReadIntegerKey(root, "max_batch", &m.max_batch, kWhat));
+  SEAM_RETURN_IF_ERROR(ReadText(root, "default_method", &m.default_method, kWhat));
+  SEAM_RETURN_IF_ERROR(ReadText(root, "robot_profile", &m.robot_profile, kWhat));
+  SEAM_RETURN_IF_ERROR(ReadText(root, "server", &m.server, kWhat));
+  SEAM_RETURN_IF_ERROR(ReadText(root, "protocol", &m.protocol, kWhat));
+  if (const msgpack::object* methods = Optional(root, "methods")) {
+    if (methods->type != msgpack::type::ARRAY) return WrongType(kWhat, "methods", "a list", *methods);
+    for (uint32_t i = 0; i < methods->via.array.size; ++i) {
+      std::string_view name;
+      if (!MsgpackBytes(methods->via.array.ptr[i], &name)) {
+        return WrongType(kWhat, "methods", "a list of strings", *methods);
+      }
+      m.methods.emplace_back(name);
+    }
+  }
+  if (const msgpack::object* keys = Optional(root, "observation_keys")) {
+    if (keys->type != msgpack::type::MAP) return WrongType(kWhat, "observation_keys", "a map", *keys);
+    constexpr std::string_view kKey = "openpi metadata observation_keys";
+    for (uint32_t i = 0; i < keys->via.map.size; ++i) {
+      const msgpack::object_kv& kv = keys->via.map.ptr[i];
+      OpenpiKeyInfo key;
+      std::string_view name;
+      if (!MsgpackBytes(kv.key, &name) || kv.val.type != msgpack::type::MAP) {
+        return WrongType(kWhat, "observation_keys", "a map of name to {shape, dtype, required}", *keys);
+      }
+      key.name.assign(name);
+      SEAM_RETURN_IF_ERROR(ReadText(kv.val, "dtype", &key.dtype, kKey));
+      if (const msgpack::object* required = Optional(kv.val, "required")) {
+        if (required->type != msgpack::type::BOOLEAN) return WrongType(kKey, "required", "a bool", *required);
+        key.required = required->via.boolean;
+      }
+      if (const msgpack::object* shape = Optional(kv.val, "shape")) {
+        if (shape->type != msgpack::type::ARRAY) return WrongType(kKey, "shape", "a list of ints", *shape);
+        for (uint32_t d = 0; d < shape->via.array.size; ++d) {
+          int64_t dim = 0;
+          if (!Integer(shape->via.array.ptr[d], &dim)) return WrongType(kKey, "shape", "a list of ints", *shape);
+          key.shape.push_back(dim);
+        }
+      }
+      m.observation_keys.push_back(std::move(key));
+    }
+  }
+  return m;
+}
+
+std::string EncodeOpenpiResultFrame(const OpenpiResultFrame& f) {
+  msgpack::sbuffer buffer;
+  MsgpackPacker p(&buffer);
+  p.pack_map(4);
+  PackMsgpackStr(p, "actions");
+  PackNumpyArray(p, "<f4", f.action_shape, f.actions);
+  PackMsgpackStr(p, "server_timing");
+  p.pack_map(f.prev_total_ms ? 3 : 2);
+  PackMsgpackStr(p, "infer_ms");
+  p.pack_double(f.infer_ms);
+  if (f.prev_total_ms) {
+    PackMsgpackStr(p, "prev_total_ms");
+    p.pack_double(*f.prev_total_ms);
+  }
+  // Per row: a value for a single observation, a list of B for a batch.
+  auto per_row = [&](const auto& write) {
+    if (!f.batched) {
+      write(f.rows.empty() ? OpenpiResultRow{} : f.rows.front());
+      return;
+    }
+    p.pack_array(static_cast<uint32_t>(f.rows.size()));
+    for (const OpenpiResultRow& row : f.rows) write(row);
+  };
+  PackMsgpackStr(p, "model_batch");
+  per_row([&](const OpenpiResultRow& row) { p.pack(row.model_batch); });
+  PackMsgpackStr(p, "chunk_id");
+  per_row([&](const OpenpiResultRow& row) { p.pack(row.chunk_id); });
+  PackMsgpackStr(p, "seam");
+  per_row([&](const OpenpiResultRow& row) { PackSeamReport(p, row.seam); });
+  return std::string(buffer.data(), buffer.size());
+}
+
+Result<OpenpiResultFrame> DecodeOpenpiResultFrame(std::string_view frame) {
+  constexpr std::string_view kWhat = "openpi result";
+  Result<msgpack::object_handle> handle = UnpackOpenpiFrame(frame);
+  if (!handle.ok()) return InternalError("openpi result: " + handle.status().message());
+  const msgpack::object& root = handle->get();
+  OpenpiResultFrame f;
+
+  const msgpack::object* actions = FindMsgpackKey(root, "actions");
+  if (actions == nullptr) return InternalError("openpi result: no \"actions\"");
+  Result<NumpyArray> array = ReadNumpyArray(*actions);
+  if (!array.ok()) return InternalError("openpi result \"actions\": " + array.status().message());
+  if (array->dtype.str != "<f4") {
+    return InternalError("openpi result \"actions\": dtype " + array->dtype.str + ", expected <f4");
+  }
+  if (array->shape.size() != 2 && array->shape.size() != 3) {
+    return InternalError("openpi result \"actions\": shape " + DescribeMsgpack(*actions) +
+                         " is neither [H, D] nor [B, H, D]");
+  }
+  f.batched = array->shape.size() == 3;
+  f.action_shape = array->shape;
+  f.actions.assign(array->data);
+  const size_t rows = f.batched ? static_cast<size_t>(array->shape[0]) : 1;
+  f.rows.resize(rows);
+
+  // Reads the per-row value under `key` of `map`: the value itself (single), or a list of B.
+  auto per_row = [&](const msgpack::object& map, std::string_view key, const auto& read) -> Status {
+    const msgpack::object* v = Optional(map, key);
+    if (v == nullptr) return Status::Ok();
+    if (!f.batched) return read(*v, f.rows.front());
+    SEAM_RETURN_IF_ERROR(RowList(*v, key, rows));
+    for (size_t i = 0; i < rows; ++i) SEAM_RETURN_IF_ERROR(read(v->via.array.ptr[i], f.rows[i]));
+    return Status::Ok();
+  };
+  SEAM_RETURN_IF_ERROR(per_row(root, "chunk_id", [&](const msgpack::object& v, OpenpiResultRow& row) {
+    return ReadInteger(v, "chunk_id", &row.chunk_id, kWhat);
+  }));
+  SEAM_RETURN_IF_ERROR(per_row(
+      root, "seam", [&](const msgpack::object& v, OpenpiResultRow& row) { return ReadSeamReport(v, &row.seam); }));
+  if (const msgpack::object* timing = Optional(root, "server_timing")) {
+    constexpr std::string_view kTiming = "openpi result server_timing";
+    if (timing->type != msgpack::type::MAP) return WrongType(kWhat, "server_timing", "a map", *timing);
+    SEAM_RETURN_IF_ERROR(ReadNumber(*timing, "infer_ms", &f.infer_ms, kTiming));
+    if (!std::isfinite(f.infer_ms) || f.infer_ms < 0) return InternalError("openpi result: infer_ms is not a duration");
+    if (const msgpack::object* prev = Optional(*timing, "prev_total_ms")) {
+      double ms = 0;
+      if (!Number(*prev, &ms)) return WrongType(kTiming, "prev_total_ms", "a number", *prev);
+      f.prev_total_ms = ms;
+    }
+    SEAM_RETURN_IF_ERROR(per_row(*timing, "model_batch", [&](const msgpack::object& v, OpenpiResultRow& row) {
+      return ReadInteger(v, "model_batch", &row.model_batch, kTiming);
+    }));
+  }
+  return f;
 }
 
 }  // namespace seam

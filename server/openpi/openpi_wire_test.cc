@@ -1,8 +1,9 @@
-#include "server/openpi/openpi_arrays.h"
+#include "server/openpi/openpi_wire.h"
 
 #include <cstring>
 #include <functional>
 #include <limits>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -11,17 +12,10 @@
 namespace seam {
 namespace {
 
-using Packer = msgpack::packer<msgpack::sbuffer>;
+using Packer = MsgpackPacker;
 
-void PackStr(Packer& pk, std::string_view s) {
-  pk.pack_str(static_cast<uint32_t>(s.size()));
-  pk.pack_str_body(s.data(), static_cast<uint32_t>(s.size()));
-}
-
-void PackBin(Packer& pk, std::string_view s) {
-  pk.pack_bin(static_cast<uint32_t>(s.size()));
-  pk.pack_bin_body(s.data(), static_cast<uint32_t>(s.size()));
-}
+void PackStr(Packer& pk, std::string_view s) { PackMsgpackStr(pk, s); }
+void PackBin(Packer& pk, std::string_view s) { PackMsgpackBin(pk, s); }
 
 // Packs with `fill` and unpacks, so tests read what msgpack::unpack really produces.
 msgpack::object_handle Roundtrip(const std::function<void(Packer&)>& fill) {
@@ -31,20 +25,10 @@ msgpack::object_handle Roundtrip(const std::function<void(Packer&)>& fill) {
   return msgpack::unpack(buffer.data(), buffer.size());
 }
 
-// An openpi-style ndarray (byte-string keys); the shape is packed as given, sign included.
+// An openpi-style ndarray, written by the library's own encoder (byte-string keys); the
+// shape is packed as given, sign included.
 msgpack::object_handle Ndarray(const std::string& dtype, const std::vector<int64_t>& shape, const std::string& data) {
-  return Roundtrip([&](Packer& pk) {
-    pk.pack_map(4);
-    PackBin(pk, "__ndarray__");
-    pk.pack_true();
-    PackBin(pk, "data");
-    PackBin(pk, data);
-    PackBin(pk, "dtype");
-    PackStr(pk, dtype);
-    PackBin(pk, "shape");
-    pk.pack_array(static_cast<uint32_t>(shape.size()));
-    for (int64_t d : shape) pk.pack_int64(d);
-  });
+  return Roundtrip([&](Packer& pk) { PackNumpyArray(pk, dtype, shape, data); });
 }
 
 template <typename T>
@@ -184,6 +168,165 @@ TEST(MsgpackLookupTest, FindsStrAndBinKeysAndDescribes) {
   msgpack::object_handle bin = Roundtrip([](Packer& pk) { PackBin(pk, "xyz"); });
   EXPECT_EQ(FindMsgpackKey(bin.get(), "a"), nullptr);
   EXPECT_EQ(DescribeMsgpack(bin.get()), "bin (3 bytes)");
+}
+
+// --- frames ----------------------------------------------------------------------------
+
+std::string Packed(const std::function<void(Packer&)>& fill) {
+  msgpack::sbuffer buffer;
+  Packer pk(buffer);
+  fill(pk);
+  return std::string(buffer.data(), buffer.size());
+}
+
+TEST(OpenpiFrameTest, UnpackRefusesWhatIsNotAMsgpackMap) {
+  EXPECT_TRUE(UnpackOpenpiFrame(Packed([](Packer& pk) { pk.pack_map(0); })).ok());
+  Result<msgpack::object_handle> h = UnpackOpenpiFrame("\xc1");
+  ASSERT_FALSE(h.ok());
+  EXPECT_NE(h.status().message().find("not msgpack"), std::string::npos) << h.status().message();
+  h = UnpackOpenpiFrame(Packed([](Packer& pk) { pk.pack_array(1).pack(1); }));
+  ASSERT_FALSE(h.ok());
+  EXPECT_NE(h.status().message().find("not a msgpack map (got array of 1)"), std::string::npos);
+  // A header claiming more map entries than any observation has is refused before allocation.
+  h = UnpackOpenpiFrame(std::string("\xdf\x7f\xff\xff\xff", 5));
+  EXPECT_FALSE(h.ok());
+}
+
+TEST(OpenpiFrameTest, BatchRowsFollowOpenpisRule) {
+  auto rows = [](const std::function<void(Packer&)>& fill) {
+    const std::string bytes = Packed(fill);
+    msgpack::object_handle h = msgpack::unpack(bytes.data(), bytes.size());
+    Result<std::optional<std::vector<const msgpack::object*>>> r = OpenpiBatchRows(h.get());
+    if (!r.ok()) return r.status().message();
+    return r->has_value() ? "rows " + std::to_string((*r)->size()) : std::string("single");
+  };
+  EXPECT_EQ(rows([](Packer& pk) {
+              PackOpenpiBatchHead(pk, 2);
+              pk.pack_map(0);
+              pk.pack_map(0);
+            }),
+            "rows 2");
+  // Only a map whose only key is "batch" is a batch; anything else is one observation.
+  EXPECT_EQ(rows([](Packer& pk) {
+              pk.pack_map(2);
+              PackStr(pk, "batch");
+              pk.pack_array(0);
+              PackStr(pk, "prompt");
+              PackStr(pk, "x");
+            }),
+            "single");
+  EXPECT_EQ(rows([](Packer& pk) {
+              pk.pack_map(1);
+              PackStr(pk, "prompt");
+              PackStr(pk, "x");
+            }),
+            "single");
+  EXPECT_EQ(rows([](Packer& pk) {
+              pk.pack_map(1);
+              PackStr(pk, "batch");
+              PackStr(pk, "x");
+            }),
+            "batch: expected a list of observation maps; got str");
+  EXPECT_EQ(rows([](Packer& pk) { PackOpenpiBatchHead(pk, 0); }), "batch: empty (send at least one observation)");
+  EXPECT_EQ(rows([](Packer& pk) {
+              PackOpenpiBatchHead(pk, 4);
+              for (int i = 0; i < 3; ++i) pk.pack_map(0);
+              pk.pack(7);
+            }),
+            "batch[3]: expected an observation map; got int");
+}
+
+TEST(OpenpiFrameTest, MetadataRoundTrips) {
+  OpenpiMetadataFrame m;
+  m.model_name = "tiny";
+  m.model_version = "3";
+  m.horizon = 50;
+  m.action_dim = 7;
+  m.execute_steps = 5;
+  m.num_steps = 10;
+  m.methods = {"baseline", "seam"};
+  m.default_method = "seam";
+  m.robot_profile = "libero";
+  m.observation_keys = {{"observation/image", {-1, -1, 3}, "|u1", true}, {"prompt", {}, "str", false}};
+  m.server = "seam-server 1.0";
+  m.protocol = "openpi";
+  m.max_batch = 16;
+  Result<OpenpiMetadataFrame> got = DecodeOpenpiMetadataFrame(EncodeOpenpiMetadataFrame(m));
+  ASSERT_TRUE(got.ok()) << got.status().ToString();
+  EXPECT_EQ(got->model_name, "tiny");
+  EXPECT_EQ(got->model_version, "3");
+  EXPECT_EQ(got->horizon, 50);
+  EXPECT_EQ(got->action_dim, 7);
+  EXPECT_EQ(got->execute_steps, 5);
+  EXPECT_EQ(got->num_steps, 10);
+  EXPECT_EQ(got->methods, m.methods);
+  EXPECT_EQ(got->robot_profile, "libero");
+  EXPECT_EQ(got->max_batch, 16);
+  ASSERT_EQ(got->observation_keys.size(), 2u);
+  EXPECT_EQ(got->observation_keys[0].shape, (std::vector<int64_t>{-1, -1, 3}));
+  EXPECT_EQ(got->observation_keys[1].dtype, "str");
+  EXPECT_FALSE(got->observation_keys[1].required);
+
+  const std::string wrong = Packed([](Packer& pk) {
+    pk.pack_map(1);
+    PackStr(pk, "horizon");
+    PackStr(pk, "fifty");
+  });
+  Result<OpenpiMetadataFrame> bad = DecodeOpenpiMetadataFrame(wrong);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.status().code(), StatusCode::kInternal);
+  EXPECT_NE(bad.status().message().find("\"horizon\": expected an integer, got str"), std::string::npos);
+}
+
+TEST(OpenpiFrameTest, ResultsRoundTripSingleAndBatched) {
+  OpenpiResultFrame single;
+  single.action_shape = {2, 1};
+  single.actions = Bytes(std::vector<float>{1.5f, -2.0f});
+  single.infer_ms = 3.5;
+  single.rows.push_back({9, 4, {"seam", "baseline", "no tail", 0.25, 3, "seam/reset"}});
+  Result<OpenpiResultFrame> got = DecodeOpenpiResultFrame(EncodeOpenpiResultFrame(single));
+  ASSERT_TRUE(got.ok()) << got.status().ToString();
+  EXPECT_FALSE(got->batched);
+  EXPECT_EQ(got->actions, single.actions);
+  EXPECT_EQ(got->action_shape, single.action_shape);
+  EXPECT_DOUBLE_EQ(got->infer_ms, 3.5);
+  EXPECT_FALSE(got->prev_total_ms.has_value());
+  ASSERT_EQ(got->rows.size(), 1u);
+  EXPECT_EQ(got->rows[0].chunk_id, 9u);
+  EXPECT_EQ(got->rows[0].model_batch, 4);
+  EXPECT_EQ(got->rows[0].seam.applied, "baseline");
+  EXPECT_EQ(got->rows[0].seam.episode, "seam/reset");
+  EXPECT_DOUBLE_EQ(got->rows[0].seam.lambda, 0.25);
+
+  OpenpiResultFrame batch;
+  batch.batched = true;
+  batch.action_shape = {3, 1, 2};
+  batch.actions = Bytes(std::vector<float>{1, 2, 3, 4, 5, 6});
+  batch.prev_total_ms = 8.0;
+  for (uint64_t i = 0; i < 3; ++i) batch.rows.push_back({i + 1, 3, {"seam", "seam", "", 0.1, 5, "continue"}});
+  batch.rows[2].seam.episode = "the prompt changed";
+  got = DecodeOpenpiResultFrame(EncodeOpenpiResultFrame(batch));
+  ASSERT_TRUE(got.ok()) << got.status().ToString();
+  EXPECT_TRUE(got->batched);
+  EXPECT_EQ(got->action_shape, batch.action_shape);
+  EXPECT_EQ(got->prev_total_ms, 8.0);
+  ASSERT_EQ(got->rows.size(), 3u);
+  EXPECT_EQ(got->rows[1].chunk_id, 2u);
+  EXPECT_EQ(got->rows[2].seam.episode, "the prompt changed");
+
+  // A batched result whose per-row lists do not have B entries is the server's fault.
+  const std::string short_list = Packed([&](Packer& pk) {
+    pk.pack_map(2);
+    PackStr(pk, "actions");
+    PackNumpyArray(pk, "<f4", {3, 1, 2}, batch.actions);
+    PackStr(pk, "chunk_id");
+    pk.pack_array(2).pack(1).pack(2);
+  });
+  Result<OpenpiResultFrame> bad = DecodeOpenpiResultFrame(short_list);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.status().code(), StatusCode::kInternal);
+  EXPECT_NE(bad.status().message().find("\"chunk_id\": expected a list of 3 (one per row)"), std::string::npos)
+      << bad.status().message();
 }
 
 }  // namespace

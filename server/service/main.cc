@@ -118,6 +118,11 @@ int Run(int argc, char** argv) {
   app.add_option("--openpi-max-connections", o.openpi.max_connections, "Open openpi connections before 503")
       ->capture_default_str()
       ->check(CLI::Range(1, 100000));
+  app.add_option("--openpi-max-batch", o.openpi.max_batch,
+                 "Rows an openpi batched frame ({\"batch\": [...]}) may hold; each row is an environment with "
+                 "its own server session")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1024));
   app.add_option_function<int64_t>(
          "--openpi-handshake-timeout-ms",
          [&o](int64_t ms) { o.openpi.handshake_timeout = std::chrono::milliseconds(ms); },

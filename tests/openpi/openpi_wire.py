@@ -102,6 +102,12 @@ class OpenpiClient:
         self._ws.send_binary(pack(obs))
         return self._receive()
 
+    def infer_batch(self, observations):
+        """Sends {"batch": [obs_0, ...]} as one frame (openpi pull request 941's
+        infer_batch); returns the result map, actions [B, H, action_dim]."""
+        self._ws.send_binary(pack({"batch": list(observations)}))
+        return self._receive()
+
     def close(self):
         """Closes politely (close frame, then the socket); safe to call twice."""
         if self._ws.connected:

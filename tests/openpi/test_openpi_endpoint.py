@@ -234,6 +234,138 @@ def test_errors_are_a_text_frame_then_1011_and_the_server_stays_up(server, case,
         assert client.infer(observation(rng))["actions"].shape == (H, DIMS)
 
 
+def count_requests(server, code):
+    """seam_protocol_requests_total{protocol="openpi", code=...} from /metrics."""
+    text = urllib.request.urlopen(f"http://127.0.0.1:{server['metrics']}/metrics", timeout=10).read().decode()
+    lines = [line for line in text.splitlines() if line.startswith("seam_protocol_requests_total{")
+             and 'protocol="openpi"' in line and f'code="{code}"' in line]
+    return float(lines[0].split()[-1]) if lines else 0.0
+
+
+def test_a_batch_of_four_rows_each_as_it_would_be_alone(server):
+    rng = np.random.default_rng(20)
+    rows = [observation(rng, prompt=f"task {i}", **{"seam/seed": 40 + i}) for i in range(4)]
+    with openpi_wire.OpenpiClient(uri(server)) as client:
+        assert client.metadata["max_batch"] == 32  # batched frames accepted, the default limit
+        result = client.infer_batch(rows)
+    assert result["actions"].shape == (4, H, DIMS) and result["actions"].dtype == np.float32
+    assert len(result["chunk_id"]) == 4 and len(set(result["chunk_id"])) == 4
+    assert [r["episode"] for r in result["seam"]] == ["first request of the row"] * 4
+    assert all(r["requested"] == "seam" and r["applied"] != "seam" for r in result["seam"])
+    assert result["server_timing"]["infer_ms"] > 0
+    # The rows were queued as four requests, and the scheduler batched them together.
+    assert len(result["server_timing"]["model_batch"]) == 4
+    assert max(result["server_timing"]["model_batch"]) >= 2
+    # Each row is what the same observation and seed give alone on a fresh connection.
+    for i in (0, 3):
+        with openpi_wire.OpenpiClient(uri(server)) as alone:
+            np.testing.assert_allclose(result["actions"][i], alone.infer(rows[i])["actions"], atol=1e-5, rtol=0)
+
+
+def test_each_row_is_its_own_seam_episode(server):
+    rng = np.random.default_rng(21)
+    base = [observation(rng, prompt=f"task {i}") for i in range(4)]
+    with openpi_wire.OpenpiClient(uri(server, "gap_ms=400")) as client:
+        first = client.infer_batch([{**o, "seam/seed": 1} for o in base])
+        second = client.infer_batch([
+            {**base[0], "seam/seed": 2, "seam/executed": 12},
+            {**base[1], "seam/seed": 2, "seam/reset": True},
+            {**base[2], "seam/seed": 2, "prompt": "another task"},
+            {**base[3], "seam/seed": 2, "seam/method": "baseline"},
+        ])
+        episodes = [r["episode"] for r in second["seam"]]
+        assert episodes == ["continue", "seam/reset", "the prompt changed", "continue"]
+        assert [r["applied"] for r in second["seam"]] == ["seam", "baseline", "baseline", "baseline"]
+        assert second["seam"][3]["requested"] == "baseline"
+        # Row 0 joined its own previous chunk, at its own seam/executed: the same two calls on a
+        # connection of their own give the same actions.
+        with openpi_wire.OpenpiClient(uri(server)) as alone:
+            alone.infer({**base[0], "seam/seed": 1})
+            chained = alone.infer({**base[0], "seam/seed": 2, "seam/executed": 12})
+        np.testing.assert_allclose(second["actions"][0], chained["actions"], atol=1e-4, rtol=0)
+        # Rows 1 and 2 started fresh and are joined again on the next frame; a smaller batch
+        # ends the episodes of the rows past it, so a row that comes back starts over.
+        third = client.infer_batch([{**base[0], "seam/seed": 3}, {**base[1], "seam/seed": 3}])
+        assert [r["episode"] for r in third["seam"]] == ["continue", "continue"]
+        assert [r["applied"] for r in third["seam"]] == ["seam", "seam"]
+        fourth = client.infer_batch([{**o, "seam/seed": 4} for o in base[:3]])
+        assert [r["episode"] for r in fourth["seam"]] == ["continue", "continue", "first request of the row"]
+        # The idle gap is each row's too.
+        time.sleep(0.8)
+        fifth = client.infer_batch([{**o, "seam/seed": 5} for o in base[:2]])
+        assert [r["episode"] for r in fifth["seam"]] == ["idle gap", "idle gap"]
+
+
+def test_single_frames_keep_their_own_episode_between_batches(server):
+    rng = np.random.default_rng(22)
+    obs = observation(rng)
+    with openpi_wire.OpenpiClient(uri(server)) as client:
+        first = client.infer({**obs, "seam/seed": 1})
+        batch = client.infer_batch([{**obs, "seam/seed": 7}, {**obs, "seam/seed": 8}])
+        second = client.infer({**obs, "seam/seed": 2})
+    assert batch["actions"].shape == (2, H, DIMS)
+    assert second["actions"].shape == (H, DIMS) and isinstance(second["chunk_id"], int)
+    assert isinstance(second["seam"], dict) and isinstance(second["server_timing"]["model_batch"], int)
+    assert (second["seam"]["episode"], second["seam"]["applied"]) == ("continue", "seam")
+    # Joined to the single frames' own last chunk, not to a batch row's.
+    with openpi_wire.OpenpiClient(uri(server)) as alone:
+        alone.infer({**obs, "seam/seed": 1})
+        chained = alone.infer({**obs, "seam/seed": 2})
+    np.testing.assert_allclose(second["actions"], chained["actions"], atol=1e-4, rtol=0)
+    assert first["chunk_id"] not in batch["chunk_id"]
+
+
+@pytest.mark.parametrize("case,fragment", [
+    ("missing state", "batch[3]: observation/state: missing"),
+    ("not a map", "batch[1]: expected an observation map; got int"),
+    ("empty", "batch: empty"),
+    ("not a list", "batch: expected a list of observation maps; got str"),
+    ("unknown method", "batch[2]: seam/method"),
+    ("executed past H", "batch[1]: seam/executed: 99 is more than the chunk's 50 actions"),
+])
+def test_a_refused_batch_names_its_element_and_runs_no_row(server, case, fragment):
+    rng = np.random.default_rng(23)
+    rows = [observation(rng) for _ in range(4)]
+    if case == "missing state":
+        del rows[3]["observation/state"]
+    elif case == "not a map":
+        rows[1] = 7
+    elif case == "empty":
+        rows = []
+    elif case == "unknown method":
+        rows[2]["seam/method"] = "smooth-please"
+    elif case == "executed past H":
+        rows[1]["seam/executed"] = 99
+    frame = "not a list" if case == "not a list" else rows
+    ok, invalid = count_requests(server, "OK"), count_requests(server, "INVALID_ARGUMENT")
+    client = openpi_wire.OpenpiClient(uri(server))
+    with pytest.raises(openpi_wire.OpenpiServerError) as error:
+        client._ws.send_binary(openpi_wire.pack({"batch": frame}))
+        client._receive()
+    assert fragment in error.value.message
+    assert error.value.close_code == 1011
+    # Nothing was half-applied: no row of the refused frame reached the model.
+    assert count_requests(server, "OK") == ok
+    assert count_requests(server, "INVALID_ARGUMENT") == invalid + 1
+
+
+def test_the_batch_size_limit():
+    with server_process("--openpi-max-batch", "3") as s:
+        rng = np.random.default_rng(24)
+        with openpi_wire.OpenpiClient(uri(s)) as client:
+            assert client.metadata["max_batch"] == 3
+            assert client.infer_batch([observation(rng) for _ in range(3)])["actions"].shape == (3, H, DIMS)
+        error = None
+        with pytest.raises(openpi_wire.OpenpiServerError) as error:
+            openpi_wire.OpenpiClient(uri(s)).infer_batch([observation(rng) for _ in range(4)])
+        assert "batch: 4 observations, more than this server's --openpi-max-batch 3" in error.value.message
+        assert error.value.close_code == 1011
+    bundle = os.path.join(os.environ["SEAM_TEST_DATA_DIR"], "tiny")
+    refused = subprocess.run([os.environ["SEAM_SERVER_BINARY"], "--model", bundle, "--openpi-max-batch", "0"],
+                             capture_output=True, text=True, timeout=60)
+    assert refused.returncode != 0 and "--openpi-max-batch" in refused.stdout + refused.stderr
+
+
 def test_bytes_that_are_not_msgpack_or_a_text_frame(server):
     for send in (lambda ws: ws.send_binary(b"\xc1\xc1\xc1"), lambda ws: ws.send("hello")):
         client = openpi_wire.OpenpiClient(uri(server))

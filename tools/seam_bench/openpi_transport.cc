@@ -6,7 +6,6 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
-#include <msgpack.hpp>
 
 #include <cmath>
 #include <cstdint>
@@ -16,6 +15,7 @@
 
 #include "client/client_lib/tensor_codec.h"
 #include "proto/guidance_methods.h"
+#include "server/openpi/openpi_wire.h"
 
 namespace seam::load {
 namespace {
@@ -25,7 +25,6 @@ namespace beast = boost::beast;
 namespace http = boost::beast::http;
 namespace websocket = boost::beast::websocket;
 using tcp = boost::asio::ip::tcp;
-using Packer = msgpack::packer<msgpack::sbuffer>;
 using Clock = std::chrono::steady_clock;
 
 // Beast masks a client's frames through a buffer of this size, one write per buffer: the
@@ -34,37 +33,13 @@ constexpr size_t kWriteBufferBytes = 64 * 1024;
 // How long the destructor waits for the server to answer the close handshake.
 constexpr std::chrono::milliseconds kCloseTimeout{1000};
 
-// ---------------------------------------------------------------------------------------
-// msgpack writing
-
-void PackStr(Packer& p, std::string_view s) {
-  p.pack_str(static_cast<uint32_t>(s.size()));
-  p.pack_str_body(s.data(), static_cast<uint32_t>(s.size()));
-}
-
-// openpi's unpacker looks the array map's keys up as bytes (b"__ndarray__"): text keys would
-// not be recognised, so they go as msgpack BIN.
-void PackBinKey(Packer& p, std::string_view s) {
-  p.pack_bin(static_cast<uint32_t>(s.size()));
-  p.pack_bin_body(s.data(), static_cast<uint32_t>(s.size()));
-}
-
-void PackNdarray(Packer& p, const seam::v1::Tensor& tensor, std::string_view dtype) {
-  p.pack_map(4);
-  PackBinKey(p, "__ndarray__");
-  p.pack_true();
-  PackBinKey(p, "data");
-  p.pack_bin(static_cast<uint32_t>(tensor.data().size()));
-  p.pack_bin_body(tensor.data().data(), static_cast<uint32_t>(tensor.data().size()));
-  PackBinKey(p, "dtype");
-  PackStr(p, dtype);
-  PackBinKey(p, "shape");
-  p.pack_array(static_cast<uint32_t>(tensor.shape_size()));
-  for (int64_t d : tensor.shape()) p.pack_int64(d);
+// A proto tensor as openpi's ndarray map, its bytes as they are (little-endian, C order).
+void PackTensor(MsgpackPacker& p, const seam::v1::Tensor& tensor, std::string_view dtype) {
+  PackNumpyArray(p, dtype, std::vector<int64_t>(tensor.shape().begin(), tensor.shape().end()), tensor.data());
 }
 
 // NumPy's dtype string of a proto dtype; nullptr for none.
-const char* NumpyDtype(seam::v1::DataType dtype) {
+const char* NumpyDtypeOf(seam::v1::DataType dtype) {
   switch (dtype) {
     case seam::v1::DATA_TYPE_UINT8: return "|u1";
     case seam::v1::DATA_TYPE_FLOAT32: return "<f4";
@@ -119,7 +94,7 @@ Status CheckCarriable(const seam::v1::InferRequest& r) {
   return Status::Ok();
 }
 
-Status PackObservation(const seam::v1::InferRequest& r, msgpack::sbuffer* out) {
+Status PackObservation(const seam::v1::InferRequest& r, MsgpackPacker& p) {
   SEAM_RETURN_IF_ERROR(CheckCarriable(r));
   const seam::v1::Observation& obs = r.observation();
   std::set<std::string> cameras;
@@ -144,152 +119,66 @@ Status PackObservation(const seam::v1::InferRequest& r, msgpack::sbuffer* out) {
   const char* state_dtype = nullptr;
   if (obs.has_state()) {
     SEAM_RETURN_IF_ERROR(ValidateTensor(obs.state(), "observation.state"));
-    state_dtype = NumpyDtype(obs.state().dtype());
+    state_dtype = NumpyDtypeOf(obs.state().dtype());
   }
   const bool has_method = r.guidance().method() != seam::v1::GUIDANCE_METHOD_UNSPECIFIED;
   const bool has_seed = r.noise_case() == seam::v1::InferRequest::kSeed;
 
-  Packer p(out);
   p.pack_map(static_cast<uint32_t>(obs.images_size() + (state_dtype != nullptr) + 1 + has_method + has_seed));
   for (const seam::v1::CameraImage& image : obs.images()) {
-    PackStr(p, "observation/" + image.camera());
-    PackNdarray(p, image.pixels(), "|u1");
+    PackMsgpackStr(p, "observation/" + image.camera());
+    PackTensor(p, image.pixels(), "|u1");
   }
   if (state_dtype != nullptr) {
-    PackStr(p, "observation/state");
-    PackNdarray(p, obs.state(), state_dtype);
+    PackMsgpackStr(p, "observation/state");
+    PackTensor(p, obs.state(), state_dtype);
   }
-  PackStr(p, "prompt");
-  PackStr(p, obs.prompt());
+  PackMsgpackStr(p, "prompt");
+  PackMsgpackStr(p, obs.prompt());
   if (has_method) {
-    PackStr(p, "seam/method");
-    PackStr(p, MethodName(r.guidance().method()));
+    PackMsgpackStr(p, "seam/method");
+    PackMsgpackStr(p, MethodName(r.guidance().method()));
   }
   if (has_seed) {
-    PackStr(p, "seam/seed");
+    PackMsgpackStr(p, "seam/seed");
     p.pack_uint64(r.seed());
   }
   return Status::Ok();
 }
 
-// ---------------------------------------------------------------------------------------
-// msgpack reading (no convert(): nothing here throws on a type mismatch)
-
-Status Unpack(std::string_view frame, msgpack::object_handle* handle, std::string_view what) {
-  try {
-    *handle = msgpack::unpack(frame.data(), frame.size());
-  } catch (const std::exception& e) {
-    return InternalError(std::string(what) + ": not msgpack (" + e.what() + ")");
+Status PackBatch(const std::vector<seam::v1::InferRequest>& requests, msgpack::sbuffer* out) {
+  if (requests.empty()) return InvalidArgumentError("an openpi batch needs at least one request");
+  MsgpackPacker p(out);
+  PackOpenpiBatchHead(p, static_cast<uint32_t>(requests.size()));
+  for (size_t i = 0; i < requests.size(); ++i) {
+    SEAM_RETURN_IF_ERROR(PackObservation(requests[i], p).WithContext("batch[" + std::to_string(i) + "]"));
   }
-  if (handle->get().type != msgpack::type::MAP) return InternalError(std::string(what) + ": not a msgpack map");
   return Status::Ok();
 }
 
-bool Bytes(const msgpack::object& o, std::string_view* out) {
-  if (o.type == msgpack::type::STR) {
-    *out = std::string_view(o.via.str.ptr, o.via.str.size);
-    return true;
-  }
-  if (o.type == msgpack::type::BIN) {
-    *out = std::string_view(o.via.bin.ptr, o.via.bin.size);
-    return true;
-  }
-  return false;
-}
-
-// The value under `key` (a STR or BIN key) of a map; nullptr when there is none.
-const msgpack::object* Find(const msgpack::object& map, std::string_view key) {
-  if (map.type != msgpack::type::MAP) return nullptr;
-  for (uint32_t i = 0; i < map.via.map.size; ++i) {
-    std::string_view k;
-    if (Bytes(map.via.map.ptr[i].key, &k) && k == key) return &map.via.map.ptr[i].val;
-  }
-  return nullptr;
-}
-
-bool Number(const msgpack::object& o, double* out) {
-  switch (o.type) {
-    case msgpack::type::POSITIVE_INTEGER: *out = static_cast<double>(o.via.u64); return true;
-    case msgpack::type::NEGATIVE_INTEGER: *out = static_cast<double>(o.via.i64); return true;
-    case msgpack::type::FLOAT32:
-    case msgpack::type::FLOAT64: *out = o.via.f64; return true;
-    default: return false;
-  }
-}
-
-bool Integer(const msgpack::object& o, int64_t* out) {
-  if (o.type == msgpack::type::POSITIVE_INTEGER && o.via.u64 <= static_cast<uint64_t>(INT64_MAX)) {
-    *out = static_cast<int64_t>(o.via.u64);
-    return true;
-  }
-  if (o.type == msgpack::type::NEGATIVE_INTEGER) {
-    *out = o.via.i64;
-    return true;
-  }
-  return false;
-}
-
-// Optional fields: absent (or nil) leaves *out alone; present with the wrong type is an error.
-Status OptionalText(const msgpack::object& map, std::string_view key, std::string* out, std::string_view what) {
-  const msgpack::object* v = Find(map, key);
-  if (v == nullptr || v->type == msgpack::type::NIL) return Status::Ok();
-  std::string_view text;
-  if (!Bytes(*v, &text)) return InternalError(std::string(what) + " \"" + std::string(key) + "\": not a string");
-  out->assign(text);
-  return Status::Ok();
-}
-
-template <typename T>
-Status OptionalInteger(const msgpack::object& map, std::string_view key, T* out, std::string_view what) {
-  const msgpack::object* v = Find(map, key);
-  if (v == nullptr || v->type == msgpack::type::NIL) return Status::Ok();
-  int64_t value = 0;
-  if (!Integer(*v, &value)) return InternalError(std::string(what) + " \"" + std::string(key) + "\": not an integer");
-  *out = static_cast<T>(value);
-  return Status::Ok();
-}
-
-Status OptionalNumber(const msgpack::object& map, std::string_view key, double* out, std::string_view what) {
-  const msgpack::object* v = Find(map, key);
-  if (v == nullptr || v->type == msgpack::type::NIL) return Status::Ok();
-  if (!Number(*v, out)) return InternalError(std::string(what) + " \"" + std::string(key) + "\": not a number");
-  return Status::Ok();
-}
-
-// The actions array: openpi's ndarray map, float32, 2-D, data of exactly H·D·4 bytes.
-Status ReadActions(const msgpack::object& o, seam::v1::Tensor* out) {
-  const std::string what = "openpi result \"actions\"";
-  const msgpack::object* marker = Find(o, "__ndarray__");
-  if (marker == nullptr || marker->type != msgpack::type::BOOLEAN || !marker->via.boolean) {
-    return InternalError(what + ": not an ndarray map (no __ndarray__: true)");
-  }
-  std::string_view dtype, data;
-  const msgpack::object* dtype_obj = Find(o, "dtype");
-  const msgpack::object* data_obj = Find(o, "data");
-  const msgpack::object* shape_obj = Find(o, "shape");
-  if (dtype_obj == nullptr || !Bytes(*dtype_obj, &dtype)) return InternalError(what + ": no dtype string");
-  if (dtype != "<f4") return InternalError(what + ": dtype " + std::string(dtype) + ", expected <f4");
-  if (data_obj == nullptr || !Bytes(*data_obj, &data)) return InternalError(what + ": no data bytes");
-  if (shape_obj == nullptr || shape_obj->type != msgpack::type::ARRAY || shape_obj->via.array.size != 2) {
-    return InternalError(what + ": shape is not [H, D]");
-  }
-  out->Clear();
-  out->set_dtype(seam::v1::DATA_TYPE_FLOAT32);
-  uint64_t elements = 1;
-  for (uint32_t i = 0; i < 2; ++i) {
-    int64_t d = 0;
-    if (!Integer(shape_obj->via.array.ptr[i], &d) || d < 0 || d > (int64_t{1} << 24)) {
-      return InternalError(what + ": shape is not [H, D] of non-negative integers");
-    }
-    out->add_shape(d);
-    elements *= static_cast<uint64_t>(d);
-  }
-  if (data.size() != elements * sizeof(float)) {
-    return InternalError(what + ": " + std::to_string(data.size()) + " data bytes for " + std::to_string(elements) +
-                         " float32 values");
-  }
-  out->set_data(data.data(), data.size());
-  return Status::Ok();
+// Row `row` of a decoded result as the InferResponse the load tester reads: its actions
+// [H, D], chunk id, guidance report and the timing openpi carries.
+Result<seam::v1::InferResponse> ResponseOf(const OpenpiResultFrame& frame, size_t row) {
+  const std::vector<int64_t>& shape = frame.action_shape;
+  const size_t first = frame.batched ? 1 : 0;
+  seam::v1::InferResponse response;
+  seam::v1::Tensor* actions = response.mutable_actions();
+  actions->set_dtype(seam::v1::DATA_TYPE_FLOAT32);
+  actions->add_shape(shape[first]);
+  actions->add_shape(shape[first + 1]);
+  const size_t bytes = static_cast<size_t>(shape[first]) * static_cast<size_t>(shape[first + 1]) * sizeof(float);
+  actions->set_data(frame.actions.data() + row * bytes, bytes);
+  const OpenpiResultRow& r = frame.rows[row];
+  response.set_chunk_id(r.chunk_id);
+  response.mutable_timing()->set_total_us(std::llround(frame.infer_ms * 1000.0));
+  response.mutable_timing()->set_batch_size(r.model_batch);
+  seam::v1::GuidanceReport* g = response.mutable_guidance();
+  g->set_requested(MethodFromName(r.seam.requested));
+  g->set_applied(MethodFromName(r.seam.applied));
+  g->set_skipped_reason(r.seam.skipped_reason);
+  g->set_lambda(r.seam.lambda);
+  g->set_window(r.seam.window);
+  return response;
 }
 
 // ---------------------------------------------------------------------------------------
@@ -349,6 +238,24 @@ struct OpenpiTransport::Impl {
     return UnavailableError("openpi: " + what + ": " + ec.message());
   }
 
+  // Sends `out` and reads the answer, both within `timeout`; the answer's bytes, or the
+  // failure, after which the connection is dropped.
+  Result<std::string> Exchange(std::chrono::milliseconds timeout) {
+    beast::tcp_stream& stream = beast::get_lowest_layer(ws);
+    // One deadline for the send and the answer: the read and write timers share it.
+    stream.expires_after(timeout);
+    beast::error_code ec;
+    ws.async_write(net::buffer(out.data(), out.size()), [&ec](beast::error_code e, size_t) { ec = e; });
+    Run();
+    Status status = ec ? TransportError(ec, "sending the observation") : ReadFrame("waiting for the result");
+    stream.expires_never();
+    if (!status.ok()) {
+      Drop(status);
+      return status;
+    }
+    return BufferText(in);
+  }
+
   // Reads one frame into `in`; a text frame is the server's error.
   Status ReadFrame(const std::string& what) {
     in.clear();
@@ -363,59 +270,48 @@ struct OpenpiTransport::Impl {
 
 Result<std::string> EncodeOpenpiObservation(const seam::v1::InferRequest& request) {
   msgpack::sbuffer buffer;
-  SEAM_RETURN_IF_ERROR(PackObservation(request, &buffer));
+  MsgpackPacker p(&buffer);
+  SEAM_RETURN_IF_ERROR(PackObservation(request, p));
+  return std::string(buffer.data(), buffer.size());
+}
+
+Result<std::string> EncodeOpenpiBatchObservation(const std::vector<seam::v1::InferRequest>& requests) {
+  msgpack::sbuffer buffer;
+  SEAM_RETURN_IF_ERROR(PackBatch(requests, &buffer));
   return std::string(buffer.data(), buffer.size());
 }
 
 Result<seam::v1::InferResponse> DecodeOpenpiResult(std::string_view frame) {
-  constexpr std::string_view kWhat = "openpi result";
-  msgpack::object_handle handle;
-  SEAM_RETURN_IF_ERROR(Unpack(frame, &handle, kWhat));
-  const msgpack::object& root = handle.get();
-  seam::v1::InferResponse response;
-  const msgpack::object* actions = Find(root, "actions");
-  if (actions == nullptr) return InternalError("openpi result: no \"actions\"");
-  SEAM_RETURN_IF_ERROR(ReadActions(*actions, response.mutable_actions()));
-  uint64_t chunk_id = 0;
-  SEAM_RETURN_IF_ERROR(OptionalInteger(root, "chunk_id", &chunk_id, kWhat));
-  response.set_chunk_id(chunk_id);
-  if (const msgpack::object* timing = Find(root, "server_timing"); timing != nullptr) {
-    double infer_ms = 0;
-    SEAM_RETURN_IF_ERROR(OptionalNumber(*timing, "infer_ms", &infer_ms, "openpi result server_timing"));
-    if (!std::isfinite(infer_ms) || infer_ms < 0) return InternalError("openpi result: infer_ms is not a duration");
-    response.mutable_timing()->set_total_us(std::llround(infer_ms * 1000.0));
+  SEAM_ASSIGN_OR_RETURN(const OpenpiResultFrame result, DecodeOpenpiResultFrame(frame));
+  if (result.batched) return InternalError("openpi result: a batched result (actions [B, H, D]) for one observation");
+  return ResponseOf(result, 0);
+}
+
+Result<std::vector<seam::v1::InferResponse>> DecodeOpenpiBatchResult(std::string_view frame, size_t rows) {
+  SEAM_ASSIGN_OR_RETURN(const OpenpiResultFrame result, DecodeOpenpiResultFrame(frame));
+  if (!result.batched || result.rows.size() != rows) {
+    return InternalError("openpi result: expected actions [" + std::to_string(rows) + ", H, D] for a batch of " +
+                         std::to_string(rows) + ", got " +
+                         (result.batched ? std::to_string(result.rows.size()) + " rows" : std::string("[H, D]")));
   }
-  if (const msgpack::object* seam = Find(root, "seam"); seam != nullptr) {
-    constexpr std::string_view kSeam = "openpi result seam";
-    std::string requested, applied, skipped;
-    double lambda = 0;
-    int32_t window = 0;
-    SEAM_RETURN_IF_ERROR(OptionalText(*seam, "requested", &requested, kSeam));
-    SEAM_RETURN_IF_ERROR(OptionalText(*seam, "applied", &applied, kSeam));
-    SEAM_RETURN_IF_ERROR(OptionalText(*seam, "skipped_reason", &skipped, kSeam));
-    SEAM_RETURN_IF_ERROR(OptionalNumber(*seam, "lambda", &lambda, kSeam));
-    SEAM_RETURN_IF_ERROR(OptionalInteger(*seam, "window", &window, kSeam));
-    seam::v1::GuidanceReport* g = response.mutable_guidance();
-    g->set_requested(MethodFromName(requested));
-    g->set_applied(MethodFromName(applied));
-    g->set_skipped_reason(skipped);
-    g->set_lambda(lambda);
-    g->set_window(window);
+  std::vector<seam::v1::InferResponse> responses;
+  responses.reserve(rows);
+  for (size_t i = 0; i < rows; ++i) {
+    SEAM_ASSIGN_OR_RETURN(seam::v1::InferResponse response, ResponseOf(result, i));
+    responses.push_back(std::move(response));
   }
-  return response;
+  return responses;
 }
 
 Result<OpenpiServerInfo> DecodeOpenpiMetadata(std::string_view frame) {
-  constexpr std::string_view kWhat = "openpi metadata";
-  msgpack::object_handle handle;
-  SEAM_RETURN_IF_ERROR(Unpack(frame, &handle, kWhat));
-  const msgpack::object& root = handle.get();
+  SEAM_ASSIGN_OR_RETURN(const OpenpiMetadataFrame m, DecodeOpenpiMetadataFrame(frame));
   OpenpiServerInfo info;
-  SEAM_RETURN_IF_ERROR(OptionalText(root, "model_name", &info.model_name, kWhat));
-  SEAM_RETURN_IF_ERROR(OptionalText(root, "protocol", &info.protocol, kWhat));
-  SEAM_RETURN_IF_ERROR(OptionalInteger(root, "horizon", &info.horizon, kWhat));
-  SEAM_RETURN_IF_ERROR(OptionalInteger(root, "action_dim", &info.action_dim, kWhat));
-  SEAM_RETURN_IF_ERROR(OptionalInteger(root, "execute_steps", &info.execute_steps, kWhat));
+  info.model_name = m.model_name;
+  info.protocol = m.protocol;
+  info.horizon = m.horizon;
+  info.action_dim = m.action_dim;
+  info.execute_steps = m.execute_steps;
+  info.max_batch = m.max_batch;
   return info;
 }
 
@@ -495,23 +391,24 @@ Result<seam::v1::InferResponse> OpenpiTransport::Infer(const seam::v1::InferRequ
   Impl& s = *impl_;
   if (!s.open) return UnavailableError("openpi: the connection is closed (" + s.closed_why + "); connect again");
   s.out.clear();
-  SEAM_RETURN_IF_ERROR(PackObservation(request, &s.out));
-
-  beast::tcp_stream& stream = beast::get_lowest_layer(s.ws);
-  // One deadline for the send and the answer: the read and write timers share it.
-  stream.expires_after(timeout);
-  beast::error_code ec;
-  s.ws.async_write(net::buffer(s.out.data(), s.out.size()), [&ec](beast::error_code e, size_t) { ec = e; });
-  s.Run();
-  Status status = ec ? s.TransportError(ec, "sending the observation") : s.ReadFrame("waiting for the result");
-  stream.expires_never();
-  if (!status.ok()) {
-    s.Drop(status);
-    return status;
-  }
-  Result<seam::v1::InferResponse> response = DecodeOpenpiResult(BufferText(s.in));
+  MsgpackPacker packer(&s.out);
+  SEAM_RETURN_IF_ERROR(PackObservation(request, packer));
+  SEAM_ASSIGN_OR_RETURN(std::string frame, s.Exchange(timeout));
+  Result<seam::v1::InferResponse> response = DecodeOpenpiResult(frame);
   if (!response.ok()) s.Drop(response.status());
   return response;
+}
+
+Result<std::vector<seam::v1::InferResponse>> OpenpiTransport::InferBatch(
+    const std::vector<seam::v1::InferRequest>& requests, std::chrono::milliseconds timeout) {
+  Impl& s = *impl_;
+  if (!s.open) return UnavailableError("openpi: the connection is closed (" + s.closed_why + "); connect again");
+  s.out.clear();
+  SEAM_RETURN_IF_ERROR(PackBatch(requests, &s.out));
+  SEAM_ASSIGN_OR_RETURN(std::string frame, s.Exchange(timeout));
+  Result<std::vector<seam::v1::InferResponse>> responses = DecodeOpenpiBatchResult(frame, requests.size());
+  if (!responses.ok()) s.Drop(responses.status());
+  return responses;
 }
 
 }  // namespace seam::load

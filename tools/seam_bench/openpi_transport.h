@@ -27,12 +27,19 @@
 //   previous_tail or session (the connection is the session: the server joins each request
 //   to the chunk it sent last, K = the URI's `execute`), initial_noise, num_steps,
 //   inference_delay and guidance parameters other than the method (they go in the URI).
-// - The result map becomes an InferResponse (DecodeOpenpiResult): "actions" (an ndarray map
-//   "<f4" [H, D], required) -> actions float32 [H, D]; "chunk_id"; "seam" -> guidance
-//   requested / applied (by name; an unknown name is UNSPECIFIED), skipped_reason, lambda,
-//   window; "server_timing.infer_ms" -> timing.total_us (rounded µs). The keys other than
-//   "actions" are optional, so a plain openpi server can be measured too; no other
-//   ServerTiming field is filled. A malformed result is INTERNAL.
+// - InferBatch(requests, timeout) sends them as one batched frame, {"batch": [obs_0, ...]}
+//   (each element as above; a refusal names its element, "batch[2]: ..."), and returns one
+//   InferResponse per row, in order. The server joins row i to the chunk row i got last.
+// - The wire format is the server's own (server/openpi/openpi_wire.h). The result map
+//   becomes an InferResponse (DecodeOpenpiResult; DecodeOpenpiBatchResult per row of a
+//   batched one): "actions" (an ndarray map "<f4" [H, D], or [B, H, D] for a batch,
+//   required) -> actions float32 [H, D]; "chunk_id"; "seam" -> guidance requested / applied
+//   (by name; an unknown name is UNSPECIFIED), skipped_reason, lambda, window;
+//   "server_timing.infer_ms" -> timing.total_us (rounded µs), "server_timing.model_batch"
+//   -> timing.batch_size. The keys other than "actions" are optional, so a plain openpi
+//   server can be measured too; no other ServerTiming field is filled. A malformed result,
+//   or one whose shape does not match the request (a batch for a single observation, or
+//   another row count), is INTERNAL.
 // - A text frame is the server's error (openpi's convention, followed by close 1011): the
 //   Status is OpenpiErrorStatus(text), "CODE: message" as seam-server writes it parsed back
 //   into its code and message (text without a known code prefix: UNKNOWN, the whole text).
@@ -45,9 +52,11 @@
 #pragma once
 
 #include <chrono>
+#include <cstddef>
 #include <memory>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "common/status.h"
 #include "seam/v1/policy.pb.h"
@@ -70,10 +79,13 @@ struct OpenpiServerInfo {
   int horizon = 0;
   int action_dim = 0;
   int execute_steps = 0;  // K on this connection
+  int max_batch = 0;      // rows a batched frame may hold; 0: the server takes none
 };
 
 Result<std::string> EncodeOpenpiObservation(const seam::v1::InferRequest& request);
+Result<std::string> EncodeOpenpiBatchObservation(const std::vector<seam::v1::InferRequest>& requests);
 Result<seam::v1::InferResponse> DecodeOpenpiResult(std::string_view frame);
+Result<std::vector<seam::v1::InferResponse>> DecodeOpenpiBatchResult(std::string_view frame, size_t rows);
 // INTERNAL when `frame` is not a msgpack map.
 Result<OpenpiServerInfo> DecodeOpenpiMetadata(std::string_view frame);
 Status OpenpiErrorStatus(std::string_view text);
@@ -87,6 +99,8 @@ class OpenpiTransport {
   OpenpiTransport& operator=(const OpenpiTransport&) = delete;
 
   Result<seam::v1::InferResponse> Infer(const seam::v1::InferRequest& request, std::chrono::milliseconds timeout);
+  Result<std::vector<seam::v1::InferResponse>> InferBatch(const std::vector<seam::v1::InferRequest>& requests,
+                                                          std::chrono::milliseconds timeout);
 
   bool connected() const;
   const OpenpiServerInfo& server_info() const;

@@ -20,6 +20,7 @@
 #include "client/client_lib/tensor_codec.h"
 #include "server/openpi/openpi_frames.h"
 #include "server/openpi/openpi_observation.h"
+#include "server/openpi/openpi_wire.h"
 
 namespace seam::load {
 namespace {
@@ -270,32 +271,15 @@ TEST(OpenpiResultDecodingTest, TheServersResultBecomesAnInferResponse) {
 std::string PlainResult(const std::string& dtype, const std::vector<int64_t>& shape, const std::string& data,
                         bool with_actions = true) {
   msgpack::sbuffer buffer;
-  msgpack::packer<msgpack::sbuffer> p(&buffer);
+  MsgpackPacker p(&buffer);
   p.pack_map(with_actions ? 2 : 1);
   if (with_actions) {
-    p.pack(std::string("actions"));
-    p.pack_map(4);
-    for (const auto& [key, value] :
-         std::vector<std::pair<std::string, std::string>>{{"dtype", dtype}, {"data", data}}) {
-      p.pack_bin(static_cast<uint32_t>(key.size()));
-      p.pack_bin_body(key.data(), static_cast<uint32_t>(key.size()));
-      if (key == "data") {
-        p.pack_bin(static_cast<uint32_t>(value.size()));
-        p.pack_bin_body(value.data(), static_cast<uint32_t>(value.size()));
-      } else {
-        p.pack(value);
-      }
-    }
-    p.pack_bin(11);
-    p.pack_bin_body("__ndarray__", 11);
-    p.pack_true();
-    p.pack_bin(5);
-    p.pack_bin_body("shape", 5);
-    p.pack(shape);
+    PackMsgpackStr(p, "actions");
+    PackNumpyArray(p, dtype, shape, data);
   }
-  p.pack(std::string("server_timing"));
+  PackMsgpackStr(p, "server_timing");
   p.pack_map(1);
-  p.pack(std::string("infer_ms"));
+  PackMsgpackStr(p, "infer_ms");
   p.pack(2.5);
   return std::string(buffer.data(), buffer.size());
 }
@@ -311,8 +295,9 @@ TEST(OpenpiResultDecodingTest, APlainOpenpiResultAndMalformedOnes) {
   const std::vector<std::pair<std::string, std::string>> bad = {
       {PlainResult("<f4", {1, 2}, "", /*with_actions=*/false), "no \"actions\""},
       {PlainResult("<f8", {1, 2}, std::string(16, '\0')), "dtype <f8"},
-      {PlainResult("<f4", {1, 2}, std::string(7, '\0')), "7 data bytes for 2 float32 values"},
-      {PlainResult("<f4", {2}, std::string(8, '\0')), "not [H, D]"},
+      {PlainResult("<f4", {1, 2}, std::string(7, '\0')), "has 7 data bytes; it needs 8"},
+      {PlainResult("<f4", {2}, std::string(8, '\0')), "is neither [H, D] nor [B, H, D]"},
+      {PlainResult("<f4", {1, 1, 2}, std::string(8, '\0')), "a batched result (actions [B, H, D]) for one"},
       {std::string("\xc1"), "not msgpack"},
       {std::string("\x93\x01\x02\x03"), "not a msgpack map"},
   };
@@ -322,6 +307,72 @@ TEST(OpenpiResultDecodingTest, APlainOpenpiResultAndMalformedOnes) {
     EXPECT_EQ(got.status().code(), StatusCode::kInternal) << message;
     EXPECT_NE(got.status().message().find(message), std::string::npos) << got.status().message();
   }
+}
+
+TEST(OpenpiBatchTest, TheServersDecoderReadsEveryRowBack) {
+  std::vector<seam::v1::InferRequest> requests(3, Request());
+  for (size_t i = 0; i < requests.size(); ++i) {
+    requests[i].set_seed(100 + i);
+    requests[i].mutable_observation()->set_prompt("task " + std::to_string(i));
+  }
+  requests[1].mutable_guidance()->set_method(seam::v1::GUIDANCE_METHOD_NONE);
+  Result<std::string> frame = EncodeOpenpiBatchObservation(requests);
+  ASSERT_TRUE(frame.ok()) << frame.status().ToString();
+  Result<OpenpiObservationSpec> spec = OpenpiObservationSpec::Create(OpenpiProfile::kGeneric, {"base", "wrist"}, 3);
+  ASSERT_TRUE(spec.ok());
+  Result<msgpack::object_handle> handle = UnpackOpenpiFrame(*frame);
+  ASSERT_TRUE(handle.ok()) << handle.status().ToString();
+  Result<OpenpiDecodedFrame> decoded = spec->DecodeFrame(handle->get(), 8);
+  ASSERT_TRUE(decoded.ok()) << decoded.status().ToString();
+  EXPECT_TRUE(decoded->batched);
+  ASSERT_EQ(decoded->rows.size(), 3u);
+  for (size_t i = 0; i < 3; ++i) {
+    EXPECT_EQ(decoded->rows[i].observation.prompt(), "task " + std::to_string(i));
+    EXPECT_EQ(decoded->rows[i].seam.seed, 100 + i);
+    EXPECT_EQ(decoded->rows[i].observation.images(0).pixels().data(),
+              requests[i].observation().images(0).pixels().data());
+  }
+  EXPECT_EQ(decoded->rows[0].seam.method, "seam");
+  EXPECT_EQ(decoded->rows[1].seam.method, "baseline");
+
+  // A request openpi cannot carry names its element.
+  requests[2].set_num_steps(3);
+  frame = EncodeOpenpiBatchObservation(requests);
+  ASSERT_FALSE(frame.ok());
+  EXPECT_EQ(frame.status().message().rfind("batch[2]: num_steps", 0), 0u) << frame.status().message();
+  EXPECT_FALSE(EncodeOpenpiBatchObservation({}).ok());
+}
+
+TEST(OpenpiBatchTest, ABatchedResultBecomesOneResponsePerRow) {
+  std::vector<seam::v1::InferResponse> sent(2);
+  for (size_t i = 0; i < sent.size(); ++i) {
+    const float base = static_cast<float>(i) * 10.0f;
+    *sent[i].mutable_actions() =
+        MakeFloatTensor({base, base + 1, base + 2, base + 3, base + 4, base + 5}, {3, 2}, "actions").value();
+    sent[i].set_chunk_id(40 + i);
+    sent[i].mutable_timing()->set_batch_size(static_cast<int32_t>(2 + i));
+    sent[i].mutable_guidance()->set_requested(seam::v1::GUIDANCE_METHOD_SEAM);
+    sent[i].mutable_guidance()->set_applied(i == 0 ? seam::v1::GUIDANCE_METHOD_NONE : seam::v1::GUIDANCE_METHOD_SEAM);
+  }
+  OpenpiResultTiming timing;
+  timing.infer_ms = 4.0;
+  const std::string frame = EncodeOpenpiBatchResult(sent, {"first request of the row", "continue"}, timing);
+  Result<std::vector<seam::v1::InferResponse>> got = DecodeOpenpiBatchResult(frame, 2);
+  ASSERT_TRUE(got.ok()) << got.status().ToString();
+  ASSERT_EQ(got->size(), 2u);
+  for (size_t i = 0; i < 2; ++i) {
+    EXPECT_EQ((*got)[i].actions().data(), sent[i].actions().data()) << i;
+    EXPECT_EQ((*got)[i].actions().shape_size(), 2);
+    EXPECT_EQ((*got)[i].chunk_id(), 40 + i);
+    EXPECT_EQ((*got)[i].timing().batch_size(), static_cast<int32_t>(2 + i));
+    EXPECT_EQ((*got)[i].timing().total_us(), 4000);
+    EXPECT_EQ((*got)[i].guidance().applied(), sent[i].guidance().applied());
+  }
+  // The row count must match what was sent; a batch is not a single result.
+  EXPECT_EQ(DecodeOpenpiBatchResult(frame, 3).status().code(), StatusCode::kInternal);
+  EXPECT_EQ(DecodeOpenpiResult(frame).status().code(), StatusCode::kInternal);
+  const std::string single = EncodeOpenpiResult(sent[0], timing, "continue");
+  EXPECT_EQ(DecodeOpenpiBatchResult(single, 1).status().code(), StatusCode::kInternal);
 }
 
 TEST(OpenpiResultDecodingTest, ErrorFramesKeepTheServersCodeAndMessage) {
@@ -352,6 +403,7 @@ TEST(OpenpiMetadataTest, TheServersMetadataFrame) {
   info.robot_profile = "generic";
   info.default_method = "seam";
   info.execute_steps = 4;
+  info.max_batch = 12;
   Result<OpenpiServerInfo> got = DecodeOpenpiMetadata(EncodeOpenpiMetadata(info));
   ASSERT_TRUE(got.ok()) << got.status().ToString();
   EXPECT_EQ(got->model_name, "tiny-test");
@@ -359,10 +411,12 @@ TEST(OpenpiMetadataTest, TheServersMetadataFrame) {
   EXPECT_EQ(got->horizon, 10);
   EXPECT_EQ(got->action_dim, 7);
   EXPECT_EQ(got->execute_steps, 4);
+  EXPECT_EQ(got->max_batch, 12);
   // openpi's own server may send an empty map.
   got = DecodeOpenpiMetadata(std::string("\x80"));
   ASSERT_TRUE(got.ok());
   EXPECT_EQ(got->horizon, 0);
+  EXPECT_EQ(got->max_batch, 0);  // no batches
 }
 
 TEST(OpenpiTransportTest, ConnectFailsClearly) {
