@@ -13,7 +13,9 @@ prompt parity test checks it against the C++ code)
   (modes ``quantile`` and ``lerobot_quantiles``).
 - ``clean_prompt(text)``: Python ``str.strip()``, then every "_" and "\\n" becomes " ".
 - ``discretize_state(values)``: ``digitize(s, linspace(−1, 1, 257)[:−1]) − 1`` clipped to
-  [0, 255] (floor((s + 1)·128) inside [−1, 1)), on float32 values compared in float64.
+  [0, 255] (floor((s + 1)·128) inside [−1, 1)), on float32 values compared in float64: the
+  state tokens' bins. ``prompt_state_bins(values)``: the same unclipped, as openpi writes the
+  prompt's text (−1 below −1).
 - ``prompt_text(cleaned, normalized_state)``: ``"Task: {cleaned}, State: {b0} ... {bn-1};\\nAction: "``.
 - ``byte_encode(text, add_bos)``: id = 3 + UTF-8 byte, BOS = 1 first when add_bos; pad id 0.
 - ``PromptEncoder(max_tokens, state_input)``: ``encode(prompt, normalized_state)`` returns
@@ -115,6 +117,16 @@ def discretize_state(normalized_state) -> List[int]:
     return [int(b) for b in np.clip(bins, 0, NUM_STATE_BINS - 1)]
 
 
+def prompt_state_bins(normalized_state) -> List[int]:
+    """The bins openpi writes into the prompt's text: ``digitize(s, edges) − 1`` unclipped, so a
+    value below −1 (a state under the checkpoint's q01) is written as −1, as upstream does; at
+    the top digitize already stops at 255."""
+    values = np.asarray(normalized_state, dtype=np.float32).astype(np.float64).reshape(-1)
+    if not np.all(np.isfinite(values)):
+        raise ValueError("normalized state must be finite")
+    return [int(b) for b in np.digitize(values, _STATE_BIN_EDGES) - 1]
+
+
 def state_bin_centres(bins) -> np.ndarray:
     """The centre of each bin in normalized units: −1 + (b + ½)/128, float32."""
     return (np.float32(-1.0) + (np.asarray(bins, dtype=np.float32) + np.float32(0.5)) / np.float32(128.0))
@@ -129,7 +141,7 @@ STATE_PROMPT_TAIL = ";\nAction: "
 
 
 def prompt_text(cleaned: str, normalized_state) -> str:
-    bins = " ".join(str(b) for b in discretize_state(normalized_state))
+    bins = " ".join(str(b) for b in prompt_state_bins(normalized_state))
     return _state_prompt_head(cleaned) + bins + STATE_PROMPT_TAIL
 
 

@@ -84,13 +84,16 @@ Result<std::string> CleanPrompt(std::string_view prompt) {
   return cleaned;
 }
 
-int DiscretizeStateValue(float s) {
+int PromptStateBin(float s) {
   const auto& bins = StateBins();
-  // numpy.digitize(x, bins) with increasing bins and right=False is the count of bins <= x.
+  // numpy.digitize(x, bins) with increasing bins and right=False is the count of bins <= x,
+  // in [0, 256]; minus one, as openpi writes it: [−1, 255].
   const auto index =
       std::upper_bound(bins.begin(), bins.end(), static_cast<double>(s)) - bins.begin();
-  return std::clamp(static_cast<int>(index) - 1, 0, 255);
+  return static_cast<int>(index) - 1;
 }
+
+int DiscretizeStateValue(float s) { return std::max(PromptStateBin(s), 0); }
 
 std::string DiscreteStatePromptText(std::string_view cleaned, const float* normalized_state,
                                     size_t state_size) {
@@ -98,7 +101,7 @@ std::string DiscreteStatePromptText(std::string_view cleaned, const float* norma
   text.reserve(text.size() + 4 * state_size + kStatePromptTail.size());
   for (size_t i = 0; i < state_size; ++i) {
     if (i > 0) text += ' ';
-    text += std::to_string(DiscretizeStateValue(normalized_state[i]));
+    text += std::to_string(PromptStateBin(normalized_state[i]));
   }
   text += kStatePromptTail;
   return text;

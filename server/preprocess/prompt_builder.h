@@ -4,14 +4,15 @@
 // - cleaned = prompt.strip() (Python's: Unicode whitespace at both ends), then every "_" and
 //   every "\n" replaced by " ". The prompt must be valid UTF-8.
 // - StateInput::kDiscreteInPrompt: each normalized state value s becomes a bin
-//     b = digitize(s, linspace(−1, 1, 257)[:−1]) − 1, clipped to [0, 255]
+//     b = digitize(s, linspace(−1, 1, 257)[:−1]) − 1, unclipped, exactly as openpi writes it
 //   where numpy's digitize returns i with bins[i−1] ≤ s < bins[i]. So b = floor((s+1)·128)
-//   for s in [−1, 1); s ≥ 1 − 1/128 (1.0 and above included) gives 255 without clipping;
-//   s < −1 gives −1 in numpy, clipped here to 0. Text:
+//   for s in [−1, 1); s ≥ 1 − 1/128 (1.0 and above included) gives 255; s < −1 (a state
+//   below the checkpoint's q01) gives −1, written as "-1". Text:
 //     "Task: {cleaned}, State: {b0} {b1} ... {bn-1};\nAction: "
 //   (state_dim 0 gives "State: ;"), tokens = Encode(text, add_bos=true).
 // - StateInput::kStateTokens (toy bundles, byte tokenizer only): the same text, but each
-//   bin is one token, id kFirstStateTokenId + b, instead of its decimal digits:
+//   bin, clipped to [0, 255], is one token, id kFirstStateTokenId + b, instead of its
+//   decimal digits:
 //     Encode("Task: {cleaned}, State: ", add_bos=true) ++ [259 + b0, ..., 259 + bn-1]
 //       ++ Encode(";\nAction: ", add_bos=false)
 //   Why: a small LM trained from scratch reads three digit bytes per value only to a few
@@ -52,8 +53,11 @@ Result<StateInput> ParseStateInput(std::string_view name);
 // The cleaned prompt; INVALID_ARGUMENT naming observation.prompt for invalid UTF-8.
 Result<std::string> CleanPrompt(std::string_view prompt);
 
-// One normalized state value's bin in [0, 255] (see the contract). `s` must be finite.
+// One normalized state value's bin in [0, 255], as a state token reads it (see the contract).
+// `s` must be finite.
 int DiscretizeStateValue(float s);
+// The bin openpi writes into the prompt's text, in [−1, 255]: −1 below −1, unclipped.
+int PromptStateBin(float s);
 
 // "Task: {cleaned}, State: {bins};\nAction: " for already-normalized state values.
 std::string DiscreteStatePromptText(std::string_view cleaned, const float* normalized_state,

@@ -94,6 +94,13 @@ TEST(DiscretizeStateTest, NumpyDigitizeEdgeCases) {
   EXPECT_EQ(DiscretizeStateValue(1.0f), 255);  // digitize gives 256 − 1: no clip needed
   EXPECT_EQ(DiscretizeStateValue(1.5f), 255);
   EXPECT_EQ(DiscretizeStateValue(-1.5f), 0);  // digitize gives 0 − 1 = −1, clipped to 0
+  // The prompt's text keeps upstream's −1 below −1 (a state under q01), and 255 at the top.
+  EXPECT_EQ(PromptStateBin(-1.5f), -1);
+  EXPECT_EQ(PromptStateBin(-1.0000001f), -1);
+  EXPECT_EQ(PromptStateBin(-1.0f), 0);
+  EXPECT_EQ(PromptStateBin(7.0f), 255);
+  const float below[] = {-1.25f, 0.0f};
+  EXPECT_EQ(DiscreteStatePromptText("pick", below, 2), "Task: pick, State: -1 128;\nAction: ");
   EXPECT_EQ(DiscretizeStateValue(-1.0000001f), 0);
   // Bin edges are −1 + i/128 and belong to the bin above (bins[i−1] <= x < bins[i]).
   EXPECT_EQ(DiscretizeStateValue(-0.9921875f), 1);
@@ -121,7 +128,8 @@ TEST(PromptBuilderTest, DiscreteInPromptTokensAndPadding) {
   auto prompt = builder->Build(" pick_up\nthe cube  ", {0.0f, -1.5f});
   ASSERT_TRUE(prompt.ok()) << prompt.status().ToString();
 
-  const std::string text = "Task: pick up the cube, State: 128 0;\nAction: ";
+  // −1.5 is below the q01 edge: openpi writes its bin as −1, unclipped.
+  const std::string text = "Task: pick up the cube, State: 128 -1;\nAction: ";
   ASSERT_EQ(recorder->calls().size(), 1u);
   EXPECT_EQ(recorder->calls()[0].first, text);
   EXPECT_TRUE(recorder->calls()[0].second);  // add_bos
