@@ -43,6 +43,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import failure_sites  # noqa: E402
 import paired_stats  # noqa: E402
+import seam_variants_report  # noqa: E402
 
 
 def load(path):
@@ -315,22 +316,23 @@ def frontier_table(run):
     points = paired_stats.frontier(run, base[0])
     if not points:
         return ""
-    points.sort(key=lambda p: (p["dims"] or "", p["lambda"] or 0.0, p["window"] or 0))
+    points.sort(key=lambda p: (p["dims"] or "", p["lambda"] or 0.0, p["window"] or 0, p["key"]))
     tol, cut = paired_stats.SUCCESS_TOLERANCE_PTS, paired_stats.BJ_CUT_PCT
     lines = [
         f"**Table 6.** SEAM's settings against the baseline on the same episodes: success "
         f"difference (points, 95 % CI) and BJ change (%). ✓: keeps success within {tol:g} points "
         f"and cuts BJ by at least {cut:g} %. BJ reference: the baseline's BJ on the same episodes.",
         "",
-        "| Dims | λ | M | Ep./task | Δ success (pts) | 95 % CI | BJ change | ✓ |",
-        "| --- | ---: | ---: | ---: | ---: | --- | ---: | :---: |",
+        "| Row | Setting | Ep./task | Δ success (pts) | 95 % CI | BJ change | ✓ |",
+        "| --- | --- | ---: | ---: | --- | ---: | :---: |",
     ]
     for p in points:
         if p["diff_pts"] is None or p["bj_change_pct"] is None:
             continue  # no episode pairs with the baseline (its rows were not recorded)
         ok = "✓" if p["keeps_success"] and p["cuts_bj"] else ""
         ref = "" if p["bj_reference"] == "paired" else " (vs overall)"
-        lines.append(f"| {p['dims']} | {p['lambda']:g} | {p['window']} | {p['episodes_per_task']} | "
+        setting = seam_variants_report.describe(run["methods"][p["key"]].get("effective", {}))
+        lines.append(f"| {p['key']} | {setting} | {p['episodes_per_task']} | "
                      f"{p['diff_pts']:+.1f} | {_interval(p['ci95'])} | {p['bj_change_pct']:+.0f} %{ref} | {ok} |")
     return "\n".join(lines)
 

@@ -9,7 +9,7 @@ import sys
 import pytest
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-SCRIPT = os.path.join(HERE, "..", "..", "..", "scripts", "eval_report.py")
+SCRIPT = os.path.join(HERE, "..", "..", "scripts", "eval_report.py")
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 

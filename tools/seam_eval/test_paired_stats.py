@@ -8,7 +8,7 @@ import sys
 import pytest
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-SCRIPTS = os.path.join(HERE, "..", "..", "..", "scripts")
+SCRIPTS = os.path.join(HERE, "..", "..", "scripts")
 
 
 def load(name):
@@ -93,8 +93,9 @@ def test_report_tables_5_6_and_c(run):
     five = report.paired_table(run)
     assert "| 20 | -15.0 |" in five and "0 / 3" in five
     six = report.frontier_table(run)
-    rows = [line for line in six.splitlines() if line.startswith("| all |")]
+    rows = [line for line in six.splitlines() if line.startswith("| seam")]
     assert len(rows) == 2 and rows[0].endswith("| ✓ |") and not rows[1].endswith("| ✓ |")
+    assert rows[0].startswith("| seam:lambda=0.05 | λ 0.05, M 20 |")
     ceiling = {"args": {"depth": 4, "width": 512, "episodes_per_task": 50}, "param_count": 1000,
                "train": {"samples": 10, "seconds": 60.0},
                "methods": {"baseline": {"success_pct": 70.0, "BJ": 0.02, "IJ": 0.01, "BJ_over_IJ": 2.0, "CD": 0.01,
