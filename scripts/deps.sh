@@ -13,7 +13,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   clang-14 libclang-rt-14-dev clang-format clang-tidy
   python3-numpy python3-pytest python3-matplotlib python3-grpcio python3-sentencepiece
-  python3-msgpack python3-websocket
+  python3-msgpack python3-websocket python3-flake8
 )
 
 missing=()

@@ -38,6 +38,7 @@ TASK_ENCODINGS: Tuple[str, ...] = ("mean_tokens", "label_hash")
 # Rows of the "label_hash" table: a prime, so the hash's residues spread evenly.
 LABEL_HASH_ROWS = 4093
 
+
 @dataclass(frozen=True)
 class VisionConfig:
     """SigLIP-style vision tower (pre-LN ViT, no pooling head)."""

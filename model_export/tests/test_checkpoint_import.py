@@ -591,7 +591,7 @@ def test_openpi_converted_imports_with_the_libero_state_input(shared_tokenizer, 
     source = manifest["source"]
     assert source["asset_id"] == LIBERO_ASSET  # the only norm_stats.json below assets/
     assert source["state_input"] == {"value": "none",
-                                      "from": "profile libero: openpi config pi05_libero (state input none)"}
+                                     "from": "profile libero: openpi config pi05_libero (state input none)"}
     assert source["horizon"] == {"value": 10, "from": "config.json action_horizon"}
     assert source["stats"]["state"]["keys"] == ["norm_stats.state.q01", "norm_stats.state.q99"]
     assert source["stats"]["actions"]["file"] == os.path.abspath(ckpt.norm_stats)

@@ -266,7 +266,7 @@ def test_each_row_is_its_own_seam_episode(server):
     rng = np.random.default_rng(21)
     base = [observation(rng, prompt=f"task {i}") for i in range(4)]
     with openpi_wire.OpenpiClient(uri(server, "gap_ms=400")) as client:
-        first = client.infer_batch([{**o, "seam/seed": 1} for o in base])
+        client.infer_batch([{**o, "seam/seed": 1} for o in base])  # every row's first chunk
         second = client.infer_batch([
             {**base[0], "seam/seed": 2, "seam/executed": 12},
             {**base[1], "seam/seed": 2, "seam/reset": True},

@@ -509,4 +509,3 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                       f"applied {applied}{note}\n    {timing_line(result)}")
                 tail = result.actions[k:] if k < result.actions.shape[0] else None
     return 0
-
