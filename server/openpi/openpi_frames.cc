@@ -36,7 +36,13 @@ std::string EncodeOpenpiMetadata(const OpenpiMetadataInfo& info) {
   frame.action_dim = m.real_action_dim();
   frame.execute_steps = info.execute_steps;
   frame.num_steps = m.default_num_steps();
-  for (const auto& g : m.guidance_methods()) frame.methods.push_back(g.name());
+  for (const auto& g : m.guidance_methods()) {
+    frame.methods.push_back(g.name());
+    if (g.method() == seam::v1::GUIDANCE_METHOD_SEAM) {
+      frame.seam_defaults = {g.lambda(),      g.window(), g.dims(),       g.window_start(), g.row_profile(),
+                             g.taper(),       g.schedule(), g.late_steps(), g.gate()};
+    }
+  }
   frame.default_method = info.default_method;
   frame.robot_profile = info.robot_profile;
   for (const OpenpiKey& key : *info.keys)

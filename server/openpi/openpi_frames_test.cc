@@ -82,7 +82,14 @@ TEST(OpenpiFramesTest, MetadataListsTheKeysAClientMustSend) {
   model.set_default_num_steps(10);
   model.set_server_version("1.2.3");
   model.add_guidance_methods()->set_name("baseline");
-  model.add_guidance_methods()->set_name("seam");
+  seam::v1::GuidanceDefaults* seam_entry = model.add_guidance_methods();
+  seam_entry->set_name("seam");
+  seam_entry->set_method(seam::v1::GUIDANCE_METHOD_SEAM);
+  seam_entry->set_lambda(0.3);
+  seam_entry->set_window(20);
+  seam_entry->set_row_profile("exp");
+  seam_entry->set_taper(3.0);
+  seam_entry->set_gate(0.3);
   Result<OpenpiObservationSpec> spec =
       OpenpiObservationSpec::Create(OpenpiProfile::kLibero, {"base_0_rgb", "left_wrist_0_rgb", "right_wrist_0_rgb"}, 8);
   ASSERT_TRUE(spec.ok()) << spec.status().ToString();
@@ -104,6 +111,13 @@ TEST(OpenpiFramesTest, MetadataListsTheKeysAClientMustSend) {
   EXPECT_EQ(Text(top.at("robot_profile")), "libero");
   EXPECT_EQ(Text(top.at("protocol")), "openpi");
   EXPECT_EQ(top.at("max_batch").as<int>(), 16);  // batched frames accepted, up to 16 rows
+  // SEAM's effective defaults, from the gRPC metadata's "seam" entry.
+  auto seam_defaults = Entries(top.at("seam_defaults"), msgpack::type::STR);
+  EXPECT_DOUBLE_EQ(seam_defaults.at("lambda").as<double>(), 0.3);
+  EXPECT_EQ(seam_defaults.at("window").as<int>(), 20);
+  EXPECT_EQ(Text(seam_defaults.at("profile")), "exp");
+  EXPECT_DOUBLE_EQ(seam_defaults.at("taper").as<double>(), 3.0);
+  EXPECT_DOUBLE_EQ(seam_defaults.at("gate").as<double>(), 0.3);
   auto keys = Entries(top.at("observation_keys"), msgpack::type::STR);
   ASSERT_EQ(keys.size(), spec->keys().size());
   auto state = Entries(keys.at("observation/state"), msgpack::type::STR);

@@ -482,7 +482,7 @@ Result<std::optional<std::vector<const msgpack::object*>>> OpenpiBatchRows(const
 std::string EncodeOpenpiMetadataFrame(const OpenpiMetadataFrame& m) {
   msgpack::sbuffer buffer;
   MsgpackPacker p(&buffer);
-  p.pack_map(13);
+  p.pack_map(14);
   PackMsgpackStr(p, "model_name");
   PackMsgpackStr(p, m.model_name);
   PackMsgpackStr(p, "model_version");
@@ -517,6 +517,27 @@ std::string EncodeOpenpiMetadataFrame(const OpenpiMetadataFrame& m) {
   }
   PackMsgpackStr(p, "max_batch");
   p.pack(m.max_batch);
+  const OpenpiSeamDefaults& d = m.seam_defaults;
+  PackMsgpackStr(p, "seam_defaults");
+  p.pack_map(9);
+  PackMsgpackStr(p, "lambda");
+  p.pack_double(d.lambda);
+  PackMsgpackStr(p, "window");
+  p.pack(d.window);
+  PackMsgpackStr(p, "dims");
+  PackMsgpackStr(p, d.dims);
+  PackMsgpackStr(p, "start");
+  p.pack(d.window_start);
+  PackMsgpackStr(p, "profile");
+  PackMsgpackStr(p, d.row_profile);
+  PackMsgpackStr(p, "taper");
+  p.pack_double(d.taper);
+  PackMsgpackStr(p, "schedule");
+  PackMsgpackStr(p, d.schedule);
+  PackMsgpackStr(p, "late_steps");
+  p.pack(d.late_steps);
+  PackMsgpackStr(p, "gate");
+  p.pack_double(d.gate);
   PackMsgpackStr(p, "server");
   PackMsgpackStr(p, m.server);
   PackMsgpackStr(p, "protocol");
@@ -541,6 +562,20 @@ Result<OpenpiMetadataFrame> DecodeOpenpiMetadataFrame(std::string_view frame) {
   SEAM_RETURN_IF_ERROR(ReadText(root, "robot_profile", &m.robot_profile, kWhat));
   SEAM_RETURN_IF_ERROR(ReadText(root, "server", &m.server, kWhat));
   SEAM_RETURN_IF_ERROR(ReadText(root, "protocol", &m.protocol, kWhat));
+  if (const msgpack::object* seam = Optional(root, "seam_defaults")) {
+    if (seam->type != msgpack::type::MAP) return WrongType(kWhat, "seam_defaults", "a map", *seam);
+    constexpr std::string_view kSeam = "openpi metadata seam_defaults";
+    OpenpiSeamDefaults& d = m.seam_defaults;
+    SEAM_RETURN_IF_ERROR(ReadNumber(*seam, "lambda", &d.lambda, kSeam));
+    SEAM_RETURN_IF_ERROR(ReadIntegerKey(*seam, "window", &d.window, kSeam));
+    SEAM_RETURN_IF_ERROR(ReadText(*seam, "dims", &d.dims, kSeam));
+    SEAM_RETURN_IF_ERROR(ReadIntegerKey(*seam, "start", &d.window_start, kSeam));
+    SEAM_RETURN_IF_ERROR(ReadText(*seam, "profile", &d.row_profile, kSeam));
+    SEAM_RETURN_IF_ERROR(ReadNumber(*seam, "taper", &d.taper, kSeam));
+    SEAM_RETURN_IF_ERROR(ReadText(*seam, "schedule", &d.schedule, kSeam));
+    SEAM_RETURN_IF_ERROR(ReadIntegerKey(*seam, "late_steps", &d.late_steps, kSeam));
+    SEAM_RETURN_IF_ERROR(ReadNumber(*seam, "gate", &d.gate, kSeam));
+  }
   if (const msgpack::object* methods = Optional(root, "methods")) {
     if (methods->type != msgpack::type::ARRAY) return WrongType(kWhat, "methods", "a list", *methods);
     for (uint32_t i = 0; i < methods->via.array.size; ++i) {

@@ -139,6 +139,20 @@ struct OpenpiKeyInfo {
 };
 
 // The metadata frame, sent first on every connection.
+// SEAM's effective defaults on this server ("seam_defaults": what a request that names no
+// SEAM parameter gets; docs/methods.md has each field's meaning).
+struct OpenpiSeamDefaults {
+  double lambda = 0.0;
+  int window = 0;
+  std::string dims;
+  int window_start = 0;     // "start"
+  std::string row_profile;  // "profile"
+  double taper = 0.0;
+  std::string schedule;
+  int late_steps = 0;
+  double gate = 0.0;
+};
+
 struct OpenpiMetadataFrame {
   std::string model_name;
   std::string model_version;
@@ -154,6 +168,7 @@ struct OpenpiMetadataFrame {
   std::string protocol;  // "openpi" from seam-server
   // Rows a batched frame may hold ("max_batch"); 0 = not said (batched frames unsupported).
   int max_batch = 0;
+  OpenpiSeamDefaults seam_defaults;
 };
 
 std::string EncodeOpenpiMetadataFrame(const OpenpiMetadataFrame& frame);

@@ -251,6 +251,7 @@ TEST(OpenpiFrameTest, MetadataRoundTrips) {
   m.server = "seam-server 1.0";
   m.protocol = "openpi";
   m.max_batch = 16;
+  m.seam_defaults = {0.3, 20, "all", 1, "exp", 3.0, "late", 4, 0.25};
   Result<OpenpiMetadataFrame> got = DecodeOpenpiMetadataFrame(EncodeOpenpiMetadataFrame(m));
   ASSERT_TRUE(got.ok()) << got.status().ToString();
   EXPECT_EQ(got->model_name, "tiny");
@@ -262,6 +263,12 @@ TEST(OpenpiFrameTest, MetadataRoundTrips) {
   EXPECT_EQ(got->methods, m.methods);
   EXPECT_EQ(got->robot_profile, "libero");
   EXPECT_EQ(got->max_batch, 16);
+  EXPECT_DOUBLE_EQ(got->seam_defaults.lambda, 0.3);
+  EXPECT_EQ(got->seam_defaults.window_start, 1);
+  EXPECT_EQ(got->seam_defaults.row_profile, "exp");
+  EXPECT_EQ(got->seam_defaults.schedule, "late");
+  EXPECT_EQ(got->seam_defaults.late_steps, 4);
+  EXPECT_DOUBLE_EQ(got->seam_defaults.gate, 0.25);
   ASSERT_EQ(got->observation_keys.size(), 2u);
   EXPECT_EQ(got->observation_keys[0].shape, (std::vector<int64_t>{-1, -1, 3}));
   EXPECT_EQ(got->observation_keys[1].dtype, "str");
