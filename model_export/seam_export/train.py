@@ -592,6 +592,7 @@ def train(args: TrainArgs, log: Optional[Callable[[str], None]] = None,
     progress = _StageLog(os.path.join(args.out, LOG_NAME), args.prefix_steps + args.steps, log,
                          resumed["log"] if resumed else None)
     stage_seconds: Dict[str, float] = dict(resumed["stage_seconds"]) if resumed else {}
+    resumed_flow_seconds = float(sum(stage_seconds.values()))
     autocast = args.autocast == "bf16"
 
     def compute_precision():
@@ -808,7 +809,9 @@ def train(args: TrainArgs, log: Optional[Callable[[str], None]] = None,
         "stage_seconds": stage_seconds,
         "train_seconds": train_seconds,
         "export_seconds": export_seconds,
-        "total_seconds": time.perf_counter() - t_start,
+        # This invocation's wall clock plus the flow time of the pieces it resumed, so a
+        # resumed or extended run reports its whole cost.
+        "total_seconds": time.perf_counter() - t_start + resumed_flow_seconds,
         "bundle_files": manifest["files"],
     }
     with open(os.path.join(args.out, CONFIG_NAME), "w") as f:
