@@ -3,14 +3,17 @@
 # (manifest.json, prefix.pt, expert.pt, train_log.jsonl, train_config.json,
 # training_curve.json), then the reference ceiling if asked.
 #
-#   scripts/train_bifurcation.sh [--config bifurcation-label-mlp|bifurcation-mlp|bifurcation]
-#                                [--ceiling] [OUT_DIR]
+#   scripts/train_bifurcation.sh [--config bifurcation-label-mlp|bifurcation-label-mlp-h50|
+#                                 bifurcation-mlp|bifurcation] [--ceiling] [OUT_DIR]
 #
 # OUT_DIR defaults to model_export/bundles/bifurcation (the committed bundle). The configs
 # (docs/benchmark.md):
 #   bifurcation-label-mlp (default, committed): π0.5's bundle contract around a 4 x 512 flow
 #     MLP, the task keyed on the whole label; 80 000 steps of 256 samples, about 40 minutes
 #     on one core;
+#   bifurcation-label-mlp-h50 (committed as model_export/bundles/bifurcation-h50): the same at
+#     the paper's H = 50; the 80 000-step recipe, then a warm restart to 160 000 steps (the
+#     learning rate follows a 160 000-step cosine from step 80 000), about 70 minutes;
 #   bifurcation-mlp: the same MLP with the task as a mean of token embeddings; 56 000 steps
 #     of 256 samples, about 30 minutes;
 #   bifurcation: π0.5's layer structure at toy size (2-layer prefix LM, 2-layer adaRMS expert
