@@ -319,9 +319,15 @@ ServiceDefaults PaperSeamDefaults(const ServiceDefaults& base) {
 }
 
 ServiceDefaults RecommendedSeamDefaults(const ServiceDefaults& base) {
-  // Chosen on the benchmark's development seeds (docs/methods.md, "Choosing SEAM's
-  // setting"); the reported seeds are disjoint from them.
+  // Chosen on the bifurcation benchmark's development seeds, on both geometries (H = 30 and
+  // H = 50), among the settings of scripts/seam_variants.sh: the largest worst-case cut of
+  // the boundary jerk among those within a point of the baseline's success
+  // (docs/methods.md, "Choosing SEAM's setting"). The reported seeds are disjoint from them.
   ServiceDefaults d = PaperSeamDefaults(base);
+  d.lambda = 0.3;
+  d.row_profile = VlsRowProfile::kExponential;
+  d.taper = 5.0;
+  d.gate = 0.3;
   return d;
 }
 

@@ -93,3 +93,27 @@ def test_python_example_defaults_succeed(target):
                    env=env)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "== seam" in proc.stdout and "applied seam" in proc.stdout, proc.stdout
+
+
+def _seam_entries(target):
+    proc = run([os.environ["SEAM_CLI_BINARY"], "metadata", "--target", target])
+    assert proc.returncode == 0, proc.stderr
+    methods = {m["name"]: m for m in json.loads(proc.stdout)["guidance_methods"]}
+    return methods["seam"], methods["seam-paper"]
+
+
+def test_the_server_defaults_to_the_recommended_seam_and_keeps_the_papers_one_name_away(target):
+    seam, paper = _seam_entries(target)
+    # The recommended setting (docs/methods.md, "Choosing SEAM's setting").
+    assert (seam["lambda"], seam["window"], seam["row_profile"], seam["taper"], seam["gate"], seam["schedule"]) == (
+        0.3, 20, "exp", 5.0, 0.3, "linear")
+    # The paper's: λ 0.1, M 20, flat rows, no gate.
+    assert (paper["lambda"], paper["window"], paper["row_profile"], paper["gate"], paper["schedule"]) == (
+        0.1, 20, "flat", 0.0, "linear")
+
+
+def test_default_method_seam_paper_serves_the_papers_setting():
+    with running_server(startup_timeout_s=60, model_args=["--model", BUNDLE, "--default-method", "seam-paper"]) as address:
+        seam, paper = _seam_entries(address)
+    assert (seam["lambda"], seam["row_profile"], seam["gate"]) == (0.1, "flat", 0.0)
+    assert seam["lambda"] == paper["lambda"] and seam["row_profile"] == paper["row_profile"]
