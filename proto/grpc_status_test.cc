@@ -20,8 +20,7 @@ TEST(GrpcStatusTest, EveryCodeAndMessageSurviveBothWays) {
     EXPECT_EQ(back.error_code(), wire.error_code());
     EXPECT_EQ(back.error_message(), wire.error_message());
   }
-  EXPECT_EQ(StatusCodeName(FromGrpcStatus(grpc::Status(grpc::StatusCode::UNAVAILABLE, "")).code()),
-            "UNAVAILABLE");
+  EXPECT_EQ(StatusCodeName(FromGrpcStatus(grpc::Status(grpc::StatusCode::UNAVAILABLE, "")).code()), "UNAVAILABLE");
 }
 
 TEST(GrpcStatusTest, UnknownCodeBecomesUnknownAndKeepsTheNumber) {

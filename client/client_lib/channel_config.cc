@@ -42,8 +42,7 @@ Result<Addresses> Resolve(const HostPort& hp, const std::string& name) {
   struct addrinfo* found = nullptr;
   const int rc = getaddrinfo(hp.host.c_str(), nullptr, &hints, &found);
   if (rc != 0) {
-    return InvalidArgumentError(name + ": cannot resolve host '" + hp.host +
-                                "': " + gai_strerror(rc));
+    return InvalidArgumentError(name + ": cannot resolve host '" + hp.host + "': " + gai_strerror(rc));
   }
   for (struct addrinfo* a = found; a != nullptr; a = a->ai_next) {
     char text[INET6_ADDRSTRLEN] = {};

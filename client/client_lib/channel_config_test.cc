@@ -6,8 +6,8 @@ namespace seam {
 namespace {
 
 TEST(ChannelConfigTest, OneTargetPassesThroughUntouched) {
-  for (const std::string target : {"localhost:50051", "dns:///policy.local:50051",
-                                   "unix:/tmp/seam.sock", "ipv4:10.0.0.1:1,10.0.0.2:2"}) {
+  for (const std::string target :
+       {"localhost:50051", "dns:///policy.local:50051", "unix:/tmp/seam.sock", "ipv4:10.0.0.1:1,10.0.0.2:2"}) {
     auto plan = PlanChannel({target});
     ASSERT_TRUE(plan.ok()) << plan.status().ToString();
     EXPECT_EQ(plan->target, target);
@@ -62,19 +62,16 @@ TEST(ChannelConfigTest, MalformedTargetsAreNamed) {
     auto plan = PlanChannel(c.targets);
     ASSERT_FALSE(plan.ok()) << c.expected;
     EXPECT_EQ(plan.status().code(), StatusCode::kInvalidArgument);
-    EXPECT_NE(plan.status().message().find(c.expected), std::string::npos)
-        << plan.status().message();
+    EXPECT_NE(plan.status().message().find(c.expected), std::string::npos) << plan.status().message();
   }
 }
 
 TEST(ChannelConfigTest, ServiceConfigSelectsRoundRobinAndHealthChecking) {
-  EXPECT_EQ(ServiceConfigJson(true, ""),
-            R"({"loadBalancingConfig":[{"round_robin":{}}],)"
-            R"("healthCheckConfig":{"serviceName":""}})");
+  EXPECT_EQ(ServiceConfigJson(true, ""), R"({"loadBalancingConfig":[{"round_robin":{}}],)"
+                                         R"("healthCheckConfig":{"serviceName":""}})");
   EXPECT_EQ(ServiceConfigJson(false, "x"), R"({"loadBalancingConfig":[{"round_robin":{}}]})");
-  EXPECT_EQ(ServiceConfigJson(true, "a\"b"),
-            R"({"loadBalancingConfig":[{"round_robin":{}}],)"
-            R"("healthCheckConfig":{"serviceName":"a\"b"}})");
+  EXPECT_EQ(ServiceConfigJson(true, "a\"b"), R"({"loadBalancingConfig":[{"round_robin":{}}],)"
+                                             R"("healthCheckConfig":{"serviceName":"a\"b"}})");
 }
 
 }  // namespace

@@ -17,8 +17,7 @@ double MillisecondsBetween(SteadyClock::time_point from, SteadyClock::time_point
 Status ValidateExecution(const ChunkExecutorOptions& options, int horizon, int k) {
   if (options.execution == ExecutionMode::kTemporalEnsemble) {
     if (!std::isfinite(options.ensemble_k) || options.ensemble_k < 0.0) {
-      return InvalidArgumentError("ensemble_k must be finite and >= 0, got " +
-                                  std::to_string(options.ensemble_k));
+      return InvalidArgumentError("ensemble_k must be finite and >= 0, got " + std::to_string(options.ensemble_k));
     }
     if (options.mode == ChunkMode::kSession) {
       return InvalidArgumentError(
@@ -28,56 +27,50 @@ Status ValidateExecution(const ChunkExecutorOptions& options, int horizon, int k
     if (options.prefetch_steps != 0) {
       return InvalidArgumentError(
           "temporal ensembling queries synchronously at every step: prefetch_steps must be "
-          "0, got " + std::to_string(options.prefetch_steps));
+          "0, got " +
+          std::to_string(options.prefetch_steps));
     }
     return Status::Ok();
   }
   const int p = options.prefetch_steps;
   if (p < 0 || p >= k || (p > 0 && k + p > horizon)) {
-    return InvalidArgumentError(
-        "prefetch_steps must be 0 or in [1, execute_steps = " + std::to_string(k) +
-        ") with execute_steps + prefetch_steps <= horizon = " + std::to_string(horizon) +
-        " (later chunks execute rows [d, d + K)), got " + std::to_string(p));
+    return InvalidArgumentError("prefetch_steps must be 0 or in [1, execute_steps = " + std::to_string(k) +
+                                ") with execute_steps + prefetch_steps <= horizon = " + std::to_string(horizon) +
+                                " (later chunks execute rows [d, d + K)), got " + std::to_string(p));
   }
   return Status::Ok();
 }
 
 }  // namespace
 
-Result<std::unique_ptr<ChunkExecutor>> ChunkExecutor::Create(
-    PolicyClient* client, const seam::v1::ModelMetadata& metadata,
-    ChunkExecutorOptions options) {
+Result<std::unique_ptr<ChunkExecutor>> ChunkExecutor::Create(PolicyClient* client,
+                                                             const seam::v1::ModelMetadata& metadata,
+                                                             ChunkExecutorOptions options) {
   if (client == nullptr) return InvalidArgumentError("ChunkExecutor: client is null");
   const int horizon = metadata.horizon();
   const int dims = metadata.real_action_dim();
   if (horizon <= 0) {
-    return InvalidArgumentError("metadata.horizon must be positive, got " +
-                                std::to_string(horizon));
+    return InvalidArgumentError("metadata.horizon must be positive, got " + std::to_string(horizon));
   }
   if (dims <= 0) {
-    return InvalidArgumentError("metadata.real_action_dim must be positive, got " +
-                                std::to_string(dims));
+    return InvalidArgumentError("metadata.real_action_dim must be positive, got " + std::to_string(dims));
   }
   if (options.execute_steps < 0) {
     return InvalidArgumentError("execute_steps must be >= 0 (0 = the metadata's default), got " +
                                 std::to_string(options.execute_steps));
   }
-  const int k = options.execute_steps > 0 ? options.execute_steps
-                                          : metadata.default_execute_steps();
+  const int k = options.execute_steps > 0 ? options.execute_steps : metadata.default_execute_steps();
   if (k < 1 || k > horizon) {
-    return InvalidArgumentError(
-        "execute_steps must be in [1, horizon = " + std::to_string(horizon) + "], got " +
-        std::to_string(k) +
-        (options.execute_steps > 0 ? "" : " (metadata.default_execute_steps)"));
+    return InvalidArgumentError("execute_steps must be in [1, horizon = " + std::to_string(horizon) + "], got " +
+                                std::to_string(k) +
+                                (options.execute_steps > 0 ? "" : " (metadata.default_execute_steps)"));
   }
   SEAM_RETURN_IF_ERROR(ValidateExecution(options, horizon, k));
   SEAM_RETURN_IF_ERROR(ValidateModelSelector(options.model).WithContext("ChunkExecutorOptions.model"));
-  std::unique_ptr<ChunkExecutor> executor(
-      new ChunkExecutor(client, std::move(options), horizon, dims, k));
+  std::unique_ptr<ChunkExecutor> executor(new ChunkExecutor(client, std::move(options), horizon, dims, k));
   if (executor->options_.mode == ChunkMode::kSession) {
-    SEAM_ASSIGN_OR_RETURN(
-        const seam::v1::StartSessionResponse started,
-        client->StartSession(executor->options_.session_id, executor->options_.deadline));
+    SEAM_ASSIGN_OR_RETURN(const seam::v1::StartSessionResponse started,
+                          client->StartSession(executor->options_.session_id, executor->options_.deadline));
     if (started.session_id().empty()) {
       return InternalError("StartSessionResponse.session_id: the server returned no id");
     }
@@ -87,13 +80,9 @@ Result<std::unique_ptr<ChunkExecutor>> ChunkExecutor::Create(
   return executor;
 }
 
-ChunkExecutor::ChunkExecutor(PolicyClient* client, ChunkExecutorOptions options, int horizon,
-                             int dims, int execute_steps)
-    : client_(client),
-      options_(std::move(options)),
-      horizon_(horizon),
-      dims_(dims),
-      execute_steps_(execute_steps) {}
+ChunkExecutor::ChunkExecutor(PolicyClient* client, ChunkExecutorOptions options, int horizon, int dims,
+                             int execute_steps)
+    : client_(client), options_(std::move(options)), horizon_(horizon), dims_(dims), execute_steps_(execute_steps) {}
 
 ChunkExecutor::~ChunkExecutor() { static_cast<void>(Close()); }
 
@@ -123,9 +112,9 @@ Result<seam::v1::InferRequest> ChunkExecutor::BuildRequest(const ObservationProv
     if (have_chunk && tail_rows > 0) {
       const size_t offset = static_cast<size_t>(row_) * static_cast<size_t>(dims_);
       const std::vector<int64_t> shape = {tail_rows, dims_};
-      SEAM_ASSIGN_OR_RETURN(*request.mutable_previous_tail(),
-                            MakeFloatTensor(chunk_.data() + offset, chunk_.size() - offset,
-                                            shape, "InferRequest.previous_tail"));
+      SEAM_ASSIGN_OR_RETURN(
+          *request.mutable_previous_tail(),
+          MakeFloatTensor(chunk_.data() + offset, chunk_.size() - offset, shape, "InferRequest.previous_tail"));
     }
   } else if (chunked) {
     // The server cuts the tail at executed_actions, so this puts it in the same frame.
@@ -172,8 +161,7 @@ void ChunkExecutor::PollPending() {
   }
 }
 
-Result<std::vector<float>> ChunkExecutor::DecodeChunk(
-    const Result<seam::v1::InferResponse>& result) const {
+Result<std::vector<float>> ChunkExecutor::DecodeChunk(const Result<seam::v1::InferResponse>& result) const {
   if (!result.ok()) return result.status();
   Result<std::vector<float>> actions =
       ReadFloatTensor(result.value().actions(), "InferResponse.actions", {horizon_, dims_});
@@ -194,8 +182,7 @@ void ChunkExecutor::Record(ChunkRecord record, const seam::v1::InferResponse& re
   while (history_.size() > options_.history_limit) history_.pop_front();
 }
 
-Status ChunkExecutor::Install(Result<seam::v1::InferResponse> result, const ChunkRecord& record,
-                              int start_row) {
+Status ChunkExecutor::Install(Result<seam::v1::InferResponse> result, const ChunkRecord& record, int start_row) {
   SEAM_ASSIGN_OR_RETURN(std::vector<float> actions, DecodeChunk(result));
   chunk_ = std::move(actions);
   chunk_id_ = result.value().chunk_id();
@@ -226,13 +213,11 @@ Result<std::vector<float>> ChunkExecutor::NextChunkedAction(const ObservationPro
       record.prefetched = true;
       record.request_step = pending->request_step;
       record.inference_delay = pending->inference_delay;
-      record.delay_steps =
-          pending->delay_steps.value_or(static_cast<int>(steps_ - pending->request_step));
+      record.delay_steps = pending->delay_steps.value_or(static_cast<int>(steps_ - pending->request_step));
       record.latency_ms = MillisecondsBetween(pending->sent_at, pending->done_at);
       record.blocked_ms = was_ready ? 0.0 : MillisecondsBetween(wait_start, SteadyClock::now());
       // The d rows it stands in for have just run from the current chunk.
-      SEAM_RETURN_IF_ERROR(
-          Install(std::move(*pending->result), record, pending->inference_delay));
+      SEAM_RETURN_IF_ERROR(Install(std::move(*pending->result), record, pending->inference_delay));
     } else {
       SEAM_ASSIGN_OR_RETURN(const seam::v1::InferRequest request, BuildRequest(observe, 0));
       record.request_step = steps_;
@@ -253,8 +238,7 @@ Result<std::vector<float>> ChunkExecutor::NextChunkedAction(const ObservationPro
   return action;
 }
 
-Result<std::vector<float>> ChunkExecutor::NextEnsembledAction(
-    const ObservationProvider& observe) {
+Result<std::vector<float>> ChunkExecutor::NextEnsembledAction(const ObservationProvider& observe) {
   SEAM_ASSIGN_OR_RETURN(const seam::v1::InferRequest request, BuildRequest(observe, 0));
   ChunkRecord record;
   record.index = chunks_received_;

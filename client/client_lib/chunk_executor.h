@@ -112,14 +112,14 @@ using ObservationProvider = std::function<Result<seam::v1::Observation>()>;
 
 struct ChunkExecutorOptions {
   ChunkMode mode = ChunkMode::kStateless;
-  int execute_steps = 0;              // K; 0 = ModelMetadata.default_execute_steps
-  seam::v1::GuidanceParams guidance;  // sent with every request (method, λ, M, dims, ...)
-  std::optional<uint64_t> base_seed = 0;  // request i gets base_seed + i; nullopt: server draws
-  std::optional<int> num_steps;           // Euler steps; unset: the server's default
+  int execute_steps = 0;                              // K; 0 = ModelMetadata.default_execute_steps
+  seam::v1::GuidanceParams guidance;                  // sent with every request (method, λ, M, dims, ...)
+  std::optional<uint64_t> base_seed = 0;              // request i gets base_seed + i; nullopt: server draws
+  std::optional<int> num_steps;                       // Euler steps; unset: the server's default
   std::optional<std::chrono::milliseconds> deadline;  // per request; unset: the client's
-  std::string session_id;  // session mode: the id to ask for; empty = the server draws one
-  std::string request_id_prefix = "chunk-";  // request_id = prefix + request index
-  size_t history_limit = 4096;               // ChunkRecords kept (oldest dropped)
+  std::string session_id;                             // session mode: the id to ask for; empty = the server draws one
+  std::string request_id_prefix = "chunk-";           // request_id = prefix + request index
+  size_t history_limit = 4096;                        // ChunkRecords kept (oldest dropped)
   ExecutionMode execution = ExecutionMode::kChunked;
   double ensemble_k = 0.01;  // temporal ensembling: w_i = exp(−k·i), i = 0 the oldest; k >= 0
   int prefetch_steps = 0;    // kChunked: p = d in [1, K) with K + d <= H; 0 = synchronous
@@ -153,8 +153,7 @@ class ChunkExecutor {
   // p outside [0, K) or K + p > H, a negative or non-finite ensemble_k, temporal
   // ensembling with session mode or p > 0, metadata without a horizon or dims, or an
   // invalid options.model; session mode: StartSession's error.
-  static Result<std::unique_ptr<ChunkExecutor>> Create(PolicyClient* client,
-                                                       const seam::v1::ModelMetadata& metadata,
+  static Result<std::unique_ptr<ChunkExecutor>> Create(PolicyClient* client, const seam::v1::ModelMetadata& metadata,
                                                        ChunkExecutorOptions options);
   ~ChunkExecutor();
   ChunkExecutor(const ChunkExecutor&) = delete;
@@ -201,13 +200,11 @@ class ChunkExecutor {
     std::vector<float> actions;  // [H, dims]
   };
 
-  ChunkExecutor(PolicyClient* client, ChunkExecutorOptions options, int horizon, int dims,
-                int execute_steps);
+  ChunkExecutor(PolicyClient* client, ChunkExecutorOptions options, int horizon, int dims, int execute_steps);
 
   // A request for the current observation. Chunked: the tail starts at row_, the row about
   // to be handed out; `inference_delay` rows of the current chunk will still run.
-  Result<seam::v1::InferRequest> BuildRequest(const ObservationProvider& observe,
-                                              int inference_delay) const;
+  Result<seam::v1::InferRequest> BuildRequest(const ObservationProvider& observe, int inference_delay) const;
   // Starts the next request asynchronously; false (and no request) if the provider failed.
   bool StartPrefetch(const ObservationProvider& observe);
   // Polls the in-flight request without blocking, recording when it was first seen done.
@@ -216,8 +213,7 @@ class ChunkExecutor {
   Result<std::vector<float>> DecodeChunk(const Result<seam::v1::InferResponse>& result) const;
   void Record(ChunkRecord record, const seam::v1::InferResponse& response);
   // Makes the response the current chunk, executed from `start_row` for K rows.
-  Status Install(Result<seam::v1::InferResponse> result, const ChunkRecord& record,
-                 int start_row);
+  Status Install(Result<seam::v1::InferResponse> result, const ChunkRecord& record, int start_row);
   Result<std::vector<float>> NextChunkedAction(const ObservationProvider& observe);
   Result<std::vector<float>> NextEnsembledAction(const ObservationProvider& observe);
 

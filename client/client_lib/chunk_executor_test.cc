@@ -141,8 +141,7 @@ TEST_F(ChunkExecutorTest, StatelessHandsOutKActionsPerChunkInOrder) {
     ASSERT_TRUE(tail.ok()) << tail.status().ToString();
     for (int r = 0; r < kHorizon - 2; ++r) {
       for (int d = 0; d < kDims; ++d) {
-        EXPECT_FLOAT_EQ((*tail)[static_cast<size_t>(r * kDims + d)],
-                        FakeAction(i, r + 2, d));
+        EXPECT_FLOAT_EQ((*tail)[static_cast<size_t>(r * kDims + d)], FakeAction(i, r + 2, d));
       }
     }
   }
@@ -234,17 +233,14 @@ TEST_F(ChunkExecutorTest, AsyncFollowsTheDocumentedTimeline) {
   options.prefetch_steps = 2;
   auto executor = MakeExecutor(options);
   const ObservationProvider observe = Observer();
-  const std::vector<std::pair<uint64_t, int>> expected = {
-      {1, 0}, {1, 1}, {1, 2}, {1, 3},  // chunk 1: rows [0, K)
-      {2, 2}, {2, 3}, {2, 4}, {2, 5},  // then rows [d, d + K)
-      {3, 2}, {3, 3}, {3, 4}, {3, 5}, {4, 2}};
+  const std::vector<std::pair<uint64_t, int>> expected = {{1, 0}, {1, 1}, {1, 2}, {1, 3},  // chunk 1: rows [0, K)
+                                                          {2, 2}, {2, 3}, {2, 4}, {2, 5},  // then rows [d, d + K)
+                                                          {3, 2}, {3, 3}, {3, 4}, {3, 5}, {4, 2}};
   for (size_t step = 0; step < expected.size(); ++step) {
     auto action = executor->NextAction(observe);
     ASSERT_TRUE(action.ok()) << action.status().ToString();
-    EXPECT_FLOAT_EQ((*action)[0], FakeAction(expected[step].first, expected[step].second, 0))
-        << "step " << step;
-    EXPECT_FLOAT_EQ((*action)[1], FakeAction(expected[step].first, expected[step].second, 1))
-        << "step " << step;
+    EXPECT_FLOAT_EQ((*action)[0], FakeAction(expected[step].first, expected[step].second, 0)) << "step " << step;
+    EXPECT_FLOAT_EQ((*action)[1], FakeAction(expected[step].first, expected[step].second, 1)) << "step " << step;
     // The request for chunk 2 goes out with the observation of step 2, before its action.
     if (step == 1) {
       EXPECT_EQ(observations_, 1);
@@ -289,8 +285,7 @@ TEST_F(ChunkExecutorTest, AsyncFollowsTheDocumentedTimeline) {
 }
 
 // Every (K, d) with K + d <= H: the invariants the schedule promises.
-class ChunkExecutorAsyncTest : public ChunkExecutorTest,
-                               public ::testing::WithParamInterface<std::pair<int, int>> {};
+class ChunkExecutorAsyncTest : public ChunkExecutorTest, public ::testing::WithParamInterface<std::pair<int, int>> {};
 
 TEST_P(ChunkExecutorAsyncTest, JoinsWhereBothTimeFramesAgreeWithPeriodK) {
   const auto [k, d] = GetParam();
@@ -335,16 +330,14 @@ TEST_P(ChunkExecutorAsyncTest, JoinsWhereBothTimeFramesAgreeWithPeriodK) {
 }
 
 INSTANTIATE_TEST_SUITE_P(KAndDelay, ChunkExecutorAsyncTest,
-                         ::testing::Values(std::make_pair(2, 1), std::make_pair(3, 1),
-                                           std::make_pair(3, 2), std::make_pair(4, 1),
-                                           std::make_pair(4, 2), std::make_pair(5, 1)));
+                         ::testing::Values(std::make_pair(2, 1), std::make_pair(3, 1), std::make_pair(3, 2),
+                                           std::make_pair(4, 1), std::make_pair(4, 2), std::make_pair(5, 1)));
 
 TEST_F(ChunkExecutorTest, AsyncEarlyResponseStillRunsDRowsOfTheCurrentChunk) {
   std::mutex mutex;
   std::condition_variable changed;
   bool answered = false;
-  service().set_infer_handler([&](grpc::ServerContext*, const seam::v1::InferRequest& r,
-                                  seam::v1::InferResponse* out) {
+  service().set_infer_handler([&](grpc::ServerContext*, const seam::v1::InferRequest& r, seam::v1::InferResponse* out) {
     grpc::Status status = service().DefaultInfer(r, out);
     if (r.request_id() == "chunk-1") {
       std::lock_guard<std::mutex> lock(mutex);
@@ -379,11 +372,11 @@ TEST_F(ChunkExecutorTest, AsyncEarlyResponseStillRunsDRowsOfTheCurrentChunk) {
 }
 
 TEST_F(ChunkExecutorTest, AsyncLateResponseBlocksAtTheSwitchAndIsRecorded) {
-  service().set_infer_handler([this](grpc::ServerContext*, const seam::v1::InferRequest& r,
-                                     seam::v1::InferResponse* out) {
-    if (r.request_id() != "chunk-0") std::this_thread::sleep_for(milliseconds(200));
-    return service().DefaultInfer(r, out);
-  });
+  service().set_infer_handler(
+      [this](grpc::ServerContext*, const seam::v1::InferRequest& r, seam::v1::InferResponse* out) {
+        if (r.request_id() != "chunk-0") std::this_thread::sleep_for(milliseconds(200));
+        return service().DefaultInfer(r, out);
+      });
   ChunkExecutorOptions options;
   options.execute_steps = 2;
   options.prefetch_steps = 1;
@@ -393,9 +386,7 @@ TEST_F(ChunkExecutorTest, AsyncLateResponseBlocksAtTheSwitchAndIsRecorded) {
   ASSERT_TRUE(executor->NextAction(observe).ok());  // sends request 1; chunk 1 row 1
   const auto before = std::chrono::steady_clock::now();
   auto switched = executor->NextAction(observe);  // must wait for chunk 2
-  const double waited_ms =
-      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - before)
-          .count();
+  const double waited_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - before).count();
   ASSERT_TRUE(switched.ok());
   EXPECT_FLOAT_EQ((*switched)[0], FakeAction(2, 1, 0));  // still row d: d is exact
   EXPECT_GT(waited_ms, 100.0);
@@ -441,8 +432,7 @@ TEST_F(ChunkExecutorTest, AsyncSessionModeReportsTheObservationRowAndDelay) {
 
 TEST_F(ChunkExecutorTest, AsyncFailureIsReturnedThenFallsBackToASynchronousRequest) {
   std::atomic<int> calls{0};
-  service().set_infer_handler([&](grpc::ServerContext*, const seam::v1::InferRequest& r,
-                                  seam::v1::InferResponse* out) {
+  service().set_infer_handler([&](grpc::ServerContext*, const seam::v1::InferRequest& r, seam::v1::InferResponse* out) {
     if (++calls == 2) return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, "queue full");
     return service().DefaultInfer(r, out);
   });
@@ -482,22 +472,20 @@ TEST_F(ChunkExecutorTest, AsyncFailureIsReturnedThenFallsBackToASynchronousReque
 }
 
 // Answers request q (0, 1, ...) with chunk id q + 1 and actions value(q, row, dim).
-void ServeChunks(testing::FakePolicyService& service,
-                 std::function<float(int query, int row, int dim)> value) {
+void ServeChunks(testing::FakePolicyService& service, std::function<float(int query, int row, int dim)> value) {
   auto queries = std::make_shared<std::atomic<int>>(0);
-  service.set_infer_handler([queries, value](grpc::ServerContext*,
-                                             const seam::v1::InferRequest& request,
-                                             seam::v1::InferResponse* out) {
-    const int query = (*queries)++;
-    std::vector<float> actions;
-    for (int h = 0; h < kHorizon; ++h) {
-      for (int d = 0; d < kDims; ++d) actions.push_back(value(query, h, d));
-    }
-    *out->mutable_actions() = *MakeFloatTensor(actions, {kHorizon, kDims}, "actions");
-    out->set_chunk_id(static_cast<uint64_t>(query + 1));
-    out->set_seed(request.seed());
-    return grpc::Status::OK;
-  });
+  service.set_infer_handler(
+      [queries, value](grpc::ServerContext*, const seam::v1::InferRequest& request, seam::v1::InferResponse* out) {
+        const int query = (*queries)++;
+        std::vector<float> actions;
+        for (int h = 0; h < kHorizon; ++h) {
+          for (int d = 0; d < kDims; ++d) actions.push_back(value(query, h, d));
+        }
+        *out->mutable_actions() = *MakeFloatTensor(actions, {kHorizon, kDims}, "actions");
+        out->set_chunk_id(static_cast<uint64_t>(query + 1));
+        out->set_seed(request.seed());
+        return grpc::Status::OK;
+      });
 }
 
 TEST_F(ChunkExecutorTest, TemporalEnsembleWeightsTheOldestMostAndAveragesZeros) {
@@ -506,8 +494,7 @@ TEST_F(ChunkExecutorTest, TemporalEnsembleWeightsTheOldestMostAndAveragesZeros) 
     if (dim == 0 && query == 0 && row == 2) return 7.0f;
     if (dim == 0 && query == 1 && row == 1) return 0.0f;  // a real prediction, not "missing"
     if (dim == 0 && query == 2 && row == 0) return 4.0f;
-    return 10.0f * static_cast<float>(query) + static_cast<float>(row) +
-           0.5f * static_cast<float>(dim);
+    return 10.0f * static_cast<float>(query) + static_cast<float>(row) + 0.5f * static_cast<float>(dim);
   });
   ChunkExecutorOptions options;
   options.execution = ExecutionMode::kTemporalEnsemble;
@@ -576,8 +563,7 @@ TEST_F(ChunkExecutorTest, TemporalEnsembleAveragesEveryCoveringChunkWithBoundedM
 
 TEST_F(ChunkExecutorTest, TemporalEnsembleRetriesAFailedQueryWithTheSameSeed) {
   std::atomic<int> calls{0};
-  service().set_infer_handler([&](grpc::ServerContext*, const seam::v1::InferRequest& r,
-                                  seam::v1::InferResponse* out) {
+  service().set_infer_handler([&](grpc::ServerContext*, const seam::v1::InferRequest& r, seam::v1::InferResponse* out) {
     if (++calls == 3) return grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, "slow");
     return service().DefaultInfer(r, out);
   });
@@ -599,8 +585,7 @@ TEST_F(ChunkExecutorTest, TemporalEnsembleRetriesAFailedQueryWithTheSameSeed) {
 
 TEST_F(ChunkExecutorTest, FailedRequestIsReturnedAndRetriedWithTheSameSeedAndTail) {
   std::atomic<int> calls{0};
-  service().set_infer_handler([&](grpc::ServerContext*, const seam::v1::InferRequest& r,
-                                  seam::v1::InferResponse* out) {
+  service().set_infer_handler([&](grpc::ServerContext*, const seam::v1::InferRequest& r, seam::v1::InferResponse* out) {
     if (++calls == 2) return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "bad image");
     return service().DefaultInfer(r, out);
   });
@@ -625,16 +610,15 @@ TEST_F(ChunkExecutorTest, FailedRequestIsReturnedAndRetriedWithTheSameSeedAndTai
 
 TEST_F(ChunkExecutorTest, ObservationErrorsAreReturned) {
   auto executor = MakeExecutor({});
-  auto action = executor->NextAction(
-      []() -> Result<seam::v1::Observation> { return InvalidArgumentError("camera offline"); });
+  auto action =
+      executor->NextAction([]() -> Result<seam::v1::Observation> { return InvalidArgumentError("camera offline"); });
   ASSERT_FALSE(action.ok());
   EXPECT_EQ(action.status().message(), "camera offline");
   EXPECT_EQ(service().infer_calls(), 0);
 }
 
 TEST_F(ChunkExecutorTest, MalformedChunkIsInternalNamingTheField) {
-  service().set_infer_handler([](grpc::ServerContext*, const seam::v1::InferRequest&,
-                                 seam::v1::InferResponse* out) {
+  service().set_infer_handler([](grpc::ServerContext*, const seam::v1::InferRequest&, seam::v1::InferResponse* out) {
     auto wrong = MakeFloatTensor(std::vector<float>(5 * 2, 0.0f), {5, 2}, "actions");
     *out->mutable_actions() = *wrong;
     out->set_chunk_id(1);
@@ -686,8 +670,7 @@ TEST_F(ChunkExecutorTest, BadOptionsAreRefused) {
   EXPECT_TRUE(ChunkExecutor::Create(client_.get(), metadata_, ensemble).ok());
 
   seam::v1::ModelMetadata empty;
-  EXPECT_NE(ChunkExecutor::Create(client_.get(), empty, {}).status().message().find("horizon"),
-            std::string::npos);
+  EXPECT_NE(ChunkExecutor::Create(client_.get(), empty, {}).status().message().find("horizon"), std::string::npos);
 }
 
 }  // namespace

@@ -33,13 +33,12 @@ using Clock = std::chrono::system_clock;
 // "connection refused" alone hides that the client already waited through its backoff.
 Status FinalError(const Status& last, const char* method, int attempts) {
   if (attempts <= 1) return last;
-  return Status(last.code(), last.message() + " (" + method + ": gave up after " +
-                                 std::to_string(attempts) + " attempts)");
+  return Status(last.code(),
+                last.message() + " (" + method + ": gave up after " + std::to_string(attempts) + " attempts)");
 }
 
 // Whether a failed attempt may be retried at all (the deadline is checked separately).
-bool ShouldRetry(const Status& error, bool repeatable, const Backoff& backoff,
-                 const RetryOptions& retry) {
+bool ShouldRetry(const Status& error, bool repeatable, const Backoff& backoff, const RetryOptions& retry) {
   return IsRetryable(error.code(), repeatable) && backoff.retries() < retry.max_retries;
 }
 
@@ -80,14 +79,10 @@ struct PolicyClient::Counters {
 
 std::string_view HealthStateName(HealthState state) {
   switch (state) {
-    case HealthState::kServing:
-      return "SERVING";
-    case HealthState::kNotServing:
-      return "NOT_SERVING";
-    case HealthState::kServiceUnknown:
-      return "SERVICE_UNKNOWN";
-    case HealthState::kUnknown:
-      break;
+    case HealthState::kServing: return "SERVING";
+    case HealthState::kNotServing: return "NOT_SERVING";
+    case HealthState::kServiceUnknown: return "SERVICE_UNKNOWN";
+    case HealthState::kUnknown: break;
   }
   return "UNKNOWN";
 }
@@ -95,10 +90,13 @@ std::string_view HealthStateName(HealthState state) {
 // One InferAsync call across its attempts. Owned by shared_ptrs held by the pending gRPC
 // callback or alarm, so it lives exactly as long as the call, independent of the client.
 struct PolicyClient::AsyncInferCall {
-  AsyncInferCall(std::shared_ptr<seam::v1::PolicyService::Stub> s,
-                 std::shared_ptr<Counters> c, const PolicyClientOptions& o, uint64_t jitter_seed)
-      : stub(std::move(s)), counters(std::move(c)), retry(o.retry),
-        wait_for_ready(o.wait_for_ready), backoff(o.retry, jitter_seed),
+  AsyncInferCall(std::shared_ptr<seam::v1::PolicyService::Stub> s, std::shared_ptr<Counters> c,
+                 const PolicyClientOptions& o, uint64_t jitter_seed)
+      : stub(std::move(s)),
+        counters(std::move(c)),
+        retry(o.retry),
+        wait_for_ready(o.wait_for_ready),
+        backoff(o.retry, jitter_seed),
         authorization(o.auth_token.empty() ? "" : "Bearer " + o.auth_token) {}
 
   static void StartAttempt(const std::shared_ptr<AsyncInferCall>& call) {
@@ -114,8 +112,7 @@ struct PolicyClient::AsyncInferCall {
                                [call](grpc::Status status) { OnAttemptDone(call, status); });
   }
 
-  static void OnAttemptDone(const std::shared_ptr<AsyncInferCall>& call,
-                            const grpc::Status& status) {
+  static void OnAttemptDone(const std::shared_ptr<AsyncInferCall>& call, const grpc::Status& status) {
     if (status.ok()) {
       call->Finish(std::move(call->response));
       return;
@@ -175,15 +172,13 @@ Result<std::unique_ptr<PolicyClient>> PolicyClient::Create(const PolicyClientOpt
                                 std::to_string(options.default_deadline.count()) + " ms");
   }
   if (options.max_message_bytes <= 0) {
-    return InvalidArgumentError("max_message_bytes must be positive, got " +
-                                std::to_string(options.max_message_bytes));
+    return InvalidArgumentError("max_message_bytes must be positive, got " + std::to_string(options.max_message_bytes));
   }
   SEAM_RETURN_IF_ERROR(ValidateRetryOptions(options.retry));
   SEAM_ASSIGN_OR_RETURN(ChannelPlan plan, PlanChannel(options.targets));
 
   grpc::ChannelArguments args = BaseChannelArguments(options);
-  args.SetServiceConfigJSON(
-      ServiceConfigJson(options.health_checking, options.health_service_name));
+  args.SetServiceConfigJSON(ServiceConfigJson(options.health_checking, options.health_service_name));
   // Retries are this class's (with the deadline and the count it documents); gRPC keeps
   // only its transparent retries of calls that never reached a server.
   if (options.tls_client_cert.empty() != options.tls_client_key.empty()) {
@@ -193,13 +188,12 @@ Result<std::unique_ptr<PolicyClient>> PolicyClient::Create(const PolicyClientOpt
     return InvalidArgumentError("TLS certificates were given but tls is off");
   }
   std::shared_ptr<grpc::Channel> channel = grpc::CreateCustomChannel(plan.target, ChannelCredentials(options), args);
-  return std::unique_ptr<PolicyClient>(new PolicyClient(
-      options, std::move(plan.target), std::move(plan.probe_targets), std::move(channel)));
+  return std::unique_ptr<PolicyClient>(
+      new PolicyClient(options, std::move(plan.target), std::move(plan.probe_targets), std::move(channel)));
 }
 
 PolicyClient::PolicyClient(PolicyClientOptions options, std::string channel_target,
-                           std::vector<std::string> probe_targets,
-                           std::shared_ptr<grpc::Channel> channel)
+                           std::vector<std::string> probe_targets, std::shared_ptr<grpc::Channel> channel)
     : options_(std::move(options)),
       channel_target_(std::move(channel_target)),
       probe_targets_(std::move(probe_targets)),
@@ -211,8 +205,7 @@ PolicyClient::PolicyClient(PolicyClientOptions options, std::string channel_targ
 
 PolicyClient::~PolicyClient() = default;
 
-Clock::time_point PolicyClient::DeadlineFrom(
-    std::optional<std::chrono::milliseconds> deadline) const {
+Clock::time_point PolicyClient::DeadlineFrom(std::optional<std::chrono::milliseconds> deadline) const {
   return Clock::now() + deadline.value_or(options_.default_deadline);
 }
 
@@ -231,8 +224,8 @@ PolicyClientCounters PolicyClient::counters() const {
 }
 
 template <typename Response, typename Attempt>
-Result<Response> PolicyClient::CallWithRetries(const char* method, bool repeatable,
-                                               Clock::time_point deadline, Attempt attempt) {
+Result<Response> PolicyClient::CallWithRetries(const char* method, bool repeatable, Clock::time_point deadline,
+                                               Attempt attempt) {
   Backoff backoff(options_.retry, NextJitterSeed());
   int attempts = 0;
   while (true) {
@@ -265,8 +258,7 @@ Result<Response> PolicyClient::CallWithRetries(const char* method, bool repeatab
   }
 }
 
-Result<seam::v1::ModelMetadata> PolicyClient::GetMetadata(
-    std::optional<std::chrono::milliseconds> deadline) {
+Result<seam::v1::ModelMetadata> PolicyClient::GetMetadata(std::optional<std::chrono::milliseconds> deadline) {
   return GetMetadataFor(ModelSelector{}, deadline);
 }
 
@@ -275,22 +267,20 @@ Result<seam::v1::ModelMetadata> PolicyClient::GetMetadataFor(const ModelSelector
   SEAM_RETURN_IF_ERROR(ValidateModelSelector(model));
   seam::v1::GetMetadataRequest request;
   ApplyModelSelector(model, &request);
-  return CallWithRetries<seam::v1::ModelMetadata>(
-      "GetMetadata", /*repeatable=*/true, DeadlineFrom(deadline),
-      [&](grpc::ClientContext* context, seam::v1::ModelMetadata* response) {
-        return stub_->GetMetadata(context, request, response);
-      });
+  return CallWithRetries<seam::v1::ModelMetadata>("GetMetadata", /*repeatable=*/true, DeadlineFrom(deadline),
+                                                  [&](grpc::ClientContext* context, seam::v1::ModelMetadata* response) {
+                                                    return stub_->GetMetadata(context, request, response);
+                                                  });
 }
 
-Result<seam::v1::InferResponse> PolicyClient::Infer(
-    const seam::v1::InferRequest& request, std::optional<std::chrono::milliseconds> deadline) {
+Result<seam::v1::InferResponse> PolicyClient::Infer(const seam::v1::InferRequest& request,
+                                                    std::optional<std::chrono::milliseconds> deadline) {
   const bool idempotent = IsIdempotentInfer(request);
-  return CallWithRetries<seam::v1::InferResponse>(
-      "Infer", idempotent, DeadlineFrom(deadline),
-      [&](grpc::ClientContext* context, seam::v1::InferResponse* response) {
-        if (idempotent) context->AddMetadata(kIdempotentMetadataKey, "1");
-        return stub_->Infer(context, request, response);
-      });
+  return CallWithRetries<seam::v1::InferResponse>("Infer", idempotent, DeadlineFrom(deadline),
+                                                  [&](grpc::ClientContext* context, seam::v1::InferResponse* response) {
+                                                    if (idempotent) context->AddMetadata(kIdempotentMetadataKey, "1");
+                                                    return stub_->Infer(context, request, response);
+                                                  });
 }
 
 void PolicyClient::InferAsync(seam::v1::InferRequest request, InferCallback done,
@@ -303,8 +293,8 @@ void PolicyClient::InferAsync(seam::v1::InferRequest request, InferCallback done
   AsyncInferCall::StartAttempt(call);
 }
 
-Result<seam::v1::StartSessionResponse> PolicyClient::StartSession(
-    const std::string& session_id, std::optional<std::chrono::milliseconds> deadline) {
+Result<seam::v1::StartSessionResponse> PolicyClient::StartSession(const std::string& session_id,
+                                                                  std::optional<std::chrono::milliseconds> deadline) {
   seam::v1::StartSessionRequest request;
   request.set_session_id(session_id);
   return CallWithRetries<seam::v1::StartSessionResponse>(
@@ -314,8 +304,7 @@ Result<seam::v1::StartSessionResponse> PolicyClient::StartSession(
       });
 }
 
-Status PolicyClient::EndSession(const std::string& session_id,
-                                std::optional<std::chrono::milliseconds> deadline) {
+Status PolicyClient::EndSession(const std::string& session_id, std::optional<std::chrono::milliseconds> deadline) {
   seam::v1::EndSessionRequest request;
   request.set_session_id(session_id);
   Result<seam::v1::EndSessionResponse> result = CallWithRetries<seam::v1::EndSessionResponse>(
@@ -338,8 +327,7 @@ std::shared_ptr<grpc::Channel> PolicyClient::ProbeChannel(size_t index) {
   return probe_channels_[index];
 }
 
-std::vector<TargetHealth> PolicyClient::CheckTargets(
-    std::optional<std::chrono::milliseconds> deadline) {
+std::vector<TargetHealth> PolicyClient::CheckTargets(std::optional<std::chrono::milliseconds> deadline) {
   const Clock::time_point until = DeadlineFrom(deadline);
   std::vector<TargetHealth> out;
   for (size_t i = 0; i < probe_targets_.size(); ++i) {
@@ -354,18 +342,10 @@ std::vector<TargetHealth> PolicyClient::CheckTargets(
     const grpc::Status status = stub->Check(&context, request, &response);
     if (status.ok()) {
       switch (response.status()) {
-        case grpc::health::v1::HealthCheckResponse::SERVING:
-          health.state = HealthState::kServing;
-          break;
-        case grpc::health::v1::HealthCheckResponse::NOT_SERVING:
-          health.state = HealthState::kNotServing;
-          break;
-        case grpc::health::v1::HealthCheckResponse::SERVICE_UNKNOWN:
-          health.state = HealthState::kServiceUnknown;
-          break;
-        default:
-          health.state = HealthState::kUnknown;
-          break;
+        case grpc::health::v1::HealthCheckResponse::SERVING: health.state = HealthState::kServing; break;
+        case grpc::health::v1::HealthCheckResponse::NOT_SERVING: health.state = HealthState::kNotServing; break;
+        case grpc::health::v1::HealthCheckResponse::SERVICE_UNKNOWN: health.state = HealthState::kServiceUnknown; break;
+        default: health.state = HealthState::kUnknown; break;
       }
     } else if (status.error_code() == grpc::StatusCode::NOT_FOUND) {
       // Check's way of saying the server has no status for that service name.

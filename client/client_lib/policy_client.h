@@ -123,8 +123,7 @@ class PolicyClient {
   PolicyClient& operator=(const PolicyClient&) = delete;
 
   // The default model's newest ready version (what GetMetadataFor({}) describes).
-  Result<seam::v1::ModelMetadata> GetMetadata(
-      std::optional<std::chrono::milliseconds> deadline = {});
+  Result<seam::v1::ModelMetadata> GetMetadata(std::optional<std::chrono::milliseconds> deadline = {});
   // The metadata of the model and version `model` selects (model_selector.h); an invalid
   // selector is INVALID_ARGUMENT before any call. A name, version or label the server
   // does not serve comes back as its NOT_FOUND. A separate name rather than an overload,
@@ -140,11 +139,9 @@ class PolicyClient {
                   std::optional<std::chrono::milliseconds> deadline = {});
 
   // `session_id` empty: the server draws one.
-  Result<seam::v1::StartSessionResponse> StartSession(
-      const std::string& session_id = "",
-      std::optional<std::chrono::milliseconds> deadline = {});
-  Status EndSession(const std::string& session_id,
-                    std::optional<std::chrono::milliseconds> deadline = {});
+  Result<seam::v1::StartSessionResponse> StartSession(const std::string& session_id = "",
+                                                      std::optional<std::chrono::milliseconds> deadline = {});
+  Status EndSession(const std::string& session_id, std::optional<std::chrono::milliseconds> deadline = {});
 
   // True when at least one target reports SERVING; false when every target that answered
   // reports otherwise; the first RPC error when no target answered.
@@ -163,11 +160,10 @@ class PolicyClient {
   struct AsyncInferCall;
   struct Counters;  // atomics, shared with in-flight async calls
 
-  PolicyClient(PolicyClientOptions options, std::string channel_target,
-               std::vector<std::string> probe_targets, std::shared_ptr<grpc::Channel> channel);
+  PolicyClient(PolicyClientOptions options, std::string channel_target, std::vector<std::string> probe_targets,
+               std::shared_ptr<grpc::Channel> channel);
 
-  std::chrono::system_clock::time_point DeadlineFrom(
-      std::optional<std::chrono::milliseconds> deadline) const;
+  std::chrono::system_clock::time_point DeadlineFrom(std::optional<std::chrono::milliseconds> deadline) const;
   uint64_t NextJitterSeed();
   std::shared_ptr<grpc::Channel> ProbeChannel(size_t index);
 
@@ -175,8 +171,7 @@ class PolicyClient {
   // `repeatable`: whether the call is safe to send again after an UNAVAILABLE attempt
   // that may have run (retry_policy.h).
   template <typename Response, typename Attempt>
-  Result<Response> CallWithRetries(const char* method, bool repeatable,
-                                   std::chrono::system_clock::time_point deadline,
+  Result<Response> CallWithRetries(const char* method, bool repeatable, std::chrono::system_clock::time_point deadline,
                                    Attempt attempt);
 
   const PolicyClientOptions options_;
@@ -187,7 +182,7 @@ class PolicyClient {
   std::shared_ptr<Counters> counters_;
 
   std::mutex mutex_;
-  std::mt19937_64 jitter_rng_;                                // guarded by mutex_
+  std::mt19937_64 jitter_rng_;                                  // guarded by mutex_
   std::vector<std::shared_ptr<grpc::Channel>> probe_channels_;  // guarded by mutex_, lazy
 };
 

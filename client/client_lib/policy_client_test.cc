@@ -42,11 +42,9 @@ seam::v1::InferRequest SmallRequest() {
 }
 
 // A handler that fails with `code` for the first `failures` calls, then answers normally.
-testing::FakePolicyService::InferHandler FailFirst(testing::FakePolicyService* service,
-                                                  int failures, grpc::StatusCode code,
-                                                  std::shared_ptr<std::atomic<int>> seen) {
-  return [=](grpc::ServerContext*, const seam::v1::InferRequest& request,
-             seam::v1::InferResponse* response) {
+testing::FakePolicyService::InferHandler FailFirst(testing::FakePolicyService* service, int failures,
+                                                   grpc::StatusCode code, std::shared_ptr<std::atomic<int>> seen) {
+  return [=](grpc::ServerContext*, const seam::v1::InferRequest& request, seam::v1::InferResponse* response) {
     if (seen->fetch_add(1) < failures) return grpc::Status(code, "replica warming up");
     return service->DefaultInfer(request, response);
   };
@@ -151,13 +149,12 @@ TEST_F(PolicyClientTest, InferRoundTrip) {
 
 TEST_F(PolicyClientTest, EveryCallCarriesTheDefaultDeadline) {
   std::atomic<int64_t> remaining_ms{-1};
-  service().set_infer_handler([&](grpc::ServerContext* context, const seam::v1::InferRequest& r,
-                                  seam::v1::InferResponse* out) {
-    remaining_ms = std::chrono::duration_cast<milliseconds>(context->deadline() -
-                                                            std::chrono::system_clock::now())
-                       .count();
-    return service().DefaultInfer(r, out);
-  });
+  service().set_infer_handler(
+      [&](grpc::ServerContext* context, const seam::v1::InferRequest& r, seam::v1::InferResponse* out) {
+        remaining_ms =
+            std::chrono::duration_cast<milliseconds>(context->deadline() - std::chrono::system_clock::now()).count();
+        return service().DefaultInfer(r, out);
+      });
   PolicyClientOptions options = FastOptions({server_->address()});
   options.default_deadline = milliseconds(3000);
   auto client = MakeClient(options);
@@ -174,14 +171,14 @@ TEST_F(PolicyClientTest, EveryCallCarriesTheDefaultDeadline) {
 }
 
 TEST_F(PolicyClientTest, SlowServerGivesDeadlineExceededWithoutRetry) {
-  service().set_infer_handler([](grpc::ServerContext* context, const seam::v1::InferRequest&,
-                                 seam::v1::InferResponse*) {
-    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(3);
-    while (!context->IsCancelled() && std::chrono::steady_clock::now() < until) {
-      std::this_thread::sleep_for(milliseconds(5));
-    }
-    return grpc::Status(grpc::StatusCode::INTERNAL, "too late");
-  });
+  service().set_infer_handler(
+      [](grpc::ServerContext* context, const seam::v1::InferRequest&, seam::v1::InferResponse*) {
+        const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(3);
+        while (!context->IsCancelled() && std::chrono::steady_clock::now() < until) {
+          std::this_thread::sleep_for(milliseconds(5));
+        }
+        return grpc::Status(grpc::StatusCode::INTERNAL, "too late");
+      });
   auto client = MakeClient(FastOptions({server_->address()}));
   const auto start = std::chrono::steady_clock::now();
   auto response = client->Infer(SmallRequest(), milliseconds(100));
@@ -225,8 +222,7 @@ TEST_F(PolicyClientTest, InferWithoutExplicitNoiseIsNotRetried) {
   ASSERT_FALSE(response.ok());
   EXPECT_EQ(response.status().code(), StatusCode::kUnavailable);
   EXPECT_NE(response.status().message().find("replica warming up"), std::string::npos);
-  EXPECT_NE(response.status().message().find("not retried"), std::string::npos)
-      << response.status().message();
+  EXPECT_NE(response.status().message().find("not retried"), std::string::npos) << response.status().message();
   EXPECT_EQ(service().infer_calls(), 1);
   EXPECT_EQ(client->counters().unretried_unavailable, 1u);
 
@@ -257,8 +253,7 @@ TEST_F(PolicyClientTest, SeededSessionRetryIsFencedByTheServer) {
   // The lost first attempt committed; the server then refuses the repeat as stale, and
   // that answer is final.
   std::atomic<int> seen{0};
-  service().set_infer_handler([&](grpc::ServerContext*, const seam::v1::InferRequest&,
-                                  seam::v1::InferResponse*) {
+  service().set_infer_handler([&](grpc::ServerContext*, const seam::v1::InferRequest&, seam::v1::InferResponse*) {
     if (seen.fetch_add(1) == 0) return grpc::Status(grpc::StatusCode::UNAVAILABLE, "Socket closed");
     return grpc::Status(grpc::StatusCode::FAILED_PRECONDITION, "session.chunk_id 3 is stale");
   });
@@ -275,22 +270,21 @@ TEST_F(PolicyClientTest, SeededSessionRetryIsFencedByTheServer) {
 TEST_F(PolicyClientTest, IdempotentInferCarriesTheMetadataProxiesRetryOn) {
   std::mutex mu;
   std::vector<std::string> marks;
-  service().set_infer_handler([&](grpc::ServerContext* context, const seam::v1::InferRequest& r,
-                                  seam::v1::InferResponse* out) {
-    const auto& metadata = context->client_metadata();
-    const auto it = metadata.find(kIdempotentMetadataKey);
-    std::lock_guard<std::mutex> lock(mu);
-    marks.push_back(it == metadata.end() ? "-" : std::string(it->second.data(), it->second.size()));
-    return service().DefaultInfer(r, out);
-  });
+  service().set_infer_handler(
+      [&](grpc::ServerContext* context, const seam::v1::InferRequest& r, seam::v1::InferResponse* out) {
+        const auto& metadata = context->client_metadata();
+        const auto it = metadata.find(kIdempotentMetadataKey);
+        std::lock_guard<std::mutex> lock(mu);
+        marks.push_back(it == metadata.end() ? "-" : std::string(it->second.data(), it->second.size()));
+        return service().DefaultInfer(r, out);
+      });
   auto client = MakeClient(FastOptions({server_->address()}));
   seam::v1::InferRequest unseeded = SmallRequest();
   unseeded.clear_noise();
   ASSERT_TRUE(client->Infer(SmallRequest()).ok());
   ASSERT_TRUE(client->Infer(unseeded).ok());
   std::promise<void> done;
-  client->InferAsync(SmallRequest(),
-                     [&done](Result<seam::v1::InferResponse>) { done.set_value(); });
+  client->InferAsync(SmallRequest(), [&done](Result<seam::v1::InferResponse>) { done.set_value(); });
   ASSERT_EQ(done.get_future().wait_for(std::chrono::seconds(5)), std::future_status::ready);
   std::lock_guard<std::mutex> lock(mu);
   EXPECT_EQ(marks, (std::vector<std::string>{"1", "-", "1"}));
@@ -312,9 +306,8 @@ TEST_F(PolicyClientTest, CountersCountCallsAttemptsAndRetries) {
 
 TEST_F(PolicyClientTest, OtherCodesAreNeverRetried) {
   for (grpc::StatusCode code :
-       {grpc::StatusCode::INVALID_ARGUMENT, grpc::StatusCode::RESOURCE_EXHAUSTED,
-        grpc::StatusCode::FAILED_PRECONDITION, grpc::StatusCode::ABORTED,
-        grpc::StatusCode::NOT_FOUND, grpc::StatusCode::INTERNAL}) {
+       {grpc::StatusCode::INVALID_ARGUMENT, grpc::StatusCode::RESOURCE_EXHAUSTED, grpc::StatusCode::FAILED_PRECONDITION,
+        grpc::StatusCode::ABORTED, grpc::StatusCode::NOT_FOUND, grpc::StatusCode::INTERNAL}) {
     auto server = FakePolicyServer::Start();
     auto seen = std::make_shared<std::atomic<int>>(0);
     server->service().set_infer_handler(FailFirst(&server->service(), 100, code, seen));
@@ -369,9 +362,8 @@ TEST_F(PolicyClientTest, UnreachableServerIsUnavailableAfterRetries) {
 TEST_F(PolicyClientTest, AsyncInferCompletes) {
   auto client = MakeClient(FastOptions({server_->address()}));
   std::promise<Result<seam::v1::InferResponse>> promise;
-  client->InferAsync(SmallRequest(), [&promise](Result<seam::v1::InferResponse> result) {
-    promise.set_value(std::move(result));
-  });
+  client->InferAsync(SmallRequest(),
+                     [&promise](Result<seam::v1::InferResponse> result) { promise.set_value(std::move(result)); });
   auto future = promise.get_future();
   ASSERT_EQ(future.wait_for(std::chrono::seconds(5)), std::future_status::ready);
   Result<seam::v1::InferResponse> result = future.get();
@@ -385,9 +377,8 @@ TEST_F(PolicyClientTest, AsyncInferRetriesUnavailable) {
   service().set_infer_handler(FailFirst(&service(), 2, grpc::StatusCode::UNAVAILABLE, seen));
   auto client = MakeClient(FastOptions({server_->address()}));
   std::promise<Result<seam::v1::InferResponse>> promise;
-  client->InferAsync(SmallRequest(), [&promise](Result<seam::v1::InferResponse> result) {
-    promise.set_value(std::move(result));
-  });
+  client->InferAsync(SmallRequest(),
+                     [&promise](Result<seam::v1::InferResponse> result) { promise.set_value(std::move(result)); });
   auto future = promise.get_future();
   ASSERT_EQ(future.wait_for(std::chrono::seconds(5)), std::future_status::ready);
   EXPECT_TRUE(future.get().ok());
@@ -401,9 +392,8 @@ TEST_F(PolicyClientTest, AsyncInferWithoutExplicitNoiseIsNotRetried) {
   seam::v1::InferRequest unseeded = SmallRequest();
   unseeded.clear_noise();
   std::promise<Result<seam::v1::InferResponse>> promise;
-  client->InferAsync(unseeded, [&promise](Result<seam::v1::InferResponse> result) {
-    promise.set_value(std::move(result));
-  });
+  client->InferAsync(unseeded,
+                     [&promise](Result<seam::v1::InferResponse> result) { promise.set_value(std::move(result)); });
   auto future = promise.get_future();
   ASSERT_EQ(future.wait_for(std::chrono::seconds(5)), std::future_status::ready);
   Result<seam::v1::InferResponse> result = future.get();
@@ -416,14 +406,12 @@ TEST_F(PolicyClientTest, AsyncInferWithoutExplicitNoiseIsNotRetried) {
 
 TEST_F(PolicyClientTest, AsyncInferReportsErrorsAndOutlivesTheClient) {
   auto seen = std::make_shared<std::atomic<int>>(0);
-  service().set_infer_handler(
-      FailFirst(&service(), 100, grpc::StatusCode::INVALID_ARGUMENT, seen));
+  service().set_infer_handler(FailFirst(&service(), 100, grpc::StatusCode::INVALID_ARGUMENT, seen));
   std::promise<Result<seam::v1::InferResponse>> promise;
   {
     auto client = MakeClient(FastOptions({server_->address()}));
-    client->InferAsync(SmallRequest(), [&promise](Result<seam::v1::InferResponse> result) {
-      promise.set_value(std::move(result));
-    });
+    client->InferAsync(SmallRequest(),
+                       [&promise](Result<seam::v1::InferResponse> result) { promise.set_value(std::move(result)); });
   }  // the client is gone; the call is not
   auto future = promise.get_future();
   ASSERT_EQ(future.wait_for(std::chrono::seconds(5)), std::future_status::ready);
@@ -491,11 +479,9 @@ TEST_F(PolicyClientTest, NotServingReplicaGetsNoCalls) {
 TEST_F(PolicyClientTest, RoundRobinSpreadsCallsOverReplicas) {
   auto second = FakePolicyServer::Start();
   auto client = MakeClient(FastOptions({server_->address(), second->address()}));
-  EXPECT_EQ(client->channel_target(),
-            "ipv4:" + server_->address() + "," + second->address());
+  EXPECT_EQ(client->channel_target(), "ipv4:" + server_->address() + "," + second->address());
   // Until both subchannels are connected, round_robin picks among the ready ones only.
-  for (int i = 0; i < 200 && (service().metadata_calls() == 0 ||
-                              second->service().metadata_calls() == 0); ++i) {
+  for (int i = 0; i < 200 && (service().metadata_calls() == 0 || second->service().metadata_calls() == 0); ++i) {
     ASSERT_TRUE(client->GetMetadata().ok());
     std::this_thread::sleep_for(milliseconds(5));
   }
@@ -516,8 +502,7 @@ TEST_F(PolicyClientTest, SeededInferFailsOverToTheOtherReplica) {
   PolicyClientOptions options = FastOptions({server_->address(), failing->address()});
   options.retry.max_retries = 5;
   auto client = MakeClient(options);
-  for (int i = 0; i < 200 && (service().metadata_calls() == 0 ||
-                              failing->service().metadata_calls() == 0); ++i) {
+  for (int i = 0; i < 200 && (service().metadata_calls() == 0 || failing->service().metadata_calls() == 0); ++i) {
     ASSERT_TRUE(client->GetMetadata().ok());
     std::this_thread::sleep_for(milliseconds(5));
   }
@@ -532,8 +517,7 @@ TEST_F(PolicyClientTest, SeededInferFailsOverToTheOtherReplica) {
   EXPECT_GE(failing->service().infer_calls(), 5);  // strict alternation gives 10
   EXPECT_EQ(after.calls - before.calls, 20u);
   // Every failed attempt was on the failing replica, and each was followed by a retry.
-  EXPECT_EQ(after.attempts - before.attempts,
-            20u + static_cast<uint64_t>(failing->service().infer_calls()));
+  EXPECT_EQ(after.attempts - before.attempts, 20u + static_cast<uint64_t>(failing->service().infer_calls()));
   EXPECT_GE(after.retried_calls - before.retried_calls, 5u);
 }
 
@@ -578,8 +562,7 @@ TEST(PolicyClientCreateTest, BadOptionsAreInvalidArgument) {
   EXPECT_EQ(PolicyClient::Create(options).status().code(), StatusCode::kInvalidArgument);
   options.targets = {"127.0.0.1:1"};
   options.default_deadline = milliseconds(0);
-  EXPECT_NE(PolicyClient::Create(options).status().message().find("default_deadline"),
-            std::string::npos);
+  EXPECT_NE(PolicyClient::Create(options).status().message().find("default_deadline"), std::string::npos);
   options.default_deadline = milliseconds(100);
   options.max_message_bytes = 0;
   EXPECT_FALSE(PolicyClient::Create(options).ok());

@@ -8,8 +8,7 @@ namespace seam {
 
 Status ValidateRetryOptions(const RetryOptions& options) {
   if (options.max_retries < 0) {
-    return InvalidArgumentError("retry.max_retries must be >= 0, got " +
-                                std::to_string(options.max_retries));
+    return InvalidArgumentError("retry.max_retries must be >= 0, got " + std::to_string(options.max_retries));
   }
   if (options.initial_backoff.count() < 0) {
     return InvalidArgumentError("retry.initial_backoff must be >= 0 ms");
@@ -19,14 +18,12 @@ Status ValidateRetryOptions(const RetryOptions& options) {
                                 std::to_string(options.backoff_multiplier));
   }
   if (options.max_backoff < options.initial_backoff) {
-    return InvalidArgumentError("retry.max_backoff (" +
-                                std::to_string(options.max_backoff.count()) +
+    return InvalidArgumentError("retry.max_backoff (" + std::to_string(options.max_backoff.count()) +
                                 " ms) must be >= retry.initial_backoff (" +
                                 std::to_string(options.initial_backoff.count()) + " ms)");
   }
   if (!(options.jitter >= 0.0 && options.jitter <= 1.0)) {
-    return InvalidArgumentError("retry.jitter must be in [0, 1], got " +
-                                std::to_string(options.jitter));
+    return InvalidArgumentError("retry.jitter must be in [0, 1], got " + std::to_string(options.jitter));
   }
   return Status::Ok();
 }
@@ -40,13 +37,12 @@ bool IsIdempotentInfer(const seam::v1::InferRequest& request) {
 bool IsRetryable(StatusCode code, bool repeatable) { return repeatable && IsRetryable(code); }
 
 std::chrono::microseconds BackoffDelay(const RetryOptions& options, int retry, double unit) {
-  const double max_us = static_cast<double>(
-      std::chrono::duration_cast<std::chrono::microseconds>(options.max_backoff).count());
-  const double initial_us = static_cast<double>(
-      std::chrono::duration_cast<std::chrono::microseconds>(options.initial_backoff).count());
+  const double max_us =
+      static_cast<double>(std::chrono::duration_cast<std::chrono::microseconds>(options.max_backoff).count());
+  const double initial_us =
+      static_cast<double>(std::chrono::duration_cast<std::chrono::microseconds>(options.initial_backoff).count());
   // pow can overflow to inf for a large retry count; min() against max_us keeps it finite.
-  const double grown =
-      initial_us * std::pow(options.backoff_multiplier, static_cast<double>(std::max(retry, 0)));
+  const double grown = initial_us * std::pow(options.backoff_multiplier, static_cast<double>(std::max(retry, 0)));
   const double base = std::min(max_us, grown);
   const double factor = 1.0 + options.jitter * std::clamp(unit, -1.0, 1.0);
   const double delay = std::clamp(base * factor, 0.0, max_us);

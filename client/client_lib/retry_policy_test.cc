@@ -87,8 +87,7 @@ TEST(RetryPolicyTest, ValidationNamesTheField) {
   EXPECT_NE(ValidateRetryOptions(options).message().find("max_retries"), std::string::npos);
   options = RetryOptions();
   options.backoff_multiplier = 0.5;
-  EXPECT_NE(ValidateRetryOptions(options).message().find("backoff_multiplier"),
-            std::string::npos);
+  EXPECT_NE(ValidateRetryOptions(options).message().find("backoff_multiplier"), std::string::npos);
   options = RetryOptions();
   options.max_backoff = milliseconds(10);
   EXPECT_NE(ValidateRetryOptions(options).message().find("max_backoff"), std::string::npos);

@@ -39,31 +39,26 @@ Result<int64_t> ElementCount(const std::vector<int64_t>& shape, std::string_view
 Status ValidateTensor(const seam::v1::Tensor& tensor, std::string_view field);
 
 // Checks `tensor`'s shape against `expected` (kAnyDim matches any size).
-Status CheckShape(const seam::v1::Tensor& tensor, const std::vector<int64_t>& expected,
-                  std::string_view field);
+Status CheckShape(const seam::v1::Tensor& tensor, const std::vector<int64_t>& expected, std::string_view field);
 
 // A float32 tensor of `shape` holding `values` (row-major); values.size() must equal
 // prod(shape).
-Result<seam::v1::Tensor> MakeFloatTensor(const std::vector<float>& values,
-                                         const std::vector<int64_t>& shape,
+Result<seam::v1::Tensor> MakeFloatTensor(const std::vector<float>& values, const std::vector<int64_t>& shape,
                                          std::string_view field);
-Result<seam::v1::Tensor> MakeFloatTensor(const float* values, size_t count,
-                                         const std::vector<int64_t>& shape,
+Result<seam::v1::Tensor> MakeFloatTensor(const float* values, size_t count, const std::vector<int64_t>& shape,
                                          std::string_view field);
 
 // A uint8 [height, width, 3] RGB image tensor; rgb.size() must be height·width·3.
-Result<seam::v1::Tensor> MakeImageTensor(const std::vector<uint8_t>& rgb, int64_t height,
-                                         int64_t width, std::string_view field);
+Result<seam::v1::Tensor> MakeImageTensor(const std::vector<uint8_t>& rgb, int64_t height, int64_t width,
+                                         std::string_view field);
 
 // The values of a float32 or float64 tensor as float32 (float64 is narrowed), after
 // ValidateTensor and, when `expected_shape` is non-empty, CheckShape.
-Result<std::vector<float>> ReadFloatTensor(const seam::v1::Tensor& tensor,
-                                           std::string_view field,
+Result<std::vector<float>> ReadFloatTensor(const seam::v1::Tensor& tensor, std::string_view field,
                                            const std::vector<int64_t>& expected_shape = {});
 
 // The bytes of a uint8 tensor, validated like ReadFloatTensor.
-Result<std::vector<uint8_t>> ReadUint8Tensor(const seam::v1::Tensor& tensor,
-                                             std::string_view field,
+Result<std::vector<uint8_t>> ReadUint8Tensor(const seam::v1::Tensor& tensor, std::string_view field,
                                              const std::vector<int64_t>& expected_shape = {});
 
 // The tensor's shape as a vector.

@@ -24,13 +24,9 @@ using nlohmann::json;
 
 using CliRun = seam::testing::CommandRun;
 
-CliRun RunCli(const std::string& args) {
-  return seam::testing::RunCommand(std::string(SEAM_CLI_PATH) + " " + args);
-}
+CliRun RunCli(const std::string& args) { return seam::testing::RunCommand(std::string(SEAM_CLI_PATH) + " " + args); }
 
-json ParseOutput(const CliRun& run) {
-  return json::parse(run.output, nullptr, /*allow_exceptions=*/false);
-}
+json ParseOutput(const CliRun& run) { return json::parse(run.output, nullptr, /*allow_exceptions=*/false); }
 
 class CliEndToEndTest : public ::testing::Test {
  protected:
@@ -85,18 +81,17 @@ TEST_F(CliEndToEndTest, HealthOfAnUnreachableServerIsOne) {
 
 TEST_F(CliEndToEndTest, InferSendsTheObservationAndPrintsTheChunk) {
   Write("cam.png", std::string("\x89PNG\r\n\x1a\n", 8) + "pixels");
-  const std::string observation = Write(
-      "obs.json", json{{"prompt", "stack the blocks"},
-                       {"state", {0.1, 0.2}},
-                       {"images",
-                        {{{"camera", "base_0_rgb"}, {"file", "cam.png"}},
-                         {{"camera", "left_wrist_0_rgb"}, {"width", 1}, {"height", 1},
-                          {"rgb_base64", Base64Encode("abc")}}}}}
-                      .dump());
+  const std::string observation =
+      Write("obs.json",
+            json{{"prompt", "stack the blocks"},
+                 {"state", {0.1, 0.2}},
+                 {"images",
+                  {{{"camera", "base_0_rgb"}, {"file", "cam.png"}},
+                   {{"camera", "left_wrist_0_rgb"}, {"width", 1}, {"height", 1}, {"rgb_base64", Base64Encode("abc")}}}}}
+                .dump());
   const std::string tail = Write("tail.json", json{{1, 2}, {3, 4}, {5, 6}}.dump());
-  const CliRun run = RunCli("infer --target " + server_->address() + " --observation " +
-                         observation + " --method seam --seed 11 --lambda 0.2 --tail " + tail +
-                         " --executed 1 --steps 5");
+  const CliRun run = RunCli("infer --target " + server_->address() + " --observation " + observation +
+                            " --method seam --seed 11 --lambda 0.2 --tail " + tail + " --executed 1 --steps 5");
   ASSERT_EQ(run.exit_code, 0) << run.output;
   const json out = ParseOutput(run);
   ASSERT_FALSE(out.is_discarded()) << run.output;
@@ -243,8 +238,7 @@ TEST_F(CliEndToEndTest, BadInputIsTwoAndRpcFailureIsThree) {
   const std::string good = Write("good.json", json{{"prompt", "x"}}.dump());
   run = RunCli("infer --target " + server_->address() + " --observation " + good);
   EXPECT_EQ(run.exit_code, 3) << run.output;
-  EXPECT_NE(run.output.find("INVALID_ARGUMENT: observation.state: NaN"), std::string::npos)
-      << run.output;
+  EXPECT_NE(run.output.find("INVALID_ARGUMENT: observation.state: NaN"), std::string::npos) << run.output;
 
   run = RunCli("");  // no subcommand
   EXPECT_EQ(run.exit_code, 2) << run.output;

@@ -33,14 +33,12 @@ int Base64Value(char c) {
   return -1;
 }
 
-Status CheckKeys(const json& object, const std::set<std::string>& allowed,
-                 const std::string& field) {
+Status CheckKeys(const json& object, const std::set<std::string>& allowed, const std::string& field) {
   for (auto it = object.begin(); it != object.end(); ++it) {
     if (allowed.count(it.key()) == 0) {
       std::string names;
       for (const std::string& a : allowed) names += (names.empty() ? "" : ", ") + a;
-      return InvalidArgumentError(field + ": unknown key '" + it.key() + "' (expected " +
-                                  names + ")");
+      return InvalidArgumentError(field + ": unknown key '" + it.key() + "' (expected " + names + ")");
     }
   }
   return Status::Ok();
@@ -52,21 +50,18 @@ Result<std::vector<float>> NumberArray(const json& value, const std::string& fie
   out.reserve(value.size());
   for (size_t i = 0; i < value.size(); ++i) {
     if (!value[i].is_number()) {
-      return InvalidArgumentError(field + "[" + std::to_string(i) + "]: expected a number, got " +
-                                  value[i].dump());
+      return InvalidArgumentError(field + "[" + std::to_string(i) + "]: expected a number, got " + value[i].dump());
     }
     out.push_back(value[i].get<float>());
   }
   return out;
 }
 
-Result<int64_t> PositiveInteger(const json& object, const std::string& key,
-                                const std::string& field) {
+Result<int64_t> PositiveInteger(const json& object, const std::string& key, const std::string& field) {
   if (!object.contains(key)) return InvalidArgumentError(field + "." + key + ": missing");
   const json& value = object.at(key);
   if (!value.is_number_integer() || value.get<int64_t>() <= 0) {
-    return InvalidArgumentError(field + "." + key + ": expected a positive integer, got " +
-                                value.dump());
+    return InvalidArgumentError(field + "." + key + ": expected a positive integer, got " + value.dump());
   }
   return value.get<int64_t>();
 }
@@ -77,8 +72,7 @@ bool LooksLikePngOrJpeg(const std::string& bytes) {
   return bytes.compare(0, kPng.size(), kPng) == 0 || bytes.compare(0, kJpeg.size(), kJpeg) == 0;
 }
 
-Result<seam::v1::CameraImage> ImageFromJson(const json& value, const std::string& field,
-                                            const std::string& base_dir) {
+Result<seam::v1::CameraImage> ImageFromJson(const json& value, const std::string& field, const std::string& base_dir) {
   if (!value.is_object()) return InvalidArgumentError(field + ": expected an object");
   seam::v1::CameraImage image;
   if (!value.contains("camera") || !value.at("camera").is_string()) {
@@ -88,8 +82,9 @@ Result<seam::v1::CameraImage> ImageFromJson(const json& value, const std::string
   const bool has_file = value.contains("file");
   const bool has_pixels = value.contains("rgb_base64");
   if (has_file == has_pixels) {
-    return InvalidArgumentError(field + ": give exactly one of \"file\" (PNG/JPEG) or "
-                                        "\"rgb_base64\" (with width and height)");
+    return InvalidArgumentError(field +
+                                ": give exactly one of \"file\" (PNG/JPEG) or "
+                                "\"rgb_base64\" (with width and height)");
   }
   if (has_file) {
     static const std::set<std::string> kFileKeys = {"camera", "file"};
@@ -102,8 +97,7 @@ Result<seam::v1::CameraImage> ImageFromJson(const json& value, const std::string
     Result<std::string> bytes = ReadFileBytes(path.string());
     if (!bytes.ok()) return bytes.status().WithContext(field + ".file");
     if (!LooksLikePngOrJpeg(*bytes)) {
-      return InvalidArgumentError(field + ".file '" + path.string() +
-                                  "': not a PNG or JPEG file");
+      return InvalidArgumentError(field + ".file '" + path.string() + "': not a PNG or JPEG file");
     }
     image.set_encoded(std::move(bytes).value());
     return image;
@@ -115,13 +109,10 @@ Result<seam::v1::CameraImage> ImageFromJson(const json& value, const std::string
   if (!value.at("rgb_base64").is_string()) {
     return InvalidArgumentError(field + ".rgb_base64: expected a base64 string");
   }
-  SEAM_ASSIGN_OR_RETURN(
-      const std::string raw,
-      Base64Decode(value.at("rgb_base64").get<std::string>(), field + ".rgb_base64"));
-  SEAM_ASSIGN_OR_RETURN(
-      *image.mutable_pixels(),
-      MakeImageTensor(std::vector<uint8_t>(raw.begin(), raw.end()), height, width,
-                      field + ".rgb_base64"));
+  SEAM_ASSIGN_OR_RETURN(const std::string raw,
+                        Base64Decode(value.at("rgb_base64").get<std::string>(), field + ".rgb_base64"));
+  SEAM_ASSIGN_OR_RETURN(*image.mutable_pixels(), MakeImageTensor(std::vector<uint8_t>(raw.begin(), raw.end()), height,
+                                                                 width, field + ".rgb_base64"));
   return image;
 }
 
@@ -143,8 +134,7 @@ Result<std::string> Base64Decode(std::string_view text, std::string_view field) 
     }
     const int value = Base64Value(c);
     if (value < 0 || padding) {
-      return InvalidArgumentError(std::string(field) + ": invalid base64 character at offset " +
-                                  std::to_string(i));
+      return InvalidArgumentError(std::string(field) + ": invalid base64 character at offset " + std::to_string(i));
     }
     bits = (bits << 6) | static_cast<uint32_t>(value);
     bit_count += 6;
@@ -155,8 +145,7 @@ Result<std::string> Base64Decode(std::string_view text, std::string_view field) 
     }
   }
   if (symbols % 4 == 1) {
-    return InvalidArgumentError(std::string(field) + ": truncated base64 (" +
-                                std::to_string(symbols) + " symbols)");
+    return InvalidArgumentError(std::string(field) + ": truncated base64 (" + std::to_string(symbols) + " symbols)");
   }
   return out;
 }
@@ -207,8 +196,7 @@ Result<nlohmann::json> ReadJsonFile(const std::string& path) {
   }
 }
 
-Result<seam::v1::Observation> ObservationFromJson(const nlohmann::json& value,
-                                                  const std::string& base_dir) {
+Result<seam::v1::Observation> ObservationFromJson(const nlohmann::json& value, const std::string& base_dir) {
   const std::string field = "observation";
   if (!value.is_object()) return InvalidArgumentError(field + ": expected a JSON object");
   static const std::set<std::string> kObservationKeys = {"prompt", "state", "images"};
@@ -221,19 +209,16 @@ Result<seam::v1::Observation> ObservationFromJson(const nlohmann::json& value,
     observation.set_prompt(value.at("prompt").get<std::string>());
   }
   if (value.contains("state")) {
-    SEAM_ASSIGN_OR_RETURN(const std::vector<float> state,
-                          NumberArray(value.at("state"), field + ".state"));
+    SEAM_ASSIGN_OR_RETURN(const std::vector<float> state, NumberArray(value.at("state"), field + ".state"));
     const std::vector<int64_t> shape = {static_cast<int64_t>(state.size())};
-    SEAM_ASSIGN_OR_RETURN(*observation.mutable_state(),
-                          MakeFloatTensor(state, shape, field + ".state"));
+    SEAM_ASSIGN_OR_RETURN(*observation.mutable_state(), MakeFloatTensor(state, shape, field + ".state"));
   }
   if (value.contains("images")) {
     const json& images = value.at("images");
     if (!images.is_array()) return InvalidArgumentError(field + ".images: expected an array");
     for (size_t i = 0; i < images.size(); ++i) {
-      SEAM_ASSIGN_OR_RETURN(
-          *observation.add_images(),
-          ImageFromJson(images[i], field + ".images[" + std::to_string(i) + "]", base_dir));
+      SEAM_ASSIGN_OR_RETURN(*observation.add_images(),
+                            ImageFromJson(images[i], field + ".images[" + std::to_string(i) + "]", base_dir));
     }
   }
   return observation;
@@ -253,9 +238,8 @@ Result<seam::v1::Tensor> TailFromJson(const nlohmann::json& value, int skip_rows
     return InvalidArgumentError(field + ": expected a non-empty 2-D array of numbers");
   }
   if (skip_rows < 0 || static_cast<size_t>(skip_rows) >= rows->size()) {
-    return InvalidArgumentError(field + ": has " + std::to_string(rows->size()) +
-                                " rows, so skipping " + std::to_string(skip_rows) +
-                                " executed rows leaves no tail");
+    return InvalidArgumentError(field + ": has " + std::to_string(rows->size()) + " rows, so skipping " +
+                                std::to_string(skip_rows) + " executed rows leaves no tail");
   }
   std::vector<float> values;
   size_t dims = 0;
@@ -265,14 +249,13 @@ Result<seam::v1::Tensor> TailFromJson(const nlohmann::json& value, int skip_rows
     if (row.empty()) return InvalidArgumentError(row_field + ": empty row");
     if (dims == 0) dims = row.size();
     if (row.size() != dims) {
-      return InvalidArgumentError(row_field + ": has " + std::to_string(row.size()) +
-                                  " values, the first row " + std::to_string(dims));
+      return InvalidArgumentError(row_field + ": has " + std::to_string(row.size()) + " values, the first row " +
+                                  std::to_string(dims));
     }
     values.insert(values.end(), row.begin(), row.end());
   }
-  const std::vector<int64_t> shape = {
-      static_cast<int64_t>(rows->size() - static_cast<size_t>(skip_rows)),
-      static_cast<int64_t>(dims)};
+  const std::vector<int64_t> shape = {static_cast<int64_t>(rows->size() - static_cast<size_t>(skip_rows)),
+                                      static_cast<int64_t>(dims)};
   return MakeFloatTensor(values, shape, "InferRequest.previous_tail");
 }
 
@@ -298,12 +281,10 @@ Result<seam::v1::GuidanceMethod> ParseGuidanceMethod(std::string_view name) {
   return InvalidArgumentError("--method: '" + std::string(name) + "' is not one of " + known);
 }
 
-Result<nlohmann::json> ResponseToJson(const seam::v1::InferResponse& response,
-                                      int64_t client_round_trip_us) {
+Result<nlohmann::json> ResponseToJson(const seam::v1::InferResponse& response, int64_t client_round_trip_us) {
   const std::vector<int64_t> matrix = {kAnyDim, kAnyDim};
   SEAM_RETURN_IF_ERROR(CheckShape(response.actions(), matrix, "InferResponse.actions"));
-  SEAM_ASSIGN_OR_RETURN(const std::vector<float> values,
-                        ReadFloatTensor(response.actions(), "InferResponse.actions"));
+  SEAM_ASSIGN_OR_RETURN(const std::vector<float> values, ReadFloatTensor(response.actions(), "InferResponse.actions"));
   const size_t rows = static_cast<size_t>(response.actions().shape(0));
   const size_t dims = static_cast<size_t>(response.actions().shape(1));
   json actions = json::array();

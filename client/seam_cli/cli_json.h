@@ -43,8 +43,7 @@ Result<std::string> ReadFileBytes(const std::string& path);
 Result<nlohmann::json> ReadJsonFile(const std::string& path);
 
 // `base_dir` resolves relative image paths ("" = the working directory).
-Result<seam::v1::Observation> ObservationFromJson(const nlohmann::json& json,
-                                                  const std::string& base_dir);
+Result<seam::v1::Observation> ObservationFromJson(const nlohmann::json& json, const std::string& base_dir);
 
 Result<seam::v1::Tensor> TailFromJson(const nlohmann::json& json, int skip_rows);
 
@@ -59,8 +58,7 @@ std::vector<std::string> CliGuidanceMethodNames();
 
 // The response with actions as a [H][D] array; `client_round_trip_us` is what the caller
 // measured around the call.
-Result<nlohmann::json> ResponseToJson(const seam::v1::InferResponse& response,
-                                      int64_t client_round_trip_us);
+Result<nlohmann::json> ResponseToJson(const seam::v1::InferResponse& response, int64_t client_round_trip_us);
 
 // The metadata as protobuf's canonical JSON (proto field names, defaults included).
 Result<nlohmann::json> MetadataToJson(const seam::v1::ModelMetadata& metadata);

@@ -53,8 +53,8 @@ TEST(Base64Test, KnownVectorsAndErrors) {
   auto bad = Base64Decode("TW?u", "images[0].rgb_base64");
   ASSERT_FALSE(bad.ok());
   EXPECT_NE(bad.status().message().find("images[0].rgb_base64"), std::string::npos);
-  EXPECT_FALSE(Base64Decode("TWFuT", "x").ok());   // truncated
-  EXPECT_FALSE(Base64Decode("TW=Fu", "x").ok());   // data after padding
+  EXPECT_FALSE(Base64Decode("TWFuT", "x").ok());  // truncated
+  EXPECT_FALSE(Base64Decode("TW=Fu", "x").ok());  // data after padding
 }
 
 TEST(ObservationJsonTest, BuildsPromptStateAndBothImageKinds) {
@@ -66,8 +66,7 @@ TEST(ObservationJsonTest, BuildsPromptStateAndBothImageKinds) {
       {"state", {0.5, -1.0, 2.0}},
       {"images",
        {{{"camera", "base_0_rgb"}, {"file", "cam.png"}},
-        {{"camera", "left_wrist_0_rgb"}, {"width", 3}, {"height", 2},
-         {"rgb_base64", Base64Encode(rgb)}}}},
+        {{"camera", "left_wrist_0_rgb"}, {"width", 3}, {"height", 2}, {"rgb_base64", Base64Encode(rgb)}}}},
   };
   auto built = ObservationFromJson(observation, dir.path());
   ASSERT_TRUE(built.ok()) << built.status().ToString();
@@ -98,16 +97,14 @@ TEST(ObservationJsonTest, ErrorsNameThePath) {
       {{{"images", {{{"camera", "c"}}}}}, "exactly one of"},
       {{{"images", {{{"camera", "c"}, {"file", "missing.png"}}}}}, "images[0].file"},
       {{{"images", {{{"camera", "c"}, {"file", "notes.txt"}}}}}, "not a PNG or JPEG"},
-      {{{"images", {{{"camera", "c"}, {"width", 0}, {"height", 1}, {"rgb_base64", ""}}}}},
-       "images[0].width"},
+      {{{"images", {{{"camera", "c"}, {"width", 0}, {"height", 1}, {"rgb_base64", ""}}}}}, "images[0].width"},
       {{{"images", {{{"camera", "c"}, {"width", 2}, {"height", 2}, {"rgb_base64", "AAAA"}}}}},
        "3 bytes for an RGB image"},
   };
   for (const Case& c : cases) {
     auto built = ObservationFromJson(c.observation, dir.path());
     ASSERT_FALSE(built.ok()) << c.expected;
-    EXPECT_NE(built.status().message().find(c.expected), std::string::npos)
-        << built.status().ToString();
+    EXPECT_NE(built.status().message().find(c.expected), std::string::npos) << built.status().ToString();
   }
 }
 

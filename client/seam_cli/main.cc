@@ -131,7 +131,8 @@ Status ApplyAccessFlags(const CommonFlags& flags, PolicyClientOptions& options) 
     token = env;
   }
   const size_t first = token.find_first_not_of(" \t\r\n");
-  options.auth_token = first == std::string::npos ? "" : token.substr(first, token.find_last_not_of(" \t\r\n") - first + 1);
+  options.auth_token =
+      first == std::string::npos ? "" : token.substr(first, token.find_last_not_of(" \t\r\n") - first + 1);
   return Status::Ok();
 }
 
@@ -205,11 +206,9 @@ Result<seam::v1::InferRequest> BuildInferRequest(const InferFlags& flags, seam::
   *request.mutable_observation() = std::move(observation);
   if (!flags.tail.empty()) {
     SEAM_ASSIGN_OR_RETURN(const nlohmann::json tail_json, ReadJsonFile(flags.tail));
-    SEAM_ASSIGN_OR_RETURN(*request.mutable_previous_tail(),
-                          TailFromJson(tail_json, flags.executed));
+    SEAM_ASSIGN_OR_RETURN(*request.mutable_previous_tail(), TailFromJson(tail_json, flags.executed));
   }
-  SEAM_ASSIGN_OR_RETURN(const seam::v1::GuidanceMethod method,
-                        ParseGuidanceMethod(flags.method));
+  SEAM_ASSIGN_OR_RETURN(const seam::v1::GuidanceMethod method, ParseGuidanceMethod(flags.method));
   seam::v1::GuidanceParams* guidance = request.mutable_guidance();
   guidance->set_method(method);
   if (flags.lambda) guidance->set_lambda(*flags.lambda);
@@ -242,9 +241,8 @@ int RunInfer(const CommonFlags& common, const InferFlags& flags) {
   if (!request.ok()) return Fail(request.status(), kExitBadInput);
   const auto start = std::chrono::steady_clock::now();
   Result<seam::v1::InferResponse> response = (*client)->Infer(*request);
-  const int64_t round_trip_us = std::chrono::duration_cast<std::chrono::microseconds>(
-                                    std::chrono::steady_clock::now() - start)
-                                    .count();
+  const int64_t round_trip_us =
+      std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now() - start).count();
   if (!response.ok()) return Fail(response.status(), kExitRpcFailed);
   Result<nlohmann::json> json = ResponseToJson(*response, round_trip_us);
   if (!json.ok()) return Fail(json.status(), kExitRpcFailed);
@@ -456,8 +454,7 @@ constexpr char kModelsHelp[] = R"(ModelControl (docs/model-repository.md): seam-
   reload                         rescans the repository and the labels file now)";
 
 void AddCommonFlags(CLI::App* sub, CommonFlags* flags) {
-  sub->add_option("--target", flags->targets,
-                  "server address HOST:PORT (repeat for several replicas, round-robin)")
+  sub->add_option("--target", flags->targets, "server address HOST:PORT (repeat for several replicas, round-robin)")
       ->required();
   sub->add_option("--deadline-ms", flags->deadline_ms, "deadline of each call, in ms")
       ->capture_default_str()
@@ -473,8 +470,9 @@ void AddCommonFlags(CLI::App* sub, CommonFlags* flags) {
 int Main(int argc, char** argv) {
   CLI::App app{"seam-cli: query a SEAM Server (metadata, health, one Infer call) and control its models"};
   app.require_subcommand(1);
-  app.footer("Exit codes: 0 success, 1 not SERVING (health), 2 bad usage or input, "
-             "3 the RPC failed.");
+  app.footer(
+      "Exit codes: 0 success, 1 not SERVING (health), 2 bad usage or input, "
+      "3 the RPC failed.");
 
   CommonFlags metadata_flags;
   ModelSelector metadata_model;
@@ -484,8 +482,8 @@ int Main(int argc, char** argv) {
 
   CommonFlags health_flags;
   std::string health_service;
-  CLI::App* health = app.add_subcommand(
-      "health", "grpc.health.v1 status; exit 0 when every target is SERVING, 1 otherwise");
+  CLI::App* health =
+      app.add_subcommand("health", "grpc.health.v1 status; exit 0 when every target is SERVING, 1 otherwise");
   AddCommonFlags(health, &health_flags);
   health->add_option("--service", health_service, "health service name (\"\" = the server)");
 
@@ -506,10 +504,8 @@ int Main(int argc, char** argv) {
   infer->add_option("--seed", infer_flags.seed,
                     "noise seed (default: the server draws one, and a call lost with its "
                     "replica is not retried)");
-  infer->add_option("--tail", infer_flags.tail, "previous chunk's tail, JSON file")
-      ->check(CLI::ExistingFile);
-  infer->add_option("--executed", infer_flags.executed,
-                    "rows of the --tail file already executed (dropped)")
+  infer->add_option("--tail", infer_flags.tail, "previous chunk's tail, JSON file")->check(CLI::ExistingFile);
+  infer->add_option("--executed", infer_flags.executed, "rows of the --tail file already executed (dropped)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
   infer->add_option("--lambda", infer_flags.lambda, "SEAM strength in [0, 0.5]");
@@ -522,8 +518,7 @@ int Main(int argc, char** argv) {
   infer->add_option("--seam-late-steps", infer_flags.late_steps, "final Euler steps the late schedule guides");
   infer->add_option("--seam-gate", infer_flags.gate, "SEAM disagreement gate, normalized action units (0 = off)");
   infer->add_option("--steps", infer_flags.steps, "Euler steps N");
-  infer->add_option("--request-id", infer_flags.request_id, "echoed back and logged")
-      ->capture_default_str();
+  infer->add_option("--request-id", infer_flags.request_id, "echoed back and logged")->capture_default_str();
   AddModelSelectorFlags(infer, &infer_flags.model);
   infer->footer(kObservationHelp);
 

@@ -9,8 +9,8 @@ Result<std::unique_ptr<BidSelector>> BidSelector::Create(const BidOptions& optio
                                                          std::vector<float> tail, int tail_rows) {
   SEAM_RETURN_IF_ERROR(CheckGeometry(geometry));
   if (options.num_candidates < 1 || options.num_candidates > kMaxCandidates) {
-    return InvalidArgumentError("guidance.num_candidates must be in [1, " + std::to_string(kMaxCandidates) +
-                                "], got " + std::to_string(options.num_candidates));
+    return InvalidArgumentError("guidance.num_candidates must be in [1, " + std::to_string(kMaxCandidates) + "], got " +
+                                std::to_string(options.num_candidates));
   }
   SEAM_ASSIGN_OR_RETURN(PrefixTarget prefix, MakePrefixTarget(geometry, tail, tail_rows, options.dims,
                                                               options.inference_delay, options.schedule));

@@ -23,9 +23,7 @@ std::unique_ptr<BidSelector> MakeBid(PrefixSchedule schedule, std::vector<int> d
 }
 
 // A candidate equal to the tail on rows 0..2 (padded dim and row 3 set to `junk`).
-std::vector<float> TailLike(float junk) {
-  return {0, 0, junk, 1, 1, junk, 2, 2, junk, junk, junk, junk};
-}
+std::vector<float> TailLike(float junk) { return {0, 0, junk, 1, 1, junk, 2, 2, junk, junk, junk, junk}; }
 
 TEST(BidSelectorTest, BackwardCoherenceMatchesHandComputation) {
   auto bid = MakeBid(PrefixSchedule::kOnes);  // W = 1, 1, 1, 0

@@ -31,10 +31,10 @@ namespace seam {
 
 // Where the sampler stands in the loop when it calls a guidance.
 struct StepContext {
-  int step = 0;        // i, 0-based
-  int num_steps = 0;   // N
-  double t_now = 1.0;  // t_i
-  double t_next = 0.0; // t_{i+1}
+  int step = 0;         // i, 0-based
+  int num_steps = 0;    // N
+  double t_now = 1.0;   // t_i
+  double t_next = 0.0;  // t_{i+1}
 };
 
 // One row's Euler state for one step. Pointers stay valid for the call only.
@@ -63,11 +63,10 @@ class Guidance {
   virtual GuidanceHooks Hooks() const = 0;
 
   // Velocity hook, step a: writes all horizon·action_dim entries of `residual`.
-  virtual void VelocityResidual(const StepContext& /*ctx*/, const RowStep& /*row*/,
-                                float* /*residual*/) const {}
+  virtual void VelocityResidual(const StepContext& /*ctx*/, const RowStep& /*row*/, float* /*residual*/) const {}
   // Velocity hook, step c: `vjp` is J_fᵀ·residual, or null without the Jacobian.
-  virtual void CorrectStep(const StepContext& /*ctx*/, const RowStep& /*row*/,
-                           const float* /*residual*/, const float* /*vjp*/) const {}
+  virtual void CorrectStep(const StepContext& /*ctx*/, const RowStep& /*row*/, const float* /*residual*/,
+                           const float* /*vjp*/) const {}
 
   virtual void AfterEulerStep(const StepContext& /*ctx*/, const RowStep& /*row*/) const {}
 };

@@ -7,11 +7,10 @@
 namespace seam {
 
 Status CheckGeometry(const ChunkGeometry& geometry) {
-  if (geometry.horizon <= 0 || geometry.real_action_dim <= 0 ||
-      geometry.real_action_dim > geometry.action_dim) {
+  if (geometry.horizon <= 0 || geometry.real_action_dim <= 0 || geometry.real_action_dim > geometry.action_dim) {
     return InvalidArgumentError("chunk geometry is invalid: horizon " + std::to_string(geometry.horizon) +
-                                ", action_dim " + std::to_string(geometry.action_dim) +
-                                ", real_action_dim " + std::to_string(geometry.real_action_dim));
+                                ", action_dim " + std::to_string(geometry.action_dim) + ", real_action_dim " +
+                                std::to_string(geometry.real_action_dim));
   }
   return Status::Ok();
 }
@@ -20,13 +19,12 @@ Status CheckTail(const ChunkGeometry& geometry, const std::vector<float>& tail, 
   const int horizon = geometry.horizon;
   const int real_dims = geometry.real_action_dim;
   if (tail_rows < 1 || tail_rows > horizon) {
-    return InvalidArgumentError("tail must have between 1 and " + std::to_string(horizon) +
-                                " rows, got " + std::to_string(tail_rows));
+    return InvalidArgumentError("tail must have between 1 and " + std::to_string(horizon) + " rows, got " +
+                                std::to_string(tail_rows));
   }
   if (tail.size() != static_cast<size_t>(tail_rows) * static_cast<size_t>(real_dims)) {
     return InvalidArgumentError("tail holds " + std::to_string(tail.size()) + " values; expected " +
-                                std::to_string(tail_rows) + " rows x " + std::to_string(real_dims) +
-                                " real dims");
+                                std::to_string(tail_rows) + " rows x " + std::to_string(real_dims) + " real dims");
   }
   for (size_t i = 0; i < tail.size(); ++i) {
     if (!std::isfinite(tail[i])) {
@@ -46,8 +44,7 @@ Result<std::vector<int>> SortedGuidedDims(std::vector<int> dims, int real_action
   for (size_t i = 0; i < dims.size(); ++i) {
     if (dims[i] < 0 || dims[i] >= real_action_dim) {
       return InvalidArgumentError("guidance.dims entry " + std::to_string(dims[i]) +
-                                  " is outside the real action dims [0, " + std::to_string(real_action_dim) +
-                                  ")");
+                                  " is outside the real action dims [0, " + std::to_string(real_action_dim) + ")");
     }
     if (i > 0 && dims[i] == dims[i - 1]) {
       return InvalidArgumentError("guidance.dims lists dim " + std::to_string(dims[i]) + " twice");

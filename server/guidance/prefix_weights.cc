@@ -18,19 +18,18 @@ std::string_view PrefixScheduleName(PrefixSchedule schedule) {
 }
 
 Result<PrefixSchedule> ParsePrefixSchedule(std::string_view name) {
-  for (PrefixSchedule s : {PrefixSchedule::kExp, PrefixSchedule::kLinear, PrefixSchedule::kOnes,
-                           PrefixSchedule::kZeros}) {
+  for (PrefixSchedule s :
+       {PrefixSchedule::kExp, PrefixSchedule::kLinear, PrefixSchedule::kOnes, PrefixSchedule::kZeros}) {
     if (name == PrefixScheduleName(s)) return s;
   }
   return InvalidArgumentError("guidance.schedule '" + std::string(name) +
                               "' is unknown; RTC and BID take exp, linear, ones or zeros");
 }
 
-Result<std::vector<float>> PrefixWeights(int horizon, int inference_delay, int guided_end,
-                                         PrefixSchedule schedule) {
+Result<std::vector<float>> PrefixWeights(int horizon, int inference_delay, int guided_end, PrefixSchedule schedule) {
   if (guided_end < 0 || guided_end > horizon) {
-    return InvalidArgumentError("guided end (the tail's length) must be in [0, " + std::to_string(horizon) +
-                                "], got " + std::to_string(guided_end));
+    return InvalidArgumentError("guided end (the tail's length) must be in [0, " + std::to_string(horizon) + "], got " +
+                                std::to_string(guided_end));
   }
   if (inference_delay < 0 || inference_delay > guided_end) {
     return InvalidArgumentError("inference_delay must be in [0, " + std::to_string(guided_end) +
@@ -60,17 +59,15 @@ double RtcGuidanceWeight(double t, double beta) {
   return std::min(beta, inverse_r2);
 }
 
-std::vector<float> ShiftedTarget(const std::vector<float>& tail, int tail_rows, int real_dims,
-                                 int horizon) {
+std::vector<float> ShiftedTarget(const std::vector<float>& tail, int tail_rows, int real_dims, int horizon) {
   std::vector<float> target(static_cast<size_t>(horizon) * static_cast<size_t>(real_dims), 0.0f);
   const size_t rows = static_cast<size_t>(std::min(tail_rows, horizon));
   std::copy_n(tail.begin(), rows * static_cast<size_t>(real_dims), target.begin());
   return target;
 }
 
-Result<PrefixTarget> MakePrefixTarget(const ChunkGeometry& geometry, const std::vector<float>& tail,
-                                      int tail_rows, std::vector<int> dims, int inference_delay,
-                                      PrefixSchedule schedule) {
+Result<PrefixTarget> MakePrefixTarget(const ChunkGeometry& geometry, const std::vector<float>& tail, int tail_rows,
+                                      std::vector<int> dims, int inference_delay, PrefixSchedule schedule) {
   SEAM_RETURN_IF_ERROR(CheckTail(geometry, tail, tail_rows));
   SEAM_RETURN_IF_ERROR(CheckInferenceDelay(inference_delay, tail_rows));
   PrefixTarget out;

@@ -39,27 +39,24 @@ std::string_view PrefixScheduleName(PrefixSchedule schedule);
 // INVALID_ARGUMENT naming guidance.schedule for anything else.
 Result<PrefixSchedule> ParsePrefixSchedule(std::string_view name);
 
-Result<std::vector<float>> PrefixWeights(int horizon, int inference_delay, int guided_end,
-                                         PrefixSchedule schedule);
+Result<std::vector<float>> PrefixWeights(int horizon, int inference_delay, int guided_end, PrefixSchedule schedule);
 
 double RtcGuidanceWeight(double t, double beta);
 
 // `tail` is [tail_rows, real_dims] row-major; tail_rows ≤ horizon.
-std::vector<float> ShiftedTarget(const std::vector<float>& tail, int tail_rows, int real_dims,
-                                 int horizon);
+std::vector<float> ShiftedTarget(const std::vector<float>& tail, int tail_rows, int real_dims, int horizon);
 
 struct PrefixTarget {
   ChunkGeometry geometry;
   PrefixSchedule schedule = PrefixSchedule::kExp;
-  int inference_delay = 0;    // d
-  int guided_end = 0;         // L, the tail's rows
-  std::vector<float> weights; // W [H]
-  std::vector<float> target;  // Y [H, real_action_dim]
-  std::vector<int> dims;      // sorted, unique
+  int inference_delay = 0;     // d
+  int guided_end = 0;          // L, the tail's rows
+  std::vector<float> weights;  // W [H]
+  std::vector<float> target;   // Y [H, real_action_dim]
+  std::vector<int> dims;       // sorted, unique
 };
 
-Result<PrefixTarget> MakePrefixTarget(const ChunkGeometry& geometry, const std::vector<float>& tail,
-                                      int tail_rows, std::vector<int> dims, int inference_delay,
-                                      PrefixSchedule schedule);
+Result<PrefixTarget> MakePrefixTarget(const ChunkGeometry& geometry, const std::vector<float>& tail, int tail_rows,
+                                      std::vector<int> dims, int inference_delay, PrefixSchedule schedule);
 
 }  // namespace seam

@@ -68,8 +68,8 @@ TEST(ShiftedTargetTest, KeepsTheTailAndPadsWithZeros) {
 }
 
 TEST(PrefixScheduleTest, ParsesEveryNameAndRejectsOthers) {
-  for (PrefixSchedule s : {PrefixSchedule::kExp, PrefixSchedule::kLinear, PrefixSchedule::kOnes,
-                           PrefixSchedule::kZeros}) {
+  for (PrefixSchedule s :
+       {PrefixSchedule::kExp, PrefixSchedule::kLinear, PrefixSchedule::kOnes, PrefixSchedule::kZeros}) {
     auto parsed = ParsePrefixSchedule(PrefixScheduleName(s));
     ASSERT_TRUE(parsed.ok());
     EXPECT_EQ(*parsed, s);

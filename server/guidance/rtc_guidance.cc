@@ -6,8 +6,7 @@
 
 namespace seam {
 
-Result<std::unique_ptr<RtcGuidance>> RtcGuidance::Create(const RtcOptions& options,
-                                                         const ChunkGeometry& geometry,
+Result<std::unique_ptr<RtcGuidance>> RtcGuidance::Create(const RtcOptions& options, const ChunkGeometry& geometry,
                                                          std::vector<float> tail, int tail_rows) {
   SEAM_RETURN_IF_ERROR(CheckGeometry(geometry));
   if (!std::isfinite(options.beta) || options.beta <= 0.0) {

@@ -36,7 +36,7 @@ namespace seam {
 struct RtcOptions {
   double beta = 5.0;  // β, the paper's setting in the seed comparison
   PrefixSchedule schedule = PrefixSchedule::kExp;
-  int inference_delay = 0;  // d
+  int inference_delay = 0;   // d
   bool use_jacobian = true;  // false: "rtc-nojac"
   std::vector<int> dims;     // guided real dims; empty means all real dims
 };
@@ -46,15 +46,13 @@ class RtcGuidance final : public Guidance {
   static constexpr std::string_view kName = "rtc";
   static constexpr std::string_view kNoJacobianName = "rtc-nojac";
 
-  static Result<std::unique_ptr<RtcGuidance>> Create(const RtcOptions& options,
-                                                     const ChunkGeometry& geometry,
+  static Result<std::unique_ptr<RtcGuidance>> Create(const RtcOptions& options, const ChunkGeometry& geometry,
                                                      std::vector<float> tail, int tail_rows);
 
   std::string_view Name() const override { return use_jacobian_ ? kName : kNoJacobianName; }
   GuidanceHooks Hooks() const override { return {true, use_jacobian_, false}; }
   void VelocityResidual(const StepContext& ctx, const RowStep& row, float* residual) const override;
-  void CorrectStep(const StepContext& ctx, const RowStep& row, const float* residual,
-                   const float* vjp) const override;
+  void CorrectStep(const StepContext& ctx, const RowStep& row, const float* residual, const float* vjp) const override;
 
   double beta() const { return beta_; }
   PrefixSchedule schedule() const { return prefix_.schedule; }

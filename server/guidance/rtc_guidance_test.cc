@@ -160,15 +160,15 @@ RtcOptions WithDims(std::vector<int> dims) {
 
 INSTANTIATE_TEST_SUITE_P(
     BadInputs, RtcGuidanceRejectsTest,
-    ::testing::Values(BadRtcCase{"ZeroBeta", Options(0.0, PrefixSchedule::kExp, true), {1, 1}, 1, "guidance.beta"},
-                      BadRtcCase{"NegativeBeta", Options(-1.0, PrefixSchedule::kExp, true), {1, 1}, 1, "guidance.beta"},
-                      BadRtcCase{"NanBeta", Options(std::nan(""), PrefixSchedule::kExp, true), {1, 1}, 1, "guidance.beta"},
-                      BadRtcCase{"DelayPastTail", Options(5.0, PrefixSchedule::kExp, true, 2), {1, 1}, 1, "inference_delay"},
-                      BadRtcCase{"NegativeDelay", Options(5.0, PrefixSchedule::kExp, true, -1), {1, 1}, 1, "inference_delay"},
-                      BadRtcCase{"DimOutsideRealDims", WithDims({2}), {1, 1}, 1, "guidance.dims"},
-                      BadRtcCase{"EmptyTail", Options(5.0, PrefixSchedule::kExp, true), {}, 0, "tail"},
-                      BadRtcCase{"NonFiniteTail", Options(5.0, PrefixSchedule::kExp, true), {1, std::nanf("")}, 1,
-                                 "tail[0][1]"}),
+    ::testing::Values(
+        BadRtcCase{"ZeroBeta", Options(0.0, PrefixSchedule::kExp, true), {1, 1}, 1, "guidance.beta"},
+        BadRtcCase{"NegativeBeta", Options(-1.0, PrefixSchedule::kExp, true), {1, 1}, 1, "guidance.beta"},
+        BadRtcCase{"NanBeta", Options(std::nan(""), PrefixSchedule::kExp, true), {1, 1}, 1, "guidance.beta"},
+        BadRtcCase{"DelayPastTail", Options(5.0, PrefixSchedule::kExp, true, 2), {1, 1}, 1, "inference_delay"},
+        BadRtcCase{"NegativeDelay", Options(5.0, PrefixSchedule::kExp, true, -1), {1, 1}, 1, "inference_delay"},
+        BadRtcCase{"DimOutsideRealDims", WithDims({2}), {1, 1}, 1, "guidance.dims"},
+        BadRtcCase{"EmptyTail", Options(5.0, PrefixSchedule::kExp, true), {}, 0, "tail"},
+        BadRtcCase{"NonFiniteTail", Options(5.0, PrefixSchedule::kExp, true), {1, std::nanf("")}, 1, "tail[0][1]"}),
     [](const auto& p) { return std::string(p.param.name); });
 
 }  // namespace

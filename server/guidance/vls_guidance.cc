@@ -58,20 +58,17 @@ Result<VlsTimeSchedule> ParseVlsTimeSchedule(std::string_view text, std::string_
   return InvalidArgumentError(std::string(field) + " must be linear, quadratic or late for SEAM, got " + Quoted(text));
 }
 
-Result<std::unique_ptr<VlsGuidance>> VlsGuidance::Create(const VlsOptions& options,
-                                                         const ChunkGeometry& geometry,
-                                                         std::vector<float> tail,
-                                                         int tail_rows) {
+Result<std::unique_ptr<VlsGuidance>> VlsGuidance::Create(const VlsOptions& options, const ChunkGeometry& geometry,
+                                                         std::vector<float> tail, int tail_rows) {
   SEAM_RETURN_IF_ERROR(CheckGeometry(geometry));
   const int horizon = geometry.horizon;
   const int real_dims = geometry.real_action_dim;
   if (!std::isfinite(options.lambda) || options.lambda < 0.0 || options.lambda > kMaxLambda) {
-    return InvalidArgumentError("guidance.lambda must be in [0, 0.5], got " +
-                                std::to_string(options.lambda));
+    return InvalidArgumentError("guidance.lambda must be in [0, 0.5], got " + std::to_string(options.lambda));
   }
   if (options.window < 1 || options.window > horizon) {
-    return InvalidArgumentError("guidance.window (M) must be in [1, " + std::to_string(horizon) +
-                                "], got " + std::to_string(options.window));
+    return InvalidArgumentError("guidance.window (M) must be in [1, " + std::to_string(horizon) + "], got " +
+                                std::to_string(options.window));
   }
   if (options.profile != VlsRowProfile::kFlat && !(std::isfinite(options.taper) && options.taper > 0.0)) {
     return InvalidArgumentError("guidance.taper must be a finite number of rows > 0 for the '" +

@@ -59,9 +59,9 @@ Result<VlsRowProfile> ParseVlsRowProfile(std::string_view text, std::string_view
 Result<VlsTimeSchedule> ParseVlsTimeSchedule(std::string_view text, std::string_view field);
 
 struct VlsOptions {
-  double lambda = 0.1;    // λ, the paper's default
-  int window = 20;        // M, the paper's default
-  std::vector<int> dims;  // guided real dims; empty means all real dims
+  double lambda = 0.1;      // λ, the paper's default
+  int window = 20;          // M, the paper's default
+  std::vector<int> dims;    // guided real dims; empty means all real dims
   int inference_delay = 0;  // d: rows the robot will not execute; widens the window by d
   int window_start = 0;     // first guided row (0-based); rows before it are not guided
   VlsRowProfile profile = VlsRowProfile::kFlat;
@@ -77,8 +77,7 @@ class VlsGuidance final : public Guidance {
   static constexpr double kMaxLambda = 0.5;
 
   // `tail` is row-major [tail_rows, real_action_dim], normalized. Errors name the field.
-  static Result<std::unique_ptr<VlsGuidance>> Create(const VlsOptions& options,
-                                                     const ChunkGeometry& geometry,
+  static Result<std::unique_ptr<VlsGuidance>> Create(const VlsOptions& options, const ChunkGeometry& geometry,
                                                      std::vector<float> tail, int tail_rows);
 
   std::string_view Name() const override { return kName; }
@@ -113,8 +112,8 @@ class VlsGuidance final : public Guidance {
 
   VlsOptions options_;
   double lambda_;
-  int window_;              // M_eff
-  std::vector<int> dims_;   // sorted, unique
+  int window_;             // M_eff
+  std::vector<int> dims_;  // sorted, unique
   std::vector<float> prior_;
   std::vector<float> row_weights_;  // [window_]
   ChunkGeometry geometry_;

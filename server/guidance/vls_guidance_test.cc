@@ -12,11 +12,9 @@ namespace {
 
 constexpr ChunkGeometry kGeometry{/*horizon=*/4, /*action_dim=*/3, /*real_action_dim=*/2};
 
-std::unique_ptr<VlsGuidance> MakeVls(double lambda, int window, std::vector<int> dims,
-                                     std::vector<float> tail, int tail_rows,
-                                     ChunkGeometry geometry = kGeometry) {
-  auto created = VlsGuidance::Create({lambda, window, std::move(dims)}, geometry,
-                                     std::move(tail), tail_rows);
+std::unique_ptr<VlsGuidance> MakeVls(double lambda, int window, std::vector<int> dims, std::vector<float> tail,
+                                     int tail_rows, ChunkGeometry geometry = kGeometry) {
+  auto created = VlsGuidance::Create({lambda, window, std::move(dims)}, geometry, std::move(tail), tail_rows);
   EXPECT_TRUE(created.ok()) << created.status().ToString();
   return created.ok() ? std::move(created).value() : nullptr;
 }
@@ -75,8 +73,7 @@ TEST(VlsGuidanceTest, AlignedPriorRepeatsLastTailRow) {
 TEST(VlsGuidanceTest, OnlyGuidedWindowAndDimsChangeAndTheRestIsBitIdentical) {
   // H = 4, D = 3 (2 real dims), window 2, guide dim 1 only.
   auto vls = MakeVls(0.2, 2, {1}, {5, 5, 5, 5, 5, 5, 5, 5}, 4);
-  std::vector<float> x = {0.1f, 0.2f, 0.3f, 0.4f, 0.5f, 0.6f,
-                          0.7f, 0.8f, 0.9f, 1.0f, 1.1f, 1.2f};
+  std::vector<float> x = {0.1f, 0.2f, 0.3f, 0.4f, 0.5f, 0.6f, 0.7f, 0.8f, 0.9f, 1.0f, 1.1f, 1.2f};
   const std::vector<float> before = x;
   vls->AfterEulerStep({3, 10, 0.7, 0.6}, Row(x, kGeometry));
   for (int h = 0; h < 4; ++h) {
@@ -170,25 +167,23 @@ TEST_P(VlsGuidanceRejectsTest, NamesTheField) {
   auto created = VlsGuidance::Create(c.options, kGeometry, c.tail, c.tail_rows);
   ASSERT_FALSE(created.ok());
   EXPECT_EQ(created.status().code(), StatusCode::kInvalidArgument);
-  EXPECT_NE(created.status().message().find(c.field), std::string::npos)
-      << created.status().message();
+  EXPECT_NE(created.status().message().find(c.field), std::string::npos) << created.status().message();
 }
 
 INSTANTIATE_TEST_SUITE_P(
     BadInputs, VlsGuidanceRejectsTest,
-    ::testing::Values(
-        BadOptionsCase{"NegativeLambda", Opts(-0.1, 2, {}), {1, 1}, 1, "lambda"},
-        BadOptionsCase{"LambdaTooLarge", Opts(0.6, 2, {}), {1, 1}, 1, "lambda"},
-        BadOptionsCase{"NanLambda", Opts(std::nan(""), 2, {}), {1, 1}, 1, "lambda"},
-        BadOptionsCase{"ZeroWindow", Opts(0.1, 0, {}), {1, 1}, 1, "window"},
-        BadOptionsCase{"WindowPastHorizon", Opts(0.1, 5, {}), {1, 1}, 1, "window"},
-        BadOptionsCase{"DimOutsideRealDims", Opts(0.1, 2, {2}), {1, 1}, 1, "dims"},
-        BadOptionsCase{"NegativeDim", Opts(0.1, 2, {-1}), {1, 1}, 1, "dims"},
-        BadOptionsCase{"DuplicateDim", Opts(0.1, 2, {0, 0}), {1, 1}, 1, "dims"},
-        BadOptionsCase{"EmptyTail", Opts(0.1, 2, {}), {}, 0, "tail"},
-        BadOptionsCase{"TailLongerThanHorizon", Opts(0.1, 2, {}), std::vector<float>(10, 1.f), 5, "tail"},
-        BadOptionsCase{"TailSizeMismatch", Opts(0.1, 2, {}), {1, 1, 1}, 2, "tail"},
-        BadOptionsCase{"NonFiniteTail", Opts(0.1, 2, {}), {1, std::nanf("")}, 1, "tail[0][1]"}),
+    ::testing::Values(BadOptionsCase{"NegativeLambda", Opts(-0.1, 2, {}), {1, 1}, 1, "lambda"},
+                      BadOptionsCase{"LambdaTooLarge", Opts(0.6, 2, {}), {1, 1}, 1, "lambda"},
+                      BadOptionsCase{"NanLambda", Opts(std::nan(""), 2, {}), {1, 1}, 1, "lambda"},
+                      BadOptionsCase{"ZeroWindow", Opts(0.1, 0, {}), {1, 1}, 1, "window"},
+                      BadOptionsCase{"WindowPastHorizon", Opts(0.1, 5, {}), {1, 1}, 1, "window"},
+                      BadOptionsCase{"DimOutsideRealDims", Opts(0.1, 2, {2}), {1, 1}, 1, "dims"},
+                      BadOptionsCase{"NegativeDim", Opts(0.1, 2, {-1}), {1, 1}, 1, "dims"},
+                      BadOptionsCase{"DuplicateDim", Opts(0.1, 2, {0, 0}), {1, 1}, 1, "dims"},
+                      BadOptionsCase{"EmptyTail", Opts(0.1, 2, {}), {}, 0, "tail"},
+                      BadOptionsCase{"TailLongerThanHorizon", Opts(0.1, 2, {}), std::vector<float>(10, 1.f), 5, "tail"},
+                      BadOptionsCase{"TailSizeMismatch", Opts(0.1, 2, {}), {1, 1, 1}, 2, "tail"},
+                      BadOptionsCase{"NonFiniteTail", Opts(0.1, 2, {}), {1, std::nanf("")}, 1, "tail[0][1]"}),
     [](const auto& p) { return std::string(p.param.name); });
 
 TEST(VlsGuidanceTest, InferenceDelayWidensTheWindowWithinTheTail) {

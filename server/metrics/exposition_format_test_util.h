@@ -35,8 +35,7 @@ struct ParsedExposition {
   std::map<std::string, std::string> helps;  // family name -> unescaped help
 
   // The value of the one sample with this name and exactly these labels.
-  std::optional<double> Value(const std::string& name,
-                              const std::map<std::string, std::string>& labels = {}) const {
+  std::optional<double> Value(const std::string& name, const std::map<std::string, std::string>& labels = {}) const {
     for (const ParsedSample& s : samples) {
       if (s.name == name && s.labels == labels) return s.value;
     }
@@ -49,9 +48,7 @@ namespace exposition_internal {
 inline bool IsNameStart(char c, bool allow_colon) {
   return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || c == '_' || (allow_colon && c == ':');
 }
-inline bool IsNameChar(char c, bool allow_colon) {
-  return IsNameStart(c, allow_colon) || (c >= '0' && c <= '9');
-}
+inline bool IsNameChar(char c, bool allow_colon) { return IsNameStart(c, allow_colon) || (c >= '0' && c <= '9'); }
 
 // Reads a metric (allow_colon) or label name at `pos`.
 inline bool ReadName(std::string_view line, size_t* pos, bool allow_colon, std::string* out) {
@@ -88,8 +85,7 @@ inline bool ParseFloat(std::string_view text, double* out) {
   return end == copy.c_str() + copy.size();
 }
 
-inline std::string FamilyOf(const std::string& sample,
-                            const std::map<std::string, std::string>& types) {
+inline std::string FamilyOf(const std::string& sample, const std::map<std::string, std::string>& types) {
   if (types.count(sample) > 0) return sample;
   for (const char* suffix : {"_bucket", "_sum", "_count"}) {
     const std::string_view s(suffix);
@@ -137,8 +133,7 @@ inline std::optional<ParsedExposition> ParseExposition(std::string_view text, st
           if (pos < line.size()) {
             if (line[pos] != ' ') return fail(line_no, line, "no space after the name");
             for (size_t i = pos + 1; i < line.size(); ++i) {
-              if (line[i] == '\\' && i + 1 < line.size() &&
-                  (line[i + 1] == '\\' || line[i + 1] == 'n')) {
+              if (line[i] == '\\' && i + 1 < line.size() && (line[i + 1] == '\\' || line[i + 1] == 'n')) {
                 help.push_back(line[i + 1] == 'n' ? '\n' : '\\');
                 ++i;
               } else {
@@ -151,13 +146,11 @@ inline std::optional<ParsedExposition> ParseExposition(std::string_view text, st
         } else {
           if (pos >= line.size() || line[pos] != ' ') return fail(line_no, line, "no type");
           const std::string type(line.substr(pos + 1));
-          if (type != "counter" && type != "gauge" && type != "histogram" && type != "summary" &&
-              type != "untyped") {
+          if (type != "counter" && type != "gauge" && type != "histogram" && type != "summary" && type != "untyped") {
             return fail(line_no, line, "unknown type '" + type + "'");
           }
           if (parsed.types.count(name) > 0) return fail(line_no, line, "second TYPE");
-          if (families_with_samples.count(name) > 0)
-            return fail(line_no, line, "TYPE after samples");
+          if (families_with_samples.count(name) > 0) return fail(line_no, line, "TYPE after samples");
           parsed.types[name] = type;
         }
       }
@@ -198,8 +191,7 @@ inline std::optional<ParsedExposition> ParseExposition(std::string_view text, st
           }
         }
         if (!closed) return fail(line_no, line, "unterminated label value");
-        if (!sample.labels.emplace(label, value).second)
-          return fail(line_no, line, "repeated label");
+        if (!sample.labels.emplace(label, value).second) return fail(line_no, line, "repeated label");
         if (pos < line.size() && line[pos] == ',') ++pos;
       }
       if (pos >= line.size()) return fail(line_no, line, "unterminated label set");
@@ -215,8 +207,7 @@ inline std::optional<ParsedExposition> ParseExposition(std::string_view text, st
       if (timestamp.empty()) return fail(line_no, line, "trailing space");
       for (size_t i = 0; i < timestamp.size(); ++i) {
         const char c = timestamp[i];
-        if (!((c >= '0' && c <= '9') || (i == 0 && c == '-')))
-          return fail(line_no, line, "bad timestamp");
+        if (!((c >= '0' && c <= '9') || (i == 0 && c == '-'))) return fail(line_no, line, "bad timestamp");
       }
     }
     const std::string family = FamilyOf(sample.name, parsed.types);

@@ -33,8 +33,7 @@ struct MetricsHttpServer::Running {
   bool done = false;  // guarded by done_mu: the listener has returned
 };
 
-MetricsHttpServer::MetricsHttpServer(RenderFn render, HealthFn health,
-                                     MetricsHttpServerOptions options)
+MetricsHttpServer::MetricsHttpServer(RenderFn render, HealthFn health, MetricsHttpServerOptions options)
     : render_(std::move(render)), health_(std::move(health)), options_(options) {}
 
 MetricsHttpServer::~MetricsHttpServer() { Stop(); }
@@ -42,13 +41,11 @@ MetricsHttpServer::~MetricsHttpServer() { Stop(); }
 Result<int> MetricsHttpServer::Start(const std::string& host, int port) {
   std::lock_guard<std::mutex> lock(mu_);
   if (running_ != nullptr) {
-    return FailedPreconditionError("metrics http server already serving on port " +
-                                   std::to_string(running_->port));
+    return FailedPreconditionError("metrics http server already serving on port " + std::to_string(running_->port));
   }
   if (host.empty()) return InvalidArgumentError("metrics http server: empty host");
   if (port < 0 || port > 65535) {
-    return InvalidArgumentError("metrics http server: port " + std::to_string(port) +
-                                " is outside [0, 65535]");
+    return InvalidArgumentError("metrics http server: port " + std::to_string(port) + " is outside [0, 65535]");
   }
   if (!render_) return InvalidArgumentError("metrics http server: no render callback");
 
@@ -62,8 +59,7 @@ Result<int> MetricsHttpServer::Start(const std::string& host, int port) {
     int yes = 1;
     setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof(yes));
   });
-  const auto timeout =
-      static_cast<time_t>(options_.timeout_seconds > 0 ? options_.timeout_seconds : 1);
+  const auto timeout = static_cast<time_t>(options_.timeout_seconds > 0 ? options_.timeout_seconds : 1);
   server.set_keep_alive_timeout(timeout);
   server.set_read_timeout(timeout, 0);
   server.set_write_timeout(timeout, 0);
@@ -91,11 +87,10 @@ Result<int> MetricsHttpServer::Start(const std::string& host, int port) {
     res.status = response.http_status;
     res.set_content(response.body, "text/plain; charset=utf-8");
   });
-  server.set_exception_handler(
-      [](const httplib::Request&, httplib::Response& res, std::exception_ptr) {
-        res.status = 500;
-        res.set_content("internal error\n", "text/plain; charset=utf-8");
-      });
+  server.set_exception_handler([](const httplib::Request&, httplib::Response& res, std::exception_ptr) {
+    res.status = 500;
+    res.set_content("internal error\n", "text/plain; charset=utf-8");
+  });
 
   errno = 0;
   int bound = -1;
@@ -107,8 +102,7 @@ Result<int> MetricsHttpServer::Start(const std::string& host, int port) {
   if (bound < 0) {
     const int error = errno;
     std::string message = "metrics http server: cannot listen on " + FormatAddress(host, port);
-    message += error != 0 ? std::string(": ") + std::strerror(error)
-                          : std::string(": bind failed (bad host?)");
+    message += error != 0 ? std::string(": ") + std::strerror(error) : std::string(": bind failed (bad host?)");
     return UnavailableError(std::move(message));
   }
   running->port = bound;

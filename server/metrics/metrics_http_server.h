@@ -61,8 +61,7 @@ class MetricsHttpServer {
   using HealthFn = std::function<HealthResponse()>;
 
   // `render` must be non-null; `health` may be null (then /healthz is always 200 "ok").
-  explicit MetricsHttpServer(RenderFn render, HealthFn health = nullptr,
-                             MetricsHttpServerOptions options = {});
+  explicit MetricsHttpServer(RenderFn render, HealthFn health = nullptr, MetricsHttpServerOptions options = {});
   ~MetricsHttpServer();
   MetricsHttpServer(const MetricsHttpServer&) = delete;
   MetricsHttpServer& operator=(const MetricsHttpServer&) = delete;

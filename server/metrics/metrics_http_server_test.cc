@@ -164,8 +164,7 @@ TEST_F(MetricsHttpServerTest, PortInUseIsAClearError) {
   EXPECT_EQ(again.status().code(), StatusCode::kUnavailable);
   const std::string address = std::string(kHost) + ":" + std::to_string(port);
   EXPECT_NE(again.status().message().find(address), std::string::npos) << again.status().ToString();
-  EXPECT_NE(again.status().message().find("in use"), std::string::npos)
-      << again.status().ToString();
+  EXPECT_NE(again.status().message().find("in use"), std::string::npos) << again.status().ToString();
   EXPECT_EQ(second.port(), 0);
   // The first server is unaffected.
   httplib::Client client = ClientFor(port);
@@ -219,8 +218,7 @@ TEST_F(MetricsHttpServerTest, StopReturnsPromptlyWithAKeepAliveClientConnected) 
   ASSERT_TRUE(client.Get("/metrics"));  // the connection stays open
   const auto start = std::chrono::steady_clock::now();
   server.Stop();
-  const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   EXPECT_LT(seconds, 2.5);
 }
 

@@ -113,9 +113,8 @@ Result<std::unique_ptr<ServerMetrics>> ServerMetrics::Create(ServerMetricsOption
                                                             by_request, buckets));
 
   HistogramFamily* batch_family = nullptr;
-  SEAM_ASSIGN_OR_RETURN(batch_family,
-                        r.AddHistogram("seam_batch_size", "Requests computed together in one batch.", {},
-                                       {1, 2, 4, 8, 16, 32, 64, 128, 256}));
+  SEAM_ASSIGN_OR_RETURN(batch_family, r.AddHistogram("seam_batch_size", "Requests computed together in one batch.", {},
+                                                     {1, 2, 4, 8, 16, 32, 64, 128, 256}));
   SEAM_ASSIGN_OR_RETURN(m->batch_size_, batch_family->WithLabels({}));
 
   SEAM_ASSIGN_OR_RETURN(m->protocol_requests_,
@@ -129,17 +128,14 @@ Result<std::unique_ptr<ServerMetrics>> ServerMetrics::Create(ServerMetricsOption
   SEAM_ASSIGN_OR_RETURN(m->active_sessions_, family->WithLabels({}));
   SEAM_ASSIGN_OR_RETURN(family, r.AddGauge("seam_openpi_connections", "Open openpi WebSocket connections."));
   SEAM_ASSIGN_OR_RETURN(m->openpi_connections_, family->WithLabels({}));
-  SEAM_ASSIGN_OR_RETURN(family,
-                        r.AddGauge("seam_queue_depth", "Requests waiting in the worker queue."));
+  SEAM_ASSIGN_OR_RETURN(family, r.AddGauge("seam_queue_depth", "Requests waiting in the worker queue."));
   SEAM_ASSIGN_OR_RETURN(m->queue_depth_, family->WithLabels({}));
-  SEAM_ASSIGN_OR_RETURN(
-      family, r.AddGauge("seam_inflight_requests", "Requests received and not yet answered."));
+  SEAM_ASSIGN_OR_RETURN(family, r.AddGauge("seam_inflight_requests", "Requests received and not yet answered."));
   SEAM_ASSIGN_OR_RETURN(m->inflight_, family->WithLabels({}));
-  SEAM_ASSIGN_OR_RETURN(m->build_info_,
-                        r.AddGauge("seam_build_info",
-                                   "Always 1; the labels name the server version and the "
-                                   "loaded model.",
-                                   {"version", "model"}));
+  SEAM_ASSIGN_OR_RETURN(m->build_info_, r.AddGauge("seam_build_info",
+                                                   "Always 1; the labels name the server version and the "
+                                                   "loaded model.",
+                                                   {"version", "model"}));
   SEAM_ASSIGN_OR_RETURN(m->model_version_state_,
                         r.AddGauge("seam_model_version_state",
                                    "1 for the current state of a model version (loading, ready, failed, "
@@ -148,8 +144,7 @@ Result<std::unique_ptr<ServerMetrics>> ServerMetrics::Create(ServerMetricsOption
 
   SEAM_ASSIGN_OR_RETURN(m->smoothness_, SmoothnessTelemetry::Create(&r, options.smoothness));
 
-  m->SetBuildInfo(options.version.empty() ? std::string_view(SEAM_SERVER_VERSION)
-                                          : std::string_view(options.version),
+  m->SetBuildInfo(options.version.empty() ? std::string_view(SEAM_SERVER_VERSION) : std::string_view(options.version),
                   options.model);
   return m;
 }
@@ -305,9 +300,7 @@ void ServerMetrics::SetOpenpiConnections(int connections) {
   openpi_connections_->Set(static_cast<double>(connections));
 }
 
-void ServerMetrics::SetActiveSessions(int sessions) {
-  active_sessions_->Set(static_cast<double>(sessions));
-}
+void ServerMetrics::SetActiveSessions(int sessions) { active_sessions_->Set(static_cast<double>(sessions)); }
 
 void ServerMetrics::SetQueueDepth(int depth) { queue_depth_->Set(static_cast<double>(depth)); }
 
@@ -322,8 +315,7 @@ ServerMetrics::InflightRequest::InflightRequest(prometheus::Gauge* gauge) : gaug
 ServerMetrics::InflightRequest::InflightRequest(InflightRequest&& other) noexcept
     : gauge_(std::exchange(other.gauge_, nullptr)) {}
 
-ServerMetrics::InflightRequest& ServerMetrics::InflightRequest::operator=(
-    InflightRequest&& other) noexcept {
+ServerMetrics::InflightRequest& ServerMetrics::InflightRequest::operator=(InflightRequest&& other) noexcept {
   if (this != &other) {
     Finish();
     gauge_ = std::exchange(other.gauge_, nullptr);

@@ -177,8 +177,7 @@ class ServerMetrics {
   void SetBuildInfo(std::string_view version, std::string_view model);
 
   // Records one chunk join (see SmoothnessTelemetry::RecordJoin); returns its numbers.
-  Result<JoinSample> RecordJoin(std::string_view method, const float* previous_last,
-                                const float* new_head, int dim);
+  Result<JoinSample> RecordJoin(std::string_view method, const float* previous_last, const float* new_head, int dim);
 
   const SmoothnessTelemetry& smoothness() const { return *smoothness_; }
   // For families the service adds of its own; they render with the rest.

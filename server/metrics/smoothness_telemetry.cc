@@ -32,41 +32,35 @@ Result<JoinSample> ComputeJoin(const float* previous_last, const float* new_head
 }
 
 std::vector<double> DefaultSmoothnessBuckets() {
-  return {1e-5, 2e-5, 5e-5, 1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-2,
-          2e-2, 5e-2, 0.1,  0.2,  0.5,  1.0,  2.0,  5.0,  10.0};
+  return {1e-5, 2e-5, 5e-5, 1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0};
 }
 
-Result<std::unique_ptr<SmoothnessTelemetry>> SmoothnessTelemetry::Create(
-    MetricsRegistry* registry, const SmoothnessTelemetryOptions& options) {
+Result<std::unique_ptr<SmoothnessTelemetry>> SmoothnessTelemetry::Create(MetricsRegistry* registry,
+                                                                         const SmoothnessTelemetryOptions& options) {
   if (registry == nullptr) return InvalidArgumentError("SmoothnessTelemetry: null registry");
   std::unique_ptr<SmoothnessTelemetry> telemetry(new SmoothnessTelemetry());
   const std::vector<std::string> by_method = {"method"};
   SEAM_ASSIGN_OR_RETURN(
       telemetry->joins_total_,
-      registry->AddCounter("seam_joins_total", "Chunk joins recorded for smoothness telemetry.",
-                           by_method));
-  SEAM_ASSIGN_OR_RETURN(
-      telemetry->jerk_mean_,
-      registry->AddGauge("seam_join_boundary_jerk_mean",
-                         "Mean boundary jerk |a[t+1] - 2a[t] + a[t-1]| over all joins since "
-                         "start (the paper's BJ), robot units.",
-                         by_method));
-  SEAM_ASSIGN_OR_RETURN(
-      telemetry->discontinuity_mean_,
-      registry->AddGauge("seam_join_discontinuity_mean",
-                         "Mean chunk discontinuity |a[t] - a[t-1]| over all joins since start "
-                         "(the paper's CD), robot units.",
-                         by_method));
-  SEAM_ASSIGN_OR_RETURN(
-      telemetry->jerk_histogram_,
-      registry->AddHistogram("seam_join_boundary_jerk",
-                             "Boundary jerk |a[t+1] - 2a[t] + a[t-1]| per chunk join, robot units.",
-                             by_method, options.buckets));
-  SEAM_ASSIGN_OR_RETURN(
-      telemetry->discontinuity_histogram_,
-      registry->AddHistogram("seam_join_discontinuity",
-                             "Chunk discontinuity |a[t] - a[t-1]| per chunk join, robot units.",
-                             by_method, options.buckets));
+      registry->AddCounter("seam_joins_total", "Chunk joins recorded for smoothness telemetry.", by_method));
+  SEAM_ASSIGN_OR_RETURN(telemetry->jerk_mean_,
+                        registry->AddGauge("seam_join_boundary_jerk_mean",
+                                           "Mean boundary jerk |a[t+1] - 2a[t] + a[t-1]| over all joins since "
+                                           "start (the paper's BJ), robot units.",
+                                           by_method));
+  SEAM_ASSIGN_OR_RETURN(telemetry->discontinuity_mean_,
+                        registry->AddGauge("seam_join_discontinuity_mean",
+                                           "Mean chunk discontinuity |a[t] - a[t-1]| over all joins since start "
+                                           "(the paper's CD), robot units.",
+                                           by_method));
+  SEAM_ASSIGN_OR_RETURN(telemetry->jerk_histogram_,
+                        registry->AddHistogram("seam_join_boundary_jerk",
+                                               "Boundary jerk |a[t+1] - 2a[t] + a[t-1]| per chunk join, robot units.",
+                                               by_method, options.buckets));
+  SEAM_ASSIGN_OR_RETURN(telemetry->discontinuity_histogram_,
+                        registry->AddHistogram("seam_join_discontinuity",
+                                               "Chunk discontinuity |a[t] - a[t-1]| per chunk join, robot units.",
+                                               by_method, options.buckets));
   return telemetry;
 }
 
@@ -90,8 +84,7 @@ Result<SmoothnessTelemetry::MethodState*> SmoothnessTelemetry::StateFor(std::str
   return inserted.first->second.get();
 }
 
-Result<JoinSample> SmoothnessTelemetry::RecordJoin(std::string_view method,
-                                                   const float* previous_last,
+Result<JoinSample> SmoothnessTelemetry::RecordJoin(std::string_view method, const float* previous_last,
                                                    const float* new_head, int dim) {
   SEAM_ASSIGN_OR_RETURN(const JoinSample sample, ComputeJoin(previous_last, new_head, dim));
   SEAM_ASSIGN_OR_RETURN(MethodState * state, StateFor(method));
@@ -110,8 +103,7 @@ Result<JoinSample> SmoothnessTelemetry::RecordJoin(std::string_view method,
   return sample;
 }
 
-std::optional<SmoothnessTelemetry::MethodSummary> SmoothnessTelemetry::Summary(
-    std::string_view method) const {
+std::optional<SmoothnessTelemetry::MethodSummary> SmoothnessTelemetry::Summary(std::string_view method) const {
   MethodState* state = nullptr;
   {
     std::shared_lock<std::shared_mutex> lock(mu_);

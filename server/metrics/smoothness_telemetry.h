@@ -71,12 +71,11 @@ class SmoothnessTelemetry {
  public:
   // Registers the five families on `registry`, which must outlive this object. Fails if
   // the names are taken or the buckets are invalid.
-  static Result<std::unique_ptr<SmoothnessTelemetry>> Create(
-      MetricsRegistry* registry, const SmoothnessTelemetryOptions& options = {});
+  static Result<std::unique_ptr<SmoothnessTelemetry>> Create(MetricsRegistry* registry,
+                                                             const SmoothnessTelemetryOptions& options = {});
 
   // Computes the join (see ComputeJoin), records it under `method`, and returns it.
-  Result<JoinSample> RecordJoin(std::string_view method, const float* previous_last,
-                                const float* new_head, int dim);
+  Result<JoinSample> RecordJoin(std::string_view method, const float* previous_last, const float* new_head, int dim);
 
   struct MethodSummary {
     double mean_boundary_jerk = 0.0;

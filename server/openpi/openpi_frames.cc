@@ -39,8 +39,8 @@ std::string EncodeOpenpiMetadata(const OpenpiMetadataInfo& info) {
   for (const auto& g : m.guidance_methods()) {
     frame.methods.push_back(g.name());
     if (g.method() == seam::v1::GUIDANCE_METHOD_SEAM) {
-      frame.seam_defaults = {g.lambda(),      g.window(), g.dims(),       g.window_start(), g.row_profile(),
-                             g.taper(),       g.schedule(), g.late_steps(), g.gate()};
+      frame.seam_defaults = {g.lambda(), g.window(),   g.dims(),       g.window_start(), g.row_profile(),
+                             g.taper(),  g.schedule(), g.late_steps(), g.gate()};
     }
   }
   frame.default_method = info.default_method;

@@ -25,14 +25,13 @@ std::string LeadingBytesHex(const uint8_t* data, size_t size) {
 
 Status CheckDecodedSize(const char* format, long width, long height) {
   if (width < 1 || height < 1) {
-    return InvalidArgumentError(std::string(format) + " header declares an empty image (" +
-                                std::to_string(width) + "x" + std::to_string(height) + ")");
+    return InvalidArgumentError(std::string(format) + " header declares an empty image (" + std::to_string(width) +
+                                "x" + std::to_string(height) + ")");
   }
   if (width > kMaxDecodedSide || height > kMaxDecodedSide) {
     return InvalidArgumentError(std::string(format) + " image is " + std::to_string(width) + "x" +
-                                std::to_string(height) + " pixels; the limit is " +
-                                std::to_string(kMaxDecodedSide) + "x" +
-                                std::to_string(kMaxDecodedSide));
+                                std::to_string(height) + " pixels; the limit is " + std::to_string(kMaxDecodedSide) +
+                                "x" + std::to_string(kMaxDecodedSide));
   }
   return Status::Ok();
 }
@@ -54,18 +53,15 @@ Status DecodeJpeg(const uint8_t* data, size_t size, RgbImage* out) {
   const TjHandle decompressor(tjInitDecompress());
   tjhandle handle = decompressor.get();
   if (handle == nullptr) {
-    return InternalError(std::string("cannot create a TurboJPEG decompressor: ") +
-                         tjGetErrorStr2(nullptr));
+    return InternalError(std::string("cannot create a TurboJPEG decompressor: ") + tjGetErrorStr2(nullptr));
   }
   const auto jpeg_size = static_cast<unsigned long>(size);
   int width = 0;
   int height = 0;
   int subsampling = 0;
   int colorspace = 0;
-  if (tjDecompressHeader3(handle, data, jpeg_size, &width, &height, &subsampling, &colorspace) !=
-      0) {
-    return InvalidArgumentError(std::string("corrupt or truncated JPEG header: ") +
-                                tjGetErrorStr2(handle));
+  if (tjDecompressHeader3(handle, data, jpeg_size, &width, &height, &subsampling, &colorspace) != 0) {
+    return InvalidArgumentError(std::string("corrupt or truncated JPEG header: ") + tjGetErrorStr2(handle));
   }
   SEAM_RETURN_IF_ERROR(CheckDecodedSize("JPEG", width, height));
   out->width = width;
@@ -75,10 +71,8 @@ Status DecodeJpeg(const uint8_t* data, size_t size, RgbImage* out) {
   // with grey and warning; for a robot observation that is an error. LIMITSCANS refuses
   // progressive files with absurd scan counts (a known CPU-exhaustion vector).
   const int flags = TJFLAG_STOPONWARNING | TJFLAG_LIMITSCANS;
-  if (tjDecompress2(handle, data, jpeg_size, out->pixels.data(), width, /*pitch=*/0, height,
-                    TJPF_RGB, flags) != 0) {
-    return InvalidArgumentError(std::string("corrupt or truncated JPEG: ") +
-                                tjGetErrorStr2(handle));
+  if (tjDecompress2(handle, data, jpeg_size, out->pixels.data(), width, /*pitch=*/0, height, TJPF_RGB, flags) != 0) {
+    return InvalidArgumentError(std::string("corrupt or truncated JPEG: ") + tjGetErrorStr2(handle));
   }
   return Status::Ok();
 }
@@ -99,8 +93,7 @@ Status DecodePng(const uint8_t* data, size_t size, RgbImage* out) {
   if (png_image_begin_read_from_memory(&image, data, size) == 0) {
     return InvalidArgumentError(std::string("corrupt or truncated PNG header: ") + image.message);
   }
-  SEAM_RETURN_IF_ERROR(
-      CheckDecodedSize("PNG", static_cast<long>(image.width), static_cast<long>(image.height)));
+  SEAM_RETURN_IF_ERROR(CheckDecodedSize("PNG", static_cast<long>(image.width), static_cast<long>(image.height)));
   const bool has_alpha = (image.format & PNG_FORMAT_FLAG_ALPHA) != 0;
   image.format = has_alpha ? PNG_FORMAT_RGBA : PNG_FORMAT_RGB;
   // Without this, libpng treats 16-bit samples lacking gAMA as linear light and applies the
@@ -145,15 +138,12 @@ ImageFormat DetectImageFormat(const uint8_t* data, size_t size) {
 Status DecodeImageInto(const uint8_t* data, size_t size, RgbImage* out) {
   if (data == nullptr || size == 0) return InvalidArgumentError("image data is empty");
   switch (DetectImageFormat(data, size)) {
-    case ImageFormat::kJpeg:
-      return DecodeJpeg(data, size, out);
-    case ImageFormat::kPng:
-      return DecodePng(data, size, out);
-    case ImageFormat::kUnknown:
-      break;
+    case ImageFormat::kJpeg: return DecodeJpeg(data, size, out);
+    case ImageFormat::kPng: return DecodePng(data, size, out);
+    case ImageFormat::kUnknown: break;
   }
-  return InvalidArgumentError("image data is neither JPEG nor PNG (" + std::to_string(size) +
-                              " bytes starting " + LeadingBytesHex(data, size) + ")");
+  return InvalidArgumentError("image data is neither JPEG nor PNG (" + std::to_string(size) + " bytes starting " +
+                              LeadingBytesHex(data, size) + ")");
 }
 
 Result<RgbImage> DecodeImage(const uint8_t* data, size_t size) {

@@ -16,8 +16,7 @@ using test_images::EncodePng;
 using test_images::HandmadePng;
 using test_images::TestPattern;
 
-::testing::AssertionResult IsInvalidWith(const Status& status,
-                                         std::initializer_list<const char*> parts) {
+::testing::AssertionResult IsInvalidWith(const Status& status, std::initializer_list<const char*> parts) {
   if (status.code() != StatusCode::kInvalidArgument) {
     return ::testing::AssertionFailure() << "expected INVALID_ARGUMENT, got " << status.ToString();
   }
@@ -130,8 +129,7 @@ TEST(DecodeImageTest, PngGrayAndGrayAlphaExpandToRgb) {
 TEST(DecodeImageTest, Png16BitWithoutGammaScalesToEightBits) {
   // One row of three RGB pixels, 16-bit big-endian samples; filter byte 0 first.
   const std::vector<uint8_t> raw = {0,    0x00, 0x00, 0x80, 0x00, 0xFF, 0xFF,  // 0, 0x8000, 0xFFFF
-                                    0xFF, 0xFF, 0x00, 0x00, 0x80, 0x00, 0x40,
-                                    0x00, 0x40, 0x00, 0x40, 0x00};  // 0x4000
+                                    0xFF, 0xFF, 0x00, 0x00, 0x80, 0x00, 0x40, 0x00, 0x40, 0x00, 0x40, 0x00};  // 0x4000
   const auto png = HandmadePng(3, 1, 16, /*color_type=RGB*/ 2, raw);
   auto image = DecodeImage(png.data(), png.size());
   ASSERT_TRUE(image.ok()) << image.status().ToString();
@@ -161,8 +159,7 @@ TEST(DecodeImageTest, RejectsEmptyInput) {
 
 TEST(DecodeImageTest, RejectsUnknownFormat) {
   const uint8_t gif[] = {'G', 'I', 'F', '8', '9', 'a', 1, 0};
-  EXPECT_TRUE(IsInvalidWith(DecodeImage(gif, sizeof gif).status(),
-                            {"neither JPEG nor PNG", "8 bytes", "47 49 46 38"}));
+  EXPECT_TRUE(IsInvalidWith(DecodeImage(gif, sizeof gif).status(), {"neither JPEG nor PNG", "8 bytes", "47 49 46 38"}));
 }
 
 TEST(DecodeImageTest, RejectsEveryTruncationOfAJpeg) {
@@ -177,10 +174,8 @@ TEST(DecodeImageTest, RejectsEveryTruncationOfAJpeg) {
     ASSERT_FALSE(image.ok()) << "prefix of " << n << " bytes decoded";
     EXPECT_TRUE(IsInvalidWith(image.status(), {"JPEG"})) << n;
   }
-  const std::vector<uint8_t> half(jpeg->begin(),
-                                  jpeg->begin() + static_cast<std::ptrdiff_t>(jpeg->size() / 2));
-  EXPECT_TRUE(
-      IsInvalidWith(DecodeImage(half.data(), half.size()).status(), {"corrupt or truncated JPEG"}));
+  const std::vector<uint8_t> half(jpeg->begin(), jpeg->begin() + static_cast<std::ptrdiff_t>(jpeg->size() / 2));
+  EXPECT_TRUE(IsInvalidWith(DecodeImage(half.data(), half.size()).status(), {"corrupt or truncated JPEG"}));
 }
 
 TEST(DecodeImageTest, RejectsEveryTruncationOfAPng) {
@@ -208,13 +203,11 @@ TEST(DecodeImageTest, CorruptBytesNeverCrash) {
     for (int trial = 0; trial < 300; ++trial) {
       std::vector<uint8_t> bad = *file;
       std::uniform_int_distribution<size_t> where(8, bad.size() - 1);
-      for (int k = 0; k < 1 + trial % 4; ++k)
-        bad[where(rng)] ^= static_cast<uint8_t>(1 + rng() % 255);
+      for (int k = 0; k < 1 + trial % 4; ++k) bad[where(rng)] ^= static_cast<uint8_t>(1 + rng() % 255);
       auto image = DecodeImage(bad.data(), bad.size());
       if (image.ok()) {
         // JPEG entropy data survives many flips; what decodes must still be well formed.
-        EXPECT_EQ(image->pixels.size(),
-                  static_cast<size_t>(image->width) * static_cast<size_t>(image->height) * 3);
+        EXPECT_EQ(image->pixels.size(), static_cast<size_t>(image->width) * static_cast<size_t>(image->height) * 3);
       } else {
         EXPECT_EQ(image.status().code(), StatusCode::kInvalidArgument);
       }
@@ -301,8 +294,7 @@ TEST(DecodeImageTest, NoTablesCarryOverFromThePreviousFile) {
   EXPECT_TRUE(IsInvalidWith(alone, {"JPEG"}));
   ASSERT_TRUE(DecodeImage(jpeg->data(), jpeg->size()).ok());
   const Status after_valid = DecodeImage(abbreviated.data(), abbreviated.size()).status();
-  EXPECT_TRUE(IsInvalidWith(after_valid, {"JPEG"}))
-      << "decoded with the tables of the file before it";
+  EXPECT_TRUE(IsInvalidWith(after_valid, {"JPEG"})) << "decoded with the tables of the file before it";
 }
 
 }  // namespace

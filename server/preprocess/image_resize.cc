@@ -100,8 +100,7 @@ void CopyContent(const uint8_t* rgb_hwc, const PadGeometry& g, int size, float* 
   }
 }
 
-void ResampleContent(const uint8_t* rgb_hwc, int width, int height, const PadGeometry& g, int size,
-                     float* out_chw) {
+void ResampleContent(const uint8_t* rgb_hwc, int width, int height, const PadGeometry& g, int size, float* out_chw) {
   const std::vector<Tap> col_taps = LinearTaps(width, g.content_width);
   const std::vector<Tap> row_taps = LinearTaps(height, g.content_height);
   const size_t row_floats = static_cast<size_t>(g.content_width) * 3;
@@ -147,8 +146,7 @@ void ResampleContent(const uint8_t* rgb_hwc, int width, int height, const PadGeo
 PadGeometry ComputePadGeometry(int width, int height, int size) {
   // Double precision and truncation, exactly openpi's
   //   ratio = max(cur_width / width, cur_height / height); resized = int(cur / ratio)
-  const double ratio =
-      std::max(static_cast<double>(width) / size, static_cast<double>(height) / size);
+  const double ratio = std::max(static_cast<double>(width) / size, static_cast<double>(height) / size);
   PadGeometry g;
   g.content_width = static_cast<int>(static_cast<double>(width) / ratio);
   g.content_height = static_cast<int>(static_cast<double>(height) / ratio);

@@ -15,8 +15,7 @@ float Scaled(float x) { return x / 255.0f * 2.0f - 1.0f; }
 
 // out[c][y][x] of a CHW [3, size, size] buffer.
 float At(const std::vector<float>& out, int size, int c, int y, int x) {
-  return out[(static_cast<size_t>(c) * static_cast<size_t>(size) + static_cast<size_t>(y)) *
-                 static_cast<size_t>(size) +
+  return out[(static_cast<size_t>(c) * static_cast<size_t>(size) + static_cast<size_t>(y)) * static_cast<size_t>(size) +
              static_cast<size_t>(x)];
 }
 
@@ -96,9 +95,8 @@ TEST(ResizeWithPadTest, TwoToOneImageGetsBlackBarsTopAndBottom) {
 TEST(ResizeWithPadTest, HandComputedDownsample) {
   // 4×2 -> size 2: content 2×1 at the top, one black row below. Scale 2 in both axes puts
   // every output centre between four input pixels with weights 1/4 each.
-  const std::vector<uint8_t> rgb = {
-      0,   255, 10, 40,  215, 10, 80,  175, 10, 120, 135, 10,   // row 0
-      160, 95,  10, 200, 55,  10, 240, 15,  10, 255, 0,   10};  // row 1
+  const std::vector<uint8_t> rgb = {0,   255, 10, 40,  215, 10, 80,  175, 10, 120, 135, 10,   // row 0
+                                    160, 95,  10, 200, 55,  10, 240, 15,  10, 255, 0,   10};  // row 1
   const auto out = Resize(rgb, 4, 2, 2);
   ExpectEveryElementWritten(out);
   EXPECT_FLOAT_EQ(At(out, 2, 0, 0, 0), Scaled((0 + 40 + 160 + 200) / 4.0f));    // 100
@@ -136,8 +134,7 @@ TEST(ResizeWithPadTest, SameSizeIsAnExactCopy) {
   for (int y = 0; y < 224; ++y) {
     for (int x = 0; x < 224; ++x) {
       for (int c = 0; c < 3; ++c) {
-        const uint8_t v = rgb[(static_cast<size_t>(y) * 224 + static_cast<size_t>(x)) * 3 +
-                              static_cast<size_t>(c)];
+        const uint8_t v = rgb[(static_cast<size_t>(y) * 224 + static_cast<size_t>(x)) * 3 + static_cast<size_t>(c)];
         ASSERT_EQ(At(out, 224, c, y, x), Scaled(static_cast<float>(v)));  // bit for bit
       }
     }
@@ -156,8 +153,7 @@ TEST(ResizeWithPadTest, ContentAtInputSizeIsCopiedIntoThePaddedSquare) {
 }
 
 // A direct per-pixel evaluation of the contract, to check the cached two-pass kernel.
-float ReferencePixel(const std::vector<uint8_t>& rgb, int width, int height, int cw, int ch, int x,
-                     int y, int c) {
+float ReferencePixel(const std::vector<uint8_t>& rgb, int width, int height, int cw, int ch, int x, int y, int c) {
   auto taps = [](int in, int out, int d, int* i0, int* i1, float* w1) {
     const float scale = static_cast<float>(in) / static_cast<float>(out);
     const float src = std::max(scale * (static_cast<float>(d) + 0.5f) - 0.5f, 0.0f);
@@ -170,9 +166,8 @@ float ReferencePixel(const std::vector<uint8_t>& rgb, int width, int height, int
   taps(width, cw, x, &x0, &x1, &wx);
   taps(height, ch, y, &y0, &y1, &wy);
   auto px = [&](int xx, int yy) {
-    return static_cast<float>(
-        rgb[(static_cast<size_t>(yy) * static_cast<size_t>(width) + static_cast<size_t>(xx)) * 3 +
-            static_cast<size_t>(c)]);
+    return static_cast<float>(rgb[(static_cast<size_t>(yy) * static_cast<size_t>(width) + static_cast<size_t>(xx)) * 3 +
+                                  static_cast<size_t>(c)]);
   };
   const float top = (1 - wx) * px(x0, y0) + wx * px(x1, y0);
   const float bottom = (1 - wx) * px(x0, y1) + wx * px(x1, y1);
@@ -183,8 +178,8 @@ TEST(ResizeWithPadTest, MatchesADirectEvaluationOnCameraSizes) {
   struct Case {
     int width, height, size;
   };
-  for (const Case k : {Case{640, 480, 224}, Case{480, 640, 224}, Case{100, 37, 64},
-                       Case{17, 29, 64}, Case{1280, 720, 96}, Case{1, 1, 5}}) {
+  for (const Case k : {Case{640, 480, 224}, Case{480, 640, 224}, Case{100, 37, 64}, Case{17, 29, 64},
+                       Case{1280, 720, 96}, Case{1, 1, 5}}) {
     const auto rgb = test_images::TestPattern(k.width, k.height, 13);
     const auto out = Resize(rgb, k.width, k.height, k.size);
     ExpectEveryElementWritten(out);
@@ -192,12 +187,9 @@ TEST(ResizeWithPadTest, MatchesADirectEvaluationOnCameraSizes) {
     for (int c = 0; c < 3; ++c) {
       for (int y = 0; y < g.content_height; ++y) {
         for (int x = 0; x < g.content_width; ++x) {
-          ASSERT_NEAR(
-              At(out, k.size, c, g.top + y, g.left + x),
-              ReferencePixel(rgb, k.width, k.height, g.content_width, g.content_height, x, y, c),
-              2e-6f)
-              << k.width << "x" << k.height << " -> " << k.size << " at " << c << "," << y << ","
-              << x;
+          ASSERT_NEAR(At(out, k.size, c, g.top + y, g.left + x),
+                      ReferencePixel(rgb, k.width, k.height, g.content_width, g.content_height, x, y, c), 2e-6f)
+              << k.width << "x" << k.height << " -> " << k.size << " at " << c << "," << y << "," << x;
         }
       }
     }

@@ -61,19 +61,16 @@ Result<const SentencePiecePluginApi*> OpenPlugin(const std::string& path) {
   void* library = dlopen(path.c_str(), RTLD_NOW | RTLD_LOCAL | RTLD_DEEPBIND);
   if (library == nullptr) {
     const char* reason = dlerror();
-    return FailedPreconditionError("SentencePiece plugin '" + path + "' cannot be loaded: " +
-                                   (reason != nullptr ? reason : "unknown dlopen error"));
+    return FailedPreconditionError("SentencePiece plugin '" + path +
+                                   "' cannot be loaded: " + (reason != nullptr ? reason : "unknown dlopen error"));
   }
   auto api = std::make_unique<SentencePiecePluginApi>();
-  const bool complete = Resolve(library, "seam_spm_abi_version", api->abi_version) &&
-                        Resolve(library, "seam_spm_load", api->load) &&
-                        Resolve(library, "seam_spm_bos_id", api->bos_id) &&
-                        Resolve(library, "seam_spm_piece_size", api->piece_size) &&
-                        Resolve(library, "seam_spm_encode", api->encode) &&
-                        Resolve(library, "seam_spm_free", api->free);
+  const bool complete =
+      Resolve(library, "seam_spm_abi_version", api->abi_version) && Resolve(library, "seam_spm_load", api->load) &&
+      Resolve(library, "seam_spm_bos_id", api->bos_id) && Resolve(library, "seam_spm_piece_size", api->piece_size) &&
+      Resolve(library, "seam_spm_encode", api->encode) && Resolve(library, "seam_spm_free", api->free);
   if (!complete || api->abi_version() != SEAM_SPM_ABI_VERSION) {
-    return FailedPreconditionError("SentencePiece plugin '" + path +
-                                   "' does not export ABI version " +
+    return FailedPreconditionError("SentencePiece plugin '" + path + "' does not export ABI version " +
                                    std::to_string(SEAM_SPM_ABI_VERSION));
   }
   return api.release();  // process lifetime, like the library itself
@@ -116,9 +113,8 @@ std::string IsolatedSentencePieceTokenizer::PluginPath() {
   return candidates.empty() ? std::string(kPluginName) : candidates.front().string();
 }
 
-IsolatedSentencePieceTokenizer::IsolatedSentencePieceTokenizer(const SentencePiecePluginApi* api,
-                                                               void* handle, int64_t bos_id,
-                                                               int64_t vocab_size)
+IsolatedSentencePieceTokenizer::IsolatedSentencePieceTokenizer(const SentencePiecePluginApi* api, void* handle,
+                                                               int64_t bos_id, int64_t vocab_size)
     : api_(api), handle_(handle), bos_id_(bos_id), vocab_size_(vocab_size) {}
 
 IsolatedSentencePieceTokenizer::~IsolatedSentencePieceTokenizer() { api_->free(handle_); }
@@ -145,17 +141,14 @@ Result<std::unique_ptr<IsolatedSentencePieceTokenizer>> IsolatedSentencePieceTok
       new IsolatedSentencePieceTokenizer(api, handle, bos, api->piece_size(handle)));
 }
 
-Result<std::vector<int64_t>> IsolatedSentencePieceTokenizer::Encode(std::string_view text,
-                                                                    bool add_bos) const {
+Result<std::vector<int64_t>> IsolatedSentencePieceTokenizer::Encode(std::string_view text, bool add_bos) const {
   // A prompt rarely has more pieces than bytes + 1; retry once if the model says otherwise.
   std::vector<int> pieces(text.size() + 8);
   std::array<char, kErrorLength> error{};
-  long n = api_->encode(handle_, text.data(), text.size(), pieces.data(), pieces.size(),
-                        error.data(), error.size());
+  long n = api_->encode(handle_, text.data(), text.size(), pieces.data(), pieces.size(), error.data(), error.size());
   if (n > static_cast<long>(pieces.size())) {
     pieces.resize(static_cast<size_t>(n));
-    n = api_->encode(handle_, text.data(), text.size(), pieces.data(), pieces.size(), error.data(),
-                     error.size());
+    n = api_->encode(handle_, text.data(), text.size(), pieces.data(), pieces.size(), error.data(), error.size());
   }
   if (n < 0) return InvalidArgumentError("SentencePiece cannot encode the text: " + std::string(error.data()));
   std::vector<int64_t> ids;

@@ -43,8 +43,7 @@ class IsolatedSentencePieceTokenizer final : public Tokenizer {
   int64_t vocab_size() const { return vocab_size_; }
 
  private:
-  IsolatedSentencePieceTokenizer(const SentencePiecePluginApi* api, void* handle, int64_t bos_id,
-                                 int64_t vocab_size);
+  IsolatedSentencePieceTokenizer(const SentencePiecePluginApi* api, void* handle, int64_t bos_id, int64_t vocab_size);
 
   const SentencePiecePluginApi* api_;  // process-lifetime, not owned
   void* handle_;                       // owned, freed through api_

@@ -92,8 +92,8 @@ struct PreprocessedObservation {
 class ObservationPreprocessor {
  public:
   // Validates the config (errors name the config field) and keeps the tokenizer.
-  static Result<std::unique_ptr<ObservationPreprocessor>> Create(
-      PreprocessorConfig config, std::shared_ptr<const Tokenizer> tokenizer);
+  static Result<std::unique_ptr<ObservationPreprocessor>> Create(PreprocessorConfig config,
+                                                                 std::shared_ptr<const Tokenizer> tokenizer);
 
   Result<PreprocessedObservation> Preprocess(const RawObservation& observation) const;
 
@@ -104,8 +104,7 @@ class ObservationPreprocessor {
   const PreprocessorConfig& config() const { return config_; }
 
  private:
-  ObservationPreprocessor(PreprocessorConfig config, QuantileNormalizer normalizer,
-                          PromptBuilder prompt_builder);
+  ObservationPreprocessor(PreprocessorConfig config, QuantileNormalizer normalizer, PromptBuilder prompt_builder);
 
   // Index into config_.cameras, or -1.
   int CameraSlot(const std::string& name) const;

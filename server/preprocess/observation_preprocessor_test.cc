@@ -28,10 +28,8 @@ PreprocessorConfig TestConfig() {
   return config;
 }
 
-std::unique_ptr<ObservationPreprocessor> MakePreprocessor(
-    PreprocessorConfig config = TestConfig()) {
-  auto created =
-      ObservationPreprocessor::Create(std::move(config), std::make_shared<ByteTokenizer>());
+std::unique_ptr<ObservationPreprocessor> MakePreprocessor(PreprocessorConfig config = TestConfig()) {
+  auto created = ObservationPreprocessor::Create(std::move(config), std::make_shared<ByteTokenizer>());
   EXPECT_TRUE(created.ok()) << created.status().ToString();
   return std::move(created).value();
 }
@@ -174,8 +172,7 @@ TEST(ObservationPreprocessorTest, ReusedOutputHasNoStaleData) {
   EXPECT_EQ(out.image_mask, (std::vector<uint8_t>{0, 0, 0}));
   for (const float v : out.images) ASSERT_EQ(v, -1.0f);
   const auto expected = ByteTokenizer().Encode("Task: x, State: 127 0;\nAction: ", true).value();
-  EXPECT_EQ(std::vector<int64_t>(out.tokens.begin(),
-                                 out.tokens.begin() + static_cast<std::ptrdiff_t>(expected.size())),
+  EXPECT_EQ(std::vector<int64_t>(out.tokens.begin(), out.tokens.begin() + static_cast<std::ptrdiff_t>(expected.size())),
             expected);
   EXPECT_EQ(out.tokens[expected.size()], 0);
   EXPECT_EQ(out.token_mask[expected.size()], 0);
@@ -279,10 +276,9 @@ INSTANTIATE_TEST_SUITE_P(
                    },
                    {"observation.images[2].camera \"base_0_rgb\" was already sent as "
                     "observation.images[1].camera"}},
-        BadRequest{
-            "BothPixelsAndEncoded",
-            [](RawObservation& o, const Images& i) { o.images[0].encoded = i.base_png.data(); },
-            {"observation.images[0] sets both pixels and encoded"}},
+        BadRequest{"BothPixelsAndEncoded",
+                   [](RawObservation& o, const Images& i) { o.images[0].encoded = i.base_png.data(); },
+                   {"observation.images[0] sets both pixels and encoded"}},
         BadRequest{"NeitherPixelsNorEncoded",
                    [](RawObservation& o, const Images&) { o.images[1].encoded = nullptr; },
                    {"observation.images[1] has neither pixels nor encoded"}},
@@ -298,14 +294,12 @@ INSTANTIATE_TEST_SUITE_P(
         BadRequest{"TooTall",
                    [](RawObservation& o, const Images&) { o.images[0].height = 5000; },
                    {"observation.images[0].pixels has shape [5000, 32, 3]"}},
-        BadRequest{
-            "ShapeOverflowsInt",
-            [](RawObservation& o, const Images&) { o.images[0].height = (int64_t{1} << 32) + 16; },
-            {"observation.images[0].pixels has shape [4294967312, 32, 3]"}},
-        BadRequest{
-            "ByteCountMismatch",
-            [](RawObservation& o, const Images&) { o.images[0].pixels_size -= 1; },
-            {"observation.images[0].pixels has 1535 bytes but shape [16, 32, 3] needs 1536"}},
+        BadRequest{"ShapeOverflowsInt",
+                   [](RawObservation& o, const Images&) { o.images[0].height = (int64_t{1} << 32) + 16; },
+                   {"observation.images[0].pixels has shape [4294967312, 32, 3]"}},
+        BadRequest{"ByteCountMismatch",
+                   [](RawObservation& o, const Images&) { o.images[0].pixels_size -= 1; },
+                   {"observation.images[0].pixels has 1535 bytes but shape [16, 32, 3] needs 1536"}},
         BadRequest{"TooElongatedPixels",
                    [](RawObservation& o, const Images&) {
                      o.images[0].width = 512;
@@ -324,13 +318,12 @@ INSTANTIATE_TEST_SUITE_P(
                      o.images[1].encoded_size = 16;
                    },
                    {"observation.images[1].encoded: image data is neither JPEG nor PNG"}},
-        BadRequest{
-            "HugeEncoded",
-            [](RawObservation& o, const Images&) {
-              o.images[1].encoded = HugePng().data();
-              o.images[1].encoded_size = HugePng().size();
-            },
-            {"observation.images[1].encoded: PNG image is 5000x20 pixels", "limit is 4096x4096"}},
+        BadRequest{"HugeEncoded",
+                   [](RawObservation& o, const Images&) {
+                     o.images[1].encoded = HugePng().data();
+                     o.images[1].encoded_size = HugePng().size();
+                   },
+                   {"observation.images[1].encoded: PNG image is 5000x20 pixels", "limit is 4096x4096"}},
         BadRequest{"TooElongatedEncoded",
                    [](RawObservation& o, const Images&) {
                      o.images[1].encoded = ThinPng().data();
@@ -346,14 +339,10 @@ INSTANTIATE_TEST_SUITE_P(
                    },
                    {"observation.state must have 2 values (state_dim), got 3"}},
         BadRequest{"StateNaN",
-                   [](RawObservation& o, const Images&) {
-                     o.state[1] = std::numeric_limits<double>::quiet_NaN();
-                   },
+                   [](RawObservation& o, const Images&) { o.state[1] = std::numeric_limits<double>::quiet_NaN(); },
                    {"observation.state[1] must be finite, got nan"}},
         BadRequest{"StateInf",
-                   [](RawObservation& o, const Images&) {
-                     o.state[0] = -std::numeric_limits<double>::infinity();
-                   },
+                   [](RawObservation& o, const Images&) { o.state[0] = -std::numeric_limits<double>::infinity(); },
                    {"observation.state[0] must be finite, got -inf"}},
         BadRequest{"StateOutsideFloat",
                    [](RawObservation& o, const Images&) { o.state[0] = 1e300; },
@@ -384,8 +373,7 @@ TEST_P(PreprocessorConfigRejectsTest, NamesTheField) {
   auto created = ObservationPreprocessor::Create(config, std::make_shared<ByteTokenizer>());
   ASSERT_FALSE(created.ok());
   EXPECT_EQ(created.status().code(), StatusCode::kInvalidArgument);
-  EXPECT_NE(created.status().message().find(GetParam().expected), std::string::npos)
-      << created.status().message();
+  EXPECT_NE(created.status().message().find(GetParam().expected), std::string::npos) << created.status().message();
 }
 
 INSTANTIATE_TEST_SUITE_P(
@@ -396,12 +384,9 @@ INSTANTIATE_TEST_SUITE_P(
                   "names 'base_0_rgb' twice"},
         BadConfig{"ZeroImageSize", [](PreprocessorConfig& c) { c.image_size = 0; }, "'image_size'"},
         BadConfig{"ZeroMaxTokens", [](PreprocessorConfig& c) { c.max_tokens = 0; }, "'max_tokens'"},
-        BadConfig{"UnknownStateInput", [](PreprocessorConfig& c) { c.state_input = "continuous"; },
-                  "state_input"},
-        BadConfig{"StatsLength", [](PreprocessorConfig& c) { c.state_q99.pop_back(); },
-                  "'state_q01/state_q99'"},
-        BadConfig{"ReversedStats", [](PreprocessorConfig& c) { c.state_q99[0] = -2.0f; },
-                  "q99[0]"}),
+        BadConfig{"UnknownStateInput", [](PreprocessorConfig& c) { c.state_input = "continuous"; }, "state_input"},
+        BadConfig{"StatsLength", [](PreprocessorConfig& c) { c.state_q99.pop_back(); }, "'state_q01/state_q99'"},
+        BadConfig{"ReversedStats", [](PreprocessorConfig& c) { c.state_q99[0] = -2.0f; }, "q99[0]"}),
     [](const auto& p) { return std::string(p.param.name); });
 
 TEST(PreprocessorConfigRejectsNullTokenizerTest, NeedsATokenizer) {

@@ -35,8 +35,7 @@ struct Frames {
   Frames(int width, int height, bool jpeg) {
     for (uint32_t k = 0; k < 3; ++k) {
       pixels[k] = test_images::TestPattern(width, height, k);
-      if (jpeg)
-        encoded[k] = test_images::EncodeJpeg(pixels[k].data(), width, height, 3, 90).value();
+      if (jpeg) encoded[k] = test_images::EncodeJpeg(pixels[k].data(), width, height, 3, 90).value();
     }
     for (size_t k = 0; k < 3; ++k) {
       RawImage image;
@@ -77,19 +76,11 @@ void RunObservation(benchmark::State& state, int width, int height, bool jpeg) {
   state.SetItemsProcessed(state.iterations());  // observations
 }
 
-void BM_Observation_3x224x224_Raw(benchmark::State& state) {
-  RunObservation(state, 224, 224, false);
-}
-void BM_Observation_3x640x480_Raw(benchmark::State& state) {
-  RunObservation(state, 640, 480, false);
-}
-void BM_Observation_3x640x480_Jpeg(benchmark::State& state) {
-  RunObservation(state, 640, 480, true);
-}
+void BM_Observation_3x224x224_Raw(benchmark::State& state) { RunObservation(state, 224, 224, false); }
+void BM_Observation_3x640x480_Raw(benchmark::State& state) { RunObservation(state, 640, 480, false); }
+void BM_Observation_3x640x480_Jpeg(benchmark::State& state) { RunObservation(state, 640, 480, true); }
 // Frames resized client-side to 224², as openpi's client does before sending.
-void BM_Observation_3x224x224_Jpeg(benchmark::State& state) {
-  RunObservation(state, 224, 224, true);
-}
+void BM_Observation_3x224x224_Jpeg(benchmark::State& state) { RunObservation(state, 224, 224, true); }
 BENCHMARK(BM_Observation_3x224x224_Raw)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Observation_3x224x224_Jpeg)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Observation_3x640x480_Raw)->Unit(benchmark::kMicrosecond);
@@ -107,11 +98,7 @@ void BM_ResizeWithPad(benchmark::State& state) {
     benchmark::ClobberMemory();
   }
 }
-BENCHMARK(BM_ResizeWithPad)
-    ->Args({224, 224})
-    ->Args({640, 480})
-    ->Args({1280, 720})
-    ->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_ResizeWithPad)->Args({224, 224})->Args({640, 480})->Args({1280, 720})->Unit(benchmark::kMicrosecond);
 
 void BM_DecodeJpeg640x480(benchmark::State& state) {
   const auto rgb = test_images::TestPattern(640, 480, 0);

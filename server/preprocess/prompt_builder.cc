@@ -20,10 +20,8 @@ bool IsPythonWhitespace(uint32_t cp) {
     case 0x2029:
     case 0x202F:
     case 0x205F:
-    case 0x3000:
-      return true;
-    default:
-      return cp >= 0x2000 && cp <= 0x200A;
+    case 0x3000: return true;
+    default: return cp >= 0x2000 && cp <= 0x200A;
   }
 }
 
@@ -53,9 +51,8 @@ Result<StateInput> ParseStateInput(std::string_view name) {
   if (name == "discrete_in_prompt") return StateInput::kDiscreteInPrompt;
   if (name == "state_tokens") return StateInput::kStateTokens;
   if (name == "none") return StateInput::kNone;
-  return InvalidArgumentError(
-      "state_input must be \"discrete_in_prompt\", \"state_tokens\" or \"none\", got \"" +
-      std::string(name) + "\"");
+  return InvalidArgumentError("state_input must be \"discrete_in_prompt\", \"state_tokens\" or \"none\", got \"" +
+                              std::string(name) + "\"");
 }
 
 Result<std::string> CleanPrompt(std::string_view prompt) {
@@ -66,8 +63,7 @@ Result<std::string> CleanPrompt(std::string_view prompt) {
     const size_t len = DecodeUtf8(prompt, i, &cp);
     if (len == 0) {
       return InvalidArgumentError(std::string(PromptBuilder::kPromptField) +
-                                  " must be valid UTF-8 (bad byte at offset " + std::to_string(i) +
-                                  ")");
+                                  " must be valid UTF-8 (bad byte at offset " + std::to_string(i) + ")");
     }
     if (!IsPythonWhitespace(cp)) {
       begin = std::min(begin, i);
@@ -88,15 +84,13 @@ int PromptStateBin(float s) {
   const auto& bins = StateBins();
   // numpy.digitize(x, bins) with increasing bins and right=False is the count of bins <= x,
   // in [0, 256]; minus one, as openpi writes it: [−1, 255].
-  const auto index =
-      std::upper_bound(bins.begin(), bins.end(), static_cast<double>(s)) - bins.begin();
+  const auto index = std::upper_bound(bins.begin(), bins.end(), static_cast<double>(s)) - bins.begin();
   return static_cast<int>(index) - 1;
 }
 
 int DiscretizeStateValue(float s) { return std::max(PromptStateBin(s), 0); }
 
-std::string DiscreteStatePromptText(std::string_view cleaned, const float* normalized_state,
-                                    size_t state_size) {
+std::string DiscreteStatePromptText(std::string_view cleaned, const float* normalized_state, size_t state_size) {
   std::string text = StatePromptHead(cleaned);
   text.reserve(text.size() + 4 * state_size + kStatePromptTail.size());
   for (size_t i = 0; i < state_size; ++i) {
@@ -107,14 +101,13 @@ std::string DiscreteStatePromptText(std::string_view cleaned, const float* norma
   return text;
 }
 
-Result<PromptBuilder> PromptBuilder::Create(std::shared_ptr<const Tokenizer> tokenizer,
-                                            StateInput state_input, int max_tokens) {
+Result<PromptBuilder> PromptBuilder::Create(std::shared_ptr<const Tokenizer> tokenizer, StateInput state_input,
+                                            int max_tokens) {
   if (tokenizer == nullptr) return InvalidArgumentError("PromptBuilder needs a tokenizer");
   if (max_tokens < 1) {
     return InvalidArgumentError("max_tokens must be >= 1, got " + std::to_string(max_tokens));
   }
-  if (state_input == StateInput::kStateTokens &&
-      dynamic_cast<const ByteTokenizer*>(tokenizer.get()) == nullptr) {
+  if (state_input == StateInput::kStateTokens && dynamic_cast<const ByteTokenizer*>(tokenizer.get()) == nullptr) {
     return InvalidArgumentError(
         "state_input \"state_tokens\" needs the byte tokenizer: its state ids follow the byte "
         "vocabulary");
@@ -128,8 +121,7 @@ Result<PromptBuilder> PromptBuilder::Create(std::shared_ptr<const Tokenizer> tok
   return PromptBuilder(std::move(tokenizer), state_input, max_tokens, std::move(state_tail_tokens));
 }
 
-Result<std::vector<int64_t>> PromptBuilder::Tokenize(std::string_view prompt,
-                                                     const float* normalized_state,
+Result<std::vector<int64_t>> PromptBuilder::Tokenize(std::string_view prompt, const float* normalized_state,
                                                      size_t state_size) const {
   SEAM_ASSIGN_OR_RETURN(const std::string cleaned, CleanPrompt(prompt));
   if (state_input_ == StateInput::kDiscreteInPrompt) {
@@ -157,15 +149,14 @@ Result<std::vector<int64_t>> PromptBuilder::Tokenize(std::string_view prompt,
   return tokens;
 }
 
-Result<int> PromptBuilder::BuildInto(std::string_view prompt, const float* normalized_state,
-                                     size_t state_size, int64_t* tokens, uint8_t* mask) const {
-  SEAM_ASSIGN_OR_RETURN(const std::vector<int64_t> ids,
-                        Tokenize(prompt, normalized_state, state_size));
+Result<int> PromptBuilder::BuildInto(std::string_view prompt, const float* normalized_state, size_t state_size,
+                                     int64_t* tokens, uint8_t* mask) const {
+  SEAM_ASSIGN_OR_RETURN(const std::vector<int64_t> ids, Tokenize(prompt, normalized_state, state_size));
   const size_t limit = static_cast<size_t>(max_tokens_);
   if (ids.size() > limit) {
     return InvalidArgumentError(std::string(kPromptField) + " needs " + std::to_string(ids.size()) +
-                                " tokens but the model takes at most " +
-                                std::to_string(max_tokens_) + " (max_tokens); shorten the prompt");
+                                " tokens but the model takes at most " + std::to_string(max_tokens_) +
+                                " (max_tokens); shorten the prompt");
   }
   std::copy(ids.begin(), ids.end(), tokens);
   std::fill(tokens + ids.size(), tokens + limit, tokenizer_->pad_id());
@@ -174,14 +165,12 @@ Result<int> PromptBuilder::BuildInto(std::string_view prompt, const float* norma
   return static_cast<int>(ids.size());
 }
 
-Result<PromptTokens> PromptBuilder::Build(std::string_view prompt,
-                                          const std::vector<float>& normalized_state) const {
+Result<PromptTokens> PromptBuilder::Build(std::string_view prompt, const std::vector<float>& normalized_state) const {
   PromptTokens out;
   out.tokens.resize(static_cast<size_t>(max_tokens_));
   out.mask.resize(static_cast<size_t>(max_tokens_));
-  SEAM_ASSIGN_OR_RETURN(out.num_tokens,
-                        BuildInto(prompt, normalized_state.data(), normalized_state.size(),
-                                  out.tokens.data(), out.mask.data()));
+  SEAM_ASSIGN_OR_RETURN(out.num_tokens, BuildInto(prompt, normalized_state.data(), normalized_state.size(),
+                                                  out.tokens.data(), out.mask.data()));
   return out;
 }
 

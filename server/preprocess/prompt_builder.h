@@ -60,8 +60,7 @@ int DiscretizeStateValue(float s);
 int PromptStateBin(float s);
 
 // "Task: {cleaned}, State: {bins};\nAction: " for already-normalized state values.
-std::string DiscreteStatePromptText(std::string_view cleaned, const float* normalized_state,
-                                    size_t state_size);
+std::string DiscreteStatePromptText(std::string_view cleaned, const float* normalized_state, size_t state_size);
 
 struct PromptTokens {
   std::vector<int64_t> tokens;  // [max_tokens]
@@ -75,19 +74,18 @@ class PromptBuilder {
 
   // INVALID_ARGUMENT for a null tokenizer, max_tokens < 1, or kStateTokens with a
   // tokenizer other than ByteTokenizer (its ids would collide with the state tokens).
-  static Result<PromptBuilder> Create(std::shared_ptr<const Tokenizer> tokenizer,
-                                      StateInput state_input, int max_tokens);
+  static Result<PromptBuilder> Create(std::shared_ptr<const Tokenizer> tokenizer, StateInput state_input,
+                                      int max_tokens);
 
   // The unpadded token sequence; any length.
   Result<std::vector<int64_t>> Tokenize(std::string_view prompt, const float* normalized_state,
                                         size_t state_size) const;
 
   // Padded into tokens[0, max_tokens) and mask[0, max_tokens); returns the real length.
-  Result<int> BuildInto(std::string_view prompt, const float* normalized_state, size_t state_size,
-                        int64_t* tokens, uint8_t* mask) const;
+  Result<int> BuildInto(std::string_view prompt, const float* normalized_state, size_t state_size, int64_t* tokens,
+                        uint8_t* mask) const;
 
-  Result<PromptTokens> Build(std::string_view prompt,
-                             const std::vector<float>& normalized_state) const;
+  Result<PromptTokens> Build(std::string_view prompt, const std::vector<float>& normalized_state) const;
 
   StateInput state_input() const { return state_input_; }
   int max_tokens() const { return max_tokens_; }

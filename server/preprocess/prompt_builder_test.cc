@@ -45,9 +45,7 @@ class FailingTokenizer : public Tokenizer {
   int64_t pad_id() const override { return 0; }
 };
 
-std::vector<int64_t> Bytes(const std::string& text, bool bos) {
-  return ByteTokenizer().Encode(text, bos).value();
-}
+std::vector<int64_t> Bytes(const std::string& text, bool bos) { return ByteTokenizer().Encode(text, bos).value(); }
 
 TEST(CleanPromptTest, StripsAndReplacesLikeOpenpi) {
   EXPECT_EQ(CleanPrompt("  pick_up the\nblock \t\r\n").value(), "pick up the block");
@@ -82,8 +80,7 @@ TEST(CleanPromptTest, RejectsInvalidUtf8NamingThePrompt) {
     auto cleaned = CleanPrompt(bad);
     ASSERT_FALSE(cleaned.ok()) << bad;
     EXPECT_EQ(cleaned.status().code(), StatusCode::kInvalidArgument);
-    EXPECT_NE(cleaned.status().message().find("observation.prompt must be valid UTF-8"),
-              std::string::npos);
+    EXPECT_NE(cleaned.status().message().find("observation.prompt must be valid UTF-8"), std::string::npos);
   }
 }
 
@@ -159,8 +156,7 @@ TEST(PromptBuilderTest, StateTokensPutOneIdPerBinBetweenTheTextPieces) {
   for (int64_t bin : {0, 128, 255, 166}) expected.push_back(kFirstStateTokenId + bin);
   for (int64_t id : Bytes(";\nAction: ", false)) expected.push_back(id);
   ASSERT_EQ(prompt->num_tokens, static_cast<int>(expected.size()));
-  EXPECT_EQ(std::vector<int64_t>(prompt->tokens.begin(), prompt->tokens.begin() + prompt->num_tokens),
-            expected);
+  EXPECT_EQ(std::vector<int64_t>(prompt->tokens.begin(), prompt->tokens.begin() + prompt->num_tokens), expected);
   EXPECT_EQ(prompt->tokens[expected.size()], ByteTokenizer::kPadId);
   EXPECT_EQ(prompt->mask[expected.size() - 1], 1);
   EXPECT_EQ(prompt->mask[expected.size()], 0);
@@ -171,12 +167,10 @@ TEST(PromptBuilderTest, StateTokensPutOneIdPerBinBetweenTheTextPieces) {
 }
 
 TEST(PromptBuilderTest, StateTokensNeedTheByteTokenizer) {
-  auto builder =
-      PromptBuilder::Create(std::make_shared<RecordingTokenizer>(), StateInput::kStateTokens, 64);
+  auto builder = PromptBuilder::Create(std::make_shared<RecordingTokenizer>(), StateInput::kStateTokens, 64);
   ASSERT_FALSE(builder.ok());
   EXPECT_EQ(builder.status().code(), StatusCode::kInvalidArgument);
-  EXPECT_NE(builder.status().message().find("byte tokenizer"), std::string::npos)
-      << builder.status().message();
+  EXPECT_NE(builder.status().message().find("byte tokenizer"), std::string::npos) << builder.status().message();
 }
 
 TEST(PromptBuilderTest, NoneEncodesTheNewlineSeparately) {
@@ -189,8 +183,7 @@ TEST(PromptBuilderTest, NoneEncodesTheNewlineSeparately) {
   ASSERT_EQ(calls.size(), 2u);
   EXPECT_EQ(calls[0], std::make_pair(std::string("go left"), true));
   EXPECT_EQ(calls[1], std::make_pair(std::string("\n"), false));
-  const std::vector<int64_t> expected = {1,       3 + 'g', 3 + 'o', 3 + ' ', 3 + 'l',
-                                         3 + 'e', 3 + 'f', 3 + 't', 3 + '\n'};
+  const std::vector<int64_t> expected = {1, 3 + 'g', 3 + 'o', 3 + ' ', 3 + 'l', 3 + 'e', 3 + 'f', 3 + 't', 3 + '\n'};
   EXPECT_EQ(prompt->num_tokens, 9);
   EXPECT_EQ(std::vector<int64_t>(prompt->tokens.begin(), prompt->tokens.begin() + 9), expected);
   EXPECT_EQ(prompt->tokens[9], 0);
@@ -220,8 +213,7 @@ TEST(PromptBuilderTest, TooLongIsRefusedNotTruncated) {
 }
 
 TEST(PromptBuilderTest, TokenizerErrorsNameThePrompt) {
-  auto builder =
-      PromptBuilder::Create(std::make_shared<FailingTokenizer>(), StateInput::kDiscreteInPrompt, 8);
+  auto builder = PromptBuilder::Create(std::make_shared<FailingTokenizer>(), StateInput::kDiscreteInPrompt, 8);
   ASSERT_TRUE(builder.ok());
   auto prompt = builder->Build("x", {});
   ASSERT_FALSE(prompt.ok());

@@ -17,19 +17,15 @@ std::string FloatText(float v) {
   return text;
 }
 
-std::string Indexed(std::string_view field, size_t i) {
-  return std::string(field) + "[" + std::to_string(i) + "]";
-}
+std::string Indexed(std::string_view field, size_t i) { return std::string(field) + "[" + std::to_string(i) + "]"; }
 
 // Applies `op` to values[0, n) (dims beyond `dims` pass through), validating every input
 // and every result before writing any, so an error leaves the values untouched.
 template <typename Op>
-Status Transform(float* values, size_t n, size_t dims, std::string_view field, const char* what,
-                 Op op) {
+Status Transform(float* values, size_t n, size_t dims, std::string_view field, const char* what, Op op) {
   for (size_t i = 0; i < n; ++i) {
     if (!std::isfinite(values[i])) {
-      return InvalidArgumentError(Indexed(field, i) + " must be finite, got " +
-                                  FloatText(values[i]));
+      return InvalidArgumentError(Indexed(field, i) + " must be finite, got " + FloatText(values[i]));
     }
   }
   const size_t m = std::min(n, dims);
@@ -46,8 +42,7 @@ Status Transform(float* values, size_t n, size_t dims, std::string_view field, c
 
 }  // namespace
 
-Result<QuantileNormalizer> QuantileNormalizer::Create(std::vector<float> q01,
-                                                      std::vector<float> q99) {
+Result<QuantileNormalizer> QuantileNormalizer::Create(std::vector<float> q01, std::vector<float> q99) {
   return Build(std::move(q01), std::move(q99), std::nullopt);
 }
 

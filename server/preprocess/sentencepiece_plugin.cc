@@ -26,8 +26,7 @@ extern "C" {
 
 __attribute__((visibility("default"))) int seam_spm_abi_version(void) { return SEAM_SPM_ABI_VERSION; }
 
-__attribute__((visibility("default"))) void* seam_spm_load(const char* path, char* error,
-                                                             size_t error_len) {
+__attribute__((visibility("default"))) void* seam_spm_load(const char* path, char* error, size_t error_len) {
   try {
     auto* processor = new sentencepiece::SentencePieceProcessor();
     const sentencepiece::util::Status status = processor->Load(path);
@@ -51,15 +50,12 @@ __attribute__((visibility("default"))) int seam_spm_piece_size(const void* handl
   return static_cast<const sentencepiece::SentencePieceProcessor*>(handle)->GetPieceSize();
 }
 
-__attribute__((visibility("default"))) long seam_spm_encode(const void* handle, const char* text,
-                                                              size_t text_len, int* ids,
-                                                              size_t capacity, char* error,
-                                                              size_t error_len) {
+__attribute__((visibility("default"))) long seam_spm_encode(const void* handle, const char* text, size_t text_len,
+                                                            int* ids, size_t capacity, char* error, size_t error_len) {
   try {
     std::vector<int> pieces;
     const auto* processor = static_cast<const sentencepiece::SentencePieceProcessor*>(handle);
-    const sentencepiece::util::Status status =
-        processor->Encode(std::string_view(text, text_len), &pieces);
+    const sentencepiece::util::Status status = processor->Encode(std::string_view(text, text_len), &pieces);
     if (!status.ok()) {
       WriteError(status.ToString(), error, error_len);
       return -1;

@@ -28,8 +28,8 @@ int seam_spm_abi_version(void);
 void* seam_spm_load(const char* path, char* error, size_t error_len);
 int seam_spm_bos_id(const void* handle);
 int seam_spm_piece_size(const void* handle);
-long seam_spm_encode(const void* handle, const char* text, size_t text_len, int* ids,
-                     size_t capacity, char* error, size_t error_len);
+long seam_spm_encode(const void* handle, const char* text, size_t text_len, int* ids, size_t capacity, char* error,
+                     size_t error_len);
 void seam_spm_free(void* handle);
 
 #ifdef __cplusplus

@@ -74,29 +74,25 @@ std::vector<uint8_t> TestPattern(int width, int height, uint32_t seed) {
   std::vector<uint8_t> pixels(static_cast<size_t>(width) * static_cast<size_t>(height) * 3);
   for (int y = 0; y < height; ++y) {
     for (int x = 0; x < width; ++x) {
-      const size_t p =
-          (static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x)) * 3;
+      const size_t p = (static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x)) * 3;
       const int base[3] = {255 * x / std::max(1, width - 1), 255 * y / std::max(1, height - 1),
                            ((x / 16 + y / 16) % 2) * 160 + 40};
       for (int c = 0; c < 3; ++c) {
-        pixels[p + static_cast<size_t>(c)] =
-            static_cast<uint8_t>(std::clamp(base[c] + noise(rng), 0, 255));
+        pixels[p + static_cast<size_t>(c)] = static_cast<uint8_t>(std::clamp(base[c] + noise(rng), 0, 255));
       }
     }
   }
   return pixels;
 }
 
-Result<std::vector<uint8_t>> EncodeJpeg(const uint8_t* pixels, int width, int height, int channels,
-                                        int quality) {
+Result<std::vector<uint8_t>> EncodeJpeg(const uint8_t* pixels, int width, int height, int channels, int quality) {
   tjhandle handle = tjInitCompress();
   if (handle == nullptr) return InternalError("tjInitCompress failed");
   unsigned char* jpeg = nullptr;
   unsigned long jpeg_size = 0;
   const bool gray = channels == 1;
-  const int rc =
-      tjCompress2(handle, pixels, width, /*pitch=*/0, height, gray ? TJPF_GRAY : TJPF_RGB, &jpeg,
-                  &jpeg_size, gray ? TJSAMP_GRAY : TJSAMP_420, quality, 0);
+  const int rc = tjCompress2(handle, pixels, width, /*pitch=*/0, height, gray ? TJPF_GRAY : TJPF_RGB, &jpeg, &jpeg_size,
+                             gray ? TJSAMP_GRAY : TJSAMP_420, quality, 0);
   std::string error = rc != 0 ? tjGetErrorStr2(handle) : "";
   tjDestroy(handle);
   if (rc != 0) {
@@ -115,20 +111,11 @@ Result<std::vector<uint8_t>> EncodePng(const uint8_t* pixels, int width, int hei
   image.width = static_cast<png_uint_32>(width);
   image.height = static_cast<png_uint_32>(height);
   switch (channels) {
-    case 1:
-      image.format = PNG_FORMAT_GRAY;
-      break;
-    case 2:
-      image.format = PNG_FORMAT_GA;
-      break;
-    case 3:
-      image.format = PNG_FORMAT_RGB;
-      break;
-    case 4:
-      image.format = PNG_FORMAT_RGBA;
-      break;
-    default:
-      return InvalidArgumentError("EncodePng: channels must be 1..4");
+    case 1: image.format = PNG_FORMAT_GRAY; break;
+    case 2: image.format = PNG_FORMAT_GA; break;
+    case 3: image.format = PNG_FORMAT_RGB; break;
+    case 4: image.format = PNG_FORMAT_RGBA; break;
+    default: return InvalidArgumentError("EncodePng: channels must be 1..4");
   }
   png_alloc_size_t size = 0;
   if (png_image_write_to_memory(&image, nullptr, &size, 0, pixels, 0, nullptr) == 0) {
@@ -142,8 +129,8 @@ Result<std::vector<uint8_t>> EncodePng(const uint8_t* pixels, int width, int hei
   return out;
 }
 
-std::vector<uint8_t> HandmadePng(uint32_t width, uint32_t height, uint8_t bit_depth,
-                                 uint8_t color_type, const std::vector<uint8_t>& raw) {
+std::vector<uint8_t> HandmadePng(uint32_t width, uint32_t height, uint8_t bit_depth, uint8_t color_type,
+                                 const std::vector<uint8_t>& raw) {
   std::vector<uint8_t> png = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1A, '\n'};
   std::vector<uint8_t> ihdr;
   PutBigEndian32(ihdr, width);

@@ -17,8 +17,8 @@ namespace seam::test_images {
 std::vector<uint8_t> TestPattern(int width, int height, uint32_t seed = 0);
 
 // `channels` 3 (RGB) or 1 (gray, then `pixels` is width·height bytes). 4:2:0 for RGB.
-Result<std::vector<uint8_t>> EncodeJpeg(const uint8_t* pixels, int width, int height,
-                                        int channels = 3, int quality = 90);
+Result<std::vector<uint8_t>> EncodeJpeg(const uint8_t* pixels, int width, int height, int channels = 3,
+                                        int quality = 90);
 
 // 8-bit PNG via libpng's simplified writer; `channels` 1 (G), 2 (GA), 3 (RGB) or 4 (RGBA).
 Result<std::vector<uint8_t>> EncodePng(const uint8_t* pixels, int width, int height, int channels);
@@ -26,7 +26,7 @@ Result<std::vector<uint8_t>> EncodePng(const uint8_t* pixels, int width, int hei
 // A PNG assembled chunk by chunk: IHDR with the given fields, one IDAT holding `raw`
 // (filtered scanlines, i.e. each row prefixed by its filter byte) in stored deflate blocks,
 // then IEND. No gAMA/sRGB chunk is written.
-std::vector<uint8_t> HandmadePng(uint32_t width, uint32_t height, uint8_t bit_depth,
-                                 uint8_t color_type, const std::vector<uint8_t>& raw);
+std::vector<uint8_t> HandmadePng(uint32_t width, uint32_t height, uint8_t bit_depth, uint8_t color_type,
+                                 const std::vector<uint8_t>& raw);
 
 }  // namespace seam::test_images

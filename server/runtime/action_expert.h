@@ -36,7 +36,7 @@ struct ExpertShape {
 };
 
 struct VelocityPullback {
-  at::Tensor velocity;  // [B, H, D], carries no autograd history
+  at::Tensor velocity;                                                      // [B, H, D], carries no autograd history
   std::function<Result<at::Tensor>(const at::Tensor& cotangent)> pullback;  // -> J_fᵀ·c [B, H, D]
 };
 
@@ -46,8 +46,7 @@ class ActionExpert {
 
   virtual ExpertShape shape() const = 0;
   virtual c10::Device device() const = 0;
-  virtual Result<at::Tensor> Velocity(const at::Tensor& x_t, const at::Tensor& t,
-                                      const PrefixCache& prefix) const = 0;
+  virtual Result<at::Tensor> Velocity(const at::Tensor& x_t, const at::Tensor& t, const PrefixCache& prefix) const = 0;
   virtual Result<VelocityPullback> VelocityWithPullback(const at::Tensor& x_t, const at::Tensor& t,
                                                         const PrefixCache& prefix) const;
 };

@@ -26,8 +26,7 @@ class FieldReader {
     const json* v = Find(key);
     if (!v) return 0;
     if (!v->is_number_integer() || v->get<int64_t>() < min || v->get<int64_t>() > max) {
-      Fail(key, "must be an integer in [" + std::to_string(min) + ", " + std::to_string(max) +
-                    "], got " + v->dump());
+      Fail(key, "must be an integer in [" + std::to_string(min) + ", " + std::to_string(max) + "], got " + v->dump());
       return 0;
     }
     return v->get<int>();
@@ -209,8 +208,7 @@ QuantileStats ReadMeanStdStats(FieldReader& parent, const json& object, const ch
 
 Status CheckActionDims(const BundleManifest& m) {
   if (m.real_action_dim > m.action_dim) {
-    return InvalidArgumentError("manifest field 'real_action_dim' (" +
-                                std::to_string(m.real_action_dim) +
+    return InvalidArgumentError("manifest field 'real_action_dim' (" + std::to_string(m.real_action_dim) +
                                 ") exceeds 'action_dim' (" + std::to_string(m.action_dim) + ")");
   }
   if (m.default_execute_steps > m.horizon) {
@@ -223,9 +221,8 @@ Status CheckDimGroups(const BundleManifest& m) {
   for (const auto& [group, dims] : m.dim_groups) {
     for (int d : dims) {
       if (d < 0 || d >= m.real_action_dim) {
-        return InvalidArgumentError("manifest field 'dim_groups." + group + "' lists dim " +
-                                    std::to_string(d) + ", outside the real action dims [0, " +
-                                    std::to_string(m.real_action_dim) + ")");
+        return InvalidArgumentError("manifest field 'dim_groups." + group + "' lists dim " + std::to_string(d) +
+                                    ", outside the real action dims [0, " + std::to_string(m.real_action_dim) + ")");
       }
     }
   }
@@ -269,8 +266,7 @@ Result<BundleManifest> ParseBundleManifest(const std::string& json_text) {
   if (version == root.end()) return InvalidArgumentError("manifest field 'format_version' is missing");
   if (!version->is_number_integer() || version->get<int64_t>() != kSupportedManifestVersion) {
     return InvalidArgumentError("manifest field 'format_version' is " + version->dump() +
-                                "; this server reads version " +
-                                std::to_string(kSupportedManifestVersion));
+                                "; this server reads version " + std::to_string(kSupportedManifestVersion));
   }
 
   BundleManifest m;
@@ -299,8 +295,7 @@ Result<BundleManifest> ParseBundleManifest(const std::string& json_text) {
       std::vector<int>& out = m.dim_groups[group];
       for (const auto& d : dims) {
         if (!d.is_number_integer()) {
-          return InvalidArgumentError("manifest field 'dim_groups." + group +
-                                      "' must hold integers, got " + d.dump());
+          return InvalidArgumentError("manifest field 'dim_groups." + group + "' must hold integers, got " + d.dump());
         }
         out.push_back(d.get<int>());
       }
@@ -344,7 +339,8 @@ Result<BundleManifest> ParseBundleManifest(const std::string& json_text) {
   if (m.state_input == "state_tokens" && m.tokenizer_type != "byte") {
     return InvalidArgumentError(
         "manifest field 'state_input' \"state_tokens\" needs the byte tokenizer (its state ids "
-        "follow the byte vocabulary), but 'tokenizer.type' is \"" + m.tokenizer_type + "\"");
+        "follow the byte vocabulary), but 'tokenizer.type' is \"" +
+        m.tokenizer_type + "\"");
   }
   SEAM_RETURN_IF_ERROR(CheckActionDims(m));  // the stats' sizes below depend on the dims
   SEAM_RETURN_IF_ERROR(CheckExamplePrompts(m));
@@ -402,9 +398,8 @@ Result<std::vector<int>> ResolveGuidedDims(const BundleManifest& manifest, const
     if (used == 0 || used != part.size() || value < 0 || value >= manifest.real_action_dim) {
       std::string groups;
       for (const auto& [name, unused] : manifest.dim_groups) groups += ", " + name;
-      return InvalidArgumentError("guided dims '" + spec + "' must be 'all'" + groups +
-                                  ", or indices in [0, " + std::to_string(manifest.real_action_dim) +
-                                  ") separated by commas");
+      return InvalidArgumentError("guided dims '" + spec + "' must be 'all'" + groups + ", or indices in [0, " +
+                                  std::to_string(manifest.real_action_dim) + ") separated by commas");
     }
     dims.push_back(value);
   }

@@ -51,19 +51,19 @@ struct BundleManifest {
   int64_t prefix_params = 0;
   int64_t expert_params = 0;
 
-  int horizon = 0;               // H
-  int action_dim = 0;            // D, padded
-  int real_action_dim = 0;       // the robot's dims
-  int default_num_steps = 0;     // N
-  int default_execute_steps = 0; // K
+  int horizon = 0;                // H
+  int action_dim = 0;             // D, padded
+  int real_action_dim = 0;        // the robot's dims
+  int default_num_steps = 0;      // N
+  int default_execute_steps = 0;  // K
   std::map<std::string, std::vector<int>> dim_groups;
 
   std::vector<std::string> cameras;
   int image_size = 0;
   int max_tokens = 0;
   int state_dim = 0;
-  std::string state_input;  // "discrete_in_prompt", "state_tokens" (byte tokenizer only) or "none"
-  std::string robot_profile;  // optional: "libero", "droid" or "aloha" (openpi key layouts); "" = none
+  std::string state_input;                   // "discrete_in_prompt", "state_tokens" (byte tokenizer only) or "none"
+  std::string robot_profile;                 // optional: "libero", "droid" or "aloha" (openpi key layouts); "" = none
   std::vector<std::string> example_prompts;  // optional: prompts the model accepts, first = the default
 
   int num_layers = 0;

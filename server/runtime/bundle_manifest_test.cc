@@ -36,8 +36,8 @@ json ValidManifest() {
       {"num_kv_heads", 1},
       {"head_dim", 16},
       {"prefix_len", 64},
-      {"files", {{"prefix", {{"path", "prefix.pt"}, {"sha256", sha}}},
-                 {"expert", {{"path", "expert.pt"}, {"sha256", sha}}}}},
+      {"files",
+       {{"prefix", {{"path", "prefix.pt"}, {"sha256", sha}}}, {"expert", {{"path", "expert.pt"}, {"sha256", sha}}}}},
       {"normalization",
        {{"mode", "quantile"},
         {"state", {{"q01", std::vector<float>(8, -1.f)}, {"q99", std::vector<float>(8, 1.f)}}},
@@ -240,7 +240,10 @@ INSTANTIATE_TEST_SUITE_P(
         BrokenCase{"MissingExpertFile", [](json& j) { j["files"].erase("expert"); }, "'files.expert' is missing"},
         BrokenCase{"ShortChecksum", [](json& j) { j["files"]["expert"]["sha256"] = "abc"; }, "'files.expert.sha256'"},
         BrokenCase{"DimGroupOutOfRange", [](json& j) { j["dim_groups"]["gripper"] = {9}; }, "'dim_groups.gripper'"},
-        BrokenCase{"ActionStatsWrongLength", [](json& j) { j["normalization"]["actions"]["q01"] = {1, 2}; },
+        BrokenCase{"ActionStatsWrongLength",
+                   [](json& j) {
+                     j["normalization"]["actions"]["q01"] = {1, 2};
+                   },
                    "'normalization.actions.q01'"},
         BrokenCase{"QuantilesInverted", [](json& j) { j["normalization"]["state"]["q99"][3] = -5; },
                    "'normalization.state.q99'"},

@@ -84,7 +84,7 @@ std::optional<DeviceVlsTerms> BuildDeviceVlsTerms(const std::vector<const Guidan
   float* a = target.data_ptr<float>();
   for (int64_t b = 0; b < batch; ++b) {
     const VlsGuidance* vls = AsVls(guidance[static_cast<size_t>(b)]);
-    if (vls == nullptr || vls->lambda() == 0.0) continue;  // λ = 0 is the baseline exactly
+    if (vls == nullptr || vls->lambda() == 0.0) continue;    // λ = 0 is the baseline exactly
     const std::vector<float>& prior = vls->aligned_prior();  // [H, real]
     const int64_t real = static_cast<int64_t>(prior.size()) / horizon;
     std::vector<int> guided = vls->dims();
@@ -182,7 +182,8 @@ Status CaptureLoop(const ActionExpert& expert, const PrefixCache& prefix, const 
   Clock::duration ignored_expert{}, ignored_guidance{};
   for (int warm = 0; warm < 2; ++warm) {
     at::Tensor x = loop.x_in.clone();
-    SEAM_RETURN_IF_ERROR(RunSteps(expert, x, static_prefix, loop.times, static_terms, ignored_expert, ignored_guidance));
+    SEAM_RETURN_IF_ERROR(
+        RunSteps(expert, x, static_prefix, loop.times, static_terms, ignored_expert, ignored_guidance));
   }
   side.synchronize();
   loop.graph.capture_begin();
@@ -200,8 +201,7 @@ Status CaptureLoop(const ActionExpert& expert, const PrefixCache& prefix, const 
 
 Result<at::Tensor> DeviceLoopSampler::Sample(const PrefixCache& prefix, const at::Tensor& noise,
                                              const std::vector<const Guidance*>& guidance, int num_steps,
-                                             SamplerStats* stats,
-                                             const std::function<Status()>& keep_going) const {
+                                             SamplerStats* stats, const std::function<Status()>& keep_going) const {
   const ExpertShape shape = expert_->shape();
   if (!Eligible(guidance)) return InvalidArgumentError("the device loop runs only baseline and SEAM rows");
   if (!noise.defined() || noise.dim() != 3 || noise.size(1) != shape.horizon || noise.size(2) != shape.action_dim ||
@@ -256,8 +256,8 @@ Result<at::Tensor> DeviceLoopSampler::Sample(const PrefixCache& prefix, const at
           loop = fresh;
         } else {
           graphs_->failed.insert(key);
-          spdlog::warn("CUDA graph capture failed for batch {} N {}: {}; this shape runs eagerly", batch,
-                       num_steps, captured.message());
+          spdlog::warn("CUDA graph capture failed for batch {} N {}: {}; this shape runs eagerly", batch, num_steps,
+                       captured.message());
         }
       }
       if (loop) {

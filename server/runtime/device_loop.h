@@ -70,8 +70,7 @@ class DeviceLoopSampler {
   // `keep_going` as in EulerSampler::Sample: asked between eager steps, and once before a
   // graph replay (a replay runs all N steps).
   Result<at::Tensor> Sample(const PrefixCache& prefix, const at::Tensor& noise,
-                            const std::vector<const Guidance*>& guidance, int num_steps,
-                            SamplerStats* stats = nullptr,
+                            const std::vector<const Guidance*>& guidance, int num_steps, SamplerStats* stats = nullptr,
                             const std::function<Status()>& keep_going = {}) const;
 
   size_t captured_graphs() const;

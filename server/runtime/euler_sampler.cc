@@ -16,28 +16,26 @@ namespace {
 
 using Clock = SteadyClock;
 
-Status CheckInputs(const ExpertShape& shape, const PrefixCache& prefix, const at::Tensor& noise,
-                   size_t guidance_rows, int num_steps) {
-  if (!noise.defined() || noise.dim() != 3 || noise.size(1) != shape.horizon ||
-      noise.size(2) != shape.action_dim) {
+Status CheckInputs(const ExpertShape& shape, const PrefixCache& prefix, const at::Tensor& noise, size_t guidance_rows,
+                   int num_steps) {
+  if (!noise.defined() || noise.dim() != 3 || noise.size(1) != shape.horizon || noise.size(2) != shape.action_dim) {
     return InvalidArgumentError("noise has shape " + ShapeString(noise) + "; expected [B, " +
-                                std::to_string(shape.horizon) + ", " +
-                                std::to_string(shape.action_dim) + "]");
+                                std::to_string(shape.horizon) + ", " + std::to_string(shape.action_dim) + "]");
   }
   const int64_t batch = noise.size(0);
   if (batch < 1) return InvalidArgumentError("batch is empty");
   if (noise.scalar_type() != at::kFloat) return InvalidArgumentError("noise must be float32");
   if (prefix.batch() != batch) {
-    return InvalidArgumentError("prefix cache holds " + std::to_string(prefix.batch()) +
-                                " rows but noise holds " + std::to_string(batch));
+    return InvalidArgumentError("prefix cache holds " + std::to_string(prefix.batch()) + " rows but noise holds " +
+                                std::to_string(batch));
   }
   if (guidance_rows != static_cast<size_t>(batch)) {
-    return InvalidArgumentError("got " + std::to_string(guidance_rows) +
-                                " guidance entries for a batch of " + std::to_string(batch));
+    return InvalidArgumentError("got " + std::to_string(guidance_rows) + " guidance entries for a batch of " +
+                                std::to_string(batch));
   }
   if (num_steps < 1 || num_steps > EulerSampler::kMaxSteps) {
-    return InvalidArgumentError("num_steps must be in [1, " + std::to_string(EulerSampler::kMaxSteps) +
-                                "], got " + std::to_string(num_steps));
+    return InvalidArgumentError("num_steps must be in [1, " + std::to_string(EulerSampler::kMaxSteps) + "], got " +
+                                std::to_string(num_steps));
   }
   return Status::Ok();
 }
@@ -45,11 +43,11 @@ Status CheckInputs(const ExpertShape& shape, const PrefixCache& prefix, const at
 // Which rows use which guidance hooks, and how the batch splits into the inference-mode
 // sub-batch and the autograd sub-batch.
 struct RowPlan {
-  std::vector<GuidanceHooks> hooks;     // per row; a null guidance uses none
-  std::vector<int64_t> plain_rows;      // rows run under inference mode
-  std::vector<int64_t> gradient_rows;   // rows whose guidance needs J_fᵀ·r
-  std::vector<int64_t> gradient_slot;   // per row: its index among gradient_rows, or -1
-  std::vector<size_t> velocity_rows;    // rows with the velocity hook
+  std::vector<GuidanceHooks> hooks;    // per row; a null guidance uses none
+  std::vector<int64_t> plain_rows;     // rows run under inference mode
+  std::vector<int64_t> gradient_rows;  // rows whose guidance needs J_fᵀ·r
+  std::vector<int64_t> gradient_slot;  // per row: its index among gradient_rows, or -1
+  std::vector<size_t> velocity_rows;   // rows with the velocity hook
   bool any_guidance = false;
 };
 
@@ -89,9 +87,8 @@ RowStep RowAt(size_t b, const at::Tensor& x, const at::Tensor& v, at::Tensor& ca
 }
 
 // Runs AfterEulerStep of each row that has it, on CPU float32 contiguous tensors.
-void ApplyAfterEulerStep(const std::vector<const Guidance*>& guidance, const RowPlan& plan,
-                         const StepContext& ctx, const at::Tensor& x, const at::Tensor& v,
-                         at::Tensor& candidate) {
+void ApplyAfterEulerStep(const std::vector<const Guidance*>& guidance, const RowPlan& plan, const StepContext& ctx,
+                         const at::Tensor& x, const at::Tensor& v, at::Tensor& candidate) {
   for (size_t b = 0; b < guidance.size(); ++b) {
     if (!plan.hooks[b].after_euler_step) continue;
     guidance[b]->AfterEulerStep(ctx, RowAt(b, x, v, candidate));
@@ -100,9 +97,9 @@ void ApplyAfterEulerStep(const std::vector<const Guidance*>& guidance, const Row
 
 // The velocity hook for every row that has it: residuals, one backward pass for the
 // gradient rows (through `pullback`, null when there are none), then the corrected steps.
-Status ApplyVelocityGuidance(const std::vector<const Guidance*>& guidance, const RowPlan& plan,
-                             const StepContext& ctx, const at::Tensor& x, const at::Tensor& v,
-                             at::Tensor& candidate, at::Tensor& residual, const at::Tensor& gradient_rows_host,
+Status ApplyVelocityGuidance(const std::vector<const Guidance*>& guidance, const RowPlan& plan, const StepContext& ctx,
+                             const at::Tensor& x, const at::Tensor& v, at::Tensor& candidate, at::Tensor& residual,
+                             const at::Tensor& gradient_rows_host,
                              const std::function<Result<at::Tensor>(const at::Tensor&)>& pullback,
                              const c10::Device& device, Clock::duration& vjp_time) {
   const int64_t row_size = candidate.size(1) * candidate.size(2);

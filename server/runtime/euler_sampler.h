@@ -65,8 +65,7 @@ class EulerSampler {
   // (the request's deadline passed, its caller went away) ends the loop there and is
   // returned, so abandoned work frees the worker within one step.
   Result<at::Tensor> Sample(const PrefixCache& prefix, const at::Tensor& noise,
-                            const std::vector<const Guidance*>& guidance, int num_steps,
-                            SamplerStats* stats = nullptr,
+                            const std::vector<const Guidance*>& guidance, int num_steps, SamplerStats* stats = nullptr,
                             const std::function<Status()>& keep_going = {}) const;
 
  private:

@@ -21,14 +21,12 @@ constexpr ExpertShape kShape{/*horizon=*/6, /*action_dim=*/4};
 constexpr ChunkGeometry kGeometry{6, 4, 3};
 
 bool BitIdentical(const at::Tensor& a, const at::Tensor& b) {
-  return a.sizes() == b.sizes() &&
-         std::memcmp(a.contiguous().data_ptr<float>(), b.contiguous().data_ptr<float>(),
-                     static_cast<size_t>(a.numel()) * sizeof(float)) == 0;
+  return a.sizes() == b.sizes() && std::memcmp(a.contiguous().data_ptr<float>(), b.contiguous().data_ptr<float>(),
+                                               static_cast<size_t>(a.numel()) * sizeof(float)) == 0;
 }
 
-at::Tensor Sample(const ActionExpert& expert, const at::Tensor& noise,
-                  const std::vector<const Guidance*>& guidance, int steps,
-                  SamplerStats* stats = nullptr) {
+at::Tensor Sample(const ActionExpert& expert, const at::Tensor& noise, const std::vector<const Guidance*>& guidance,
+                  int steps, SamplerStats* stats = nullptr) {
   EulerSampler sampler(&expert);
   auto result = sampler.Sample(EmptyPrefix(noise.size(0)), noise, guidance, steps, stats);
   EXPECT_TRUE(result.ok()) << result.status().ToString();

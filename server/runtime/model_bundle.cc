@@ -18,8 +18,8 @@ Status VerifyChecksum(const std::string& dir, const ModuleFile& file, const char
   SEAM_ASSIGN_OR_RETURN(std::string actual, Sha256OfFile(dir + "/" + file.path));
   if (actual != file.sha256) {
     return DataLossError(file.path + " does not match manifest field 'files." + std::string(field) +
-                         ".sha256' (manifest " + file.sha256.substr(0, 12) + "…, file " +
-                         actual.substr(0, 12) + "…): the bundle is corrupt or was edited");
+                         ".sha256' (manifest " + file.sha256.substr(0, 12) + "…, file " + actual.substr(0, 12) +
+                         "…): the bundle is corrupt or was edited");
   }
   return Status::Ok();
 }
@@ -28,9 +28,8 @@ Status VerifyChecksum(const std::string& dir, const ModuleFile& file, const char
 Status CheckAttribute(const TorchScriptModule& module, const char* name, int64_t manifest_value) {
   SEAM_ASSIGN_OR_RETURN(int64_t module_value, module.IntAttribute(name));
   if (module_value != manifest_value) {
-    return InvalidArgumentError("manifest field '" + std::string(name) + "' is " +
-                                std::to_string(manifest_value) + " but " + module.file_name() +
-                                " says " + name + " = " + std::to_string(module_value));
+    return InvalidArgumentError("manifest field '" + std::string(name) + "' is " + std::to_string(manifest_value) +
+                                " but " + module.file_name() + " says " + name + " = " + std::to_string(module_value));
   }
   return Status::Ok();
 }
@@ -56,8 +55,9 @@ Status CheckPrefixAttributes(const TorchScriptModule& m, const BundleManifest& m
 
 Result<c10::Device> ParseDevice(const std::string& name) {
   c10::Device device(c10::kCPU);
-  Status parsed = GuardTorch("device '" + name + "' is not 'cpu', 'cuda' or 'cuda:N'",
-                             [&] { device = c10::Device(name); }, StatusCode::kInvalidArgument);
+  Status parsed = GuardTorch(
+      "device '" + name + "' is not 'cpu', 'cuda' or 'cuda:N'", [&] { device = c10::Device(name); },
+      StatusCode::kInvalidArgument);
   if (!parsed.ok()) return parsed;
   if (device.is_cpu()) return device;
   if (!device.is_cuda()) return InvalidArgumentError("device '" + name + "' is not supported; use cpu or cuda");
@@ -151,15 +151,15 @@ Result<std::unique_ptr<ModelBundle>> ModelBundle::Load(const std::string& bundle
   if (!expert_module.ok()) return fail(expert_module.status());
   if (Status s = cast_module(*expert_module); !s.ok()) return fail(s);
   if (Status s = CheckExpertAttributes(*expert_module, m); !s.ok()) return fail(s);
-  bundle->expert_ = std::make_unique<TorchScriptActionExpert>(std::move(expert_module).value(),
-                                                              ExpertShape{m.horizon, m.action_dim});
+  bundle->expert_ =
+      std::make_unique<TorchScriptActionExpert>(std::move(expert_module).value(), ExpertShape{m.horizon, m.action_dim});
   if (m.prefix_file) {
     Result<TorchScriptModule> prefix_module = TorchScriptModule::Load(bundle_dir + "/" + m.prefix_file->path, *device);
     if (!prefix_module.ok()) return fail(prefix_module.status());
     if (Status s = cast_module(*prefix_module); !s.ok()) return fail(s);
     if (Status s = CheckPrefixAttributes(*prefix_module, m); !s.ok()) return fail(s);
-    bundle->prefix_ = std::make_unique<TorchScriptPrefixEncoder>(
-        std::move(prefix_module).value(), PrefixShape{m.num_layers, m.prefix_len, m.head_dim});
+    bundle->prefix_ = std::make_unique<TorchScriptPrefixEncoder>(std::move(prefix_module).value(),
+                                                                 PrefixShape{m.num_layers, m.prefix_len, m.head_dim});
   }
 
   // Dry run: proves the modules run and return what the manifest promises, and warms

@@ -24,8 +24,8 @@ struct ThreadSettings {
 
 struct AppliedThreadSettings {
   int intra_op_threads = 0;
-  int blas_threads = 0;        // -1 if OpenBLAS was not found in the process
-  std::string blas_config;     // openblas_get_config() when available
+  int blas_threads = 0;     // -1 if OpenBLAS was not found in the process
+  std::string blas_config;  // openblas_get_config() when available
   std::string ToString() const;
 };
 

@@ -30,7 +30,8 @@ TEST(TorchErrorTest, GuardTorchConvertsExceptionsWithCode) {
   Status c10 = GuardTorch("expert.pt forward", [] { TORCH_CHECK(false, "boom"); });
   EXPECT_EQ(c10.code(), StatusCode::kInternal);
   EXPECT_EQ(c10.message(), "expert.pt forward: boom");
-  Status std_error = GuardTorch("load", [] { throw std::runtime_error("disk"); }, StatusCode::kDataLoss);
+  Status std_error = GuardTorch(
+      "load", [] { throw std::runtime_error("disk"); }, StatusCode::kDataLoss);
   EXPECT_EQ(std_error.code(), StatusCode::kDataLoss);
   EXPECT_EQ(std_error.message(), "load: disk");
 }

@@ -46,8 +46,7 @@ std::string ShapeString(const at::Tensor& tensor) {
   return out.str();
 }
 
-TorchScriptModule::TorchScriptModule(torch::jit::Module module, std::string path,
-                                     c10::Device device)
+TorchScriptModule::TorchScriptModule(torch::jit::Module module, std::string path, c10::Device device)
     : module_(std::move(module)),
       path_(std::move(path)),
       file_name_(std::filesystem::path(path_).filename().string()),
@@ -192,17 +191,16 @@ Result<at::Tensor> TorchScriptActionExpert::Velocity(const at::Tensor& x_t, cons
   at::Tensor v = output.toTensor();
   const int64_t batch = x_t.size(0);
   if (!HasShape(v, {batch, shape_.horizon, shape_.action_dim}) || v.scalar_type() != at::kFloat) {
-    return InternalError(module_.file_name() + " returned velocity of shape " + ShapeString(v) +
-                         " and dtype " + std::string(c10::toString(v.scalar_type())) +
-                         "; expected float32 " + Dims({batch, shape_.horizon, shape_.action_dim}));
+    return InternalError(module_.file_name() + " returned velocity of shape " + ShapeString(v) + " and dtype " +
+                         std::string(c10::toString(v.scalar_type())) + "; expected float32 " +
+                         Dims({batch, shape_.horizon, shape_.action_dim}));
   }
   return v;
 }
 
 Result<PrefixCache> TorchScriptPrefixEncoder::Encode(const ObservationBatch& observation) const {
-  SEAM_ASSIGN_OR_RETURN(c10::IValue output,
-                        module_.Forward({observation.images, observation.image_mask,
-                                         observation.tokens, observation.token_mask}));
+  SEAM_ASSIGN_OR_RETURN(c10::IValue output, module_.Forward({observation.images, observation.image_mask,
+                                                             observation.tokens, observation.token_mask}));
   if (!output.isTuple() || output.toTupleRef().elements().size() != 3) {
     return InternalError(module_.file_name() + " must return a (K, V, prefix_mask) tuple");
   }
@@ -212,15 +210,15 @@ Result<PrefixCache> TorchScriptPrefixEncoder::Encode(const ObservationBatch& obs
   }
   PrefixCache cache{elements[0].toTensor(), elements[1].toTensor(), elements[2].toTensor()};
   const int64_t batch = observation.tokens.size(0);
-  const auto kv = {static_cast<int64_t>(shape_.num_layers), batch,
-                   static_cast<int64_t>(shape_.prefix_len), static_cast<int64_t>(shape_.head_dim)};
+  const auto kv = {static_cast<int64_t>(shape_.num_layers), batch, static_cast<int64_t>(shape_.prefix_len),
+                   static_cast<int64_t>(shape_.head_dim)};
   if (!HasShape(cache.keys, kv) || !HasShape(cache.values, kv)) {
     return InternalError(module_.file_name() + " returned K " + ShapeString(cache.keys) + " and V " +
                          ShapeString(cache.values) + "; expected " + Dims(kv));
   }
   if (!HasShape(cache.mask, {batch, shape_.prefix_len}) || cache.mask.scalar_type() != at::kBool) {
-    return InternalError(module_.file_name() + " returned prefix_mask " + ShapeString(cache.mask) +
-                         "; expected bool " + Dims({batch, shape_.prefix_len}));
+    return InternalError(module_.file_name() + " returned prefix_mask " + ShapeString(cache.mask) + "; expected bool " +
+                         Dims({batch, shape_.prefix_len}));
   }
   return cache;
 }

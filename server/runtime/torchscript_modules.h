@@ -73,8 +73,7 @@ class TorchScriptActionExpert final : public ActionExpert {
 
   ExpertShape shape() const override { return shape_; }
   c10::Device device() const override { return module_.device(); }
-  Result<at::Tensor> Velocity(const at::Tensor& x_t, const at::Tensor& t,
-                              const PrefixCache& prefix) const override;
+  Result<at::Tensor> Velocity(const at::Tensor& x_t, const at::Tensor& t, const PrefixCache& prefix) const override;
 
   const TorchScriptModule& module() const { return module_; }
   bool caches_conditioning() const { return conditioning_ != nullptr; }
@@ -101,8 +100,7 @@ struct PrefixShape {
 
 class TorchScriptPrefixEncoder final : public PrefixEncoder {
  public:
-  TorchScriptPrefixEncoder(TorchScriptModule module, PrefixShape shape)
-      : module_(std::move(module)), shape_(shape) {}
+  TorchScriptPrefixEncoder(TorchScriptModule module, PrefixShape shape) : module_(std::move(module)), shape_(shape) {}
 
   c10::Device device() const override { return module_.device(); }
   Result<PrefixCache> Encode(const ObservationBatch& observation) const override;

@@ -44,9 +44,9 @@ struct GuidanceRequest {
   int window = 20;        // SEAM M
   std::vector<int> dims;  // resolved real dims; empty = all
   std::string dims_spec = "all";
-  double beta = 5.0;      // RTC β
+  double beta = 5.0;                               // RTC β
   PrefixSchedule schedule = PrefixSchedule::kExp;  // RTC and BID prefix weights
-  int num_candidates = 16;  // BID n
+  int num_candidates = 16;                         // BID n
   // SEAM's schedules (VlsOptions; the paper's: start 0, flat, linear, no gate).
   int window_start = 0;
   VlsRowProfile row_profile = VlsRowProfile::kFlat;
@@ -68,8 +68,8 @@ struct InferenceRequest {
   int tail_rows = 0;
   std::optional<SessionRef> session;
   GuidanceRequest guidance;
-  int inference_delay = 0;  // d
-  std::optional<uint64_t> seed;     // absent: the server draws one
+  int inference_delay = 0;           // d
+  std::optional<uint64_t> seed;      // absent: the server draws one
   std::vector<float> initial_noise;  // empty or [horizon * action_dim]
   int num_steps = 10;
   std::string request_id;

@@ -101,7 +101,8 @@ int Run(int argc, char** argv) {
   app.add_flag("--model-control", o.model_control,
                "Serve seam.v1.ModelControl (list, load, unload, label, reload), behind the same token and TLS");
   app.add_option("--listen", o.listen, "gRPC address HOST:PORT (port 0 picks a free port)")->capture_default_str();
-  app.add_option("--metrics", o.metrics_listen, "Prometheus /metrics address HOST:PORT; empty disables")->capture_default_str();
+  app.add_option("--metrics", o.metrics_listen, "Prometheus /metrics address HOST:PORT; empty disables")
+      ->capture_default_str();
   std::string token_file;
   app.add_option("--openpi-listen", o.openpi.listen,
                  "openpi WebSocket endpoint HOST:PORT (openpi's serve_policy.py protocol; docs/openpi.md); "
@@ -137,20 +138,26 @@ int Run(int argc, char** argv) {
                  "File holding the bearer token every call must send ('authorization: Bearer <token>'); "
                  "without it, $SEAM_AUTH_TOKEN; neither = no token check. Health checks stay open");
   app.add_option("--device", o.engine.load.device, "cpu, cuda or cuda:N")->capture_default_str();
-  app.add_option("--workers", o.service.workers, "Model worker threads")->capture_default_str()->check(CLI::Range(1, 64));
-  app.add_option("--queue", o.service.batching.queue_capacity, "Requests waiting for a worker before RESOURCE_EXHAUSTED")
-      ->capture_default_str()->check(CLI::Range(1, 100000));
+  app.add_option("--workers", o.service.workers, "Model worker threads")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 64));
+  app.add_option("--queue", o.service.batching.queue_capacity,
+                 "Requests waiting for a worker before RESOURCE_EXHAUSTED")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100000));
   app.add_option("--max-batch-size", o.service.batching.max_batch_size,
                  "Requests computed together in one prefix pass and denoising loop (1 disables batching)")
-      ->capture_default_str()->check(CLI::Range(1, 256));
+      ->capture_default_str()
+      ->check(CLI::Range(1, 256));
   app.add_option("--max-prefix-batch", o.engine.engine.max_prefix_rows,
                  "Rows per prefix pass within a batch; 0 = automatic (1 on CPU, the whole batch on CUDA)")
-      ->capture_default_str()->check(CLI::Range(0, 256));
+      ->capture_default_str()
+      ->check(CLI::Range(0, 256));
   app.add_flag("--metrics-require-token", o.metrics_require_token,
                "/metrics asks for the same bearer token as the gRPC API (/healthz stays open)");
-  const std::map<std::string, EngineOptions::DeviceLoop> device_loops = {
-      {"auto", EngineOptions::DeviceLoop::kAuto}, {"on", EngineOptions::DeviceLoop::kOn},
-      {"off", EngineOptions::DeviceLoop::kOff}};
+  const std::map<std::string, EngineOptions::DeviceLoop> device_loops = {{"auto", EngineOptions::DeviceLoop::kAuto},
+                                                                         {"on", EngineOptions::DeviceLoop::kOn},
+                                                                         {"off", EngineOptions::DeviceLoop::kOff}};
   app.add_option("--device-loop", o.engine.engine.device_loop,
                  "Baseline/SEAM loops on the device with VLS as tensor ops: auto (on for CUDA), on, off")
       ->transform(CLI::CheckedTransformer(device_loops).description(""))
@@ -166,12 +173,15 @@ int Run(int argc, char** argv) {
          "Longest a request waits for its batch to fill, microseconds (0 = take what is queued)")
       ->default_str(std::to_string(o.service.batching.max_queue_delay.count()))
       ->check(CLI::Range(int64_t{0}, int64_t{1000000}));
-  app.add_option("--max-message-mb", max_message_mb, "Largest request or reply, MiB")->capture_default_str()->check(CLI::Range(1, 1024));
+  app.add_option("--max-message-mb", max_message_mb, "Largest request or reply, MiB")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1024));
   app.add_option("--max-sessions", o.sessions.max_sessions, "Session table size")
-      ->capture_default_str()->check(CLI::Range(size_t{1}, size_t{10000000}));
+      ->capture_default_str()
+      ->check(CLI::Range(size_t{1}, size_t{10000000}));
   app.add_option_function<int64_t>(
-         "--session-idle-seconds",
-         [&o](int64_t s) { o.sessions.idle_timeout = std::chrono::seconds(s); }, "Evict sessions idle this long")
+         "--session-idle-seconds", [&o](int64_t s) { o.sessions.idle_timeout = std::chrono::seconds(s); },
+         "Evict sessions idle this long")
       ->default_str(std::to_string(std::chrono::duration_cast<std::chrono::seconds>(o.sessions.idle_timeout).count()))
       ->check(CLI::Range(int64_t{1}, int64_t{86400 * 30}));
   CLI::Option* threads_flag =
@@ -234,18 +244,27 @@ int Run(int argc, char** argv) {
                                       "Default SEAM disagreement gate in normalized action units; 0 = off")
                            ->capture_default_str()
                            ->check(CLI::NonNegativeNumber));
-  app.add_option("--dims", o.service.defaults.dims, "Default guided dims (SEAM, RTC) and scored dims (BID): all, a dim group, or 0,1,2")
+  app.add_option("--dims", o.service.defaults.dims,
+                 "Default guided dims (SEAM, RTC) and scored dims (BID): all, a dim group, or 0,1,2")
       ->capture_default_str();
   app.add_option("--rtc-beta", o.service.defaults.beta, "Default RTC maximum guidance weight beta (> 0; the paper's 5)")
       ->capture_default_str();
-  app.add_option("--rtc-schedule", rtc_schedule, "Default RTC and BID prefix-weight schedule: exp, linear, ones or zeros")
-      ->capture_default_str()->check(CLI::IsMember({"exp", "linear", "ones", "zeros"}));
-  app.add_option("--bid-candidates", o.service.defaults.num_candidates, "Default BID candidates n, sampled as one batch (1 to 64)")
-      ->capture_default_str()->check(CLI::Range(1, 64));
-  app.add_option("--max-steps", o.service.defaults.max_num_steps, "Largest num_steps a request may ask for")->capture_default_str();
+  app.add_option("--rtc-schedule", rtc_schedule,
+                 "Default RTC and BID prefix-weight schedule: exp, linear, ones or zeros")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"exp", "linear", "ones", "zeros"}));
+  app.add_option("--bid-candidates", o.service.defaults.num_candidates,
+                 "Default BID candidates n, sampled as one batch (1 to 64)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 64));
+  app.add_option("--max-steps", o.service.defaults.max_num_steps, "Largest num_steps a request may ask for")
+      ->capture_default_str();
   app.add_option("--drain-ms", drain_ms, "On SIGTERM, how long in-flight requests may take")->capture_default_str();
-  app.add_flag("--no-verify", [&o](int64_t) { o.engine.load.verify_checksums = false; }, "Skip the bundle's SHA-256 checks");
-  app.add_option("--log-format", log_format, "text or json")->capture_default_str()->check(CLI::IsMember({"text", "json"}));
+  app.add_flag(
+      "--no-verify", [&o](int64_t) { o.engine.load.verify_checksums = false; }, "Skip the bundle's SHA-256 checks");
+  app.add_option("--log-format", log_format, "text or json")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"text", "json"}));
   app.add_option("--log-level", log_level, "trace, debug, info, warn, error")->capture_default_str();
   app.add_option("--port-file", port_file, "Write the bound gRPC port here once serving (for scripts and tests)");
   CLI11_PARSE(app, argc, argv);

@@ -64,12 +64,12 @@ struct GuidanceOutcome {
   GuidanceKind applied = GuidanceKind::kNone;
   std::string skipped_reason;  // why the method (or, for BID, its forward contrast) was skipped
   double lambda = 0.0;
-  int window = 0;          // effective M
-  std::vector<int> dims;   // guided (RTC) or scored (BID) real dims
-  double beta = 0.0;       // RTC β
-  std::string schedule;    // SEAM "linear"; RTC / BID prefix-weight schedule
-  int inference_delay = 0;  // the d the applied method used
-  int num_candidates = 0;   // BID n
+  int window = 0;            // effective M
+  std::vector<int> dims;     // guided (RTC) or scored (BID) real dims
+  double beta = 0.0;         // RTC β
+  std::string schedule;      // SEAM "linear"; RTC / BID prefix-weight schedule
+  int inference_delay = 0;   // the d the applied method used
+  int num_candidates = 0;    // BID n
   int chosen_candidate = 0;  // BID: index of the returned candidate
   // SEAM's schedules as applied (schedule above holds its time schedule).
   std::string row_profile;

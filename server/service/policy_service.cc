@@ -154,8 +154,8 @@ Result<seam::v1::ModelMetadata> PolicyService::Metadata(const VersionSelector& s
   response->set_state_dim(m.state_dim);
   response->set_max_tokens(m.max_tokens);
   response->set_robot_profile(m.robot_profile);
-  response->set_version(model->version);
   for (const std::string& prompt : m.example_prompts) response->add_example_prompts(prompt);
+  response->set_version(model->version);
   for (const ModelVersionInfo& info : models_.List()) FillModelVersionStatus(info, response->add_models());
   for (const auto& [name, dims] : m.dim_groups) {
     auto& group = (*response->mutable_dim_groups())[name];

@@ -46,8 +46,8 @@ Status CheckTensor(const seam::v1::Tensor& t, const std::string& field, int rank
                                 " is not accepted; expected " + expected);
   }
   if (t.shape_size() != rank) {
-    return InvalidArgumentError(field + ": shape " + ShapeText(t) + " has rank " +
-                                std::to_string(t.shape_size()) + "; expected " + expected);
+    return InvalidArgumentError(field + ": shape " + ShapeText(t) + " has rank " + std::to_string(t.shape_size()) +
+                                "; expected " + expected);
   }
   size_t elements = 1;
   for (int i = 0; i < rank; ++i) {
@@ -64,9 +64,8 @@ Status CheckTensor(const seam::v1::Tensor& t, const std::string& field, int rank
   }
   const size_t expected_bytes = elements * DtypeSize(t.dtype());
   if (t.data().size() != expected_bytes) {
-    return InvalidArgumentError(field + ": holds " + std::to_string(t.data().size()) +
-                                " bytes but shape " + ShapeText(t) + " of " +
-                                seam::v1::DataType_Name(t.dtype()) + " needs " +
+    return InvalidArgumentError(field + ": holds " + std::to_string(t.data().size()) + " bytes but shape " +
+                                ShapeText(t) + " of " + seam::v1::DataType_Name(t.dtype()) + " needs " +
                                 std::to_string(expected_bytes));
   }
   return Status::Ok();
@@ -112,7 +111,8 @@ Status ValidateImages(const seam::v1::Observation& obs, const BundleManifest& m,
     if (std::find(m.cameras.begin(), m.cameras.end(), image.camera()) == m.cameras.end()) {
       std::string names;
       for (const auto& c : m.cameras) names += (names.empty() ? "" : ", ") + c;
-      return InvalidArgumentError(field + ".camera '" + image.camera() + "' is not one of the model's cameras: " + names);
+      return InvalidArgumentError(field + ".camera '" + image.camera() +
+                                  "' is not one of the model's cameras: " + names);
     }
     if (!seen.insert(image.camera()).second) {
       return InvalidArgumentError(field + ".camera '" + image.camera() + "' is sent twice");
@@ -121,7 +121,8 @@ Status ValidateImages(const seam::v1::Observation& obs, const BundleManifest& m,
     raw.camera = image.camera();
     if (image.has_pixels()) {
       const auto& px = image.pixels();
-      SEAM_RETURN_IF_ERROR(CheckTensor(px, field + ".pixels", 3, {seam::v1::DATA_TYPE_UINT8}, "uint8 [height, width, 3]"));
+      SEAM_RETURN_IF_ERROR(
+          CheckTensor(px, field + ".pixels", 3, {seam::v1::DATA_TYPE_UINT8}, "uint8 [height, width, 3]"));
       if (px.shape(2) != 3) {
         return InvalidArgumentError(field + ".pixels: " + std::to_string(px.shape(2)) +
                                     " channels; expected 3 (RGB) in shape [height, width, 3]");
@@ -135,7 +136,8 @@ Status ValidateImages(const seam::v1::Observation& obs, const BundleManifest& m,
       raw.width = px.shape(1);
       raw.channels = px.shape(2);
     } else if (image.has_encoded()) {
-      if (image.encoded().empty()) return InvalidArgumentError(field + ".encoded is empty; expected a JPEG or PNG file");
+      if (image.encoded().empty())
+        return InvalidArgumentError(field + ".encoded is empty; expected a JPEG or PNG file");
       if (image.encoded().size() > kMaxEncodedImageBytes) {
         return InvalidArgumentError(field + ".encoded is larger than 32 MiB");
       }
@@ -241,8 +243,8 @@ std::string OfferedWireNames() {
   return out;
 }
 
-Status ValidateGuidance(const seam::v1::GuidanceParams& g, const BundleManifest& m,
-                        const ServiceDefaults& defaults, GuidanceRequest& out) {
+Status ValidateGuidance(const seam::v1::GuidanceParams& g, const BundleManifest& m, const ServiceDefaults& defaults,
+                        GuidanceRequest& out) {
   bool paper = false;
   if (g.method() == seam::v1::GUIDANCE_METHOD_UNSPECIFIED) {
     out.method = defaults.method;
@@ -370,8 +372,8 @@ Status ValidateServiceDefaults(const ServiceDefaults& defaults, const BundleMani
   return Status::Ok();
 }
 
-Result<InferenceRequest> ValidateInferRequest(const seam::v1::InferRequest& request,
-                                              const BundleManifest& m, const ServiceDefaults& defaults) {
+Result<InferenceRequest> ValidateInferRequest(const seam::v1::InferRequest& request, const BundleManifest& m,
+                                              const ServiceDefaults& defaults) {
   InferenceRequest out;
   out.request_id = request.request_id().substr(0, 128);
   if (!request.has_observation()) return InvalidArgumentError("observation is missing");
@@ -380,7 +382,8 @@ Result<InferenceRequest> ValidateInferRequest(const seam::v1::InferRequest& requ
 
   if (m.state_dim > 0) {
     if (!obs.has_state()) {
-      return InvalidArgumentError("observation.state is missing; expected float32 [" + std::to_string(m.state_dim) + "]");
+      return InvalidArgumentError("observation.state is missing; expected float32 [" + std::to_string(m.state_dim) +
+                                  "]");
     }
     const std::string expected = "float32 or float64 [" + std::to_string(m.state_dim) + "]";
     SEAM_RETURN_IF_ERROR(CheckTensor(obs.state(), "observation.state", 1,
@@ -398,8 +401,8 @@ Result<InferenceRequest> ValidateInferRequest(const seam::v1::InferRequest& requ
 
   if (request.has_previous_tail()) {
     const auto& tail = request.previous_tail();
-    const std::string expected = "float32 [L, " + std::to_string(m.real_action_dim) + "] with 1 <= L <= " +
-                                 std::to_string(m.horizon) + ", robot units";
+    const std::string expected = "float32 [L, " + std::to_string(m.real_action_dim) +
+                                 "] with 1 <= L <= " + std::to_string(m.horizon) + ", robot units";
     SEAM_RETURN_IF_ERROR(CheckTensor(tail, "previous_tail", 2, {seam::v1::DATA_TYPE_FLOAT32}, expected));
     if (tail.shape(0) > m.horizon || tail.shape(1) != m.real_action_dim) {
       return InvalidArgumentError("previous_tail: shape " + ShapeText(tail) + " does not match " + expected);
@@ -411,8 +414,8 @@ Result<InferenceRequest> ValidateInferRequest(const seam::v1::InferRequest& requ
     const auto& s = request.session();
     if (s.session_id().empty()) return InvalidArgumentError("session.session_id is empty");
     if (s.executed_actions() < 0 || s.executed_actions() > m.horizon) {
-      return InvalidArgumentError("session.executed_actions must be in [0, " + std::to_string(m.horizon) +
-                                  "], got " + std::to_string(s.executed_actions()));
+      return InvalidArgumentError("session.executed_actions must be in [0, " + std::to_string(m.horizon) + "], got " +
+                                  std::to_string(s.executed_actions()));
     }
     out.session = SessionRef{s.session_id(), s.chunk_id(), s.executed_actions()};
   }

@@ -46,10 +46,10 @@ struct ServiceDefaults {
   static constexpr int kPaperWindow = 20;
   int window = kAutoWindow;
   std::string dims = "all";
-  double beta = 5.0;                                  // RTC β, the paper's setting
-  PrefixSchedule schedule = PrefixSchedule::kExp;     // RTC / BID prefix weights
-  int num_candidates = 16;                            // BID n
-  int max_num_steps = 128;  // a request may not ask for more Euler steps than this
+  double beta = 5.0;                               // RTC β, the paper's setting
+  PrefixSchedule schedule = PrefixSchedule::kExp;  // RTC / BID prefix weights
+  int num_candidates = 16;                         // BID n
+  int max_num_steps = 128;                         // a request may not ask for more Euler steps than this
   // SEAM's schedules (--seam-window-start, --seam-profile, --seam-taper, --seam-schedule,
   // --seam-late-steps, --seam-gate); the member initializers are the paper's setting.
   int window_start = 0;
@@ -77,8 +77,7 @@ inline int ResolveAutoWindow(int window, int horizon) {
 // seam-server flag (--lambda, --window, --dims, --rtc-beta, --bid-candidates).
 Status ValidateServiceDefaults(const ServiceDefaults& defaults, const BundleManifest& manifest);
 
-Result<InferenceRequest> ValidateInferRequest(const seam::v1::InferRequest& request,
-                                              const BundleManifest& manifest,
+Result<InferenceRequest> ValidateInferRequest(const seam::v1::InferRequest& request, const BundleManifest& manifest,
                                               const ServiceDefaults& defaults);
 
 // The largest magnitude an input may have in the model's normalized space, where the

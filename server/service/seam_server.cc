@@ -139,16 +139,17 @@ Result<std::unique_ptr<SeamServer>> SeamServer::Start(const ServerOptions& optio
     return UnavailableError("cannot listen on " + options.listen + " (address in use, or not a valid HOST:PORT)");
   }
   impl->SetHealth(false);
-  spdlog::info("gRPC listening on {} (port {}, {}{}); NOT_SERVING until the model is warm", options.listen,
-               impl->port, options.tls.client_ca_file.empty() ? (options.tls.enabled() ? "TLS" : "plaintext") : "mutual TLS",
+  spdlog::info("gRPC listening on {} (port {}, {}{}); NOT_SERVING until the model is warm", options.listen, impl->port,
+               options.tls.client_ca_file.empty() ? (options.tls.enabled() ? "TLS" : "plaintext") : "mutual TLS",
                options.service.auth_token.empty() ? "" : ", bearer token required");
   if (IsLoopbackListen(options.listen)) {
     spdlog::info("loopback only: robots on other hosts cannot connect; pass --listen 0.0.0.0:{} to serve them",
                  impl->port);
   } else if (!options.tls.enabled()) {
-    spdlog::warn("serving {} without TLS: observations, actions{} cross the network in clear text; "
-                 "pass --tls-cert and --tls-key",
-                 options.listen, options.service.auth_token.empty() ? "" : " and the bearer token");
+    spdlog::warn(
+        "serving {} without TLS: observations, actions{} cross the network in clear text; "
+        "pass --tls-cert and --tls-key",
+        options.listen, options.service.auth_token.empty() ? "" : " and the bearer token");
   }
 
   if (!options.metrics_listen.empty()) {

@@ -44,12 +44,12 @@ struct ServerOptions {
   // Loopback by default: serving other hosts is a decision (--listen 0.0.0.0:50051).
   std::string listen = "127.0.0.1:50051";
   std::string metrics_listen = "127.0.0.1:9464";  // empty disables /metrics
-  TlsFiles tls;  // TLS / mutual TLS (access_control.h); none = plaintext
+  TlsFiles tls;                                   // TLS / mutual TLS (access_control.h); none = plaintext
   // /metrics asks for the bearer token too (Prometheus: authorization.credentials_file);
   // needs service.auth_token. /healthz and the gRPC health service stay open for probes.
   bool metrics_require_token = false;
   int max_message_bytes = 16 << 20;
-  EngineConfig engine;             // the bundle, its loading (device, checksums) and the engine
+  EngineConfig engine;  // the bundle, its loading (device, checksums) and the engine
   // --model-repository: several models and versions instead of engine.model_dir (which
   // must then be empty); docs/model-repository.md.
   RepositoryOptions repository;

@@ -36,7 +36,7 @@ namespace seam {
 struct SessionChunk {
   uint64_t chunk_id = 0;
   int horizon = 0;
-  int dims = 0;                // real action dims
+  int dims = 0;                      // real action dims
   std::vector<float> actions;        // [horizon, dims], normalized
   std::vector<float> robot_actions;  // the same chunk in robot units, for join telemetry
   // The model version that produced it: the session is pinned to it (docs/model-repository.md).
@@ -113,7 +113,7 @@ class SessionStore {
   Options options_;
   mutable std::mutex mu_;
   std::unordered_map<std::string, Entry> sessions_;  // guarded by mu_
-  uint64_t next_id_ = 0;                              // guarded by mu_
+  uint64_t next_id_ = 0;                             // guarded by mu_
 };
 
 }  // namespace seam

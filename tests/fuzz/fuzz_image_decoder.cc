@@ -30,8 +30,10 @@ std::vector<uint8_t>& PreviousInput() {
   if (std::FILE* f = std::fopen("fuzz_image_decoder-previous-input", "wb")) {
     std::fwrite(previous.data(), 1, previous.size(), f);
     std::fclose(f);
-    std::fprintf(stderr, "fuzz_image_decoder: the input before this one (%zu bytes) is in "
-                         "./fuzz_image_decoder-previous-input\n", previous.size());
+    std::fprintf(stderr,
+                 "fuzz_image_decoder: the input before this one (%zu bytes) is in "
+                 "./fuzz_image_decoder-previous-input\n",
+                 previous.size());
   }
   std::abort();
 }
@@ -56,15 +58,13 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const seam::Status reused_status = seam::DecodeImageInto(data, size, &reused);
   if (decoded.ok() != reused_status.ok()) {
     const std::string first = decoded.ok() ? "OK" : decoded.status().ToString();
-    ContractBroken("DecodeImage and DecodeImageInto disagree: " + first + " then " +
-                   reused_status.ToString());
+    ContractBroken("DecodeImage and DecodeImageInto disagree: " + first + " then " + reused_status.ToString());
   }
   if (!decoded.ok()) {
     // Set by the seed replay test: every seed must decode, or the corpus has gone stale
     // (libFuzzer's own empty first input excepted).
     if (size > 0 && std::getenv("SEAM_FUZZ_REQUIRE_ACCEPT") != nullptr) ContractBroken("a seed was refused");
-    if (decoded.status().code() != seam::StatusCode::kInvalidArgument ||
-        decoded.status().message().empty()) {
+    if (decoded.status().code() != seam::StatusCode::kInvalidArgument || decoded.status().message().empty()) {
       ContractBroken("a refusal is not INVALID_ARGUMENT with a message");
     }
     return 0;

@@ -138,8 +138,7 @@ void CheckUnparsable(const uint8_t* data, size_t size) {
   }
 }
 
-void CheckPreprocessed(const ServicePath& path, const InferenceRequest& request,
-                       const PreprocessedObservation& out) {
+void CheckPreprocessed(const ServicePath& path, const InferenceRequest& request, const PreprocessedObservation& out) {
   const BundleManifest& m = path.manifest;
   const size_t cameras = m.cameras.size();
   const size_t plane = 3 * static_cast<size_t>(m.image_size) * static_cast<size_t>(m.image_size);
@@ -204,15 +203,13 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     seam::ContractBroken("FindWireProblem found a problem in bytes protobuf parses: " + *problem);
   }
   const seam::ServicePath& path = seam::Path();
-  seam::Result<seam::InferenceRequest> validated =
-      seam::ValidateInferRequest(request, path.manifest, path.defaults);
+  seam::Result<seam::InferenceRequest> validated = seam::ValidateInferRequest(request, path.manifest, path.defaults);
   if (!validated.ok()) {
     seam::ExpectInvalidArgument(validated.status(), "ValidateInferRequest");
     return 0;
   }
   seam::NormalizeTail(path, *validated);
-  seam::Result<seam::PreprocessedObservation> observation =
-      path.preprocessor->Preprocess(validated->observation);
+  seam::Result<seam::PreprocessedObservation> observation = path.preprocessor->Preprocess(validated->observation);
   if (!observation.ok()) {
     seam::ExpectInvalidArgument(observation.status(), "ObservationPreprocessor::Preprocess");
     return 0;

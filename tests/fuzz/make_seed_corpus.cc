@@ -128,10 +128,10 @@ int main(int argc, char** argv) {
   const Bytes png_rgb16 = ti::HandmadePng(4, 3, 16, 2, raw16);
 
   bool ok = true;
-  const std::pair<const char*, const Bytes*> files[] = {
-      {"rgb.jpg", &jpeg_rgb},      {"gray.jpg", &jpeg_gray}, {"rgb.png", &png_rgb},
-      {"rgba.png", &png_rgba},     {"gray.png", &png_gray},  {"gray_alpha.png", &png_gray_alpha},
-      {"rgb16.png", &png_rgb16}};
+  const std::pair<const char*, const Bytes*> files[] = {{"rgb.jpg", &jpeg_rgb},   {"gray.jpg", &jpeg_gray},
+                                                        {"rgb.png", &png_rgb},    {"rgba.png", &png_rgba},
+                                                        {"gray.png", &png_gray},  {"gray_alpha.png", &png_gray_alpha},
+                                                        {"rgb16.png", &png_rgb16}};
   for (const auto& [name, bytes] : files) ok = WriteFile(images / name, bytes->data(), bytes->size()) && ok;
 
   std::vector<std::pair<std::string, seam::v1::InferRequest>> seeds;

@@ -39,7 +39,8 @@ class Certificates {
     fs::create_directories(dir_);
     const std::string d = dir_.string();
     const std::string script =
-        "set -e; cd '" + d + "'; exec >openssl.log 2>&1; "
+        "set -e; cd '" + d +
+        "'; exec >openssl.log 2>&1; "
         "openssl req -x509 -newkey rsa:2048 -nodes -keyout ca.key -out ca.pem -days 1 -subj /CN=seam-test-ca; "
         "printf 'subjectAltName=IP:127.0.0.1,DNS:localhost\\n' > san.ext; "
         "openssl req -newkey rsa:2048 -nodes -keyout server.key -out server.csr -subj /CN=localhost; "
@@ -181,8 +182,7 @@ TEST(BearerTokenTest, PolicyCallsNeedTheTokenHealthDoesNot) {
   EXPECT_EQ(wrong.error_message().find("tokex"), std::string::npos) << "never echo what the client sent";
   EXPECT_EQ(Metadata(server->port(), plain, "Basic s3cret-token").error_code(), grpc::StatusCode::UNAUTHENTICATED);
   EXPECT_TRUE(Metadata(server->port(), plain, "Bearer s3cret-token").ok());
-  EXPECT_EQ(testing::HealthStatus(grpc::CreateChannel("127.0.0.1:" + std::to_string(server->port()), plain)),
-            "SERVING")
+  EXPECT_EQ(testing::HealthStatus(grpc::CreateChannel("127.0.0.1:" + std::to_string(server->port()), plain)), "SERVING")
       << "probes and load balancers need no secret";
 }
 

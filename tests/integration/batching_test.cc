@@ -107,7 +107,8 @@ class EngineBatchingTest : public ::testing::Test {
     if (!row->request.tail.empty()) row->prior = TailPrior{row->request.tail, row->request.tail_rows};
     return row;
   }
-  static EngineRow Engine(const Row& row, std::function<Status()> keep_going = [] { return Status::Ok(); }) {
+  static EngineRow Engine(
+      const Row& row, std::function<Status()> keep_going = [] { return Status::Ok(); }) {
     return EngineRow{&row.request, &row.prior, std::move(keep_going)};
   }
 
@@ -216,8 +217,8 @@ TEST_F(EngineBatchingTest, OneRowsFailureLeavesTheOthersUntouched) {
   auto expires_after_prefix = [&polls]() -> Status {
     return ++polls >= 2 ? DeadlineExceededError("the deadline passed") : Status::Ok();
   };
-  std::vector<Result<EngineResult>> out = engine_->RunBatch(
-      {Engine(*good_a), Engine(*expired, expires_after_prefix), Engine(*bad_jpeg), Engine(*good_b)});
+  std::vector<Result<EngineResult>> out =
+      engine_->RunBatch({Engine(*good_a), Engine(*expired, expires_after_prefix), Engine(*bad_jpeg), Engine(*good_b)});
   ASSERT_EQ(out.size(), 4u);
   ASSERT_TRUE(out[0].ok()) << out[0].status().ToString();
   ASSERT_TRUE(out[3].ok()) << out[3].status().ToString();

@@ -72,9 +72,7 @@ class ParityTest : public ::testing::Test {
     return out;
   }
 
-  static double MaxAbsDiff(const at::Tensor& a, const at::Tensor& b) {
-    return (a - b).abs().max().item<double>();
-  }
+  static double MaxAbsDiff(const at::Tensor& a, const at::Tensor& b) { return (a - b).abs().max().item<double>(); }
 
   static ModelBundle* bundle_;
   static nlohmann::json* fixture_;
@@ -131,8 +129,10 @@ TEST_F(ParityTest, GuidanceActuallyMovesTheChunkTowardTheTail) {
     const int window = std::min<int>(cases[i]["window"].get<int>(), static_cast<int>(tail.size(1)));
     const auto dims = torch::tensor(cases[i]["dims"].get<std::vector<int64_t>>());
     auto gap = [&](const at::Tensor& chunk) {
-      return (chunk.slice(1, 0, window).index_select(2, dims) -
-              tail.slice(1, 0, window).index_select(2, dims)).abs().mean().item<double>();
+      return (chunk.slice(1, 0, window).index_select(2, dims) - tail.slice(1, 0, window).index_select(2, dims))
+          .abs()
+          .mean()
+          .item<double>();
     };
     EXPECT_LT(gap(Tensor("case" + std::to_string(i) + "_chunk")), gap(baseline)) << cases[i].dump();
   }

@@ -47,10 +47,10 @@ using testing::TestDataPath;
 
 constexpr int kHorizon = 50, kRealDims = 7, kStateDim = 8;
 constexpr int kThreads = 4;
-constexpr int kRequests = 48;     // seeds kSeedBase .. kSeedBase + kRequests − 1
+constexpr int kRequests = 48;  // seeds kSeedBase .. kSeedBase + kRequests − 1
 constexpr uint64_t kSeedBase = 1000;
-constexpr int kLoopSteps = 20;    // ~20 ms per request on an idle 2-core machine
-constexpr int kProbeSteps = 1000; // allowed by --max-steps below: seconds of work
+constexpr int kLoopSteps = 20;     // ~20 ms per request on an idle 2-core machine
+constexpr int kProbeSteps = 1000;  // allowed by --max-steps below: seconds of work
 
 // A stateless SEAM request: an observation, the previous chunk's unexecuted tail (40 rows,
 // depending on the seed so that requests differ in more than their noise) and the seed.
@@ -59,21 +59,18 @@ InferRequest StatelessRequest(uint64_t seed, int num_steps) {
   auto* obs = r.mutable_observation();
   obs->set_prompt("pick up the red block");
   std::vector<float> state(kStateDim, 0.25f);
-  SetTensor(obs->mutable_state(), seam::v1::DATA_TYPE_FLOAT32, {kStateDim}, state.data(),
-            state.size() * 4);
+  SetTensor(obs->mutable_state(), seam::v1::DATA_TYPE_FLOAT32, {kStateDim}, state.data(), state.size() * 4);
   std::vector<uint8_t> pixels(40 * 60 * 3);
   for (size_t i = 0; i < pixels.size(); ++i) pixels[i] = static_cast<uint8_t>((i * 7) % 251);
   auto* image = obs->add_images();
   image->set_camera("base_0_rgb");
-  SetTensor(image->mutable_pixels(), seam::v1::DATA_TYPE_UINT8, {40, 60, 3}, pixels.data(),
-            pixels.size());
+  SetTensor(image->mutable_pixels(), seam::v1::DATA_TYPE_UINT8, {40, 60, 3}, pixels.data(), pixels.size());
   const int rows = 40;
   std::vector<float> tail(static_cast<size_t>(rows) * kRealDims);
   for (size_t i = 0; i < tail.size(); ++i) {
     tail[i] = 0.01f * static_cast<float>((i + seed) % 17) - 0.08f;
   }
-  SetTensor(r.mutable_previous_tail(), seam::v1::DATA_TYPE_FLOAT32, {rows, kRealDims},
-            tail.data(), tail.size() * 4);
+  SetTensor(r.mutable_previous_tail(), seam::v1::DATA_TYPE_FLOAT32, {rows, kRealDims}, tail.data(), tail.size() * 4);
   r.mutable_guidance()->set_method(seam::v1::GUIDANCE_METHOD_SEAM);
   r.set_num_steps(num_steps);
   r.set_seed(seed);
@@ -113,12 +110,23 @@ class ServerProcess {
 
   bool Spawn() {
     std::remove(port_file_.c_str());
-    std::vector<std::string> args = {SEAM_SERVER_BINARY, "--model",     TestDataPath("tiny"),
-                                     "--listen",         "127.0.0.1:0", "--metrics",
-                                     "",                 "--port-file", port_file_,
-                                     "--workers",        "1",           "--max-batch-size",
-                                     "1",                "--max-steps", std::to_string(kProbeSteps),
-                                     "--log-level",      "warn"};
+    std::vector<std::string> args = {SEAM_SERVER_BINARY,
+                                     "--model",
+                                     TestDataPath("tiny"),
+                                     "--listen",
+                                     "127.0.0.1:0",
+                                     "--metrics",
+                                     "",
+                                     "--port-file",
+                                     port_file_,
+                                     "--workers",
+                                     "1",
+                                     "--max-batch-size",
+                                     "1",
+                                     "--max-steps",
+                                     std::to_string(kProbeSteps),
+                                     "--log-level",
+                                     "warn"};
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());
     argv.push_back(nullptr);
@@ -198,8 +206,8 @@ TEST(ReplicaFailoverTest, SeededStatelessRequestsSurviveAReplicaKilledMidRun) {
   // The loop: kThreads threads take seeds from one counter and call the balanced client.
   std::atomic<int> next{0}, completed{0};
   std::mutex mu;
-  std::map<uint64_t, std::string> chunks;   // seed -> actions bytes; guarded by mu
-  std::vector<std::string> failures;        // guarded by mu
+  std::map<uint64_t, std::string> chunks;  // seed -> actions bytes; guarded by mu
+  std::vector<std::string> failures;       // guarded by mu
   auto worker = [&] {
     for (int i = next.fetch_add(1); i < kRequests; i = next.fetch_add(1)) {
       const uint64_t seed = kSeedBase + static_cast<uint64_t>(i);
@@ -226,9 +234,7 @@ TEST(ReplicaFailoverTest, SeededStatelessRequestsSurviveAReplicaKilledMidRun) {
   InferRequest probe = StatelessRequest(1, kProbeSteps);
   probe.clear_noise();  // not idempotent: must not be retried
   std::promise<Result<InferResponse>> probe_done;
-  on_victim->InferAsync(probe, [&probe_done](Result<InferResponse> r) {
-    probe_done.set_value(std::move(r));
-  });
+  on_victim->InferAsync(probe, [&probe_done](Result<InferResponse> r) { probe_done.set_value(std::move(r)); });
   {
     const auto stall_until = std::chrono::steady_clock::now() + std::chrono::seconds(3);
     int seen = completed.load();
@@ -252,21 +258,18 @@ TEST(ReplicaFailoverTest, SeededStatelessRequestsSurviveAReplicaKilledMidRun) {
   ASSERT_EQ(probe_future.wait_for(std::chrono::seconds(30)), std::future_status::ready);
   const Result<InferResponse> probe_result = probe_future.get();
   ASSERT_FALSE(probe_result.ok()) << "the probe finished before the kill";
-  EXPECT_EQ(probe_result.status().code(), StatusCode::kUnavailable)
-      << probe_result.status().ToString();
+  EXPECT_EQ(probe_result.status().code(), StatusCode::kUnavailable) << probe_result.status().ToString();
   EXPECT_NE(probe_result.status().message().find("not retried"), std::string::npos);
   EXPECT_EQ(on_victim->counters().attempts - on_victim->counters().calls, 0u);
-  std::printf("a call in flight on a SIGKILLed replica: %s\n",
-              probe_result.status().ToString().c_str());
+  std::printf("a call in flight on a SIGKILLed replica: %s\n", probe_result.status().ToString().c_str());
   ::testing::Test::RecordProperty("killed_replica_status", probe_result.status().ToString());
 
   // None lost: every request succeeded, some of them only after failing over.
   EXPECT_TRUE(failures.empty()) << failures.size() << " failed, first: " << failures.front();
   ASSERT_EQ(chunks.size(), static_cast<size_t>(kRequests));
   const PolicyClientCounters c = balanced->counters();
-  std::printf("killed after %d of %d requests; %llu calls, %llu attempts, %llu retried\n",
-              done_before_kill, kRequests, static_cast<unsigned long long>(c.calls),
-              static_cast<unsigned long long>(c.attempts),
+  std::printf("killed after %d of %d requests; %llu calls, %llu attempts, %llu retried\n", done_before_kill, kRequests,
+              static_cast<unsigned long long>(c.calls), static_cast<unsigned long long>(c.attempts),
               static_cast<unsigned long long>(c.retried_calls));
   EXPECT_LT(done_before_kill, kRequests) << "the replica died after the loop had finished";
   EXPECT_EQ(c.calls, static_cast<uint64_t>(kRequests));

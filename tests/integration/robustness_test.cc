@@ -40,7 +40,9 @@ using testing::TestDataPath;
 using Steady = std::chrono::steady_clock;
 using System = std::chrono::system_clock;
 
-double SecondsBetween(Steady::time_point a, Steady::time_point b) { return std::chrono::duration<double>(b - a).count(); }
+double SecondsBetween(Steady::time_point a, Steady::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
 
 std::string ReadFile(const std::string& path) {
   std::ifstream in(path);
@@ -71,8 +73,9 @@ class ServerChild {
 
   // The flags a serving test starts with, then `extra` (a later flag wins in CLI11).
   std::vector<std::string> ServingFlags(const std::vector<std::string>& extra) const {
-    std::vector<std::string> flags = {"--model", TestDataPath("tiny"), "--listen", "127.0.0.1:0", "--metrics", "",
-                                      "--port-file", port_file_, "--log-level", "warn", "--blas-threads", "1"};
+    std::vector<std::string> flags = {
+        "--model",     TestDataPath("tiny"), "--listen",    "127.0.0.1:0", "--metrics",      "",
+        "--port-file", port_file_,           "--log-level", "warn",        "--blas-threads", "1"};
     flags.insert(flags.end(), extra.begin(), extra.end());
     return flags;
   }
@@ -156,8 +159,8 @@ std::unique_ptr<seam::v1::PolicyService::Stub> StubFor(int port, int caller = 0)
   // A distinct channel argument per caller gives each its own connection, like robots.
   grpc::ChannelArguments args;
   args.SetInt("seam.test.caller", caller);
-  return seam::v1::PolicyService::NewStub(grpc::CreateCustomChannel(
-      "127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials(), args));
+  return seam::v1::PolicyService::NewStub(
+      grpc::CreateCustomChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials(), args));
 }
 
 // One asynchronous Infer with the times it was sent and answered.
@@ -247,7 +250,8 @@ TEST(OverloadTest, FourTimesTheSustainableRateIsShedFastAndTheServerRecovers) {
     service_seconds.push_back(seconds);
   }
   const double service = Median(service_seconds);
-  const double sustainable_rate = static_cast<double>(service_seconds.size()) / SecondsBetween(measure_start, Steady::now());
+  const double sustainable_rate =
+      static_cast<double>(service_seconds.size()) / SecondsBetween(measure_start, Steady::now());
   const long rss_before = server.RssKiB();
   ASSERT_GT(rss_before, 0);
 
@@ -289,8 +293,8 @@ TEST(OverloadTest, FourTimesTheSustainableRateIsShedFastAndTheServerRecovers) {
         ++ok;
         // Never an answer after its deadline: not by the client's clock (a tenth of a
         // service time for the callback to run) and not by the server's own account.
-        EXPECT_LE(call->received_wall,
-                  call->deadline + std::chrono::duration_cast<System::duration>(std::chrono::duration<double>(0.1 * service)));
+        EXPECT_LE(call->received_wall, call->deadline + std::chrono::duration_cast<System::duration>(
+                                                            std::chrono::duration<double>(0.1 * service)));
         EXPECT_LE(static_cast<double>(call->response.timing().total_us()) * 1e-6,
                   std::chrono::duration<double>(call->deadline - call->sent_wall).count());
         EXPECT_EQ(call->response.actions().shape(0), testing::kHorizon);
@@ -308,7 +312,9 @@ TEST(OverloadTest, FourTimesTheSustainableRateIsShedFastAndTheServerRecovers) {
   std::cout << "overload: service " << service * 1e3 << " ms, sustainable " << sustainable_rate << "/s, " << total
             << " calls at 4x: " << ok << " OK, " << exhausted << " RESOURCE_EXHAUSTED (median "
             << Median(exhausted_seconds) * 1e3 << " ms, max "
-            << (exhausted_seconds.empty() ? 0.0 : *std::max_element(exhausted_seconds.begin(), exhausted_seconds.end())) * 1e3
+            << (exhausted_seconds.empty() ? 0.0
+                                          : *std::max_element(exhausted_seconds.begin(), exhausted_seconds.end())) *
+                   1e3
             << " ms), " << expired << " DEADLINE_EXCEEDED; RSS " << rss_before << " -> " << rss_after << " KiB\n";
 
   // Load is shed: most of what it cannot serve is refused rather than queued.
@@ -370,8 +376,8 @@ TEST_F(DeadlineTest, DeadlineMidLoopFreesTheWorker) {
   Completions done;
   TimedCall expiring;
   expiring.request = WithSteps(2, kLongSteps);
-  Launch(*stub_, expiring, std::chrono::duration_cast<System::duration>(std::chrono::duration<double>(0.25 * long_seconds_)),
-         done);
+  Launch(*stub_, expiring,
+         std::chrono::duration_cast<System::duration>(std::chrono::duration<double>(0.25 * long_seconds_)), done);
   ASSERT_TRUE(done.WaitFor(1, std::chrono::seconds(60)));
   EXPECT_EQ(expiring.status.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << expiring.status.error_message();
   EXPECT_FALSE(expiring.response.has_actions());
@@ -419,7 +425,8 @@ struct StartupFault {
 void PrintTo(const StartupFault& f, std::ostream* os) { *os << f.name; }
 
 std::vector<std::string> WithModel(const std::string& model, std::vector<std::string> extra = {}) {
-  std::vector<std::string> flags = {"--model", model, "--listen", "127.0.0.1:0", "--metrics", "", "--log-level", "warn"};
+  std::vector<std::string> flags = {"--model",   model, "--listen",    "127.0.0.1:0",
+                                    "--metrics", "",    "--log-level", "warn"};
   flags.insert(flags.end(), extra.begin(), extra.end());
   return flags;
 }
@@ -442,67 +449,81 @@ TEST_P(StartupFaultTest, ExitsNonZeroNamingTheProblem) {
 
 INSTANTIATE_TEST_SUITE_P(
     Faults, StartupFaultTest,
-    ::testing::Values(
-        StartupFault{"ExpertChecksumMismatch",
-                     [](const ScratchBundle& s) {
-                       std::string bytes = s.Read("expert.pt");
-                       bytes[bytes.size() / 2] = static_cast<char>(bytes[bytes.size() / 2] ^ 0x5a);
-                       s.Write("expert.pt", bytes);
-                       return WithModel(s.path());
-                     },
-                     "expert.pt does not match manifest field 'files.expert.sha256'"},
-        StartupFault{"ManifestNotJson",
-                     [](const ScratchBundle& s) {
-                       s.Write("manifest.json", "{\"format_version\": 1, \"name\": ");
-                       return WithModel(s.path());
-                     },
-                     "manifest.json is not valid JSON"},
-        StartupFault{"ExpertRaisesInTheDryRun",
-                     [](const ScratchBundle&) { return WithModel(TestDataPath("tiny_fault_raise")); },
-                     "injected fault"},
-        StartupFault{"ExpertReturnsTheWrongShape",
-                     [](const ScratchBundle&) { return WithModel(TestDataPath("tiny_fault_shape")); },
-                     "expert.pt returned velocity of shape"},
-        StartupFault{"ExpertOnlyBundle",
-                     [](const ScratchBundle&) { return WithModel(TestDataPath("tiny_expert_only")); },
-                     "needs prefix.pt"},
-        StartupFault{"ZeroBatchSize",
-                     [](const ScratchBundle&) { return WithModel(TestDataPath("tiny"), {"--max-batch-size", "0"}); },
-                     "--max-batch-size"},
-        StartupFault{"NegativeQueue",
-                     [](const ScratchBundle&) { return WithModel(TestDataPath("tiny"), {"--queue", "-1"}); }, "--queue"},
-        StartupFault{"UnknownFlag",
-                     [](const ScratchBundle&) { return WithModel(TestDataPath("tiny"), {"--no-such-flag", "1"}); },
-                     "--no-such-flag"},
-        StartupFault{"TlsKeyWithoutCert",
-                     [](const ScratchBundle& s) { return WithModel(TestDataPath("tiny"), {"--tls-key", s.file("manifest.json")}); },
-                     "--tls-key was given without --tls-cert"},
-        StartupFault{"MetricsNotHostPort",
-                     [](const ScratchBundle&) {
-                       return std::vector<std::string>{"--model", TestDataPath("tiny"), "--listen", "127.0.0.1:0",
-                                                       "--metrics", "nonsense"};
-                     },
-                     "--metrics 'nonsense' is not HOST:PORT"},
-        StartupFault{"WindowPastTheHorizon",
-                     [](const ScratchBundle&) { return WithModel(TestDataPath("tiny"), {"--window", "51"}); },
-                     "--window must be in [1, 50]"},
-        StartupFault{"DimsListedTwice",
-                     [](const ScratchBundle&) { return WithModel(TestDataPath("tiny"), {"--dims", "1,1"}); },
-                     "--dims '1,1' lists dim 1 twice"},
-        StartupFault{"ConfigFileValueOutOfRange",
-                     [](const ScratchBundle& s) {
-                       s.Write("server.toml", "max-batch-size = 0\n");
-                       return WithModel(TestDataPath("tiny"), {"--config", s.file("server.toml")});
-                     },
-                     "--max-batch-size"},
-        StartupFault{"ConfigFileMissing",
-                     [](const ScratchBundle& s) { return WithModel(TestDataPath("tiny"), {"--config", s.file("none.toml")}); },
-                     "none.toml"},
-        StartupFault{"AuthTokenFileMissing",
-                     [](const ScratchBundle& s) {
-                       return WithModel(TestDataPath("tiny"), {"--auth-token-file", s.file("no_token")});
-                     },
-                     "--auth-token-file"}),
+    ::testing::Values(StartupFault{"ExpertChecksumMismatch",
+                                   [](const ScratchBundle& s) {
+                                     std::string bytes = s.Read("expert.pt");
+                                     bytes[bytes.size() / 2] = static_cast<char>(bytes[bytes.size() / 2] ^ 0x5a);
+                                     s.Write("expert.pt", bytes);
+                                     return WithModel(s.path());
+                                   },
+                                   "expert.pt does not match manifest field 'files.expert.sha256'"},
+                      StartupFault{"ManifestNotJson",
+                                   [](const ScratchBundle& s) {
+                                     s.Write("manifest.json", "{\"format_version\": 1, \"name\": ");
+                                     return WithModel(s.path());
+                                   },
+                                   "manifest.json is not valid JSON"},
+                      StartupFault{"ExpertRaisesInTheDryRun",
+                                   [](const ScratchBundle&) { return WithModel(TestDataPath("tiny_fault_raise")); },
+                                   "injected fault"},
+                      StartupFault{"ExpertReturnsTheWrongShape",
+                                   [](const ScratchBundle&) { return WithModel(TestDataPath("tiny_fault_shape")); },
+                                   "expert.pt returned velocity of shape"},
+                      StartupFault{"ExpertOnlyBundle",
+                                   [](const ScratchBundle&) { return WithModel(TestDataPath("tiny_expert_only")); },
+                                   "needs prefix.pt"},
+                      StartupFault{"ZeroBatchSize",
+                                   [](const ScratchBundle&) {
+                                     return WithModel(TestDataPath("tiny"), {"--max-batch-size", "0"});
+                                   },
+                                   "--max-batch-size"},
+                      StartupFault{"NegativeQueue",
+                                   [](const ScratchBundle&) {
+                                     return WithModel(TestDataPath("tiny"), {"--queue", "-1"});
+                                   },
+                                   "--queue"},
+                      StartupFault{"UnknownFlag",
+                                   [](const ScratchBundle&) {
+                                     return WithModel(TestDataPath("tiny"), {"--no-such-flag", "1"});
+                                   },
+                                   "--no-such-flag"},
+                      StartupFault{"TlsKeyWithoutCert",
+                                   [](const ScratchBundle& s) {
+                                     return WithModel(TestDataPath("tiny"), {"--tls-key", s.file("manifest.json")});
+                                   },
+                                   "--tls-key was given without --tls-cert"},
+                      StartupFault{"MetricsNotHostPort",
+                                   [](const ScratchBundle&) {
+                                     return std::vector<std::string>{"--model",     TestDataPath("tiny"), "--listen",
+                                                                     "127.0.0.1:0", "--metrics",          "nonsense"};
+                                   },
+                                   "--metrics 'nonsense' is not HOST:PORT"},
+                      StartupFault{"WindowPastTheHorizon",
+                                   [](const ScratchBundle&) {
+                                     return WithModel(TestDataPath("tiny"), {"--window", "51"});
+                                   },
+                                   "--window must be in [1, 50]"},
+                      StartupFault{"DimsListedTwice",
+                                   [](const ScratchBundle&) {
+                                     return WithModel(TestDataPath("tiny"), {"--dims", "1,1"});
+                                   },
+                                   "--dims '1,1' lists dim 1 twice"},
+                      StartupFault{"ConfigFileValueOutOfRange",
+                                   [](const ScratchBundle& s) {
+                                     s.Write("server.toml", "max-batch-size = 0\n");
+                                     return WithModel(TestDataPath("tiny"), {"--config", s.file("server.toml")});
+                                   },
+                                   "--max-batch-size"},
+                      StartupFault{"ConfigFileMissing",
+                                   [](const ScratchBundle& s) {
+                                     return WithModel(TestDataPath("tiny"), {"--config", s.file("none.toml")});
+                                   },
+                                   "none.toml"},
+                      StartupFault{"AuthTokenFileMissing",
+                                   [](const ScratchBundle& s) {
+                                     return WithModel(TestDataPath("tiny"), {"--auth-token-file", s.file("no_token")});
+                                   },
+                                   "--auth-token-file"}),
     [](const auto& p) { return std::string(p.param.name); });
 
 // A key the server does not know in a --config file is a typo the operator must hear
@@ -562,9 +583,9 @@ TEST(SessionTableTest, BoundedAndEvictionNeverTakesASessionInUse) {
   constexpr int kIdleSeconds = 2;
   constexpr int kMaxSteps = 1000;
   ServerChild server("sessions");
-  ASSERT_TRUE(server.Spawn(server.ServingFlags({"--max-sessions", "3", "--session-idle-seconds",
-                                                std::to_string(kIdleSeconds), "--workers", "2", "--max-batch-size", "1",
-                                                "--max-steps", std::to_string(kMaxSteps)})));
+  ASSERT_TRUE(server.Spawn(
+      server.ServingFlags({"--max-sessions", "3", "--session-idle-seconds", std::to_string(kIdleSeconds), "--workers",
+                           "2", "--max-batch-size", "1", "--max-steps", std::to_string(kMaxSteps)})));
   const int port = server.WaitServing(std::chrono::seconds(60));
   ASSERT_GT(port, 0) << server.Stdout() << server.Stderr();
   auto stub = StubFor(port);
@@ -631,8 +652,8 @@ TEST(SessionTableTest, BoundedAndEvictionNeverTakesASessionInUse) {
   InferResponse joined;
   ASSERT_TRUE(Ok(TimedInfer(*stub, InSession("busy", busy.response.chunk_id(), 10, 1), &joined, &seconds)));
   EXPECT_EQ(joined.guidance().applied(), seam::v1::GUIDANCE_METHOD_SEAM) << joined.guidance().skipped_reason();
-  std::cout << "sessions: long request of " << long_steps << " steps took "
-            << SecondsBetween(busy.sent, busy.received) << " s\n";
+  std::cout << "sessions: long request of " << long_steps << " steps took " << SecondsBetween(busy.sent, busy.received)
+            << " s\n";
   EXPECT_EQ(server.Terminate(), 0);
 }
 

@@ -77,7 +77,8 @@ class ServiceTest : public ::testing::Test {
     auto server = SeamServer::Start(o, LoadTorchPolicyEngine);
     ASSERT_TRUE(server.ok()) << server.status().ToString();
     server_ = std::move(server).value();
-    auto channel = grpc::CreateChannel("127.0.0.1:" + std::to_string(server_->port()), grpc::InsecureChannelCredentials());
+    auto channel =
+        grpc::CreateChannel("127.0.0.1:" + std::to_string(server_->port()), grpc::InsecureChannelCredentials());
     stub_ = seam::v1::PolicyService::NewStub(channel);
     health_channel_ = channel;
   }

@@ -320,7 +320,8 @@ class ComparisonMethodsTest : public ServiceTest {
     const auto a = Actions(r);
     double gap = 0;
     for (int h = first; h < end; ++h) {
-      for (int d = 0; d < kRealDims; ++d) gap += std::abs(a[static_cast<size_t>(h * kRealDims + d)] - tail_[static_cast<size_t>(h * kRealDims + d)]);
+      for (int d = 0; d < kRealDims; ++d)
+        gap += std::abs(a[static_cast<size_t>(h * kRealDims + d)] - tail_[static_cast<size_t>(h * kRealDims + d)]);
     }
     return gap;
   }
@@ -414,8 +415,8 @@ TEST_F(ComparisonMethodsTest, BidReturnsItsMostCoherentCandidate) {
   ASSERT_TRUE(normalizer.ok());
   std::vector<float> normalized_tail = tail_;
   ASSERT_TRUE(normalizer->Normalize(normalized_tail, "tail").ok());
-  auto selector = BidSelector::Create({kCandidates, PrefixSchedule::kExp, 0, {}},
-                                      {kHorizon, kRealDims, kRealDims}, normalized_tail, 40);
+  auto selector = BidSelector::Create({kCandidates, PrefixSchedule::kExp, 0, {}}, {kHorizon, kRealDims, kRealDims},
+                                      normalized_tail, 40);
   ASSERT_TRUE(selector.ok());
   std::vector<float> candidates;
   std::vector<std::vector<float>> robot;
@@ -446,8 +447,8 @@ TEST_F(ComparisonMethodsTest, BidWithOneCandidateIsTheBaseline) {
 }
 
 TEST_F(ComparisonMethodsTest, WithoutATailEveryMethodIsSkippedAndSaysWhy) {
-  for (auto method : {seam::v1::GUIDANCE_METHOD_RTC, seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN,
-                      seam::v1::GUIDANCE_METHOD_BID}) {
+  for (auto method :
+       {seam::v1::GUIDANCE_METHOD_RTC, seam::v1::GUIDANCE_METHOD_RTC_NO_JACOBIAN, seam::v1::GUIDANCE_METHOD_BID}) {
     InferRequest r = BaseRequest(82);
     r.mutable_guidance()->set_method(method);
     const InferResponse out = Run(r);
@@ -483,9 +484,9 @@ double MetricValue(int metrics_port, const std::string& name, const std::string&
   std::istringstream lines(page->body);
   std::string line;
   while (std::getline(lines, line)) {
-    const bool match = method.empty() ? line.rfind(name + " ", 0) == 0
-                                      : line.rfind(name + "{", 0) == 0 &&
-                                            line.find("method=\"" + method + "\"") != std::string::npos;
+    const bool match =
+        method.empty() ? line.rfind(name + " ", 0) == 0
+                       : line.rfind(name + "{", 0) == 0 && line.find("method=\"" + method + "\"") != std::string::npos;
     if (match) return std::stod(line.substr(line.rfind(' ') + 1));
   }
   return std::nan("");
@@ -518,7 +519,9 @@ TEST_F(ComparisonMethodsTest, JoinTelemetryWithDelayJoinsWhereTheRobotSwitches) 
   const InferResponse r2 = Run(second);
   ASSERT_EQ(r2.guidance().applied(), seam::v1::GUIDANCE_METHOD_SEAM);
   const std::vector<float> a1 = Actions(r1), a2 = Actions(r2);
-  const auto at = [](const std::vector<float>& a, int row, int d) { return static_cast<double>(a[static_cast<size_t>(row * kRealDims + d)]); };
+  const auto at = [](const std::vector<float>& a, int row, int d) {
+    return static_cast<double>(a[static_cast<size_t>(row * kRealDims + d)]);
+  };
   double jerk = 0.0, step = 0.0;
   for (int d = 0; d < kRealDims; ++d) {
     const double prev = at(a1, kExecuted + kDelay - 1, d), t0 = at(a2, kDelay, d), t1 = at(a2, kDelay + 1, d);
@@ -555,12 +558,13 @@ TEST_F(ServiceTest, FullQueueAnswersResourceExhaustedAtOnce) {
   int done = 0;
   for (int i = 0; i < kCalls; ++i) {
     contexts[static_cast<size_t>(i)].set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
-    stub_->async()->Infer(&contexts[static_cast<size_t>(i)], &slow, &responses[static_cast<size_t>(i)], [&, i](grpc::Status s) {
-      std::lock_guard<std::mutex> lock(mu);
-      statuses[static_cast<size_t>(i)] = s;
-      ++done;
-      cv.notify_one();
-    });
+    stub_->async()->Infer(&contexts[static_cast<size_t>(i)], &slow, &responses[static_cast<size_t>(i)],
+                          [&, i](grpc::Status s) {
+                            std::lock_guard<std::mutex> lock(mu);
+                            statuses[static_cast<size_t>(i)] = s;
+                            ++done;
+                            cv.notify_one();
+                          });
   }
   std::unique_lock<std::mutex> lock(mu);
   cv.wait(lock, [&] { return done == kCalls; });
@@ -611,7 +615,8 @@ TEST_F(ServiceTest, MetricsPageIsPrometheusTextWithRequestCounts) {
     ASSERT_NE(space, std::string::npos) << line;
     EXPECT_NO_THROW(std::stod(line.substr(space + 1))) << line;
     if (line.rfind("seam_requests_total{", 0) == 0) {
-      ok_seen = ok_seen || (line.find("code=\"OK\"") != std::string::npos && line.find("method=\"seam\"") != std::string::npos);
+      ok_seen = ok_seen ||
+                (line.find("code=\"OK\"") != std::string::npos && line.find("method=\"seam\"") != std::string::npos);
       rtc_seen = rtc_seen || (line.find("code=\"OK\"") != std::string::npos &&
                               line.find("method=\"rtc-nojac\"") != std::string::npos);
       invalid_seen = invalid_seen || line.find("code=\"INVALID_ARGUMENT\"") != std::string::npos;
@@ -641,9 +646,17 @@ TEST(ServerProcessTest, SigtermDrainsInFlightRequestAndExitsZero) {
   std::remove(port_file.c_str());
   const int metrics_port = UnusedLoopbackPort();
   ASSERT_GT(metrics_port, 0);
-  std::vector<std::string> args = {SEAM_SERVER_BINARY, "--model", TestDataPath("tiny"), "--listen", "127.0.0.1:0",
-                                   "--metrics", "127.0.0.1:" + std::to_string(metrics_port),
-                                   "--port-file", port_file, "--log-level", "warn"};
+  std::vector<std::string> args = {SEAM_SERVER_BINARY,
+                                   "--model",
+                                   TestDataPath("tiny"),
+                                   "--listen",
+                                   "127.0.0.1:0",
+                                   "--metrics",
+                                   "127.0.0.1:" + std::to_string(metrics_port),
+                                   "--port-file",
+                                   port_file,
+                                   "--log-level",
+                                   "warn"};
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
@@ -705,7 +718,7 @@ TEST(ServerProcessTest, SigtermDrainsInFlightRequestAndExitsZero) {
 
 TEST(ServerProcessTest, MissingBundleExitsNonZeroWithReason) {
   std::vector<std::string> args = {SEAM_SERVER_BINARY, "--model", "/nonexistent/bundle", "--listen", "127.0.0.1:0",
-                                   "--metrics", ""};
+                                   "--metrics",        ""};
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);

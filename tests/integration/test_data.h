@@ -17,8 +17,7 @@ inline std::string TestDataPath(const std::string& name) { return std::string(SE
 class ScratchBundle {
  public:
   explicit ScratchBundle(const std::string& source_name, const std::string& tag) {
-    dir_ = std::filesystem::temp_directory_path() /
-           ("seam_test_" + tag + "_" + std::to_string(::getpid()));
+    dir_ = std::filesystem::temp_directory_path() / ("seam_test_" + tag + "_" + std::to_string(::getpid()));
     std::filesystem::remove_all(dir_);
     std::filesystem::copy(TestDataPath(source_name), dir_, std::filesystem::copy_options::recursive);
   }

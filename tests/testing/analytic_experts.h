@@ -26,12 +26,10 @@ struct ExpertCall {
 // g = (1 − t·slope)·r; the default autograd pullback computes it (torch ops only).
 class AffineVelocityField : public ActionExpert {
  public:
-  AffineVelocityField(ExpertShape shape, float slope, float offset)
-      : shape_(shape), slope_(slope), offset_(offset) {}
+  AffineVelocityField(ExpertShape shape, float slope, float offset) : shape_(shape), slope_(slope), offset_(offset) {}
   ExpertShape shape() const override { return shape_; }
   c10::Device device() const override { return c10::kCPU; }
-  Result<at::Tensor> Velocity(const at::Tensor& x_t, const at::Tensor& t,
-                              const PrefixCache&) const override {
+  Result<at::Tensor> Velocity(const at::Tensor& x_t, const at::Tensor& t, const PrefixCache&) const override {
     times_.push_back(t[0].item<float>());
     calls_.push_back({x_t.size(0), c10::InferenceMode::is_enabled(), x_t.requires_grad()});
     return x_t * slope_ + offset_;
@@ -51,8 +49,7 @@ class AffineVelocityField : public ActionExpert {
 class FailingExpert : public AffineVelocityField {
  public:
   FailingExpert(ExpertShape shape, int fail_at) : AffineVelocityField(shape, 0.f, 1.f), fail_at_(fail_at) {}
-  Result<at::Tensor> Velocity(const at::Tensor& x_t, const at::Tensor& t,
-                              const PrefixCache& p) const override {
+  Result<at::Tensor> Velocity(const at::Tensor& x_t, const at::Tensor& t, const PrefixCache& p) const override {
     if (calls_++ == fail_at_) return InternalError("expert exploded on purpose");
     return AffineVelocityField::Velocity(x_t, t, p);
   }

@@ -22,9 +22,9 @@
 namespace seam {
 
 struct SmoothnessMetrics {
-  double boundary_jerk = 0.0;         // BJ
-  double interior_jerk = 0.0;         // IJ
-  double chunk_discontinuity = 0.0;   // CD
+  double boundary_jerk = 0.0;            // BJ
+  double interior_jerk = 0.0;            // IJ
+  double chunk_discontinuity = 0.0;      // CD
   double boundary_accel_variance = 0.0;  // AV_b
   int64_t boundary_count = 0;
   int64_t interior_count = 0;

@@ -19,8 +19,8 @@ TEST(SmoothnessMetricsTest, ConstantVelocityHasNoJerk) {
   EXPECT_DOUBLE_EQ(m.boundary_jerk, 0.0);
   EXPECT_DOUBLE_EQ(m.interior_jerk, 0.0);
   EXPECT_DOUBLE_EQ(m.chunk_discontinuity, 1.0);  // every step moves by 1
-  EXPECT_EQ(m.boundary_count, 2);   // t = 2, 4
-  EXPECT_EQ(m.interior_count, 2);   // t = 1, 3
+  EXPECT_EQ(m.boundary_count, 2);                // t = 2, 4
+  EXPECT_EQ(m.interior_count, 2);                // t = 1, 3
 }
 
 TEST(SmoothnessMetricsTest, JumpAtBoundaryIsCountedAsBoundaryJerk) {
@@ -39,7 +39,7 @@ TEST(SmoothnessMetricsTest, JumpAtBoundaryIsCountedAsBoundaryJerk) {
 TEST(SmoothnessMetricsTest, VarianceAndNormAcrossDims) {
   // Two boundary jerks of 5 (3-4-5 triangle) and 0 -> mean 2.5, variance 6.25.
   ActionTrajectory a(6, 2);
-  a << 0, 0,  0, 0,  3, 4,  3, 4,  3, 4,  3, 4;
+  a << 0, 0, 0, 0, 3, 4, 3, 4, 3, 4, 3, 4;
   SmoothnessAccumulator acc(2);
   acc.AddEpisode(a);
   SmoothnessMetrics m = acc.Summary();

@@ -63,7 +63,7 @@ struct ServerTimingUs {
 };
 
 struct RequestSample {
-  std::string method;  // "baseline", "seam", "rtc", "rtc-nojac", "bid"
+  std::string method;             // "baseline", "seam", "rtc", "rtc-nojac", "bid"
   int64_t requested_version = 0;  // the model_version the request named (0 = none)
   int64_t model_version = 0;      // OK samples: the version that answered (0 = not said)
   StatusCode code = StatusCode::kOk;
@@ -112,7 +112,7 @@ struct LevelStats {
   std::vector<std::pair<std::string, MethodStats>> methods;
   ServerBreakdown server;
   double client_overhead_ms = 0;
-  LatencySummary client_overhead;  // per OK request: latency − server total
+  LatencySummary client_overhead;                          // per OK request: latency − server total
   std::vector<std::pair<int64_t, VersionStats>> versions;  // ascending version
   int64_t version_mismatches = 0;
   // Filled by the generator, not by SummarizeLevel: warm-up requests left out of the above.

@@ -19,15 +19,11 @@ json SmoothnessFields(const SmoothnessMetrics& m) {
           {"interior_count", m.interior_count}};
 }
 
-json OptionalNumber(const std::optional<double>& value) {
-  return value ? json(*value) : json(nullptr);
-}
+json OptionalNumber(const std::optional<double>& value) { return value ? json(*value) : json(nullptr); }
 
 std::string TaskName(int task) {
   const auto& suite = sim::TaskSuite();
-  return task >= 0 && static_cast<size_t>(task) < suite.size()
-             ? suite[static_cast<size_t>(task)].name
-             : "";
+  return task >= 0 && static_cast<size_t>(task) < suite.size() ? suite[static_cast<size_t>(task)].name : "";
 }
 
 json TimingToJson(const TimingSummary& t) {
@@ -121,14 +117,10 @@ json EffectiveToJson(const EffectiveParams& p) {
 json MethodToJson(const PlannedMethod& method, const MethodSummary& summary) {
   json per_task = json::array();
   for (const TaskSummary& t : summary.per_task) {
-    json row = {{"task", t.task},
-                {"label", "T" + std::to_string(t.task + 1)},
-                {"name", TaskName(t.task)},
-                {"episodes", t.episodes},
-                {"successes", t.successes},
-                {"success_pct", t.success_pct},
-                {"failures", t.failures},
-                {"mean_steps", t.mean_steps}};
+    json row = {{"task", t.task},           {"label", "T" + std::to_string(t.task + 1)},
+                {"name", TaskName(t.task)}, {"episodes", t.episodes},
+                {"successes", t.successes}, {"success_pct", t.success_pct},
+                {"failures", t.failures},   {"mean_steps", t.mean_steps}};
     row.update(SmoothnessFields(t.smoothness));
     per_task.push_back(std::move(row));
   }
@@ -149,8 +141,7 @@ json MethodToJson(const PlannedMethod& method, const MethodSummary& summary) {
   return out;
 }
 
-json EpisodeToJson(const EpisodeRecord& episode, const PlannedMethod& method,
-                   bool with_trajectory) {
+json EpisodeToJson(const EpisodeRecord& episode, const PlannedMethod& method, bool with_trajectory) {
   const EpisodeJob& job = episode.job;
   json out = {{"method", method.spec.key},
               {"task", job.task},
@@ -191,8 +182,7 @@ json EpisodeToJson(const EpisodeRecord& episode, const PlannedMethod& method,
   return out;
 }
 
-json EvalToJson(const RunInfo& info, const EvalPlan& plan,
-                const std::vector<MethodSummary>& summaries,
+json EvalToJson(const RunInfo& info, const EvalPlan& plan, const std::vector<MethodSummary>& summaries,
                 const std::vector<EpisodeRecord>& episodes) {
   json tasks = json::array();
   const auto& suite = sim::TaskSuite();
@@ -231,8 +221,8 @@ json EvalToJson(const RunInfo& info, const EvalPlan& plan,
     const PlannedMethod& method = plan.methods[episode.job.method];
     bool in_main = false;
     for (const std::string& group : method.groups) in_main = in_main || group == "main";
-    const bool with_trajectory = info.trajectories == TrajectoryDetail::kAll ||
-                                 (info.trajectories == TrajectoryDetail::kMain && in_main);
+    const bool with_trajectory =
+        info.trajectories == TrajectoryDetail::kAll || (info.trajectories == TrajectoryDetail::kMain && in_main);
     episode_list.push_back(EpisodeToJson(episode, method, with_trajectory));
   }
   const double episodes_total = static_cast<double>(episodes.size());

@@ -92,12 +92,11 @@ struct RunInfo {
 nlohmann::ordered_json ParamsToJson(const MethodSpec& spec);
 nlohmann::ordered_json EffectiveToJson(const EffectiveParams& params);
 nlohmann::ordered_json MethodToJson(const PlannedMethod& method, const MethodSummary& summary);
-nlohmann::ordered_json EpisodeToJson(const EpisodeRecord& episode, const PlannedMethod& method,
-                             bool with_trajectory);
+nlohmann::ordered_json EpisodeToJson(const EpisodeRecord& episode, const PlannedMethod& method, bool with_trajectory);
 
 // `summaries[i]` belongs to `plan.methods[i]`.
 nlohmann::ordered_json EvalToJson(const RunInfo& info, const EvalPlan& plan,
-                          const std::vector<MethodSummary>& summaries,
-                          const std::vector<EpisodeRecord>& episodes);
+                                  const std::vector<MethodSummary>& summaries,
+                                  const std::vector<EpisodeRecord>& episodes);
 
 }  // namespace seam::eval

@@ -59,9 +59,8 @@ class EvalJsonTest : public ::testing::Test {
       for (const EpisodeRecord& e : episodes_) {
         if (e.job.method == m) mine.push_back(&e);
       }
-      summaries_.push_back(SummarizeMethod(plan_.methods[m].spec.key,
-                                           ServerGuidanceMethod(plan_.methods[m].spec.kind), mine,
-                                           {0, 1}, 10));
+      summaries_.push_back(SummarizeMethod(plan_.methods[m].spec.key, ServerGuidanceMethod(plan_.methods[m].spec.kind),
+                                           mine, {0, 1}, 10));
     }
     info_.target = "127.0.0.1:1";
     info_.metadata.set_model_name("bifurcation");
@@ -87,8 +86,8 @@ class EvalJsonTest : public ::testing::Test {
 
 TEST_F(EvalJsonTest, TopLevelHoldsTheRunMetadata) {
   const json out = EvalToJson(info_, plan_, summaries_, episodes_);
-  for (const char* key : {"tool", "date", "target", "model", "machine", "settings", "tasks",
-                          "methods", "episodes", "wall_s", "episodes_per_s"}) {
+  for (const char* key : {"tool", "date", "target", "model", "machine", "settings", "tasks", "methods", "episodes",
+                          "wall_s", "episodes_per_s"}) {
     EXPECT_TRUE(out.contains(key)) << key;
   }
   EXPECT_EQ(out["model"]["name"], "bifurcation");
@@ -108,8 +107,8 @@ TEST_F(EvalJsonTest, MethodsCarryTheTableColumnsAndPerTaskRows) {
   ASSERT_TRUE(out["methods"].contains("baseline"));
   ASSERT_TRUE(out["methods"].contains("seam:window=4"));
   const json& seam = out["methods"]["seam:window=4"];
-  for (const char* key : {"success_pct", "BJ", "IJ", "CD", "AV_b", "per_task", "timing",
-                          "groups", "params", "effective", "failures"}) {
+  for (const char* key :
+       {"success_pct", "BJ", "IJ", "CD", "AV_b", "per_task", "timing", "groups", "params", "effective", "failures"}) {
     EXPECT_TRUE(seam.contains(key)) << key;
   }
   EXPECT_EQ(seam["kind"], "seam");

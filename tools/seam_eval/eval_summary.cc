@@ -50,8 +50,8 @@ std::string TaskLabel(int task) { return "T" + std::to_string(task + 1); }
 }  // namespace
 
 MethodSummary SummarizeMethod(const std::string& key, seam::v1::GuidanceMethod requested,
-                              const std::vector<const EpisodeRecord*>& episodes,
-                              const std::vector<int>& task_indices, int execute_steps) {
+                              const std::vector<const EpisodeRecord*>& episodes, const std::vector<int>& task_indices,
+                              int execute_steps) {
   MethodSummary summary;
   summary.key = key;
   std::vector<SmoothnessMetrics> per_task_metrics;
@@ -97,8 +97,13 @@ MethodSummary SummarizeMethod(const std::string& key, seam::v1::GuidanceMethod r
   double denoise_ms_sum = 0.0;
   int64_t control_steps = 0;
   const auto collect = [&](bool guided_only) {
-    chunk.clear(); guidance.clear(); total.clear(); queue.clear(); prefix.clear();
-    latency.clear(); blocked.clear();
+    chunk.clear();
+    guidance.clear();
+    total.clear();
+    queue.clear();
+    prefix.clear();
+    latency.clear();
+    blocked.clear();
     for (const EpisodeRecord* episode : episodes) {
       for (const QueryRecord& q : episode->queries) {
         if (guided_only && q.applied != requested) continue;
@@ -186,20 +191,17 @@ void FillRelativeTimingPerVersion(std::vector<MethodSummary>& summaries, const E
 }
 
 std::string FormatMainTable(const std::vector<MethodSummary>& summaries) {
-  std::vector<std::vector<std::string>> rows = {{"method", "ep/task", "succ%", "BJ", "IJ", "CD",
-                                                 "AV_b", "Extra", "Step", "Chunk", "D-Cost",
-                                                 "guid ms/step", "q/step"}};
+  std::vector<std::vector<std::string>> rows = {{"method", "ep/task", "succ%", "BJ", "IJ", "CD", "AV_b", "Extra",
+                                                 "Step", "Chunk", "D-Cost", "guid ms/step", "q/step"}};
   for (const MethodSummary& s : summaries) {
     const TimingSummary& t = s.timing;
     const int per_task = s.per_task.empty() ? 0 : s.per_task.front().episodes;
     rows.push_back({s.key, std::to_string(per_task), Format("%.1f", s.success_pct),
-                    Format("%.4f", s.smoothness.boundary_jerk),
-                    Format("%.4f", s.smoothness.interior_jerk),
+                    Format("%.4f", s.smoothness.boundary_jerk), Format("%.4f", s.smoothness.interior_jerk),
                     Format("%.4f", s.smoothness.chunk_discontinuity),
                     Format("%.6f", s.smoothness.boundary_accel_variance),
-                    t.extra_ms_per_step ? Format("%.3f", *t.extra_ms_per_step) : "-",
-                    Format("%.3f", t.step_ms), Format("%.2f", t.chunk_ms),
-                    t.d_cost ? Format("%.2fx", *t.d_cost) : "-",
+                    t.extra_ms_per_step ? Format("%.3f", *t.extra_ms_per_step) : "-", Format("%.3f", t.step_ms),
+                    Format("%.2f", t.chunk_ms), t.d_cost ? Format("%.2fx", *t.d_cost) : "-",
                     Format("%.4f", t.guidance_ms_per_step), Format("%.3f", t.queries_per_step)});
   }
   return RenderTable(rows);

@@ -43,19 +43,19 @@ struct TaskSummary {
 
 struct TimingSummary {
   int64_t queries = 0;
-  int64_t guided_queries = 0;       // the requested method was applied
-  std::map<std::string, int64_t> skipped;  // skipped_reason -> count
-  double chunk_ms = 0.0;            // median denoise_us / 1000
-  double step_ms = 0.0;             // chunk_ms / N
-  double guidance_ms_per_step = 0.0;  // median guidance_us / 1000 / N
-  double total_ms = 0.0;            // median server total (queue + preprocess + prefix + loop)
-  double queue_ms = 0.0;            // median
-  double prefix_ms = 0.0;           // median
-  double latency_ms = 0.0;          // median client round trip
-  double blocked_ms = 0.0;          // median time the control loop waited
-  double queries_per_step = 0.0;    // queries / executed control steps
+  int64_t guided_queries = 0;                // the requested method was applied
+  std::map<std::string, int64_t> skipped;    // skipped_reason -> count
+  double chunk_ms = 0.0;                     // median denoise_us / 1000
+  double step_ms = 0.0;                      // chunk_ms / N
+  double guidance_ms_per_step = 0.0;         // median guidance_us / 1000 / N
+  double total_ms = 0.0;                     // median server total (queue + preprocess + prefix + loop)
+  double queue_ms = 0.0;                     // median
+  double prefix_ms = 0.0;                    // median
+  double latency_ms = 0.0;                   // median client round trip
+  double blocked_ms = 0.0;                   // median time the control loop waited
+  double queries_per_step = 0.0;             // queries / executed control steps
   double denoise_ms_per_control_step = 0.0;  // all denoise time / executed control steps
-  int num_steps = 0;                // N (the most common among the queries)
+  int num_steps = 0;                         // N (the most common among the queries)
   std::optional<double> extra_ms_per_step;
   std::optional<double> d_cost;
 };
@@ -73,8 +73,8 @@ struct MethodSummary {
 
 // `episodes` are the method's (any order); tasks without episodes get a zero row.
 MethodSummary SummarizeMethod(const std::string& key, seam::v1::GuidanceMethod requested,
-                              const std::vector<const EpisodeRecord*>& episodes,
-                              const std::vector<int>& task_indices, int execute_steps);
+                              const std::vector<const EpisodeRecord*>& episodes, const std::vector<int>& task_indices,
+                              int execute_steps);
 
 // Sets Extra and D-Cost of every summary against summaries[baseline_index].
 void FillRelativeTiming(std::vector<MethodSummary>& summaries, size_t baseline_index);

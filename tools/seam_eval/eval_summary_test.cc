@@ -46,8 +46,7 @@ TEST(EvalSummaryTest, PoolsEpisodesPerTaskThenAveragesTasks) {
   };
   std::vector<const EpisodeRecord*> pointers;
   for (const EpisodeRecord& e : episodes) pointers.push_back(&e);
-  const MethodSummary s =
-      SummarizeMethod("m", seam::v1::GUIDANCE_METHOD_NONE, pointers, {0, 1}, /*execute_steps=*/2);
+  const MethodSummary s = SummarizeMethod("m", seam::v1::GUIDANCE_METHOD_NONE, pointers, {0, 1}, /*execute_steps=*/2);
 
   ASSERT_EQ(s.per_task.size(), 2u);
   const TaskSummary& t0 = s.per_task[0];
@@ -56,9 +55,9 @@ TEST(EvalSummaryTest, PoolsEpisodesPerTaskThenAveragesTasks) {
   EXPECT_DOUBLE_EQ(t0.success_pct, 50.0);
   EXPECT_EQ(t0.failures.at("collision"), 1);
   EXPECT_DOUBLE_EQ(t0.mean_steps, 5.0);
-  EXPECT_DOUBLE_EQ(t0.smoothness.boundary_jerk, 0.5);            // (1 + 0) / 2
-  EXPECT_DOUBLE_EQ(t0.smoothness.interior_jerk, 0.75);           // (1 + 0 + 0 + 2) / 4
-  EXPECT_DOUBLE_EQ(t0.smoothness.chunk_discontinuity, 0.5);      // (1 + 0) / 2
+  EXPECT_DOUBLE_EQ(t0.smoothness.boundary_jerk, 0.5);             // (1 + 0) / 2
+  EXPECT_DOUBLE_EQ(t0.smoothness.interior_jerk, 0.75);            // (1 + 0 + 0 + 2) / 4
+  EXPECT_DOUBLE_EQ(t0.smoothness.chunk_discontinuity, 0.5);       // (1 + 0) / 2
   EXPECT_DOUBLE_EQ(t0.smoothness.boundary_accel_variance, 0.25);  // var(1, 0)
   EXPECT_EQ(t0.smoothness.boundary_count, 2);
 
@@ -83,8 +82,7 @@ TEST(EvalSummaryTest, PoolsEpisodesPerTaskThenAveragesTasks) {
 }
 
 TEST(EvalSummaryTest, ATaskWithoutEpisodesIsAZeroRow) {
-  const EpisodeRecord e =
-      Episode(0, 0, sim::EpisodeStatus::kSuccess, {{0, 0}, {1, 0}, {0, 0}, {1, 0}});
+  const EpisodeRecord e = Episode(0, 0, sim::EpisodeStatus::kSuccess, {{0, 0}, {1, 0}, {0, 0}, {1, 0}});
   const MethodSummary s = SummarizeMethod("m", seam::v1::GUIDANCE_METHOD_NONE, {&e}, {0, 4}, 2);
   ASSERT_EQ(s.per_task.size(), 2u);
   EXPECT_EQ(s.per_task[1].task, 4);
@@ -97,14 +95,13 @@ TEST(EvalSummaryTest, TimingUsesGuidedQueriesAndComparesToTheBaseline) {
   const auto kSeam = seam::v1::GUIDANCE_METHOD_SEAM;
   const auto kNone = seam::v1::GUIDANCE_METHOD_NONE;
   EpisodeRecord seam = Episode(0, 0, sim::EpisodeStatus::kSuccess, {{0, 0}, {0, 0}, {0, 0}, {0, 0}});
-  seam.queries = {Query(100, 0, kNone, "no previous tail"), Query(1000, 20, kSeam),
-                  Query(3000, 40, kSeam), Query(2000, 30, kSeam)};
+  seam.queries = {Query(100, 0, kNone, "no previous tail"), Query(1000, 20, kSeam), Query(3000, 40, kSeam),
+                  Query(2000, 30, kSeam)};
   EpisodeRecord base = Episode(0, 0, sim::EpisodeStatus::kSuccess, {{0, 0}, {0, 0}, {0, 0}, {0, 0}});
   base.queries = {Query(1000, 0, kNone), Query(1200, 0, kNone)};
 
-  std::vector<MethodSummary> summaries = {
-      SummarizeMethod("baseline", kNone, {&base}, {0}, 2),
-      SummarizeMethod("seam", kSeam, {&seam}, {0}, 2)};
+  std::vector<MethodSummary> summaries = {SummarizeMethod("baseline", kNone, {&base}, {0}, 2),
+                                          SummarizeMethod("seam", kSeam, {&seam}, {0}, 2)};
   const TimingSummary& s = summaries[1].timing;
   EXPECT_EQ(s.queries, 4);
   EXPECT_EQ(s.guided_queries, 3);

@@ -92,8 +92,7 @@ Result<std::vector<int>> ParseTasks(const std::string& text) {
   size_t start = 0;
   while (start <= text.size()) {
     const size_t comma = text.find(',', start);
-    const std::string token =
-        text.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
+    const std::string token = text.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
     Result<const sim::TaskSpec*> task = sim::FindTask(token);
     if (!task.ok()) return task.status().WithContext("--tasks '" + text + "'");
     for (int earlier : indices) {
@@ -111,16 +110,15 @@ Result<std::vector<int>> ParseTasks(const std::string& text) {
 // The model must speak the simulator's state and actions.
 Status CheckModelFitsSimulator(const seam::v1::ModelMetadata& metadata) {
   if (metadata.state_dim() != sim::kStateDim) {
-    return FailedPreconditionError(
-        "the server's model '" + metadata.model_name() + "' takes state_dim = " +
-        std::to_string(metadata.state_dim()) + ", but the simulator's state has " +
-        std::to_string(sim::kStateDim) + " values (x, y, g, holding): serve a bifurcation bundle");
+    return FailedPreconditionError("the server's model '" + metadata.model_name() +
+                                   "' takes state_dim = " + std::to_string(metadata.state_dim()) +
+                                   ", but the simulator's state has " + std::to_string(sim::kStateDim) +
+                                   " values (x, y, g, holding): serve a bifurcation bundle");
   }
   if (metadata.real_action_dim() != sim::kActionDim) {
-    return FailedPreconditionError(
-        "the server's model '" + metadata.model_name() + "' has real_action_dim = " +
-        std::to_string(metadata.real_action_dim()) + ", but the simulator takes " +
-        std::to_string(sim::kActionDim) + " (dx, dy, dg): serve a bifurcation bundle");
+    return FailedPreconditionError("the server's model '" + metadata.model_name() + "' has real_action_dim = " +
+                                   std::to_string(metadata.real_action_dim()) + ", but the simulator takes " +
+                                   std::to_string(sim::kActionDim) + " (dx, dy, dg): serve a bifurcation bundle");
   }
   return Status::Ok();
 }
@@ -142,15 +140,17 @@ Result<seam::v1::ModelMetadata> DescribeModel(PolicyClient& client, const ModelS
 }
 
 int Run(int argc, char** argv) {
-  CLI::App app{"seam-eval: closed-loop evaluation of cross-chunk methods on the bifurcation "
-               "suite, through a running seam-server"};
+  CLI::App app{
+      "seam-eval: closed-loop evaluation of cross-chunk methods on the bifurcation "
+      "suite, through a running seam-server"};
   Flags flags;
   // The last of a repeated flag wins, so scripts/eval.sh's presets can be overridden.
   app.option_defaults()->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
   app.add_option("--target", flags.target, "seam-server address HOST:PORT")->required();
   app.add_option("--methods", flags.methods, "Methods to compare (grammar below)")->capture_default_str();
   app.add_option("--episodes-per-task", flags.episodes_per_task, "Episodes of each task per method")
-      ->capture_default_str()->check(CLI::Range(1, 100000));
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100000));
   app.add_option("--json", flags.json_path, "Write the full report here (schema: eval_json.h)");
   app.add_option("--tasks", flags.tasks, "all, or a list of tasks by label or name: T1,T3,reach_pillar")
       ->capture_default_str();
@@ -159,25 +159,32 @@ int Run(int argc, char** argv) {
   app.add_option("--parallel", flags.parallel,
                  "Episodes in flight at once, each with its own executor (the server queues them "
                  "for its workers)")
-      ->capture_default_str()->check(CLI::Range(1, 256));
+      ->capture_default_str()
+      ->check(CLI::Range(1, 256));
   app.add_option("--execute-steps", flags.execute_steps, "K, actions executed per chunk; 0 = the model's default")
-      ->capture_default_str()->check(CLI::Range(0, 10000));
+      ->capture_default_str()
+      ->check(CLI::Range(0, 10000));
   app.add_option("--num-steps", flags.num_steps, "N, Euler steps per chunk; 0 = the server's default")
-      ->capture_default_str()->check(CLI::Range(0, 10000));
+      ->capture_default_str()
+      ->check(CLI::Range(0, 10000));
   app.add_option("--delay", flags.delay,
                  "d: asynchronous, delay-compensated execution (the next chunk is requested d "
                  "steps before the current one runs out); 0 = synchronous")
-      ->capture_default_str()->check(CLI::Range(0, 10000));
+      ->capture_default_str()
+      ->check(CLI::Range(0, 10000));
   app.add_option("--ablations", flags.ablations, "lambda-dims, window, or both (comma-separated)");
   app.add_option("--ablation-episodes-per-task", flags.ablation_episodes_per_task,
                  "Episodes per task of the ablation rows; 0 = --episodes-per-task")
-      ->capture_default_str()->check(CLI::Range(0, 100000));
+      ->capture_default_str()
+      ->check(CLI::Range(0, 100000));
   app.add_option("--deadline-ms", flags.deadline_ms, "Deadline of each request")
-      ->capture_default_str()->check(CLI::Range(1, 3600000));
+      ->capture_default_str()
+      ->check(CLI::Range(1, 3600000));
   app.add_option("--trajectories", flags.trajectories,
                  "Whose episodes keep actions, positions and queries in the JSON: all, main "
                  "(the --methods rows), none")
-      ->capture_default_str()->check(CLI::IsMember({"all", "main", "none"}));
+      ->capture_default_str()
+      ->check(CLI::IsMember({"all", "main", "none"}));
   app.add_option("--camera", flags.camera,
                  "What the model's first camera sees: top-view (the simulator's top-down picture, "
                  "sent as raw pixels at the model's image_size) or none (masked)")
@@ -213,9 +220,8 @@ int Run(int argc, char** argv) {
     if (!parsed.ok()) return Fail(parsed.status().ToString(), kExitBadInput);
     versions = *parsed;
   }
-  const int ablation_episodes = flags.ablation_episodes_per_task > 0
-                                    ? flags.ablation_episodes_per_task
-                                    : flags.episodes_per_task;
+  const int ablation_episodes =
+      flags.ablation_episodes_per_task > 0 ? flags.ablation_episodes_per_task : flags.episodes_per_task;
   // Fail before hours of rollouts, not after (appending leaves an earlier report intact
   // until this run has one to replace it with).
   if (!flags.json_path.empty() && !std::ofstream(flags.json_path, std::ios::app)) {
@@ -284,14 +290,15 @@ int Run(int argc, char** argv) {
   rollout.camera = *camera;
   rollout.deadline = std::chrono::milliseconds(flags.deadline_ms);
   rollout.parallel = flags.parallel;
-  const int execute_steps =
-      flags.execute_steps > 0 ? flags.execute_steps : metadata->default_execute_steps();
+  const int execute_steps = flags.execute_steps > 0 ? flags.execute_steps : metadata->default_execute_steps();
   const int num_steps = flags.num_steps > 0 ? flags.num_steps : metadata->default_num_steps();
 
   for (const PlannedMethod& method : plan->methods) {
     if (flags.delay > 0 && method.spec.kind == MethodKind::kActTe) {
-      std::fprintf(stderr, "seam-eval: note: '%s' queries at every step, synchronously; --delay "
-                           "does not apply to it\n", method.spec.key.c_str());
+      std::fprintf(stderr,
+                   "seam-eval: note: '%s' queries at every step, synchronously; --delay "
+                   "does not apply to it\n",
+                   method.spec.key.c_str());
     }
   }
   const std::vector<EpisodeJob> jobs = PlanJobs(*plan, *tasks, flags.seed);
@@ -317,16 +324,13 @@ int Run(int argc, char** argv) {
     const int percent = (total > 0 ? 100 * done / total : 100) / percent_step;
     if (percent == last_percent && done != total) return;
     last_percent = percent;
-    const double elapsed =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
     char note[64];
     std::snprintf(note, sizeof(note), "%.2f episodes/s", elapsed > 0 ? done / elapsed : 0.0);
     progress.Update(done, note);
   };
-  Result<std::vector<EpisodeRecord>> episodes =
-      RunRollouts(client->get(), *metadata, *plan, jobs, rollout, on_done);
-  const double wall_s =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  Result<std::vector<EpisodeRecord>> episodes = RunRollouts(client->get(), *metadata, *plan, jobs, rollout, on_done);
+  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   if (!flags.quiet) progress.Finish();
   if (!episodes.ok()) return Fail(episodes.status().ToString(), kExitRunFailed);
 
@@ -374,12 +378,10 @@ int Run(int argc, char** argv) {
   }
 
   char rate[32];
-  std::snprintf(rate, sizeof(rate), "%.2f",
-                wall_s > 0 ? static_cast<double>(episodes->size()) / wall_s : 0.0);
-  std::cout << "Closed loop on " << metadata->model_name() << ", K = " << execute_steps
-            << ", N = " << num_steps << ", d = " << flags.delay << ", "
-            << episodes->size() << " episodes in " << FormatDuration(wall_s) << " (" << rate
-            << " episodes/s); timing columns are ms, medians over queries\n\n"
+  std::snprintf(rate, sizeof(rate), "%.2f", wall_s > 0 ? static_cast<double>(episodes->size()) / wall_s : 0.0);
+  std::cout << "Closed loop on " << metadata->model_name() << ", K = " << execute_steps << ", N = " << num_steps
+            << ", d = " << flags.delay << ", " << episodes->size() << " episodes in " << FormatDuration(wall_s) << " ("
+            << rate << " episodes/s); timing columns are ms, medians over queries\n\n"
             << FormatMainTable(summaries) << "\nSuccess per task (%)\n"
             << FormatPerTaskTable(summaries);
   if (!flags.json_path.empty()) std::cout << "\nJSON: " << flags.json_path << "\n";

@@ -14,20 +14,17 @@ namespace seam::eval {
 namespace {
 
 // seam-eval's kinds; "seam-paper" parses as kSeam with `paper` set.
-constexpr MethodKind kAllKinds[] = {MethodKind::kBaseline, MethodKind::kSeam,
-                                    MethodKind::kRtc,      MethodKind::kRtcNoJacobian,
-                                    MethodKind::kBid,      MethodKind::kActTe};
+constexpr MethodKind kAllKinds[] = {MethodKind::kBaseline,      MethodKind::kSeam, MethodKind::kRtc,
+                                    MethodKind::kRtcNoJacobian, MethodKind::kBid,  MethodKind::kActTe};
 
 // "seam-paper", the name of SEAM at the paper's setting in the method table.
 std::string_view SeamPaperName() { return GuidanceMethodNameOr(seam::v1::GUIDANCE_METHOD_SEAM_PAPER, "seam-paper"); }
 
 Status SpecError(std::string_view token, std::string_view spec, const std::string& why) {
-  return InvalidArgumentError("method spec '" + std::string(spec) + "': '" + std::string(token) +
-                              "': " + why);
+  return InvalidArgumentError("method spec '" + std::string(spec) + "': '" + std::string(token) + "': " + why);
 }
 
-Result<double> ParseDouble(std::string_view value, std::string_view token,
-                           std::string_view spec) {
+Result<double> ParseDouble(std::string_view value, std::string_view token, std::string_view spec) {
   const std::string text(value);
   char* end = nullptr;
   errno = 0;
@@ -43,8 +40,7 @@ Result<int> ParseInt(std::string_view value, std::string_view token, std::string
   char* end = nullptr;
   errno = 0;
   const long parsed = std::strtol(text.c_str(), &end, 10);
-  if (text.empty() || end != text.c_str() + text.size() || errno != 0 || parsed < -1000000 ||
-      parsed > 1000000) {
+  if (text.empty() || end != text.c_str() + text.size() || errno != 0 || parsed < -1000000 || parsed > 1000000) {
     return SpecError(token, spec, "'" + text + "' is not an integer");
   }
   return static_cast<int>(parsed);
@@ -105,8 +101,7 @@ Status ApplyParam(std::string_view token, std::string_view spec_text, MethodSpec
         return SpecError(token, spec_text, "dim indices are joined by single '+' (dims=0+1)");
       }
     } else if (dims.find_first_of("+,") != std::string::npos) {
-      return SpecError(token, spec_text,
-                       "dims is 'all', a dim group name, or indices joined by '+'");
+      return SpecError(token, spec_text, "dims is 'all', a dim group name, or indices joined by '+'");
     }
     spec.dims = std::move(dims);
   } else if (kind == MethodKind::kSeam && key == "start") {
@@ -182,8 +177,7 @@ std::string FormatNumber(double value) {
   return text;
 }
 
-const seam::v1::GuidanceDefaults* FindDefaults(const seam::v1::ModelMetadata& metadata,
-                                               std::string_view name) {
+const seam::v1::GuidanceDefaults* FindDefaults(const seam::v1::ModelMetadata& metadata, std::string_view name) {
   for (const auto& defaults : metadata.guidance_methods()) {
     if (defaults.name() == name) return &defaults;
   }
@@ -271,9 +265,8 @@ Result<std::vector<MethodSpec>> ParseMethodList(std::string_view text) {
                                     "' comes before any method");
       }
       if (spec_texts.back().find(':') == std::string::npos) {
-        return InvalidArgumentError("--methods '" + list + "': parameter '" + std::string(token) +
-                                    "' follows '" + spec_texts.back() +
-                                    "', which has no ':' (write NAME:KEY=VALUE)");
+        return InvalidArgumentError("--methods '" + list + "': parameter '" + std::string(token) + "' follows '" +
+                                    spec_texts.back() + "', which has no ':' (write NAME:KEY=VALUE)");
       }
       spec_texts.back() += "," + std::string(token);
     } else {
@@ -286,8 +279,7 @@ Result<std::vector<MethodSpec>> ParseMethodList(std::string_view text) {
     if (!spec.ok()) return spec.status().WithContext("--methods '" + list + "'");
     for (const MethodSpec& earlier : specs) {
       if (earlier.key == spec->key) {
-        return InvalidArgumentError("--methods '" + list + "': '" + spec->key +
-                                    "' is listed twice");
+        return InvalidArgumentError("--methods '" + list + "': '" + spec->key + "' is listed twice");
       }
     }
     specs.push_back(std::move(spec).value());
@@ -326,13 +318,13 @@ Result<std::vector<Ablation>> ParseAblationList(std::string_view text) {
     } else if (token == "window") {
       ablation = Ablation::kWindow;
     } else {
-      return InvalidArgumentError("--ablations '" + std::string(text) + "': unknown ablation '" +
-                                  std::string(token) + "'; known: lambda-dims, window");
+      return InvalidArgumentError("--ablations '" + std::string(text) + "': unknown ablation '" + std::string(token) +
+                                  "'; known: lambda-dims, window");
     }
     for (Ablation earlier : ablations) {
       if (earlier == ablation) {
-        return InvalidArgumentError("--ablations '" + std::string(text) + "': '" +
-                                    std::string(token) + "' is listed twice");
+        return InvalidArgumentError("--ablations '" + std::string(text) + "': '" + std::string(token) +
+                                    "' is listed twice");
       }
     }
     ablations.push_back(ablation);
@@ -349,8 +341,7 @@ std::vector<MethodSpec> AblationSpecs(Ablation ablation) {
     spec.lambda = lambda;
     spec.dims = dims;
     spec.window = window;
-    spec.key = "seam:lambda=" + FormatNumber(lambda) + ",dims=" + dims +
-               ",window=" + std::to_string(window);
+    spec.key = "seam:lambda=" + FormatNumber(lambda) + ",dims=" + dims + ",window=" + std::to_string(window);
     specs.push_back(std::move(spec));
   };
   if (ablation == Ablation::kLambdaDims) {
@@ -370,8 +361,7 @@ bool EffectiveParams::operator==(const EffectiveParams& other) const {
          taper == other.taper && late_steps == other.late_steps && gate == other.gate;
 }
 
-Result<EffectiveParams> ResolveParams(const MethodSpec& spec,
-                                      const seam::v1::ModelMetadata& metadata) {
+Result<EffectiveParams> ResolveParams(const MethodSpec& spec, const seam::v1::ModelMetadata& metadata) {
   const std::string_view server_name = spec.paper ? SeamPaperName() : ServerMethodName(spec.kind);
   const seam::v1::GuidanceDefaults* defaults = FindDefaults(metadata, server_name);
   if (defaults == nullptr) {
@@ -382,14 +372,12 @@ Result<EffectiveParams> ResolveParams(const MethodSpec& spec,
     }
     return FailedPreconditionError(
         "method '" + spec.key + "' needs the server method '" + std::string(server_name) +
-        "', which the server does not offer (it lists: " + (offered.empty() ? "none" : offered) +
-        ")");
+        "', which the server does not offer (it lists: " + (offered.empty() ? "none" : offered) + ")");
   }
   EffectiveParams params;
   params.kind = spec.kind;
   switch (spec.kind) {
-    case MethodKind::kBaseline:
-      break;
+    case MethodKind::kBaseline: break;
     case MethodKind::kSeam: {
       params.lambda = spec.lambda.value_or(defaults->lambda());
       params.window = spec.window.value_or(defaults->window());
@@ -404,9 +392,8 @@ Result<EffectiveParams> ResolveParams(const MethodSpec& spec,
       params.late_steps = params.schedule == "late" ? spec.late_steps.value_or(defaults->late_steps()) : 0;
       params.gate = spec.gate.value_or(defaults->gate());
       if (params.window > metadata.horizon()) {
-        return InvalidArgumentError("method '" + spec.key + "': window " +
-                                    std::to_string(params.window) + " exceeds the horizon H = " +
-                                    std::to_string(metadata.horizon()));
+        return InvalidArgumentError("method '" + spec.key + "': window " + std::to_string(params.window) +
+                                    " exceeds the horizon H = " + std::to_string(metadata.horizon()));
       }
       if (params.dims != "all" && !IsIndexList(params.dims) &&
           metadata.dim_groups().find(params.dims) == metadata.dim_groups().end()) {
@@ -414,16 +401,15 @@ Result<EffectiveParams> ResolveParams(const MethodSpec& spec,
         for (const auto& [name, group] : metadata.dim_groups()) {
           groups += (groups.empty() ? "" : ", ") + name;
         }
-        return InvalidArgumentError("method '" + spec.key + "': the model has no dim group '" +
-                                    params.dims + "' (it has: " +
-                                    (groups.empty() ? "none" : groups) + ")");
+        return InvalidArgumentError("method '" + spec.key + "': the model has no dim group '" + params.dims +
+                                    "' (it has: " + (groups.empty() ? "none" : groups) + ")");
       }
       if (IsIndexList(params.dims)) {
         for (std::string_view index : SplitTokens(params.dims)) {
           if (std::atoi(std::string(index).c_str()) >= metadata.real_action_dim()) {
-            return InvalidArgumentError("method '" + spec.key + "': dim " + std::string(index) +
-                                        " is not below real_action_dim = " +
-                                        std::to_string(metadata.real_action_dim()));
+            return InvalidArgumentError(
+                "method '" + spec.key + "': dim " + std::string(index) +
+                " is not below real_action_dim = " + std::to_string(metadata.real_action_dim()));
           }
         }
       }
@@ -438,16 +424,13 @@ Result<EffectiveParams> ResolveParams(const MethodSpec& spec,
       params.num_candidates = spec.num_candidates.value_or(defaults->num_candidates());
       params.schedule = !spec.schedule.empty() ? spec.schedule : defaults->schedule();
       break;
-    case MethodKind::kActTe:
-      params.ensemble_k = spec.ensemble_k.value_or(kDefaultEnsembleK);
-      break;
+    case MethodKind::kActTe: params.ensemble_k = spec.ensemble_k.value_or(kDefaultEnsembleK); break;
   }
   return params;
 }
 
-Result<EvalPlan> BuildEvalPlan(const std::vector<MethodSpec>& requested,
-                               const std::vector<Ablation>& ablations, int episodes_per_task,
-                               int ablation_episodes_per_task,
+Result<EvalPlan> BuildEvalPlan(const std::vector<MethodSpec>& requested, const std::vector<Ablation>& ablations,
+                               int episodes_per_task, int ablation_episodes_per_task,
                                const seam::v1::ModelMetadata& metadata) {
   EvalPlan plan;
   const auto add = [&](const MethodSpec& spec, int episodes, const std::string& group) -> Status {

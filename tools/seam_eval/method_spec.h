@@ -121,8 +121,7 @@ struct EffectiveParams {
 // FAILED_PRECONDITION when the server does not offer the spec's method (naming the key and
 // what the server lists), or INVALID_ARGUMENT for a dim group the model lacks or a window
 // above the horizon.
-Result<EffectiveParams> ResolveParams(const MethodSpec& spec,
-                                      const seam::v1::ModelMetadata& metadata);
+Result<EffectiveParams> ResolveParams(const MethodSpec& spec, const seam::v1::ModelMetadata& metadata);
 
 // One evaluated row: the spec, what it resolved to, how many episodes per task it runs and
 // which report groups it belongs to ("main", "lambda-dims", "window").
@@ -156,9 +155,8 @@ std::string VersionedKey(std::string_view key, int64_t version);
 // Requested specs first (group "main", `episodes_per_task` each), then each ablation's grid
 // (`ablation_episodes_per_task`, plus a baseline row for the grid's "none" line), merged as
 // described above. Errors: any spec the server cannot run (ResolveParams).
-Result<EvalPlan> BuildEvalPlan(const std::vector<MethodSpec>& requested,
-                               const std::vector<Ablation>& ablations, int episodes_per_task,
-                               int ablation_episodes_per_task,
+Result<EvalPlan> BuildEvalPlan(const std::vector<MethodSpec>& requested, const std::vector<Ablation>& ablations,
+                               int episodes_per_task, int ablation_episodes_per_task,
                                const seam::v1::ModelMetadata& metadata);
 
 // BuildEvalPlan once per version against that version's metadata, version after version in

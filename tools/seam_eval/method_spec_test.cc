@@ -45,8 +45,7 @@ seam::v1::ModelMetadata Metadata() {
 ::testing::AssertionResult FailsNaming(const Status& status, const std::string& fragment) {
   if (status.ok()) return ::testing::AssertionFailure() << "expected an error naming " << fragment;
   if (status.message().find(fragment) == std::string::npos) {
-    return ::testing::AssertionFailure() << "'" << status.message() << "' does not name '"
-                                         << fragment << "'";
+    return ::testing::AssertionFailure() << "'" << status.message() << "' does not name '" << fragment << "'";
   }
   return ::testing::AssertionSuccess();
 }
@@ -118,24 +117,17 @@ TEST_P(MethodSpecErrorTest, ErrorNamesTheBadToken) {
 
 INSTANTIATE_TEST_SUITE_P(
     Lists, MethodSpecErrorTest,
-    ::testing::Values(BadList{"baseline,sema", "unknown method 'sema'"},
-                      BadList{"seam:lambda=0.7", "'lambda=0.7'"},
-                      BadList{"seam:lambda=abc", "'abc' is not a number"},
-                      BadList{"seam:window=0", "'window=0'"},
-                      BadList{"seam:window=2.5", "'2.5' is not an integer"},
-                      BadList{"seam:beta=5", "'beta=5'"},
-                      BadList{"rtc:beta=0", "'beta=0'"},
-                      BadList{"rtc:schedule=cosine", "'schedule=cosine'"},
-                      BadList{"bid:n=65", "'n=65'"},
-                      BadList{"act-te:k=-1", "'k=-1'"},
+    ::testing::Values(BadList{"baseline,sema", "unknown method 'sema'"}, BadList{"seam:lambda=0.7", "'lambda=0.7'"},
+                      BadList{"seam:lambda=abc", "'abc' is not a number"}, BadList{"seam:window=0", "'window=0'"},
+                      BadList{"seam:window=2.5", "'2.5' is not an integer"}, BadList{"seam:beta=5", "'beta=5'"},
+                      BadList{"rtc:beta=0", "'beta=0'"}, BadList{"rtc:schedule=cosine", "'schedule=cosine'"},
+                      BadList{"bid:n=65", "'n=65'"}, BadList{"act-te:k=-1", "'k=-1'"},
                       BadList{"baseline:k=1", "baseline takes no parameters"},
                       BadList{"lambda=0.1,seam", "'lambda=0.1' comes before any method"},
                       BadList{"seam,lambda=0.1", "'lambda=0.1' follows 'seam'"},
                       BadList{"seam:lambda=0.1,lambda=0.2", "'lambda' is given twice"},
-                      BadList{"seam:", "':' must be followed"},
-                      BadList{"baseline,,seam", "empty entry"},
-                      BadList{"seam,seam", "'seam' is listed twice"},
-                      BadList{"", "empty"}),
+                      BadList{"seam:", "':' must be followed"}, BadList{"baseline,,seam", "empty entry"},
+                      BadList{"seam,seam", "'seam' is listed twice"}, BadList{"", "empty"}),
     [](const ::testing::TestParamInfo<BadList>& param) { return "Case" + std::to_string(param.index); });
 
 TEST(MethodSpecTest, AblationGridsAreThePapers) {
@@ -172,12 +164,10 @@ TEST(MethodSpecTest, ResolveFillsTheServersDefaultsAndChecksTheModel) {
   EXPECT_EQ(missing.code(), StatusCode::kFailedPrecondition);
   EXPECT_TRUE(FailsNaming(missing, "'rtc-nojac'"));
   EXPECT_TRUE(FailsNaming(missing, "baseline, seam, rtc, bid"));
-  EXPECT_TRUE(FailsNaming(ResolveParams(*ParseMethodSpec("seam:dims=rotation"), metadata).status(),
-                          "no dim group 'rotation'"));
-  EXPECT_TRUE(FailsNaming(ResolveParams(*ParseMethodSpec("seam:dims=0+3"), metadata).status(),
-                          "dim 3"));
-  EXPECT_TRUE(FailsNaming(ResolveParams(*ParseMethodSpec("seam:window=51"), metadata).status(),
-                          "window 51"));
+  EXPECT_TRUE(
+      FailsNaming(ResolveParams(*ParseMethodSpec("seam:dims=rotation"), metadata).status(), "no dim group 'rotation'"));
+  EXPECT_TRUE(FailsNaming(ResolveParams(*ParseMethodSpec("seam:dims=0+3"), metadata).status(), "dim 3"));
+  EXPECT_TRUE(FailsNaming(ResolveParams(*ParseMethodSpec("seam:window=51"), metadata).status(), "window 51"));
 
   seam::v1::ModelMetadata no_baseline = metadata;
   no_baseline.mutable_guidance_methods()->DeleteSubrange(0, 1);
@@ -188,8 +178,7 @@ TEST(MethodSpecTest, ResolveFillsTheServersDefaultsAndChecksTheModel) {
 TEST(MethodSpecTest, PlanMergesAblationPointsThatEqualARequestedRow) {
   Result<std::vector<MethodSpec>> requested = ParseMethodList("baseline,seam,rtc");
   ASSERT_TRUE(requested.ok());
-  Result<EvalPlan> plan = BuildEvalPlan(*requested, {Ablation::kLambdaDims, Ablation::kWindow},
-                                        50, 20, Metadata());
+  Result<EvalPlan> plan = BuildEvalPlan(*requested, {Ablation::kLambdaDims, Ablation::kWindow}, 50, 20, Metadata());
   ASSERT_TRUE(plan.ok()) << plan.status().ToString();
   // 3 requested + 8 lambda-dims points + 10 windows, less the two points equal to "seam"
   // (lambda 0.1, all dims, M 20 is in both grids); the grids' baseline is "baseline".

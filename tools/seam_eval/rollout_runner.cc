@@ -31,15 +31,15 @@ std::string JobName(const PlannedMethod& method, const EpisodeJob& job) {
   const std::string task = job.task >= 0 && static_cast<size_t>(job.task) < suite.size()
                                ? suite[static_cast<size_t>(job.task)].name
                                : std::to_string(job.task);
-  return "method '" + method.spec.key + "', task T" + std::to_string(job.task + 1) + " (" + task +
-         "), episode " + std::to_string(job.episode);
+  return "method '" + method.spec.key + "', task T" + std::to_string(job.task + 1) + " (" + task + "), episode " +
+         std::to_string(job.episode);
 }
 
 }  // namespace
 
 PairedSeeds PairedSeedsFor(uint64_t run_seed, int task_index, int episode) {
-  const uint64_t base = Mix(Mix(run_seed) ^ Mix(static_cast<uint64_t>(task_index) << 32 |
-                                               static_cast<uint32_t>(episode)));
+  const uint64_t base =
+      Mix(Mix(run_seed) ^ Mix(static_cast<uint64_t>(task_index) << 32 | static_cast<uint32_t>(episode)));
   return {Mix(base ^ 1), Mix(base ^ 2)};
 }
 
@@ -62,8 +62,7 @@ Result<seam::v1::Observation> ObservationFor(const sim::Episode& episode, Camera
   seam::v1::Tensor* tensor = observation.mutable_state();
   tensor->set_dtype(seam::v1::DATA_TYPE_FLOAT32);
   tensor->add_shape(sim::kStateDim);
-  tensor->set_data(std::string(reinterpret_cast<const char*>(state.data()),
-                               state.size() * sizeof(float)));
+  tensor->set_data(std::string(reinterpret_cast<const char*>(state.data()), state.size() * sizeof(float)));
   observation.set_prompt(episode.task().prompt);
   if (camera == CameraMode::kTopView) {
     if (metadata.cameras_size() == 0) {
@@ -71,9 +70,9 @@ Result<seam::v1::Observation> ObservationFor(const sim::Episode& episode, Camera
     }
     const int size = metadata.image_size();
     if (size < sim::kMinTopViewSize || size > sim::kMaxTopViewSize) {
-      return InvalidArgumentError("the model's image_size " + std::to_string(size) +
-                                  " is outside the top view's [" + std::to_string(sim::kMinTopViewSize) +
-                                  ", " + std::to_string(sim::kMaxTopViewSize) + "]");
+      return InvalidArgumentError("the model's image_size " + std::to_string(size) + " is outside the top view's [" +
+                                  std::to_string(sim::kMinTopViewSize) + ", " + std::to_string(sim::kMaxTopViewSize) +
+                                  "]");
     }
     seam::v1::CameraImage* image = observation.add_images();
     image->set_camera(metadata.cameras(0));
@@ -99,8 +98,7 @@ ModelSelector SelectorFor(const PlannedMethod& method, const RolloutOptions& opt
 }
 
 Result<EpisodeRecord> RunEpisode(PolicyClient* client, const seam::v1::ModelMetadata& metadata,
-                                 const PlannedMethod& method, const EpisodeJob& job,
-                                 const RolloutOptions& options) {
+                                 const PlannedMethod& method, const EpisodeJob& job, const RolloutOptions& options) {
   const auto& suite = sim::TaskSuite();
   if (job.task < 0 || static_cast<size_t>(job.task) >= suite.size()) {
     return InvalidArgumentError("task index " + std::to_string(job.task) + " is not in the suite");
@@ -116,8 +114,8 @@ Result<EpisodeRecord> RunEpisode(PolicyClient* client, const seam::v1::ModelMeta
   executor_options.deadline = options.deadline;
   const ModelSelector model = SelectorFor(method, options);
   executor_options.model = model;
-  executor_options.request_id_prefix = method.spec.key + "/T" + std::to_string(job.task + 1) +
-                                       "/" + std::to_string(job.episode) + "/";
+  executor_options.request_id_prefix =
+      method.spec.key + "/T" + std::to_string(job.task + 1) + "/" + std::to_string(job.episode) + "/";
   // Temporal ensembling queries every step; keep every record of the episode.
   executor_options.history_limit = static_cast<size_t>(std::max(task.max_steps, 1)) + 8;
   if (method.spec.kind == MethodKind::kActTe) {
@@ -148,13 +146,12 @@ Result<EpisodeRecord> RunEpisode(PolicyClient* client, const seam::v1::ModelMeta
     SEAM_ASSIGN_OR_RETURN(const std::vector<float> next, executor->NextAction(observe));
     if (next.size() != static_cast<size_t>(sim::kActionDim)) {
       return InternalError("the executor handed out " + std::to_string(next.size()) +
-                           " action dims, the simulator takes " +
-                           std::to_string(sim::kActionDim));
+                           " action dims, the simulator takes " + std::to_string(sim::kActionDim));
     }
     // The simulator ends every episode by task.max_steps; a run past it would never stop.
     if (record.actions.size() > static_cast<size_t>(task.max_steps)) {
-      return InternalError("the episode ran past its budget of " +
-                           std::to_string(task.max_steps) + " steps without ending");
+      return InternalError("the episode ran past its budget of " + std::to_string(task.max_steps) +
+                           " steps without ending");
     }
     sim::Action action;
     std::copy(next.begin(), next.end(), action.begin());
@@ -195,16 +192,13 @@ Result<EpisodeRecord> RunEpisode(PolicyClient* client, const seam::v1::ModelMeta
   return record;
 }
 
-Result<std::vector<EpisodeRecord>> RunRollouts(PolicyClient* client,
-                                               const seam::v1::ModelMetadata& metadata,
-                                               const EvalPlan& plan,
-                                               const std::vector<EpisodeJob>& jobs,
-                                               const RolloutOptions& options,
-                                               const ProgressCallback& on_done) {
+Result<std::vector<EpisodeRecord>> RunRollouts(PolicyClient* client, const seam::v1::ModelMetadata& metadata,
+                                               const EvalPlan& plan, const std::vector<EpisodeJob>& jobs,
+                                               const RolloutOptions& options, const ProgressCallback& on_done) {
   for (const EpisodeJob& job : jobs) {
     if (job.method >= plan.methods.size()) {
-      return InvalidArgumentError("job names method " + std::to_string(job.method) +
-                                  " of a plan with " + std::to_string(plan.methods.size()));
+      return InvalidArgumentError("job names method " + std::to_string(job.method) + " of a plan with " +
+                                  std::to_string(plan.methods.size()));
     }
   }
   const int total = static_cast<int>(jobs.size());
@@ -271,8 +265,7 @@ Result<std::vector<EpisodeRecord>> RunRollouts(PolicyClient* client,
   return records;
 }
 
-std::vector<EpisodeJob> PlanJobs(const EvalPlan& plan, const std::vector<int>& task_indices,
-                                 uint64_t run_seed) {
+std::vector<EpisodeJob> PlanJobs(const EvalPlan& plan, const std::vector<int>& task_indices, uint64_t run_seed) {
   int max_episodes = 0;
   for (const PlannedMethod& method : plan.methods) {
     max_episodes = std::max(max_episodes, method.episodes_per_task);

@@ -70,12 +70,12 @@ Result<seam::v1::Observation> ObservationFor(const sim::Episode& episode, Camera
 
 struct RolloutOptions {
   CameraMode camera = CameraMode::kTopView;
-  int execute_steps = 0;          // K; 0 = ModelMetadata.default_execute_steps
-  std::optional<int> num_steps;   // N; unset = the server's default
-  int delay_steps = 0;            // d: asynchronous, delay-compensated; 0 = synchronous
+  int execute_steps = 0;                              // K; 0 = ModelMetadata.default_execute_steps
+  std::optional<int> num_steps;                       // N; unset = the server's default
+  int delay_steps = 0;                                // d: asynchronous, delay-compensated; 0 = synchronous
   std::optional<std::chrono::milliseconds> deadline;  // per request
-  int parallel = 1;               // episodes in flight
-  ModelSelector model;            // which model answers; a pinned row's version overrides
+  int parallel = 1;                                   // episodes in flight
+  ModelSelector model;                                // which model answers; a pinned row's version overrides
 };
 
 // What a row's requests name: options.model, or its pinned version (with no label).
@@ -96,7 +96,7 @@ struct QueryRecord {
   int64_t denoise_us = 0;
   int64_t guidance_us = 0;
   int64_t total_us = 0;
-  int num_steps = 0;          // N the query ran with (as requested: ChunkRecord has no echo)
+  int num_steps = 0;  // N the query ran with (as requested: ChunkRecord has no echo)
   seam::v1::GuidanceMethod requested = seam::v1::GUIDANCE_METHOD_UNSPECIFIED;
   seam::v1::GuidanceMethod applied = seam::v1::GUIDANCE_METHOD_UNSPECIFIED;
   std::string skipped_reason;
@@ -110,8 +110,8 @@ struct EpisodeRecord {
   EpisodeJob job;
   sim::EpisodeStatus outcome = sim::EpisodeStatus::kRunning;
   int steps = 0;
-  std::vector<sim::Action> actions;                // [steps]
-  std::vector<std::array<float, 2>> positions;     // [steps + 1], start first
+  std::vector<sim::Action> actions;             // [steps]
+  std::vector<std::array<float, 2>> positions;  // [steps + 1], start first
   std::vector<QueryRecord> queries;
   double wall_ms = 0.0;
 };
@@ -123,24 +123,19 @@ seam::v1::Observation ObservationFor(const sim::Episode& episode);
 
 // `metadata` is the row's (MetadataFor).
 Result<EpisodeRecord> RunEpisode(PolicyClient* client, const seam::v1::ModelMetadata& metadata,
-                                 const PlannedMethod& method, const EpisodeJob& job,
-                                 const RolloutOptions& options);
+                                 const PlannedMethod& method, const EpisodeJob& job, const RolloutOptions& options);
 
 // Called after each finished episode with (finished, total).
 using ProgressCallback = std::function<void(int done, int total)>;
 
 // `metadata` is the run's: rows pinned to a version use plan.version_metadata's instead.
-Result<std::vector<EpisodeRecord>> RunRollouts(PolicyClient* client,
-                                               const seam::v1::ModelMetadata& metadata,
-                                               const EvalPlan& plan,
-                                               const std::vector<EpisodeJob>& jobs,
-                                               const RolloutOptions& options,
-                                               const ProgressCallback& on_done = {});
+Result<std::vector<EpisodeRecord>> RunRollouts(PolicyClient* client, const seam::v1::ModelMetadata& metadata,
+                                               const EvalPlan& plan, const std::vector<EpisodeJob>& jobs,
+                                               const RolloutOptions& options, const ProgressCallback& on_done = {});
 
 // Every (method, task, episode) of the plan, episode-major so that a partial run covers
 // every task and method, and the methods of one paired episode run close together in time
 // (under the same machine load, which matters for the timing columns).
-std::vector<EpisodeJob> PlanJobs(const EvalPlan& plan, const std::vector<int>& task_indices,
-                                 uint64_t run_seed);
+std::vector<EpisodeJob> PlanJobs(const EvalPlan& plan, const std::vector<int>& task_indices, uint64_t run_seed);
 
 }  // namespace seam::eval

@@ -54,8 +54,7 @@ TEST(ObservationForTest, NoneSendsNoImage) {
 
 TEST(ObservationForTest, RefusesATopViewTheModelCannotTake) {
   sim::Episode episode(sim::TaskSuite()[0], 1);
-  Result<seam::v1::Observation> no_camera =
-      ObservationFor(episode, CameraMode::kTopView, seam::v1::ModelMetadata());
+  Result<seam::v1::Observation> no_camera = ObservationFor(episode, CameraMode::kTopView, seam::v1::ModelMetadata());
   EXPECT_EQ(no_camera.status().code(), StatusCode::kInvalidArgument);
   EXPECT_NE(no_camera.status().message().find("--camera none"), std::string::npos);
   EXPECT_EQ(ObservationFor(episode, CameraMode::kTopView, OneCameraModel(4)).status().code(),

@@ -25,9 +25,7 @@ Vec2 LeftOf(Vec2 u) { return {-u.y, u.x}; }
 // Portable draws: std::uniform_real_distribution and std::normal_distribution differ
 // between standard libraries, and the demonstrations must be reproducible anywhere.
 double Uniform01(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * 0x1.0p-53; }
-double UniformSymmetric(std::mt19937_64& rng, double half_width) {
-  return half_width * (2.0 * Uniform01(rng) - 1.0);
-}
+double UniformSymmetric(std::mt19937_64& rng, double half_width) { return half_width * (2.0 * Uniform01(rng) - 1.0); }
 double StandardNormal(std::mt19937_64& rng) {
   const double u1 = 1.0 - Uniform01(rng);  // (0, 1]: log stays finite
   const double u2 = Uniform01(rng);
@@ -92,8 +90,7 @@ struct Phase {
 // jittered clearance from their boundary; each waypoint draws its own clearance.
 class RouteBuilder {
  public:
-  RouteBuilder(const PlannerOptions& options, std::mt19937_64* rng)
-      : options_(options), rng_(rng) {}
+  RouteBuilder(const PlannerOptions& options, std::mt19937_64* rng) : options_(options), rng_(rng) {}
 
   void MoveTo(Vec2 p) { CurrentMove().waypoints.push_back(p); }
 
@@ -159,9 +156,7 @@ class RouteBuilder {
     }
     return phases_.back();
   }
-  double Clearance() {
-    return options_.clearance + UniformSymmetric(*rng_, options_.clearance_jitter);
-  }
+  double Clearance() { return options_.clearance + UniformSymmetric(*rng_, options_.clearance_jitter); }
   void MarkDecision() {
     if (decision_phase_ >= 0) return;
     const Phase& move = CurrentMove();
@@ -176,8 +171,7 @@ class RouteBuilder {
   std::optional<Vec2> decision_point_;
 };
 
-using PlanFunction = void (*)(const TaskSpec& task, const std::vector<int>& routes,
-                              RouteBuilder& plan);
+using PlanFunction = void (*)(const TaskSpec& task, const std::vector<int>& routes, RouteBuilder& plan);
 
 // Points every kDenseSpacing along the polyline (its end point included).
 std::vector<Vec2> ResamplePolyline(const std::vector<Vec2>& polyline) {
@@ -267,8 +261,8 @@ struct TaskDefinition {
   PlanFunction plan = nullptr;
 };
 
-TaskSpec MakeSpec(std::string name, std::string prompt, TaskKind kind, Vec2 start, Vec2 object,
-                  Vec2 goal, std::vector<Circle> pillars, std::vector<Box> walls, int max_steps) {
+TaskSpec MakeSpec(std::string name, std::string prompt, TaskKind kind, Vec2 start, Vec2 object, Vec2 goal,
+                  std::vector<Circle> pillars, std::vector<Box> walls, int max_steps) {
   TaskSpec spec;
   spec.name = std::move(name);
   spec.prompt = std::move(prompt);
@@ -314,8 +308,7 @@ std::vector<TaskDefinition> MakeDefinitions() {
                {{{-1.0, 0.15}, {-0.48, 0.27}}, {{-0.22, 0.15}, {0.22, 0.27}}, {{0.48, 0.15}, {1.0, 0.27}}}, 160),
       1, [](const TaskSpec& t, const std::vector<int>& r, RouteBuilder& b) {
         b.MoveTo({0.0, -0.25});
-        const Vec2 gap = r[0] == 0 ? GapCenter(t.walls[0], t.walls[1], true)
-                                   : GapCenter(t.walls[1], t.walls[2], true);
+        const Vec2 gap = r[0] == 0 ? GapCenter(t.walls[0], t.walls[1], true) : GapCenter(t.walls[1], t.walls[2], true);
         b.ThroughGap(gap, kUp, 0.5 * (t.walls[1].max.y - t.walls[1].min.y));
         b.MoveTo(t.goal);
       });
@@ -402,8 +395,8 @@ std::vector<TaskDefinition> MakeDefinitions() {
         b.CloseGripper();
         b.MoveTo({-0.2, 0.0});
         // Travelling +x, the left side is +y: route 0 takes the upper gap.
-        const Vec2 gap = r[0] == 0 ? GapCenter(t.walls[1], t.walls[2], false)
-                                   : GapCenter(t.walls[0], t.walls[1], false);
+        const Vec2 gap =
+            r[0] == 0 ? GapCenter(t.walls[1], t.walls[2], false) : GapCenter(t.walls[0], t.walls[1], false);
         b.ThroughGap(gap, kRight, 0.5 * (t.walls[1].max.x - t.walls[1].min.x));
         b.MoveTo(t.goal);
         b.OpenGripper();
@@ -442,8 +435,8 @@ struct MovePlan {
   std::vector<int> kick_starts;
 };
 
-MovePlan PlanMoves(const std::vector<Phase>& phases, Vec2 start, double speed, bool after_decision,
-                   int decision_phase, const std::optional<Vec2>& decision_point) {
+MovePlan PlanMoves(const std::vector<Phase>& phases, Vec2 start, double speed, bool after_decision, int decision_phase,
+                   const std::optional<Vec2>& decision_point) {
   MovePlan plan;
   plan.targets.resize(phases.size());
   Vec2 from = start;
@@ -505,8 +498,8 @@ Demonstration RunPlanner(const TaskSpec& task, uint64_t seed, const std::vector<
   const double innovation_scale = std::sqrt(1.0 - kNoiseCorrelation * kNoiseCorrelation);
   const double noise_innovation = options.action_noise * innovation_scale;
   Vec2 noise;
-  const MovePlan moves = PlanMoves(phases, episode.position(), speed, options.kick_after_decision,
-                                   decision_phase, decision_point);
+  const MovePlan moves =
+      PlanMoves(phases, episode.position(), speed, options.kick_after_decision, decision_phase, decision_point);
   const std::vector<int>& kick_starts = moves.kick_starts;
 
   // The disturbances have their own stream so that they leave the plan's draws untouched.
@@ -520,8 +513,7 @@ Demonstration RunPlanner(const TaskSpec& task, uint64_t seed, const std::vector<
   if (kicked) {
     const auto pick = static_cast<size_t>(Uniform01(perturbation_rng) * kick_starts.size());
     kick_start = kick_starts[std::min(pick, kick_starts.size() - 1)];
-    kick_step = (options.kick / kKickSteps) *
-                Vec2{StandardNormal(perturbation_rng), StandardNormal(perturbation_rng)};
+    kick_step = (options.kick / kKickSteps) * Vec2{StandardNormal(perturbation_rng), StandardNormal(perturbation_rng)};
   }
   int moves_done = 0;
   Vec2 push;
@@ -554,8 +546,7 @@ Demonstration RunPlanner(const TaskSpec& task, uint64_t seed, const std::vector<
     const Phase& phase = phases[p];
     if (!running) break;
     if (phase.kind != PhaseKind::kMove) {
-      const float delta = static_cast<float>(phase.kind == PhaseKind::kClose ? kGripperRampDelta
-                                                                             : -kGripperRampDelta);
+      const float delta = static_cast<float>(phase.kind == PhaseKind::kClose ? kGripperRampDelta : -kGripperRampDelta);
       for (int k = 0; k < kGripperRampSteps && running; ++k) running = step({0.0f, 0.0f, delta});
       continue;
     }
@@ -617,9 +608,8 @@ Result<const TaskSpec*> FindTask(std::string_view name_or_label) {
     if (!names.empty()) names += ", ";
     names += task.name;
   }
-  return Status(StatusCode::kNotFound,
-                "no task '" + std::string(name_or_label) + "'; tasks are T1..T" +
-                    std::to_string(suite.size()) + " or by name: " + names);
+  return Status(StatusCode::kNotFound, "no task '" + std::string(name_or_label) + "'; tasks are T1..T" +
+                                           std::to_string(suite.size()) + " or by name: " + names);
 }
 
 double ObstacleClearance(const TaskSpec& task, Vec2 p) {
@@ -639,8 +629,8 @@ Episode::Episode(const TaskSpec& task, uint64_t seed) : task_(&task), object_(ta
 }
 
 State Episode::state() const {
-  return {static_cast<float>(position_.x), static_cast<float>(position_.y),
-          static_cast<float>(gripper_), holding_ ? 1.0f : 0.0f};
+  return {static_cast<float>(position_.x), static_cast<float>(position_.y), static_cast<float>(gripper_),
+          holding_ ? 1.0f : 0.0f};
 }
 
 EpisodeStatus Episode::Step(const Action& action) {
@@ -676,13 +666,11 @@ EpisodeStatus Episode::Step(const Action& action) {
   const double previous_gripper = gripper_;
   gripper_ = std::clamp(gripper_ + static_cast<double>(action[2]), 0.0, 1.0);
   if (task_->kind == TaskKind::kPickPlace) {
-    if (!holding_ && previous_gripper <= 0.5 && gripper_ > 0.5 &&
-        Distance(position_, object_) <= kGraspRadius) {
+    if (!holding_ && previous_gripper <= 0.5 && gripper_ > 0.5 && Distance(position_, object_) <= kGraspRadius) {
       holding_ = true;
     } else if (holding_ && previous_gripper >= 0.5 && gripper_ < 0.5) {
       holding_ = false;
-      status_ = Distance(object_, task_->goal) <= kPlaceRadius ? EpisodeStatus::kSuccess
-                                                                : EpisodeStatus::kDropped;
+      status_ = Distance(object_, task_->goal) <= kPlaceRadius ? EpisodeStatus::kSuccess : EpisodeStatus::kDropped;
     }
   } else if (Distance(position_, task_->goal) <= kReachRadius) {
     status_ = EpisodeStatus::kSuccess;
@@ -704,8 +692,7 @@ Demonstration PlanDemonstration(const TaskSpec& task, uint64_t seed, const Plann
   return RunPlanner(task, seed, nullptr, options);
 }
 
-Demonstration PlanDemonstrationForRoutes(const TaskSpec& task, uint64_t seed,
-                                         const std::vector<int>& routes,
+Demonstration PlanDemonstrationForRoutes(const TaskSpec& task, uint64_t seed, const std::vector<int>& routes,
                                          const PlannerOptions& options) {
   return RunPlanner(task, seed, &routes, options);
 }

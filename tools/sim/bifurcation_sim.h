@@ -69,7 +69,7 @@ enum class EpisodeStatus {
   kSuccess,
   kCollision,
   kOutOfBounds,
-  kDropped,        // released the object outside the goal
+  kDropped,  // released the object outside the goal
   kTimeout,
   kInvalidAction,  // a non-finite action
 };
@@ -79,17 +79,17 @@ enum class EpisodeStatus {
 const char* EpisodeStatusName(EpisodeStatus status);
 
 struct TaskSpec {
-  int index = 0;          // 0-based position in TaskSuite(); reports call it T{index + 1}
-  std::string name;       // e.g. "reach_pillar"; unique, [a-z0-9_]
-  std::string prompt;     // the instruction sent to the policy
+  int index = 0;       // 0-based position in TaskSuite(); reports call it T{index + 1}
+  std::string name;    // e.g. "reach_pillar"; unique, [a-z0-9_]
+  std::string prompt;  // the instruction sent to the policy
   TaskKind kind = TaskKind::kReach;
-  Vec2 start;             // nominal start; episodes jitter it (see Episode)
-  Vec2 object;            // pick-place only
+  Vec2 start;   // nominal start; episodes jitter it (see Episode)
+  Vec2 object;  // pick-place only
   Vec2 goal;
   std::vector<Circle> pillars;
   std::vector<Box> walls;
-  int max_steps = 0;      // step budget
-  int num_routes = 2;     // distinct obstacle-free routes the planner chooses among
+  int max_steps = 0;   // step budget
+  int num_routes = 2;  // distinct obstacle-free routes the planner chooses among
 };
 
 // The ten tasks, in the fixed order T1..T10.
@@ -124,11 +124,11 @@ class Episode {
 };
 
 struct PlannerOptions {
-  double speed = 0.02;            // nominal distance per step
-  double speed_jitter = 0.15;     // per-demo speed scale drawn from [1 − j, 1 + j]
-  double clearance = 0.10;        // distance kept from obstacles' boundaries
-  double clearance_jitter = 0.03; // per-waypoint clearance noise, uniform ±
-  double action_noise = 0.002;    // std of the (smoothed) per-step action noise
+  double speed = 0.02;             // nominal distance per step
+  double speed_jitter = 0.15;      // per-demo speed scale drawn from [1 − j, 1 + j]
+  double clearance = 0.10;         // distance kept from obstacles' boundaries
+  double clearance_jitter = 0.03;  // per-waypoint clearance noise, uniform ±
+  double action_noise = 0.002;     // std of the (smoothed) per-step action noise
   // DART-style disturbance (Laskey et al., 2017): a smoothed per-step push with this
   // stationary std is added to the executed move but not to the recorded action, so the
   // demonstration visits states off its nominal path and records the tracking controller's
@@ -152,11 +152,11 @@ struct PlannerOptions {
 inline constexpr int kKickSteps = 4;
 
 struct Demonstration {
-  int task = 0;                  // TaskSpec::index
+  int task = 0;  // TaskSpec::index
   uint64_t seed = 0;
-  std::vector<int> routes;       // the side chosen at each decision, 0 or 1
-  std::vector<State> states;     // states[t] is observed before actions[t]
-  std::vector<Action> actions;   // the planner's commands (the labels a policy learns)
+  std::vector<int> routes;      // the side chosen at each decision, 0 or 1
+  std::vector<State> states;    // states[t] is observed before actions[t]
+  std::vector<Action> actions;  // the planner's commands (the labels a policy learns)
   // Empty when options.perturbation and options.kick are 0; else one per action, and the
   // executed move t was actions[t] + perturbations[t] (dg always 0), so the two replay to
   // the states.
@@ -176,8 +176,7 @@ Action ExecutedMove(const Demonstration& demo, size_t t);
 // speed, clearances, recorded noise) of a seed is the same with and without them. The
 // episode's start jitter uses the same seed as Episode(task, seed). `task` must be one of
 // TaskSuite() (its index selects the plan); another index gives an empty demonstration.
-Demonstration PlanDemonstration(const TaskSpec& task, uint64_t seed,
-                                const PlannerOptions& options = {});
+Demonstration PlanDemonstration(const TaskSpec& task, uint64_t seed, const PlannerOptions& options = {});
 
 // The same planner with the sides forced (routes[i] for decision i, nonzero meaning 1;
 // decisions past routes.size() are drawn as usual) instead of drawn; speed, clearances and
@@ -185,8 +184,7 @@ Demonstration PlanDemonstration(const TaskSpec& task, uint64_t seed,
 // of one seed differ only after the swerve. For tests, reference paths and plots.
 // Decision i is the i-th obstacle on the way: 0 passes it on the left of the direction of
 // travel (counter-clockwise around it), 1 on the right.
-Demonstration PlanDemonstrationForRoutes(const TaskSpec& task, uint64_t seed,
-                                         const std::vector<int>& routes,
+Demonstration PlanDemonstrationForRoutes(const TaskSpec& task, uint64_t seed, const std::vector<int>& routes,
                                          const PlannerOptions& options = {});
 
 // Signed distance from p to the nearest obstacle boundary of the task (negative inside

@@ -346,8 +346,8 @@ TEST(SimPlannerTest, DisturbedDemonstrationsLeaveThePathAndSteerBackToIt) {
       if (off < 0.01) continue;
       ++pushes;
       // The recorded move alone would bring the effector closer to the path.
-      const double next = DistanceToPath(path, demo.states[t][0] + demo.actions[t][0],
-                                         demo.states[t][1] + demo.actions[t][1]);
+      const double next =
+          DistanceToPath(path, demo.states[t][0] + demo.actions[t][0], demo.states[t][1] + demo.actions[t][1]);
       corrections += next < off;
     }
   }
@@ -604,8 +604,8 @@ TEST(SimPlannerTest, SwervesAreSmooth) {
       const Demonstration demo = PlanDemonstration(task, seed, quiet);
       double largest = 0.0;
       for (size_t t = 1; t < demo.actions.size(); ++t) {
-        const double change = std::hypot(demo.actions[t][0] - demo.actions[t - 1][0],
-                                          demo.actions[t][1] - demo.actions[t - 1][1]);
+        const double change =
+            std::hypot(demo.actions[t][0] - demo.actions[t - 1][0], demo.actions[t][1] - demo.actions[t - 1][1]);
         largest = std::max(largest, change);
       }
       EXPECT_LT(largest, 0.3 * quiet.speed * (1.0 + quiet.speed_jitter)) << task.name << " seed " << seed;
@@ -637,9 +637,7 @@ TEST(SimPlannerTest, GripperRampsInQuarterStepsWhileMotionPauses) {
 
 TEST(SimPlannerTest, OptionsShapeSpeedAndNoise) {
   const TaskSpec& task = TaskSuite()[0];
-  auto cruise_speed = [](const Demonstration& demo) {
-    return std::hypot(demo.actions[15][0], demo.actions[15][1]);
-  };
+  auto cruise_speed = [](const Demonstration& demo) { return std::hypot(demo.actions[15][0], demo.actions[15][1]); };
   PlannerOptions exact;
   exact.speed = 0.015;
   exact.speed_jitter = 0.0;

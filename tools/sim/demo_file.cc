@@ -105,8 +105,7 @@ Result<std::string> StringField(const json& object, const std::string& where, co
 }
 
 template <size_t N>
-Result<std::vector<std::array<float, N>>> RowsField(const json& object, const std::string& where,
-                                                    const char* key) {
+Result<std::vector<std::array<float, N>>> RowsField(const json& object, const std::string& where, const char* key) {
   SEAM_ASSIGN_OR_RETURN(const json* value, Field(object, where, key));
   const std::string field = where + "." + key;
   if (!value->is_array()) return Malformed(field, "expected an array of rows");
@@ -115,14 +114,12 @@ Result<std::vector<std::array<float, N>>> RowsField(const json& object, const st
   for (size_t t = 0; t < value->size(); ++t) {
     const json& row = (*value)[t];
     if (!row.is_array() || row.size() != N) {
-      return Malformed(field + "[" + std::to_string(t) + "]",
-                       "expected " + std::to_string(N) + " numbers");
+      return Malformed(field + "[" + std::to_string(t) + "]", "expected " + std::to_string(N) + " numbers");
     }
     std::array<float, N> values{};
     for (size_t d = 0; d < N; ++d) {
       if (!row[d].is_number()) {
-        return Malformed(field + "[" + std::to_string(t) + "]",
-                         "expected " + std::to_string(N) + " numbers");
+        return Malformed(field + "[" + std::to_string(t) + "]", "expected " + std::to_string(N) + " numbers");
       }
       values[d] = static_cast<float>(row[d].get<double>());
     }
@@ -177,8 +174,8 @@ Result<Demonstration> EpisodeFromJson(const json& value, const std::string& wher
   SEAM_ASSIGN_OR_RETURN(demo.states, RowsField<kStateDim>(value, where, "states"));
   SEAM_ASSIGN_OR_RETURN(demo.actions, RowsField<kActionDim>(value, where, "actions"));
   if (demo.states.size() != demo.actions.size()) {
-    return Malformed(where, "states has " + std::to_string(demo.states.size()) +
-                                " rows but actions has " + std::to_string(demo.actions.size()));
+    return Malformed(where, "states has " + std::to_string(demo.states.size()) + " rows but actions has " +
+                                std::to_string(demo.actions.size()));
   }
   // Optional: only demonstrations planned with a disturbance carry it.
   if (value.contains("perturbations")) {
@@ -205,9 +202,7 @@ DemoTaskInfo DescribeTask(const TaskSpec& task) {
   return {task.index, task.name, task.prompt, task.kind, task.max_steps, task.num_routes};
 }
 
-const char* TaskKindName(TaskKind kind) {
-  return kind == TaskKind::kReach ? "reach" : "pick_place";
-}
+const char* TaskKindName(TaskKind kind) { return kind == TaskKind::kReach ? "reach" : "pick_place"; }
 
 Result<TaskKind> ParseTaskKind(std::string_view name) {
   if (name == "reach") return TaskKind::kReach;
@@ -218,17 +213,15 @@ Result<TaskKind> ParseTaskKind(std::string_view name) {
 
 Result<EpisodeStatus> ParseEpisodeStatus(std::string_view name) {
   for (EpisodeStatus status :
-       {EpisodeStatus::kRunning, EpisodeStatus::kSuccess, EpisodeStatus::kCollision,
-        EpisodeStatus::kOutOfBounds, EpisodeStatus::kDropped, EpisodeStatus::kTimeout,
-        EpisodeStatus::kInvalidAction}) {
+       {EpisodeStatus::kRunning, EpisodeStatus::kSuccess, EpisodeStatus::kCollision, EpisodeStatus::kOutOfBounds,
+        EpisodeStatus::kDropped, EpisodeStatus::kTimeout, EpisodeStatus::kInvalidAction}) {
     if (name == EpisodeStatusName(status)) return status;
   }
   return Status(StatusCode::kInvalidArgument, "unknown episode status '" + std::string(name) + "'");
 }
 
-DemoSet GenerateDemoSet(uint64_t generator_seed, int episodes_per_task,
-                        const std::vector<const TaskSpec*>& tasks, const PlannerOptions& planner,
-                        const std::function<void(const TaskSpec&, int)>& progress) {
+DemoSet GenerateDemoSet(uint64_t generator_seed, int episodes_per_task, const std::vector<const TaskSpec*>& tasks,
+                        const PlannerOptions& planner, const std::function<void(const TaskSpec&, int)>& progress) {
   DemoSet demos;
   demos.generator_seed = generator_seed;
   demos.episodes_per_task = episodes_per_task;
@@ -286,8 +279,7 @@ Result<DemoSet> DemoSetFromJson(std::string_view text) {
   if (root.is_discarded()) return Malformed("file", "not valid JSON");
   SEAM_ASSIGN_OR_RETURN(const std::string format, StringField(root, "file", "format"));
   if (format != kDemoFormat) {
-    return Malformed("format", "is '" + format + "' but this reader understands '" +
-                                   std::string(kDemoFormat) + "'");
+    return Malformed("format", "is '" + format + "' but this reader understands '" + std::string(kDemoFormat) + "'");
   }
   SEAM_RETURN_IF_ERROR(CheckNames(root, "state_names", kStateNames));
   SEAM_RETURN_IF_ERROR(CheckNames(root, "action_names", kActionNames));
@@ -295,22 +287,17 @@ Result<DemoSet> DemoSetFromJson(std::string_view text) {
   DemoSet demos;
   SEAM_ASSIGN_OR_RETURN(const json* generator, Field(root, "file", "generator"));
   SEAM_ASSIGN_OR_RETURN(demos.generator_seed, SeedField(*generator, "generator", "seed"));
-  SEAM_ASSIGN_OR_RETURN(demos.episodes_per_task,
-                        IntField(*generator, "generator", "episodes_per_task"));
+  SEAM_ASSIGN_OR_RETURN(demos.episodes_per_task, IntField(*generator, "generator", "episodes_per_task"));
   SEAM_ASSIGN_OR_RETURN(const json* planner, Field(*generator, "generator", "planner"));
   const std::string planner_where = "generator.planner";
   SEAM_ASSIGN_OR_RETURN(demos.planner.speed, NumberField(*planner, planner_where, "speed"));
-  SEAM_ASSIGN_OR_RETURN(demos.planner.speed_jitter,
-                        NumberField(*planner, planner_where, "speed_jitter"));
+  SEAM_ASSIGN_OR_RETURN(demos.planner.speed_jitter, NumberField(*planner, planner_where, "speed_jitter"));
   SEAM_ASSIGN_OR_RETURN(demos.planner.clearance, NumberField(*planner, planner_where, "clearance"));
-  SEAM_ASSIGN_OR_RETURN(demos.planner.clearance_jitter,
-                        NumberField(*planner, planner_where, "clearance_jitter"));
-  SEAM_ASSIGN_OR_RETURN(demos.planner.action_noise,
-                        NumberField(*planner, planner_where, "action_noise"));
+  SEAM_ASSIGN_OR_RETURN(demos.planner.clearance_jitter, NumberField(*planner, planner_where, "clearance_jitter"));
+  SEAM_ASSIGN_OR_RETURN(demos.planner.action_noise, NumberField(*planner, planner_where, "action_noise"));
   // Files written before the disturbance existed have none.
   if (planner->is_object() && planner->contains("perturbation")) {
-    SEAM_ASSIGN_OR_RETURN(demos.planner.perturbation,
-                          NumberField(*planner, planner_where, "perturbation"));
+    SEAM_ASSIGN_OR_RETURN(demos.planner.perturbation, NumberField(*planner, planner_where, "perturbation"));
   }
   if (planner->is_object() && planner->contains("kick")) {
     SEAM_ASSIGN_OR_RETURN(demos.planner.kick, NumberField(*planner, planner_where, "kick"));

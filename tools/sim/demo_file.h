@@ -60,9 +60,8 @@ Result<EpisodeStatus> ParseEpisodeStatus(std::string_view name);
 
 // Plans episodes_per_task demonstrations of each task in `tasks` (pointers into
 // TaskSuite()), in order. `progress(task, episodes_done)` is called after each episode.
-DemoSet GenerateDemoSet(uint64_t generator_seed, int episodes_per_task,
-                        const std::vector<const TaskSpec*>& tasks, const PlannerOptions& planner,
-                        const std::function<void(const TaskSpec&, int)>& progress = {});
+DemoSet GenerateDemoSet(uint64_t generator_seed, int episodes_per_task, const std::vector<const TaskSpec*>& tasks,
+                        const PlannerOptions& planner, const std::function<void(const TaskSpec&, int)>& progress = {});
 
 // One episode per line, so the file diffs and greps sensibly.
 std::string DemoSetToJson(const DemoSet& demos);

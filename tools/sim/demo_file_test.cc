@@ -30,14 +30,11 @@ std::vector<const TaskSpec*> Tasks(std::initializer_list<const char*> labels) {
   return tasks;
 }
 
-std::string TempPath(const std::string& name) {
-  return ::testing::TempDir() + "/seam_demo_file_test_" + name;
-}
+std::string TempPath(const std::string& name) { return ::testing::TempDir() + "/seam_demo_file_test_" + name; }
 
 TEST(SimDemoEpisodeSeedTest, IsTheDocumentedSplitMixChainAndDistinctPerEpisode) {
   EXPECT_EQ(ReferenceSplitMix64(0), 0xe220a8397b1dcdafULL);  // SplitMix64's published first output
-  EXPECT_EQ(DemoEpisodeSeed(1, 2, 3),
-            ReferenceSplitMix64(ReferenceSplitMix64(ReferenceSplitMix64(1) + 2) + 3));
+  EXPECT_EQ(DemoEpisodeSeed(1, 2, 3), ReferenceSplitMix64(ReferenceSplitMix64(ReferenceSplitMix64(1) + 2) + 3));
   std::set<uint64_t> seeds;
   for (int task = 0; task < 10; ++task) {
     for (int episode = 0; episode < 300; ++episode) seeds.insert(DemoEpisodeSeed(1, task, episode));
@@ -48,12 +45,11 @@ TEST(SimDemoEpisodeSeedTest, IsTheDocumentedSplitMixChainAndDistinctPerEpisode) 
 
 TEST(SimGenerateDemoSetTest, PlansEachTaskWithDerivedSeedsAndReportsProgress) {
   int calls = 0;
-  const DemoSet demos =
-      GenerateDemoSet(7, 3, Tasks({"T2", "T5"}), PlannerOptions{}, [&](const TaskSpec&, int done) {
-        ++calls;
-        EXPECT_GE(done, 1);
-        EXPECT_LE(done, 3);
-      });
+  const DemoSet demos = GenerateDemoSet(7, 3, Tasks({"T2", "T5"}), PlannerOptions{}, [&](const TaskSpec&, int done) {
+    ++calls;
+    EXPECT_GE(done, 1);
+    EXPECT_LE(done, 3);
+  });
   EXPECT_EQ(calls, 6);
   ASSERT_EQ(demos.tasks.size(), 2u);
   EXPECT_EQ(demos.tasks[0].index, 1);
@@ -78,8 +74,7 @@ TEST(SimDemoFileTest, JsonHasTheDocumentedLayout) {
   EXPECT_EQ(root["generator"]["seed"], 5u);
   EXPECT_EQ(root["generator"]["episodes_per_task"], 1);
   EXPECT_DOUBLE_EQ(root["generator"]["planner"]["speed"].get<double>(), PlannerOptions{}.speed);
-  EXPECT_DOUBLE_EQ(root["generator"]["planner"]["action_noise"].get<double>(),
-                   PlannerOptions{}.action_noise);
+  EXPECT_DOUBLE_EQ(root["generator"]["planner"]["action_noise"].get<double>(), PlannerOptions{}.action_noise);
   EXPECT_EQ(root["state_names"], json({"x", "y", "gripper", "holding"}));
   EXPECT_EQ(root["action_names"], json({"dx", "dy", "dgrip"}));
   EXPECT_EQ(root["dim_groups"]["position"], json({0, 1}));
@@ -186,8 +181,7 @@ TEST(SimDemoFileTest, DisturbedDemonstrationsRoundTripTheirPerturbations) {
   bad["episodes"][0]["perturbations"].erase(0);
   Result<DemoSet> bad_read = DemoSetFromJson(bad.dump());
   ASSERT_FALSE(bad_read.ok());
-  EXPECT_NE(bad_read.status().message().find("perturbations"), std::string::npos)
-      << bad_read.status().message();
+  EXPECT_NE(bad_read.status().message().find("perturbations"), std::string::npos) << bad_read.status().message();
 }
 
 json SmallFile() { return json::parse(DemoSetToJson(GenerateDemoSet(3, 1, Tasks({"T1"}), PlannerOptions{}))); }
@@ -208,8 +202,7 @@ TEST(SimDemoFileTest, KickedDemonstrationsRecordTheKickOnlyWhenUsed) {
   bad["generator"]["planner"]["kick_after_decision"] = 1;
   Result<DemoSet> bad_read = DemoSetFromJson(bad.dump());
   ASSERT_FALSE(bad_read.ok());
-  EXPECT_NE(bad_read.status().message().find("kick_after_decision"), std::string::npos)
-      << bad_read.status().message();
+  EXPECT_NE(bad_read.status().message().find("kick_after_decision"), std::string::npos) << bad_read.status().message();
   for (const Demonstration& got : read->episodes) {
     ASSERT_EQ(got.perturbations.size(), got.actions.size());
     Episode episode(TaskSuite()[got.task], got.seed);
@@ -226,7 +219,6 @@ TEST(SimDemoFileTest, KickedDemonstrationsRecordTheKickOnlyWhenUsed) {
   EXPECT_EQ(plain_read->planner.kick, 0.0);
   EXPECT_FALSE(plain_read->planner.kick_after_decision);
 }
-
 
 void ExpectDataLoss(const json& document, const std::string& mentions) {
   Result<DemoSet> read = DemoSetFromJson(document.dump());

@@ -30,25 +30,23 @@ std::string Format(const char* pattern, Numbers... numbers) {
 }
 
 // One task's drawing at (x0, y0) of the enclosing document, `size_px` square.
-void AppendTask(std::string& svg, const TaskSpec& task, const std::vector<Demonstration>& demos,
-                int size_px, int x0, int y0) {
+void AppendTask(std::string& svg, const TaskSpec& task, const std::vector<Demonstration>& demos, int size_px, int x0,
+                int y0) {
   const SvgCanvas canvas(size_px);
   svg += "<g transform=\"translate(" + std::to_string(x0) + "," + std::to_string(y0) + ")\">\n";
-  svg += "<rect x=\"0\" y=\"0\" width=\"" + std::to_string(size_px) + "\" height=\"" +
-         std::to_string(size_px) + "\" fill=\"white\" stroke=\"black\"/>\n";
+  svg += "<rect x=\"0\" y=\"0\" width=\"" + std::to_string(size_px) + "\" height=\"" + std::to_string(size_px) +
+         "\" fill=\"white\" stroke=\"black\"/>\n";
   for (const Box& wall : task.walls) {
-    svg += Format("<rect x=\"%.2f\" y=\"%.2f\" width=\"%.2f\" height=\"%.2f\" fill=\"#999\"/>\n",
-                  canvas.X(wall.min.x), canvas.Y(wall.max.y), canvas.Length(wall.max.x - wall.min.x),
-                  canvas.Length(wall.max.y - wall.min.y));
+    svg += Format("<rect x=\"%.2f\" y=\"%.2f\" width=\"%.2f\" height=\"%.2f\" fill=\"#999\"/>\n", canvas.X(wall.min.x),
+                  canvas.Y(wall.max.y), canvas.Length(wall.max.x - wall.min.x), canvas.Length(wall.max.y - wall.min.y));
   }
   for (const Circle& pillar : task.pillars) {
-    svg += Format("<circle cx=\"%.2f\" cy=\"%.2f\" r=\"%.2f\" fill=\"#999\"/>\n",
-                  canvas.X(pillar.center.x), canvas.Y(pillar.center.y),
-                  canvas.Length(pillar.radius));
+    svg += Format("<circle cx=\"%.2f\" cy=\"%.2f\" r=\"%.2f\" fill=\"#999\"/>\n", canvas.X(pillar.center.x),
+                  canvas.Y(pillar.center.y), canvas.Length(pillar.radius));
   }
   const double goal_radius = task.kind == TaskKind::kReach ? kReachRadius : kPlaceRadius;
-  svg += Format("<circle cx=\"%.2f\" cy=\"%.2f\" r=\"%.2f\" fill=\"#7c7\" opacity=\"0.6\"/>\n",
-                canvas.X(task.goal.x), canvas.Y(task.goal.y), canvas.Length(goal_radius));
+  svg += Format("<circle cx=\"%.2f\" cy=\"%.2f\" r=\"%.2f\" fill=\"#7c7\" opacity=\"0.6\"/>\n", canvas.X(task.goal.x),
+                canvas.Y(task.goal.y), canvas.Length(goal_radius));
   if (task.kind == TaskKind::kPickPlace) {
     const double half = canvas.Length(0.03);
     svg += Format("<rect x=\"%.2f\" y=\"%.2f\" width=\"%.2f\" height=\"%.2f\" fill=\"#E69F00\"/>\n",
@@ -69,30 +67,29 @@ void AppendTask(std::string& svg, const TaskSpec& task, const std::vector<Demons
     }
     svg += "\"/>\n";
   }
-  svg += Format("<circle cx=\"%.2f\" cy=\"%.2f\" r=\"3\" fill=\"black\"/>\n",
-                canvas.X(task.start.x), canvas.Y(task.start.y));
-  svg += "<text x=\"6\" y=\"16\" font-family=\"sans-serif\" font-size=\"12\">T" +
-         std::to_string(task.index + 1) + " " + task.name + "</text>\n</g>\n";
+  svg += Format("<circle cx=\"%.2f\" cy=\"%.2f\" r=\"3\" fill=\"black\"/>\n", canvas.X(task.start.x),
+                canvas.Y(task.start.y));
+  svg += "<text x=\"6\" y=\"16\" font-family=\"sans-serif\" font-size=\"12\">T" + std::to_string(task.index + 1) + " " +
+         task.name + "</text>\n</g>\n";
 }
 
 std::string Header(int width, int height) {
   const std::string w = std::to_string(width);
   const std::string h = std::to_string(height);
-  return "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" + w + "\" height=\"" + h +
-         "\" viewBox=\"0 0 " + w + " " + h + "\">\n";
+  return "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" + w + "\" height=\"" + h + "\" viewBox=\"0 0 " + w + " " +
+         h + "\">\n";
 }
 
 }  // namespace
 
-std::string RenderTaskSvg(const TaskSpec& task, const std::vector<Demonstration>& demos,
-                          int size_px) {
+std::string RenderTaskSvg(const TaskSpec& task, const std::vector<Demonstration>& demos, int size_px) {
   std::string svg = Header(size_px, size_px);
   AppendTask(svg, task, demos, size_px, 0, 0);
   return svg + "</svg>\n";
 }
 
-std::string RenderSuiteSvg(const std::vector<const TaskSpec*>& tasks,
-                           const std::vector<Demonstration>& demos, int columns, int size_px) {
+std::string RenderSuiteSvg(const std::vector<const TaskSpec*>& tasks, const std::vector<Demonstration>& demos,
+                           int columns, int size_px) {
   columns = std::max(1, columns);
   const int count = static_cast<int>(tasks.size());
   const int rows = std::max(1, (count + columns - 1) / columns);

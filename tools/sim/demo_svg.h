@@ -19,10 +19,8 @@
 
 namespace seam::sim {
 
-std::string RenderTaskSvg(const TaskSpec& task, const std::vector<Demonstration>& demos,
-                          int size_px = 400);
-std::string RenderSuiteSvg(const std::vector<const TaskSpec*>& tasks,
-                           const std::vector<Demonstration>& demos, int columns = 5,
-                           int size_px = 240);
+std::string RenderTaskSvg(const TaskSpec& task, const std::vector<Demonstration>& demos, int size_px = 400);
+std::string RenderSuiteSvg(const std::vector<const TaskSpec*>& tasks, const std::vector<Demonstration>& demos,
+                           int columns = 5, int size_px = 240);
 
 }  // namespace seam::sim

@@ -59,29 +59,27 @@ void PrintSummary(const DemoSet& demos) {
       ++routes[RouteLabel(demo.routes)];
     }
     const double n = std::max(episodes, 1);
-    std::printf("T%-3d %-24s %8d %8.1f %7.1f%% ", task.index + 1, task.name.c_str(), episodes,
-                total_length / n, 100.0 * successes / n);
+    std::printf("T%-3d %-24s %8d %8.1f %7.1f%% ", task.index + 1, task.name.c_str(), episodes, total_length / n,
+                100.0 * successes / n);
     for (const auto& [label, count] : routes) std::printf(" %s:%.0f%%", label.c_str(), 100.0 * count / n);
     std::printf("\n");
   }
 }
 
-int GenerateCommand(const std::string& out_path, int episodes_per_task, uint64_t seed,
-                    const std::string& task_list, const PlannerOptions& planner) {
+int GenerateCommand(const std::string& out_path, int episodes_per_task, uint64_t seed, const std::string& task_list,
+                    const PlannerOptions& planner) {
   Result<std::vector<const TaskSpec*>> tasks = ParseTaskList(task_list);
   if (!tasks.ok()) {
     std::fprintf(stderr, "seam-demos: --tasks: %s\n", tasks.status().ToString().c_str());
     return 2;
   }
   const bool interactive = isatty(STDERR_FILENO) != 0;
-  const DemoSet demos = GenerateDemoSet(
-      seed, episodes_per_task, *tasks, planner, [&](const TaskSpec& task, int done) {
-        if (interactive || done == episodes_per_task) {
-          std::fprintf(stderr, "%sT%d %s: %d/%d episodes%s", interactive ? "\r" : "", task.index + 1,
-                       task.name.c_str(), done, episodes_per_task,
-                       done == episodes_per_task ? "\n" : "");
-        }
-      });
+  const DemoSet demos = GenerateDemoSet(seed, episodes_per_task, *tasks, planner, [&](const TaskSpec& task, int done) {
+    if (interactive || done == episodes_per_task) {
+      std::fprintf(stderr, "%sT%d %s: %d/%d episodes%s", interactive ? "\r" : "", task.index + 1, task.name.c_str(),
+                   done, episodes_per_task, done == episodes_per_task ? "\n" : "");
+    }
+  });
   const Status written = WriteDemoFile(demos, out_path);
   if (!written.ok()) {
     std::fprintf(stderr, "seam-demos: %s\n", written.ToString().c_str());
@@ -92,8 +90,8 @@ int GenerateCommand(const std::string& out_path, int episodes_per_task, uint64_t
   return 0;
 }
 
-int RenderCommand(const std::string& svg_path, const std::string& task_list, int episodes,
-                  uint64_t seed, const PlannerOptions& planner) {
+int RenderCommand(const std::string& svg_path, const std::string& task_list, int episodes, uint64_t seed,
+                  const PlannerOptions& planner) {
   Result<std::vector<const TaskSpec*>> tasks = ParseTaskList(task_list);
   if (!tasks.ok()) {
     std::fprintf(stderr, "seam-demos: --task: %s\n", tasks.status().ToString().c_str());
@@ -128,13 +126,16 @@ int main(int argc, char** argv) {
   PlannerOptions planner;
   app.add_option("--out", out_path, "demonstration file to write");
   app.add_option("--episodes-per-task", episodes_per_task, "episodes per task")
-      ->capture_default_str()->check(CLI::PositiveNumber);
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   app.add_option("--seed", seed, "generator seed (episode seeds derive from it)")->capture_default_str();
   app.add_option("--tasks", task_list, "'all' or a comma list of T<n>, <n> or names")->capture_default_str();
   app.add_option("--render-svg", svg_path, "draw the --task task(s) and their demonstration paths to this SVG");
   app.add_option("--task", svg_task, "the task(s) to draw: T<n>, a comma list or 'all' (a grid)")
       ->capture_default_str();
-  app.add_option("--episodes", svg_episodes, "paths to draw per task")->capture_default_str()->check(CLI::PositiveNumber);
+  app.add_option("--episodes", svg_episodes, "paths to draw per task")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   app.add_option("--speed", planner.speed, "planner: nominal distance per step")->capture_default_str();
   app.add_option("--speed-jitter", planner.speed_jitter, "planner: per-demo speed scale ±")->capture_default_str();
   app.add_option("--clearance", planner.clearance, "planner: distance from obstacles")->capture_default_str();
@@ -145,12 +146,14 @@ int main(int argc, char** argv) {
   app.add_option("--perturbation", planner.perturbation,
                  "planner: std of the smoothed disturbance added to executed moves but not to the "
                  "recorded actions (DART); 0 records what was executed")
-      ->capture_default_str()->check(CLI::NonNegativeNumber);
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   app.add_option("--kick", planner.kick,
                  "planner: std per axis of one kick per episode, pushed in over " +
                      std::to_string(seam::sim::kKickSteps) +
                      " moves at a random move and not recorded in the actions; 0 for none")
-      ->capture_default_str()->check(CLI::NonNegativeNumber);
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   app.add_flag("--kick-after-decision", planner.kick_after_decision,
                "planner: kick only at or after the first decision point (the waypoint from which "
                "the first obstacle is passed)");

@@ -83,15 +83,12 @@ int seam_sim_render_top_view(int task, const float* state4, int size, uint8_t* o
   return 0;
 }
 
-int seam_sim_episode_steps(const SeamSimEpisode* episode) {
-  return episode != nullptr ? episode->episode.steps() : -1;
-}
+int seam_sim_episode_steps(const SeamSimEpisode* episode) { return episode != nullptr ? episode->episode.steps() : -1; }
 
 void seam_sim_episode_free(SeamSimEpisode* episode) { delete episode; }
 
 const char* seam_sim_status_name(int status) {
-  if (status < static_cast<int>(EpisodeStatus::kRunning) ||
-      status > static_cast<int>(EpisodeStatus::kInvalidAction)) {
+  if (status < static_cast<int>(EpisodeStatus::kRunning) || status > static_cast<int>(EpisodeStatus::kInvalidAction)) {
     return "unknown";
   }
   return seam::sim::EpisodeStatusName(static_cast<EpisodeStatus>(status));

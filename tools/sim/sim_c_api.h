@@ -50,4 +50,4 @@ SEAM_SIM_API const char* seam_sim_status_name(int status);
 }
 #endif
 
-#endif  /* SEAM_CLIENT_SIM_SIM_C_API_H_ */
+#endif /* SEAM_CLIENT_SIM_SIM_C_API_H_ */

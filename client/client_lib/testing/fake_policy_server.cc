@@ -12,8 +12,7 @@
 namespace seam::testing {
 
 float FakeAction(uint64_t chunk_id, int row, int dim) {
-  return static_cast<float>(chunk_id) * 100.0f + static_cast<float>(row) +
-         0.1f * static_cast<float>(dim);
+  return static_cast<float>(chunk_id) * 100.0f + static_cast<float>(row) + 0.1f * static_cast<float>(dim);
 }
 
 FakePolicyService::FakePolicyService() {
@@ -67,8 +66,7 @@ std::vector<std::string> FakePolicyService::ended_sessions() const {
   return ended_;
 }
 
-grpc::Status FakePolicyService::DefaultInfer(const seam::v1::InferRequest& request,
-                                             seam::v1::InferResponse* response) {
+grpc::Status FakePolicyService::DefaultInfer(const seam::v1::InferRequest& request, seam::v1::InferResponse* response) {
   uint64_t chunk_id = 0;
   int horizon = 0;
   int dims = 0;
@@ -115,8 +113,7 @@ std::vector<seam::v1::GetMetadataRequest> FakePolicyService::metadata_requests()
   return metadata_requests_;
 }
 
-grpc::Status FakePolicyService::Infer(grpc::ServerContext* context,
-                                      const seam::v1::InferRequest* request,
+grpc::Status FakePolicyService::Infer(grpc::ServerContext* context, const seam::v1::InferRequest* request,
                                       seam::v1::InferResponse* response) {
   ++infer_calls_;
   InferHandler handler;
@@ -129,20 +126,17 @@ grpc::Status FakePolicyService::Infer(grpc::ServerContext* context,
   return DefaultInfer(*request, response);
 }
 
-grpc::Status FakePolicyService::StartSession(grpc::ServerContext*,
-                                             const seam::v1::StartSessionRequest* request,
+grpc::Status FakePolicyService::StartSession(grpc::ServerContext*, const seam::v1::StartSessionRequest* request,
                                              seam::v1::StartSessionResponse* response) {
   ++start_session_calls_;
   std::lock_guard<std::mutex> lock(mutex_);
-  response->set_session_id(request->session_id().empty()
-                               ? "session-" + std::to_string(next_session_++)
-                               : request->session_id());
+  response->set_session_id(request->session_id().empty() ? "session-" + std::to_string(next_session_++)
+                                                         : request->session_id());
   response->set_idle_timeout_ms(60000);
   return grpc::Status::OK;
 }
 
-grpc::Status FakePolicyService::EndSession(grpc::ServerContext*,
-                                           const seam::v1::EndSessionRequest* request,
+grpc::Status FakePolicyService::EndSession(grpc::ServerContext*, const seam::v1::EndSessionRequest* request,
                                            seam::v1::EndSessionResponse*) {
   std::lock_guard<std::mutex> lock(mutex_);
   ended_.push_back(request->session_id());

@@ -34,8 +34,8 @@ float FakeAction(uint64_t chunk_id, int row, int dim);
 
 class FakePolicyService final : public seam::v1::PolicyService::Service {
  public:
-  using InferHandler = std::function<grpc::Status(
-      grpc::ServerContext*, const seam::v1::InferRequest&, seam::v1::InferResponse*)>;
+  using InferHandler =
+      std::function<grpc::Status(grpc::ServerContext*, const seam::v1::InferRequest&, seam::v1::InferResponse*)>;
 
   FakePolicyService();
 
@@ -43,8 +43,7 @@ class FakePolicyService final : public seam::v1::PolicyService::Service {
   seam::v1::ModelMetadata metadata() const;
   void set_infer_handler(InferHandler handler);
   // The default handler, for a custom one that wraps it.
-  grpc::Status DefaultInfer(const seam::v1::InferRequest& request,
-                            seam::v1::InferResponse* response);
+  grpc::Status DefaultInfer(const seam::v1::InferRequest& request, seam::v1::InferResponse* response);
 
   std::vector<seam::v1::InferRequest> infer_requests() const;
   std::vector<seam::v1::GetMetadataRequest> metadata_requests() const;
@@ -57,21 +56,20 @@ class FakePolicyService final : public seam::v1::PolicyService::Service {
                            seam::v1::ModelMetadata* response) override;
   grpc::Status Infer(grpc::ServerContext* context, const seam::v1::InferRequest* request,
                      seam::v1::InferResponse* response) override;
-  grpc::Status StartSession(grpc::ServerContext* context,
-                            const seam::v1::StartSessionRequest* request,
+  grpc::Status StartSession(grpc::ServerContext* context, const seam::v1::StartSessionRequest* request,
                             seam::v1::StartSessionResponse* response) override;
   grpc::Status EndSession(grpc::ServerContext* context, const seam::v1::EndSessionRequest* request,
                           seam::v1::EndSessionResponse* response) override;
 
  private:
   mutable std::mutex mutex_;
-  seam::v1::ModelMetadata metadata_;              // guarded by mutex_
-  InferHandler handler_;                          // guarded by mutex_
-  std::vector<seam::v1::InferRequest> requests_;  // guarded by mutex_
+  seam::v1::ModelMetadata metadata_;                             // guarded by mutex_
+  InferHandler handler_;                                         // guarded by mutex_
+  std::vector<seam::v1::InferRequest> requests_;                 // guarded by mutex_
   std::vector<seam::v1::GetMetadataRequest> metadata_requests_;  // guarded by mutex_
-  std::vector<std::string> ended_;                // guarded by mutex_
-  uint64_t next_chunk_id_ = 1;                    // guarded by mutex_
-  int next_session_ = 1;                          // guarded by mutex_
+  std::vector<std::string> ended_;                               // guarded by mutex_
+  uint64_t next_chunk_id_ = 1;                                   // guarded by mutex_
+  int next_session_ = 1;                                         // guarded by mutex_
   std::atomic<int> infer_calls_{0};
   std::atomic<int> metadata_calls_{0};
   std::atomic<int> start_session_calls_{0};
