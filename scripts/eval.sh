@@ -6,8 +6,8 @@
 #                                      server's (recommended) setting and SEAM at the
 #                                      paper's (seam-paper), paired (the demo)
 #   scripts/eval.sh --full             the documented run: >= 50 episodes per task of
-#                                      baseline, act-te, rtc, rtc-nojac, bid, seam and
-#                                      seam-paper, plus
+#                                      baseline, act-te, rtc, rtc-nojac, bid, seam,
+#                                      seam-paper and three seam-paper row subsets, plus
 #                                      the lambda-dims and window ablations at 20 per task;
 #                                      results in tools/results/eval/
 #   scripts/eval.sh [options] [-- seam-eval flags]   anything else, e.g.
@@ -56,7 +56,11 @@ case "$mode" in
   full)
     out="${out:-$root/tools/results/eval}"
     # Ablation rows keep only their summaries: their episodes' arrays would triple the file.
-    eval_args=(--methods baseline,act-te,rtc,rtc-nojac,bid,seam,seam-paper --episodes-per-task 50
+    # seam is the server's default (the recommended setting), seam-paper the paper's; the
+    # three seam-paper rows after them guide only the join (rows 1-2), only the executed rows
+    # (1..K) and only the unexecuted overlap (K+1..M), for the row-by-row analysis.
+    eval_args=(--methods baseline,act-te,rtc,rtc-nojac,bid,seam,seam-paper,seam-paper:window=2,seam-paper:window=10,seam-paper:start=10
+               --episodes-per-task 50
                --ablations lambda-dims,window --ablation-episodes-per-task 20
                --trajectories main "${eval_args[@]}") ;;
   custom)

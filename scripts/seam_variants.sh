@@ -5,12 +5,13 @@
 #
 #   scripts/seam_variants.sh [--dev-episodes 30] [--episodes 50] [--out DIR] [--only dev|report]
 #
-# Bundles: H30 = model_export/bundles/bifurcation-h30, H50 = model_export/bundles/bifurcation
+# Bundles: H30 = model_export/bundles/bifurcation (the served policy), H50 =
+# model_export/bundles/bifurcation-h50
 # (override with SEAM_H30_BUNDLE / SEAM_H50_BUNDLE). Seeds: development runs use seam-eval
 # --seed 7001, reported runs the default seed 0, so the choice never sees a reported episode.
 # Each run is skipped when its JSON exists, so an interrupted sweep resumes where it stopped.
 # Results: DIR (default tools/results/seam_variants): {dev,report}_{h30,h50}.json.gz, and
-# seam_variants.{json,md,png}. About 35 settings x 500 episodes per run; on the 2-core machine
+# seam_variants.{json,md,png}. About 45 settings x 500 episodes per run; on the 2-core machine
 # each reported run takes about 10 minutes.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -28,8 +29,8 @@ while [ $# -gt 0 ]; do
     *) echo "seam_variants.sh: unknown option '$1'" >&2; exit 2 ;;
   esac
 done
-h30="${SEAM_H30_BUNDLE:-$root/model_export/bundles/bifurcation-h30}"
-h50="${SEAM_H50_BUNDLE:-$root/model_export/bundles/bifurcation}"
+h30="${SEAM_H30_BUNDLE:-$root/model_export/bundles/bifurcation}"
+h50="${SEAM_H50_BUNDLE:-$root/model_export/bundles/bifurcation-h50}"
 
 # The settings. seam-paper rows fill what they leave out from the paper's setting (λ 0.1,
 # M 20, flat rows, linear schedule, no gate), whatever the server's defaults are.
@@ -53,8 +54,14 @@ for profile in linear cosine; do
 done
 for gate in 0.1 0.2 0.3 0.5; do settings+=("seam-paper:profile=exp,taper=2,lambda=0.3,gate=$gate"); done
 settings+=(
+  seam-paper:profile=exp,taper=3,lambda=0.3,gate=0.2
   seam-paper:profile=exp,taper=3,lambda=0.3,gate=0.3
+  seam-paper:profile=exp,taper=3,lambda=0.3,gate=0.4
+  seam-paper:profile=exp,taper=3,lambda=0.5,gate=0.3
+  seam-paper:profile=exp,taper=5,lambda=0.3,gate=0.3
+  seam-paper:profile=cosine,taper=8,lambda=0.3,gate=0.3
   seam-paper:gate=0.3
+  seam-paper:lambda=0.2,gate=0.3
   seam-paper:profile=exp,taper=2,lambda=0.3,schedule=late,late=3
   seam-paper:profile=exp,taper=2,lambda=0.3,schedule=late,late=5
   seam-paper:profile=exp,taper=2,lambda=0.5,schedule=quadratic

@@ -23,7 +23,9 @@ Contract
 - The JSON holds every row's figures per run, the selection and the goal check; the Markdown has
   one table per run, one side-by-side table for the settings all runs share, and the selection.
   The plot is BJ change against Δ success with its interval, one marker per geometry and one
-  colour per family (paper, flat window, rows, exp / linear / cosine taper, gate, schedule).
+  colour per family (paper, flat window, rows, exp / linear / cosine taper, gate, schedule),
+  on the reported runs, or on the development runs when no reported run is given (the
+  tables and the plot say which seeds they show).
 Runs with Debian's python3 (numpy, matplotlib).
 """
 import argparse
@@ -147,7 +149,9 @@ def markdown(report):
     out = []
     sel = report.get("selection") or {}
     chosen = sel.get("key")
-    for label, run in report["runs"].items():
+    tables = [(f"{label}, reported seeds", run) for label, run in report["runs"].items()]
+    tables += [(f"{label}, development seeds", run) for label, run in report["dev_runs"].items()]
+    for label, run in tables:
         b = run["baseline"]
         out += [f"### {label}: every SEAM setting against the baseline",
                 "",
@@ -165,17 +169,19 @@ def markdown(report):
                        f"{pct(r['bj_change_pct'])} | {pct(r['cd_change_pct'])} | {dc} | "
                        f"{'yes' if r['meets_goal'] else ''} |")
         out.append("")
-    labels = list(report["runs"])
+    side = report["runs"] if report["runs"] else report["dev_runs"]
+    labels = list(side)
     if len(labels) > 1:
-        shared = set.intersection(*[set(r["rows"]) for r in report["runs"].values()])
-        first = report["runs"][labels[0]]["rows"]
-        out += ["### The same settings on each geometry", "",
+        shared = set.intersection(*[set(r["rows"]) for r in side.values()])
+        first = side[labels[0]]["rows"]
+        seeds = "reported" if report["runs"] else "development"
+        out += [f"### The same settings on each geometry ({seeds} seeds)", "",
                 "| setting | " + " | ".join(f"{lab} Δ success | {lab} BJ | {lab} CD" for lab in labels) + " |",
                 "| --- |" + " --- | ---: | ---: |" * len(labels)]
         for key in sorted(shared, key=lambda k: (first[k]["family"], first[k]["setting"])):
             cells = []
             for lab in labels:
-                r = report["runs"][lab]["rows"][key]
+                r = side[lab]["rows"][key]
                 cells.append(f"{interval(r)} | {pct(r['bj_change_pct'])} | {pct(r['cd_change_pct'])}")
             name = f"**{first[key]['setting']}**" if key == chosen else first[key]["setting"]
             out.append(f"| {name} | " + " | ".join(cells) + " |")
@@ -208,7 +214,8 @@ def plot(report, path):
     seen = set()
     chosen = (report.get("selection") or {}).get("key")
     tops = [GOAL["diff_pts"]]
-    for i, (label, run) in enumerate(report["runs"].items()):
+    side = report["runs"] if report["runs"] else report["dev_runs"]
+    for i, (label, run) in enumerate(side.items()):
         for key, r in run["rows"].items():
             if r["diff_pts"] is None or r["bj_change_pct"] is None:
                 continue
@@ -224,11 +231,13 @@ def plot(report, path):
                 ax.annotate(f"{label}: {'recommended' if key == chosen else 'paper'}",
                             (r["bj_change_pct"], r["diff_pts"]), xytext=(4, 3), textcoords="offset points",
                             fontsize=7)
-    for i, label in enumerate(report["runs"]):
+    for i, label in enumerate(side):
         ax.plot([], [], markers[i % len(markers)], color="black", label=f"{label} (marker)")
     ax.set_xlabel("BJ change against the baseline (%)")
     ax.set_ylabel("Δ success against the baseline (points, paired 95 % CI)")
-    ax.set_title("SEAM settings frontier: keep success (above the line), cut BJ (left of the line)")
+    seeds = "reported" if report["runs"] else "development"
+    ax.set_title(f"SEAM settings ({seeds} seeds): keep success (above the line), cut BJ (left of it)",
+                 fontsize=10)
     ax.set_ylim(top=max(tops) + 2)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7, loc="lower left")
