@@ -24,6 +24,8 @@ PROTO = ("proto/", "seam/v1/")  # the repository's proto/ and the code generated
 # server/runtime's torch-free headers (the seam_manifest library): the manifest of a bundle.
 # The runtime headers that need no LibTorch: the manifest, checksums and the load options.
 MANIFEST = ("server/runtime/bundle_manifest.h", "server/runtime/file_checksum.h", "server/runtime/bundle_load_options.h")
+# The engine's torch-free options, which the service's ServerOptions holds.
+ENGINE_OPTIONS = ("server/engine/engine_options.h",)
 # The engine boundary the service defines and server/engine implements (seam_engine_api).
 ENGINE_API = ("server/service/policy_engine.h", "server/service/inference_request.h")
 SOURCE_SUFFIXES = (".h", ".hpp", ".cc", ".cpp", ".cu", ".inl")
@@ -61,7 +63,7 @@ RULES = [
     Rule("server/engine", "the engine (LibTorch) knows no gRPC or proto, and of the service only its engine interface",
          GRPC + PROTO + ("server/service/",), allow=ENGINE_API),
     Rule("server/service", "the service (gRPC) links no LibTorch: no torch headers, runtime or engine",
-         TORCH + ("server/runtime/", "server/engine/"), allow=MANIFEST,
+         TORCH + ("server/runtime/", "server/engine/"), allow=MANIFEST + ENGINE_OPTIONS,
          # seam-server's main.cc is the composition root: it hands the engine to the service.
          allow_in={"server/service/main.cc": ("server/engine/engine_loader.h", "server/runtime/thread_config.h",
                                               "server/runtime/cpu_settings.h")}),
@@ -75,7 +77,8 @@ RULES = [
 ] + [
     Rule("server/repository", "the model repository holds engines through their torch-free interface only: "
          "no LibTorch, gRPC, runtime or engine",
-         TORCH + GRPC + PROTO + ("server/runtime/", "server/service/", "server/engine/"), allow=MANIFEST + ENGINE_API),
+         TORCH + GRPC + PROTO + ("server/runtime/", "server/service/", "server/engine/"),
+         allow=MANIFEST + ENGINE_API + ENGINE_OPTIONS),
 ] + [
     Rule("client", "client/ is what a robot installs: nothing from server/ or tools/ (common/ and proto/ only)",
          TORCH + ("server/", "tools/", "tests/"), tests_may=("tests/testing/",)),

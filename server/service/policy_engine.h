@@ -48,6 +48,7 @@
 #include <vector>
 
 #include "common/status.h"
+#include "server/engine/engine_options.h"
 #include "server/runtime/bundle_load_options.h"
 #include "server/runtime/bundle_manifest.h"
 #include "server/service/inference_request.h"
@@ -115,22 +116,6 @@ class PolicyEngine {
     std::vector<Result<EngineResult>> results = RunBatch({EngineRow{&request, &prior, std::move(keep_going)}});
     return std::move(results.front());
   }
-};
-
-// How TorchPolicyEngine runs a loaded bundle (server/engine/torch_policy_engine.h).
-struct EngineOptions {
-  // Rows per prefix pass: a batch's observations are encoded in passes of at most this
-  // many rows, then their caches are joined for the loop. 0 = automatic: 1 on CPU, where a
-  // batched prefix pass of a large model costs more per row than single ones (its large
-  // activations spill the caches; docs/batching.md, "Throughput"), and the whole batch on
-  // CUDA. The loop is always batched: that is where CPU batching pays.
-  int max_prefix_rows = 0;
-  // Baseline and SEAM loops on the device with VLS as tensor ops (DeviceLoopSampler), so
-  // guided steps never stage the state through the host. kAuto: on for CUDA, off on CPU,
-  // where EulerSampler's in-place VLS is cheaper and bit-exact with the parity fixtures.
-  enum class DeviceLoop { kAuto, kOn, kOff };
-  DeviceLoop device_loop = DeviceLoop::kAuto;
-  bool cuda_graphs = true;  // capture the device loop per batch shape (CUDA builds only)
 };
 
 // What the server asks of its engine: the bundle, how to load it and how to run it. Plain
