@@ -32,8 +32,9 @@
 // - Valid parameters: 0 ≤ λ ≤ 0.5, 1 ≤ M ≤ H, 0 ≤ start < M_eff, τ > 0 for a profile
 //   other than flat, 1 ≤ late_steps for "late", finite τ_g ≥ 0, guided dims unique and
 //   within the real dims, 1 ≤ tail rows ≤ H, finite tail values, 0 ≤ d ≤ tail rows.
-// Cost: O(M·|dims|) scalar operations per step on raw memory (twice that with the gate;
-// sub-microsecond at M = 20, D = 32), which keeps SEAM's denoising cost at the baseline's.
+// Cost: O(M·|dims|) scalar operations per step on raw memory (twice that with the gate),
+// which keeps SEAM's denoising cost at the baseline's (measured: docs/methods.md, "Their
+// cost in the denoising loop").
 // Thread-safety: immutable after Create; AfterEulerStep is safe to call concurrently.
 #pragma once
 
