@@ -42,7 +42,9 @@ def test_baseline_and_seam_with_a_tail(client):
     first = client.infer(method="baseline", seed=3, **obs)
     assert first.actions.shape == (50, 7) and first.actions.dtype == np.float32
     tail = first.actions[10:]
-    guided = client.infer(method="seam", seed=4, previous_tail=tail, **obs)
+    # The paper's setting: the server's default gates SEAM off for chunks that left the
+    # prior, which a random-weight model's always do.
+    guided = client.infer(method="seam-paper", seed=4, previous_tail=tail, **obs)
     plain = client.infer(method="baseline", seed=4, previous_tail=tail, **obs)
     assert guided.response.guidance.applied == client.stubs.policy_pb2.GUIDANCE_METHOD_SEAM
     # SEAM pulls the first M = 20 rows toward the tail it was given.

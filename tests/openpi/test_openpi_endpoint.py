@@ -126,7 +126,10 @@ def test_healthz_on_the_same_port(server):
 def test_chunks_chain_over_one_connection_and_seam_joins_them(server):
     rng = np.random.default_rng(0)
     obs = observation(rng)
-    with openpi_wire.OpenpiClient(uri(server)) as seam, openpi_wire.OpenpiClient(uri(server, "method=baseline")) as base:
+    # seam-paper: the default's gate lets go of a random-weight model's chunks, which never
+    # agree with the previous one; the paper's setting always pulls.
+    with openpi_wire.OpenpiClient(uri(server, "method=seam-paper")) as seam, \
+            openpi_wire.OpenpiClient(uri(server, "method=baseline")) as base:
         first = seam.infer({**obs, "seam/seed": 3})
         assert first["actions"].shape == (H, DIMS) and first["actions"].dtype == np.float32
         assert first["seam"]["episode"] == "first request of the connection"
@@ -165,7 +168,7 @@ def test_same_observation_seed_and_tail_give_the_grpc_actions(server):
 def test_execute_steps_from_the_uri_and_the_observation(server):
     rng = np.random.default_rng(2)
     obs = observation(rng)
-    with openpi_wire.OpenpiClient(uri(server, "execute=5&lambda=0.2&window=8")) as client:
+    with openpi_wire.OpenpiClient(uri(server, "method=seam-paper&execute=5&lambda=0.2&window=8")) as client:
         assert client.metadata["execute_steps"] == 5
         first = client.infer({**obs, "seam/seed": 1})
         second = client.infer({**obs, "seam/seed": 2})
