@@ -132,7 +132,7 @@ def default_lib_path() -> Optional[str]:
     if path:
         return path
     repo = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    built = os.path.join(os.environ.get("SEAM_BUILD_DIR", os.path.join(repo, "build")), "client", "sim",
+    built = os.path.join(os.environ.get("SEAM_BUILD_DIR", os.path.join(repo, "build")), "tools", "sim",
                          "libseam_sim_c.so")
     if os.path.isfile(built):
         return built

@@ -8,8 +8,10 @@ from seam_export.config import CONFIGS, count_params, estimate_flops, get_config
 from seam_export.pi05 import split_counts
 
 
-def test_registry_has_exactly_the_six_configs():
-    assert set(CONFIGS) == {"tiny", "pi05-small", "pi05", "bifurcation", "bifurcation-mlp", "bifurcation-label-mlp"}
+def test_registry_has_exactly_the_seven_configs():
+    assert set(CONFIGS) == {"tiny", "pi05-small", "pi05", "bifurcation", "bifurcation-mlp", "bifurcation-label-mlp",
+                            "bifurcation-label-mlp-h50"}
+    assert CONFIGS["bifurcation-label-mlp-h50"].horizon == 50 and CONFIGS["bifurcation-label-mlp"].horizon == 30
 
 
 def test_the_chunk_mlp_config_shares_the_bifurcation_contract():
