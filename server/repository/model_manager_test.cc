@@ -160,7 +160,10 @@ TEST(ModelManagerTest, ExplicitControlOverridesThePolicyUntilTheNextExplicitCall
 
   auto loading = h.manager->Load("bifurcation", 12);
   ASSERT_TRUE(loading.ok()) << loading.status().ToString();
-  EXPECT_EQ(loading->state, ModelVersionState::kLoading);
+  // The load runs in the background; the fake engine is instant, so under a slow (sanitized,
+  // loaded) run it may already be ready by the time Load reports the version's state.
+  EXPECT_TRUE(loading->state == ModelVersionState::kLoading || loading->state == ModelVersionState::kReady)
+      << static_cast<int>(loading->state);
   ASSERT_TRUE(h.WaitUntilNotLoading("bifurcation", 12));
   EXPECT_EQ(h.State("bifurcation", 12), ModelVersionState::kReady);
   ASSERT_TRUE(h.manager->ReloadNow().ok());
