@@ -48,7 +48,7 @@ endfunction()
 seam_fuzz_target(fuzz_infer_request
   SOURCES fuzz_infer_request.cc ${PROJECT_SOURCE_DIR}/server/service/request_validator.cc
           ${PROJECT_SOURCE_DIR}/server/service/request_parsing.cc
-  LIBS seam_proto seam_preprocess seam_manifest seam_guidance seam_common)
+  LIBS seam_proto seam_guidance_methods seam_preprocess seam_manifest seam_guidance seam_common)
 seam_fuzz_target(fuzz_image_decoder
   SOURCES fuzz_image_decoder.cc
   LIBS seam_preprocess seam_common)
