@@ -130,7 +130,11 @@ if [ -f "$out/ceiling.json" ]; then ceiling_args=(--ceiling "$out/ceiling.json")
 /usr/bin/python3 "$root/scripts/eval_report.py" "$out/eval.json" --markdown "$out/eval_report.md" \
   --plots "$out" --prefix eval "${ceiling_args[@]}"
 if [ "$mode" = "full" ]; then
-  # Every episode's actions make tens of MB of JSON; eval_report.py reads the .gz directly.
-  gzip -9 -f "$out/eval.json"
+  # Every episode's actions make tens of MB of JSON: keep them, gzipped, without the
+  # per-query timing records no report reads (eval_report.py reads the .gz directly). The
+  # file stays out of git (about 9 MB); the report, its tables and plots are committed, and
+  # a rerun of this mode reproduces the file episode for episode.
+  /usr/bin/python3 "$root/scripts/slim_eval_json.py" "$out/eval.json" "$out/eval.json.gz"
+  rm -f "$out/eval.json"
   echo "== wrote $out/eval.json.gz"
 fi
